@@ -1,0 +1,1 @@
+"""Subcommands of the ``roloma`` CLI, one module each (discovered automatically)."""

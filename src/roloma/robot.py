@@ -1,0 +1,243 @@
+"""The robot model: a Pinocchio model with a floating base, named feet and hand, and limits.
+
+Conventions (stated once for the package, see :mod:`roloma.layout`):
+
+* ``q = [base position (world, m), base orientation (MRP), joint angles (rad)]``;
+* ``v = [base linear velocity (base frame, m/s), base angular velocity (base frame, rad/s),
+  joint rates (rad/s)]`` -- exactly Pinocchio's free-flyer velocity;
+* contact and hand forces are 3-vectors in the world frame, applied at the frame origin.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from .errors import FrameNotFound, JointNotFound, RolomaError, UnsupportedJoint
+from .layout import ConfigLayout
+from .robots import DEFAULT_ROBOT, describe, example_robot_data_dir
+
+#: Pinocchio joint models the symbolic dynamics can represent (besides the free-flyer root).
+SUPPORTED_JOINTS = (
+    "JointModelRX",
+    "JointModelRY",
+    "JointModelRZ",
+    "JointModelRevoluteUnaligned",
+    "JointModelPX",
+    "JointModelPY",
+    "JointModelPZ",
+    "JointModelPrismaticUnaligned",
+)
+
+
+@dataclass
+class Robot:
+    """A legged robot with point feet and one hand.
+
+    Attributes:
+        name: Registry name or the URDF's stem.
+        model: Pinocchio model with a free-flyer root joint.
+        feet: Foot frame names (point contacts), in a fixed order.
+        hand: Hand frame name.
+        urdf_path: The URDF file the model came from.
+        q_nominal: Nominal standing configuration in roloma's layout (MRP base), feet on z = 0.
+        q_lower, q_upper: Joint position limits [rad or m], shape (n_j,).
+        v_max: Joint speed limits [rad/s or m/s], shape (n_j,).
+        tau_max: Joint torque limits [N m or N], shape (n_j,); lower limits are ``-tau_max``.
+    """
+
+    name: str
+    model: pin.Model
+    feet: tuple[str, ...]
+    hand: str
+    urdf_path: Path
+    q_nominal: NDArray[np.float64]
+    q_lower: NDArray[np.float64] = field(repr=False)
+    q_upper: NDArray[np.float64] = field(repr=False)
+    v_max: NDArray[np.float64] = field(repr=False)
+    tau_max: NDArray[np.float64] = field(repr=False)
+    layout: ConfigLayout = field(repr=False)
+
+    # ------------------------------------------------------------------ construction
+    @classmethod
+    def from_urdf(
+        cls,
+        urdf_path: str | Path,
+        feet: tuple[str, ...] | list[str],
+        hand: str,
+        srdf_path: str | Path | None = None,
+        nominal_state: str | None = None,
+        name: str | None = None,
+    ) -> Robot:
+        """Build a robot from any URDF with a floating base.
+
+        Args:
+            urdf_path: URDF file; a free-flyer root joint is added.
+            feet: Names of the foot frames (point contacts).
+            hand: Name of the hand frame.
+            srdf_path: Optional SRDF with the nominal ``group_state``.
+            nominal_state: Name of that group state (required with ``srdf_path``).
+            name: Display name (default: the URDF's stem).
+        """
+        urdf_path = Path(urdf_path)
+        if not urdf_path.is_file():
+            raise RolomaError(f"URDF file not found: {urdf_path}")
+        model = pin.buildModelFromUrdf(str(urdf_path), pin.JointModelFreeFlyer())
+        _check_joints(model)
+        frames = [f.name for f in model.frames]
+        for frame in (*feet, hand):
+            if frame not in frames:
+                raise FrameNotFound(frame, frames)
+        if len(set(feet)) != len(feet) or not feet:
+            raise RolomaError(f"feet must be distinct frame names, got {list(feet)}")
+        q_pin = pin.neutral(model)
+        if srdf_path is not None:
+            if nominal_state is None:
+                raise RolomaError("an SRDF needs the name of its nominal group_state")
+            pin.loadReferenceConfigurations(model, str(srdf_path), False)
+            if nominal_state not in model.referenceConfigurations:
+                raise RolomaError(
+                    f"SRDF {Path(srdf_path).name} has no group_state {nominal_state!r}; it has: "
+                    f"{', '.join(sorted(model.referenceConfigurations.keys()))}"
+                )
+            q_pin = np.array(model.referenceConfigurations[nominal_state], dtype=float)
+        layout = ConfigLayout(n_joints=model.nv - 6)
+        # Limits of the actuated joints in model order (all joints after the root are 1-DoF).
+        q_lower = np.array(model.lowerPositionLimit[7:], dtype=float)
+        q_upper = np.array(model.upperPositionLimit[7:], dtype=float)
+        v_max = np.array(model.velocityLimit[6:], dtype=float)
+        tau_max = np.array(model.effortLimit[6:], dtype=float)
+        robot = cls(
+            name=name or urdf_path.stem,
+            model=model,
+            feet=tuple(feet),
+            hand=hand,
+            urdf_path=urdf_path,
+            q_nominal=layout.q_from_pinocchio(q_pin),
+            q_lower=q_lower,
+            q_upper=q_upper,
+            v_max=v_max,
+            tau_max=tau_max,
+            layout=layout,
+        )
+        robot.q_nominal = robot._feet_on_ground(robot.q_nominal)
+        return robot
+
+    # ------------------------------------------------------------------ naming
+    @property
+    def joint_names(self) -> tuple[str, ...]:
+        """Actuated joint names in model (and ``q``) order."""
+        return tuple(self.model.names[2:])
+
+    @property
+    def frame_names(self) -> tuple[str, ...]:
+        return tuple(f.name for f in self.model.frames)
+
+    @property
+    def n_joints(self) -> int:
+        return self.layout.n_joints
+
+    @property
+    def nv(self) -> int:
+        return self.layout.nv
+
+    @property
+    def nq(self) -> int:
+        """Size of roloma's configuration (MRP base): ``6 + n_joints``."""
+        return self.layout.nq
+
+    @property
+    def mass_kg(self) -> float:
+        return float(sum(inertia.mass for inertia in self.model.inertias))
+
+    def frame_id(self, name: str) -> int:
+        """Pinocchio frame index of ``name``; an unknown name lists the valid ones."""
+        # URDF fixed joints and their child links may share a name (same placement): take the first.
+        for index, frame in enumerate(self.model.frames):
+            if frame.name == name:
+                return index
+        raise FrameNotFound(name, self.frame_names)
+
+    def joint_index(self, name: str) -> int:
+        """Index of an actuated joint in the ``q_joints`` / ``tau`` vectors."""
+        try:
+            return self.joint_names.index(name)
+        except ValueError:
+            raise JointNotFound(name, self.joint_names) from None
+
+    def foot_index(self, name: str) -> int:
+        """Position of a foot in :attr:`feet`."""
+        try:
+            return self.feet.index(name)
+        except ValueError:
+            raise FrameNotFound(name, self.feet, what="foot") from None
+
+    # ------------------------------------------------------------------ numerics
+    def frame_placement(self, q: NDArray[np.float64], frame: str) -> pin.SE3:
+        """World placement of ``frame`` at roloma configuration ``q``."""
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, self.layout.q_to_pinocchio(q))
+        return data.oMf[self.frame_id(frame)].copy()
+
+    def foot_positions(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """World positions of the feet [m], shape (n_feet, 3)."""
+        data = self.model.createData()
+        pin.framesForwardKinematics(self.model, data, self.layout.q_to_pinocchio(q))
+        return np.array([data.oMf[self.frame_id(f)].translation for f in self.feet])
+
+    def _feet_on_ground(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Shift the base vertically so that the mean foot height is zero."""
+        q = q.copy()
+        q[self.layout.base_position][2] -= float(np.mean(self.foot_positions(q)[:, 2]))
+        return q
+
+    def summary(self) -> str:
+        """A human-readable summary: joints and limits, feet, hand, mass."""
+        lines = [
+            f"robot {self.name}: n_joints = {self.n_joints}, nv = {self.nv}, "
+            f"nq = {self.nq} (MRP base), mass = {self.mass_kg:.3f} kg",
+            f"  URDF: {self.urdf_path.name}",
+            f"  feet: {', '.join(self.feet)}",
+            f"  hand: {self.hand}",
+            f"  {'joint':<20} {'q_min [rad]':>12} {'q_max [rad]':>12} {'|v| max [rad/s]':>16} "
+            f"{'|tau| max [N m]':>16} {'q_nominal':>10}",
+        ]
+        qj = self.q_nominal[self.layout.joints]
+        for i, name in enumerate(self.joint_names):
+            lines.append(
+                f"  {name:<20} {self.q_lower[i]:>12.3f} {self.q_upper[i]:>12.3f} "
+                f"{self.v_max[i]:>16.3f} {self.tau_max[i]:>16.1f} {qj[i]:>10.3f}"
+            )
+        base = self.q_nominal[self.layout.base_position]
+        lines.append(f"  nominal base position [m]: {np.array2string(base, precision=4)}")
+        return "\n".join(lines)
+
+
+def _check_joints(model: pin.Model) -> None:
+    if model.joints[1].shortname() != "JointModelFreeFlyer":
+        raise UnsupportedJoint("the root joint must be a free-flyer")
+    for j in range(2, model.njoints):
+        kind = model.joints[j].shortname()
+        if kind not in SUPPORTED_JOINTS:
+            raise UnsupportedJoint(
+                f"joint {model.names[j]!r} is of type {kind}, which roloma's symbolic dynamics "
+                f"do not support; supported: {', '.join(SUPPORTED_JOINTS)}"
+            )
+
+
+def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
+    """Load a robot of the registry (:data:`roloma.robots.ROBOTS`) by name."""
+    desc = describe(name)
+    root = example_robot_data_dir()
+    return Robot.from_urdf(
+        root / desc.urdf,
+        feet=desc.feet,
+        hand=desc.hand,
+        srdf_path=root / desc.srdf if desc.srdf else None,
+        nominal_state=desc.nominal_state,
+        name=desc.name,
+    )

@@ -1,0 +1,282 @@
+"""Trajectories in memory and on disk (HDF5).
+
+File schema, version 1 (one file per trajectory; all arrays float64 unless stated):
+
+=====================  ===================  ==================================================
+dataset                shape                meaning
+=====================  ===================  ==================================================
+``t``                  (M,)                 knot times [s]
+``q``                  (M, nq + 1)          Pinocchio configuration: base position [m],
+                                            quaternion (x, y, z, w), joints in model order
+``q_mrp``              (M, nq)              roloma configuration: base position, MRP, joints
+``v``                  (M, nv)              Pinocchio velocity: base twist in the base frame,
+                                            joint rates
+``tau``                (N, n_j)             joint torques [N m] over each interval
+``contact_forces``     (N, n_feet, 3)       foot forces, world frame [N]
+``hand_force``         (N, 3)               force the environment applies at the hand,
+                                            world frame [N] (zeros if none)
+``contact_schedule``   (M, n_feet) bool     foot in stance at each knot
+``contact_normals``    (n_feet, 3)          unit ground normal under each foot (world)
+``foot_frames``        (n_feet,) str        foot frame names
+``hand_frame``         () str               hand frame name
+``joint_names``        (n_j,) str           actuated joint names, model order
+=====================  ===================  ==================================================
+
+Root attributes: ``schema`` ("roloma-trajectory"), ``schema_version`` (1), ``robot``,
+``urdf_sha256``, ``friction_coefficient``, ``task`` (TOML text), ``problem`` (1, 2 or 3),
+``solver`` (JSON), ``certificate`` (JSON), ``success`` (bool).
+
+Later analyses add groups (e.g. ``suf/<frame>/rho``) that older readers ignore; rewriting a
+file keeps every group it does not own. Files are written to a temporary file in the same
+folder and renamed, so an interrupted write never leaves a half-written file.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import tempfile
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import TrajectoryFileError
+
+SCHEMA = "roloma-trajectory"
+SCHEMA_VERSION = 1
+
+
+@dataclass
+class Trajectory:
+    """A discretized whole-body trajectory with M knots and N = M - 1 intervals.
+
+    Attributes:
+        t: Knot times [s], shape (M,).
+        q: roloma configurations (MRP base), shape (M, nq).
+        v: Velocities (Pinocchio convention), shape (M, nv).
+        tau: Joint torques [N m], shape (N, n_j).
+        contact_forces: Foot forces in the world frame [N], shape (N, n_feet, 3).
+        contact_schedule: Stance flags, shape (M, n_feet).
+        contact_normals: Ground normal under each foot, shape (n_feet, 3).
+        hand_force: Force applied by the environment at the hand [N], shape (N, 3).
+        foot_frames, hand_frame, joint_names: Names matching the robot model.
+        robot: Registry name of the robot.
+        urdf_sha256: Hash of the URDF the trajectory was planned with.
+        friction_coefficient: mu of the ground.
+        task_text: The task specification (TOML) it was planned for.
+        problem: The NLP problem that produced it (1 or 3; 0 if hand-made).
+        solver: Solver statistics (status, iterations, times, sizes).
+        certificate: Independent re-check: maximum violation per constraint group.
+        success: True only if the solver converged and the certificate passed.
+        extras: Further groups read from or to be written to the file, by path
+            (e.g. ``"suf/j2s6s200_end_effector/rho"``) -> array.
+    """
+
+    t: NDArray[np.float64]
+    q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    contact_forces: NDArray[np.float64]
+    contact_schedule: NDArray[np.bool_]
+    contact_normals: NDArray[np.float64]
+    hand_force: NDArray[np.float64]
+    foot_frames: tuple[str, ...]
+    hand_frame: str
+    joint_names: tuple[str, ...]
+    robot: str
+    urdf_sha256: str = ""
+    friction_coefficient: float = 0.7
+    task_text: str = ""
+    problem: int = 0
+    solver: dict[str, Any] = field(default_factory=dict)
+    certificate: dict[str, Any] = field(default_factory=dict)
+    success: bool = False
+    extras: dict[str, NDArray] = field(default_factory=dict)
+
+    @property
+    def n_knots(self) -> int:
+        return int(self.t.shape[0])
+
+    @property
+    def dt_s(self) -> float:
+        return float(self.t[1] - self.t[0])
+
+    def validate(self) -> None:
+        """Check shapes and finiteness; raise :class:`TrajectoryFileError` naming the field."""
+        m = self.t.shape[0] if self.t.ndim == 1 else -1
+        if m < 2:
+            raise TrajectoryFileError("'t' must be a vector of at least 2 knot times")
+        n = m - 1
+        nf = len(self.foot_frames)
+        nj = len(self.joint_names)
+        expect = {
+            "q": (m, 6 + nj),
+            "v": (m, 6 + nj),
+            "tau": (n, nj),
+            "contact_forces": (n, nf, 3),
+            "contact_schedule": (m, nf),
+            "contact_normals": (nf, 3),
+            "hand_force": (n, 3),
+        }
+        for name, shape in expect.items():
+            arr = getattr(self, name)
+            if arr.shape != shape:
+                raise TrajectoryFileError(f"'{name}' has shape {arr.shape}, expected {shape}")
+            if arr.dtype != bool and not np.all(np.isfinite(arr)):
+                raise TrajectoryFileError(f"'{name}' contains NaN or infinite values")
+        if not np.all(np.diff(self.t) > 0):
+            raise TrajectoryFileError("'t' must be strictly increasing")
+
+
+def urdf_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 of a URDF file's bytes (the robot's identity in trajectory files)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
+    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    os.close(fd)
+    tmp_path = Path(tmp)
+    try:
+        write(tmp_path)
+        os.replace(tmp_path, path)
+    finally:
+        if tmp_path.exists():
+            tmp_path.unlink()
+    return path
+
+
+_OWNED = (
+    "t", "q", "q_mrp", "v", "tau", "contact_forces", "hand_force", "contact_schedule",
+    "contact_normals", "foot_frames", "hand_frame", "joint_names",
+)
+
+
+def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
+    """Write ``traj`` to ``path`` atomically; groups of an existing file that this schema does
+    not own (analyses) are kept unless ``traj.extras`` replaces them."""
+    import h5py
+
+    from .layout import ConfigLayout
+
+    traj.validate()
+    path = Path(path)
+    layout = ConfigLayout(n_joints=len(traj.joint_names))
+    q_pin = np.array([layout.q_to_pinocchio(q) for q in traj.q])
+
+    def write(tmp: Path) -> None:
+        with h5py.File(tmp, "w") as f:
+            if path.exists():
+                with h5py.File(path, "r") as old:
+                    for key in old:
+                        if key not in _OWNED:
+                            old.copy(old[key], f, name=key)
+            str_dt = h5py.string_dtype()
+            f["t"] = traj.t
+            f["q"] = q_pin
+            f["q_mrp"] = traj.q
+            f["v"] = traj.v
+            f["tau"] = traj.tau
+            f["contact_forces"] = traj.contact_forces
+            f["hand_force"] = traj.hand_force
+            f["contact_schedule"] = traj.contact_schedule.astype(bool)
+            f["contact_normals"] = traj.contact_normals
+            f.create_dataset("foot_frames", data=list(traj.foot_frames), dtype=str_dt)
+            f.create_dataset("hand_frame", data=traj.hand_frame, dtype=str_dt)
+            f.create_dataset("joint_names", data=list(traj.joint_names), dtype=str_dt)
+            for key, value in traj.extras.items():
+                if key in f:
+                    del f[key]
+                f[key] = value
+            f.attrs["schema"] = SCHEMA
+            f.attrs["schema_version"] = SCHEMA_VERSION
+            f.attrs["robot"] = traj.robot
+            f.attrs["urdf_sha256"] = traj.urdf_sha256
+            f.attrs["friction_coefficient"] = float(traj.friction_coefficient)
+            f.attrs["task"] = traj.task_text
+            f.attrs["problem"] = int(traj.problem)
+            f.attrs["solver"] = json.dumps(traj.solver, default=_json_default)
+            f.attrs["certificate"] = json.dumps(traj.certificate, default=_json_default)
+            f.attrs["success"] = bool(traj.success)
+
+    return atomic_write(path, write)
+
+
+def _json_default(obj: Any) -> Any:
+    if isinstance(obj, np.generic):
+        return obj.item()
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
+
+
+def load_trajectory(path: str | os.PathLike) -> Trajectory:
+    """Read and validate a trajectory file; errors name the missing or malformed field."""
+    import h5py
+
+    path = Path(path)
+    if not path.is_file():
+        raise TrajectoryFileError(f"trajectory file not found: {path}")
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise TrajectoryFileError(f"{path} is not a readable HDF5 file: {exc}") from exc
+    with f:
+        if f.attrs.get("schema") != SCHEMA:
+            raise TrajectoryFileError(f"{path} is not a roloma trajectory (attribute 'schema' missing)")
+        version = int(f.attrs.get("schema_version", -1))
+        if version > SCHEMA_VERSION:
+            raise TrajectoryFileError(
+                f"{path} has schema_version {version}; this roloma reads up to {SCHEMA_VERSION}"
+            )
+        for name in _OWNED:
+            if name in ("q",):
+                continue
+            if name not in f:
+                raise TrajectoryFileError(f"{path}: dataset '{name}' is missing")
+
+        def strings(name: str) -> tuple[str, ...]:
+            return tuple(s.decode() if isinstance(s, bytes) else str(s) for s in f[name][()])
+
+        hand = f["hand_frame"][()]
+        extras: dict[str, NDArray] = {}
+
+        def collect(name: str, obj: Any) -> None:
+            if isinstance(obj, h5py.Dataset) and name.split("/")[0] not in _OWNED:
+                extras[name] = obj[()]
+
+        f.visititems(collect)
+        traj = Trajectory(
+            t=np.array(f["t"][()], dtype=float),
+            q=np.array(f["q_mrp"][()], dtype=float),
+            v=np.array(f["v"][()], dtype=float),
+            tau=np.array(f["tau"][()], dtype=float),
+            contact_forces=np.array(f["contact_forces"][()], dtype=float),
+            contact_schedule=np.array(f["contact_schedule"][()], dtype=bool),
+            contact_normals=np.array(f["contact_normals"][()], dtype=float),
+            hand_force=np.array(f["hand_force"][()], dtype=float),
+            foot_frames=strings("foot_frames"),
+            hand_frame=hand.decode() if isinstance(hand, bytes) else str(hand),
+            joint_names=strings("joint_names"),
+            robot=str(f.attrs.get("robot", "")),
+            urdf_sha256=str(f.attrs.get("urdf_sha256", "")),
+            friction_coefficient=float(f.attrs.get("friction_coefficient", np.nan)),
+            task_text=str(f.attrs.get("task", "")),
+            problem=int(f.attrs.get("problem", 0)),
+            solver=json.loads(f.attrs.get("solver", "{}")),
+            certificate=json.loads(f.attrs.get("certificate", "{}")),
+            success=bool(f.attrs.get("success", False)),
+            extras=extras,
+        )
+    if not np.isfinite(traj.friction_coefficient) or traj.friction_coefficient <= 0:
+        raise TrajectoryFileError(f"{path}: attribute 'friction_coefficient' must be positive")
+    traj.validate()
+    return traj
