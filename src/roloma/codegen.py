@@ -1,0 +1,173 @@
+"""C code generation of CasADi functions, compiled once and kept in an on-disk cache.
+
+:func:`compile_function` turns a CasADi function into C (CasADi's ``CodeGenerator``),
+compiles it with the machine's C compiler into a shared library and loads it back with
+``casadi.external``. The library is stored under a name keyed by the SHA-256 of everything
+that determines it -- the generated C source, the compiler flags, the compiler, the CasADi
+version and the machine architecture -- so an unchanged function is compiled once per machine
+and later runs only load it.
+
+Cache folder: ``$ROLOMA_CACHE`` if set, else ``~/.cache/roloma``. Each library is compiled
+to a temporary name in that folder and renamed into place (``os.replace`` is atomic on one
+file system), so a concurrent process sees either no library or a complete one, never a
+half-written file; two processes that miss the cache at the same time both compile and the
+last rename wins, with identical content.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import platform
+import shutil
+import subprocess
+import tempfile
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import casadi as ca
+
+from .errors import RolomaError
+
+#: Name (or path) of the C compiler; looked up on ``PATH`` at every compile.
+COMPILER = "gcc"
+
+#: Environment variable that overrides the cache folder.
+CACHE_ENV = "ROLOMA_CACHE"
+
+#: Number of compiler runs in this process (the cache's tests and benchmarks read it).
+compile_count = 0
+
+#: Wall time [s] of the last compiler run in this process (0.0 before any).
+last_compile_time_s = 0.0
+
+
+class CodegenError(RolomaError):
+    """Code generation or compilation of a CasADi function failed."""
+
+
+class CompilerNotFound(CodegenError):
+    """No C compiler was found to compile generated code."""
+
+    def __init__(self, compiler: str) -> None:
+        self.compiler = compiler
+        super().__init__(
+            f"no C compiler found: {compiler!r} is not on PATH or not executable; install one "
+            f"(e.g. `apt-get install gcc`) or evaluate in CasADi's virtual machine instead "
+            f"(compiled_or_vm(fun, enabled=False))"
+        )
+
+
+class CompilationFailed(CodegenError):
+    """The C compiler ran but returned an error."""
+
+
+def cache_dir_default() -> Path:
+    """The cache folder: ``$ROLOMA_CACHE`` or ``~/.cache/roloma``."""
+    env = os.environ.get(CACHE_ENV)
+    return Path(env).expanduser() if env else Path.home() / ".cache" / "roloma"
+
+
+def generate_c(fun: ca.Function) -> str:
+    """The C source of ``fun`` (one translation unit, no header, no ``main``)."""
+    gen = ca.CodeGenerator(f"{fun.name()}.c", {"with_header": False})
+    gen.add(fun)
+    return gen.dump()
+
+
+def _find_compiler(compiler: str) -> str:
+    path = shutil.which(compiler)
+    if path is None:
+        raise CompilerNotFound(compiler)
+    return path
+
+
+def cache_key(source: str, flags: Sequence[str], compiler_path: str) -> str:
+    """SHA-256 (hex) of the C source, flags, compiler, CasADi version and architecture."""
+    h = hashlib.sha256()
+    for part in (
+        source,
+        "\0".join(flags),
+        compiler_path,
+        ca.__version__,
+        platform.machine(),
+        platform.system(),
+    ):
+        h.update(part.encode())
+        h.update(b"\n--\n")
+    return h.hexdigest()
+
+
+def _library_name(fun: ca.Function, source: str, flags: Sequence[str], compiler_path: str) -> str:
+    return f"{fun.name()}-{cache_key(source, flags, compiler_path)[:32]}.so"
+
+
+def compile_function(
+    fun: ca.Function,
+    *,
+    cache_dir: Path | None = None,
+    flags: Sequence[str] = ("-O2",),
+) -> ca.Function:
+    """``fun`` as compiled C code, from the cache or compiled now.
+
+    Args:
+        fun: A CasADi function that supports code generation (SX functions do).
+        cache_dir: Folder of compiled libraries (default :func:`cache_dir_default`).
+        flags: Compiler flags besides ``-shared -fPIC``; part of the cache key. ``-O2`` gives
+            the fastest code but compiles large Jacobians slowly (tens of seconds for the
+            full inverse-dynamics Jacobian of the default robot); ``-O1`` is about ten times
+            quicker to compile.
+
+    Returns:
+        A ``casadi.external`` function with the same name, inputs and outputs as ``fun``.
+
+    Raises:
+        CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
+        CompilationFailed: The compiler returned an error (its output is in the message).
+    """
+    global compile_count, last_compile_time_s
+    flags = tuple(flags)
+    compiler_path = _find_compiler(COMPILER)
+    source = generate_c(fun)
+    folder = Path(cache_dir) if cache_dir is not None else cache_dir_default()
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / _library_name(fun, source, flags, compiler_path)
+    if not target.is_file():
+        stem = target.stem
+        fd_c, c_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".c", dir=folder)
+        fd_so, so_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".so.tmp", dir=folder)
+        os.close(fd_so)
+        try:
+            with os.fdopen(fd_c, "w") as handle:
+                handle.write(source)
+            cmd = [compiler_path, "-shared", "-fPIC", *flags, c_tmp, "-o", so_tmp, "-lm"]
+            start = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            last_compile_time_s = time.perf_counter() - start
+            compile_count += 1
+            if proc.returncode != 0:
+                tail = (proc.stderr or proc.stdout).strip()[-2000:]
+                raise CompilationFailed(
+                    f"compiling {fun.name()!r} with {Path(compiler_path).name} "
+                    f"{' '.join(flags)} failed (exit {proc.returncode}):\n{tail}"
+                )
+            os.replace(so_tmp, target)
+        finally:
+            for tmp in (c_tmp, so_tmp):
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+    return ca.external(fun.name(), str(target))
+
+
+def compiled_or_vm(
+    fun: ca.Function,
+    enabled: bool = True,
+    *,
+    cache_dir: Path | None = None,
+    flags: Sequence[str] = ("-O2",),
+) -> ca.Function:
+    """:func:`compile_function` of ``fun`` if ``enabled``, else ``fun`` itself (CasADi's VM)."""
+    if not enabled:
+        return fun
+    return compile_function(fun, cache_dir=cache_dir, flags=flags)

@@ -1,0 +1,121 @@
+"""Compiled CasADi functions: same numbers as the virtual machine, an on-disk cache, clear errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from roloma import codegen
+from roloma.codegen import CodegenError, CompilerNotFound, compile_function, compiled_or_vm
+from roloma.errors import RolomaError
+from roloma.robot import Robot
+from roloma.symbolic import SymbolicDynamics
+
+
+@pytest.fixture(scope="module")
+def cache(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    return tmp_path_factory.mktemp("roloma_cache")
+
+
+@pytest.fixture(scope="module")
+def id_vm(robots: dict[str, Robot]) -> ca.Function:
+    robot = robots["anymal_kinova"]
+    return SymbolicDynamics(robot).inverse_dynamics((*robot.feet, robot.hand))
+
+
+@pytest.fixture(scope="module")
+def id_compiled(id_vm: ca.Function, cache: Path) -> ca.Function:
+    return compile_function(id_vm, cache_dir=cache)
+
+
+def _libraries(folder: Path) -> list[Path]:
+    return sorted(folder.glob("*.so"))
+
+
+def test_compiled_equals_vm(id_vm: ca.Function, id_compiled: ca.Function) -> None:
+    assert id_compiled.name() == id_vm.name()
+    assert id_compiled.name_in() == id_vm.name_in() and id_compiled.name_out() == id_vm.name_out()
+    assert "External" in str(id_compiled)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        args = [rng.normal(scale=2.0, size=id_vm.size_in(i)) for i in range(id_vm.n_in())]
+        vm, compiled = (np.array(f(*args)).ravel() for f in (id_vm, id_compiled))
+        assert np.abs(vm).max() > 1.0  # not a trivially zero output
+        np.testing.assert_allclose(compiled, vm, rtol=0, atol=1e-12 * max(1.0, np.abs(vm).max()))
+
+
+def test_second_call_hits_the_cache(
+    robots: dict[str, Robot], id_vm: ca.Function, id_compiled: ca.Function, cache: Path
+) -> None:
+    libraries = _libraries(cache)
+    assert len(libraries) == 1
+    assert not [p for p in cache.iterdir() if p.name.startswith(".")]  # no temporary left over
+    stamp = libraries[0].stat().st_mtime_ns
+    count = codegen.compile_count
+    # the same function, and the same function rebuilt from scratch: no compile
+    again = compile_function(id_vm, cache_dir=cache)
+    robot = robots["anymal_kinova"]
+    rebuilt = SymbolicDynamics(robot).inverse_dynamics((*robot.feet, robot.hand))
+    compile_function(rebuilt, cache_dir=cache)
+    assert codegen.compile_count == count
+    assert _libraries(cache) == libraries and libraries[0].stat().st_mtime_ns == stamp
+    args = [np.full(id_vm.size_in(i), 0.3) for i in range(id_vm.n_in())]
+    np.testing.assert_array_equal(np.array(again(*args)), np.array(id_compiled(*args)))
+
+
+def test_cache_key_includes_flags_and_function(cache: Path) -> None:
+    x = ca.SX.sym("x", 3)
+    fun = ca.Function("small", [x], [ca.sin(x) * ca.dot(x, x)])
+    count = codegen.compile_count
+    compiled = compile_function(fun, cache_dir=cache, flags=("-O0",))
+    compile_function(fun, cache_dir=cache, flags=("-O1",))
+    assert codegen.compile_count == count + 2
+    compile_function(fun, cache_dir=cache, flags=("-O0",))
+    assert codegen.compile_count == count + 2
+    other = ca.Function("small", [x], [ca.cos(x) * ca.dot(x, x)])  # same name, other body
+    compiled_other = compile_function(other, cache_dir=cache, flags=("-O0",))
+    assert codegen.compile_count == count + 3
+    x0 = np.array([0.1, -0.7, 1.3])
+    np.testing.assert_allclose(np.array(compiled(x0)).ravel(), np.sin(x0) * (x0 @ x0), atol=1e-15)
+    np.testing.assert_allclose(np.array(compiled_other(x0)).ravel(), np.cos(x0) * (x0 @ x0), atol=1e-15)
+
+
+def test_cache_folder_from_environment(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> None:
+    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path / "env_cache"))
+    assert codegen.cache_dir_default() == tmp_path / "env_cache"
+    x = ca.SX.sym("x")
+    compile_function(ca.Function("env_fun", [x], [2 * x]), flags=("-O0",))
+    assert [p.name.split("-")[0] for p in _libraries(tmp_path / "env_cache")] == ["env_fun"]
+    monkeypatch.delenv(codegen.CACHE_ENV)
+    assert codegen.cache_dir_default() == Path.home() / ".cache" / "roloma"
+
+
+def test_missing_compiler_gives_a_clear_error(
+    monkeypatch: pytest.MonkeyPatch, id_vm: ca.Function, tmp_path: Path
+) -> None:
+    monkeypatch.setattr(codegen, "COMPILER", "no-such-cc-roloma")
+    with pytest.raises(CompilerNotFound, match=r"no C compiler found: 'no-such-cc-roloma' is not on PATH") as info:
+        compile_function(id_vm, cache_dir=tmp_path)
+    assert isinstance(info.value, RolomaError)
+    assert not list(tmp_path.iterdir())
+    # the VM path needs no compiler
+    assert compiled_or_vm(id_vm, enabled=False) is id_vm
+
+
+def test_compiler_error_is_reported(tmp_path: Path) -> None:
+    x = ca.SX.sym("x")
+    fun = ca.Function("bad_flags", [x], [x])
+    with pytest.raises(CodegenError, match="failed") as info:
+        compile_function(fun, cache_dir=tmp_path, flags=("-fno-such-flag-roloma",))
+    assert "no-such-flag-roloma" in str(info.value)
+    assert not list(tmp_path.iterdir())  # temporaries removed, nothing cached
+
+
+def test_compiled_or_vm(id_vm: ca.Function, cache: Path) -> None:
+    count = codegen.compile_count
+    compiled = compiled_or_vm(id_vm, cache_dir=cache)
+    assert codegen.compile_count == count  # cached by the fixture
+    assert "External" in str(compiled) and "External" not in str(compiled_or_vm(id_vm, enabled=False))
