@@ -1,0 +1,86 @@
+"""``roloma analyze``: the SUF of a saved trajectory, written back into the file.
+
+Writes, for each ``--frame`` (default: the file's hand frame), ``suf/<frame>/rho`` (the
+paper's SUF, the linear-decision-rule bound of NLP Problem 2 [N]), ``status``, ``limiting``
+and ``K_lambda``; with ``--exact`` also ``suf/<frame>/exact`` (the exact worst-case force,
+certified lower bound [N]) and ``exact_upper``: about 100x slower than ``rho`` (~30 LPs per
+knot), hence opt-in; with ``--leg-faults`` ``suf/leg_fault/<foot>/rho``. The layout is in
+:mod:`roloma.suf.results`.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+NAME = "analyze"
+HELP = "compute the smallest unrejectable force (SUF) along a saved trajectory"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("trajectory", type=Path, metavar="TRAJ.h5", help="trajectory file")
+    parser.add_argument("--frame", action="append", default=None, metavar="NAME",
+                        help="frame at which to compute the SUF (repeatable; default: the hand)")
+    parser.add_argument("--leg-faults", action="store_true",
+                        help="also the SUF with each foot's gains forced to zero (first frame)")
+    parser.add_argument("--exact", action="store_true",
+                        help="also the exact worst-case force (LPs; ~100x slower than rho)")
+    parser.add_argument("--exact-tol", type=float, default=1e-3, metavar="N",
+                        help="gap of the exact bracket [N] (default 1e-3)")
+    parser.add_argument("--processes", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--out", type=Path, default=None, metavar="FILE",
+                        help="write a copy with the results here instead of updating TRAJ.h5")
+
+
+def run(args: argparse.Namespace) -> int:
+    import numpy as np
+
+    from ..errors import TrajectoryFileError
+    from ..robot import load_robot
+    from ..suf import analyze_trajectory, check_trajectory
+    from ..trajectory import load_trajectory, save_trajectory
+
+    traj = load_trajectory(args.trajectory)
+    if not traj.robot:
+        raise TrajectoryFileError(f"{args.trajectory}: attribute 'robot' is empty; cannot pick the model")
+    if args.exact_tol <= 0:
+        raise TrajectoryFileError(f"--exact-tol must be positive, got {args.exact_tol}")
+    robot = load_robot(traj.robot)
+    for warning in check_trajectory(robot, traj):
+        print(f"roloma analyze: warning: {warning}", file=sys.stderr)
+    analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,
+                                  exact=args.exact, processes=args.processes, exact_tol_N=args.exact_tol)
+    traj.extras = {key: _writable(value) for key, value in traj.extras.items()}
+    traj.extras.update(analysis.to_extras())
+    traj.extras["suf/source_sha256"] = np.array(trajectory_fingerprint(traj), dtype=object)
+    out = save_trajectory(traj, args.out or args.trajectory)
+    print(analysis.format_table())
+    print(f"wrote {', '.join(sorted({k.rsplit('/', 1)[0] for k in analysis.to_extras()}))} to {out}")
+    return 0
+
+
+def trajectory_fingerprint(traj) -> str:  # noqa: ANN001 - Trajectory
+    """SHA-256 of the data the SUF depends on (to tell stale ``suf/`` results)."""
+    import hashlib
+
+    import numpy as np
+
+    h = hashlib.sha256()
+    for arr in (traj.q, traj.tau, traj.contact_forces, traj.contact_schedule, traj.contact_normals,
+                np.array([traj.friction_coefficient])):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def _writable(value):  # noqa: ANN001, ANN202
+    """Extras read back from a file hold strings as object arrays of bytes, which h5py cannot
+    write back as they are: give them h5py's string dtype."""
+    import h5py
+    import numpy as np
+
+    arr = np.asarray(value)
+    if arr.dtype == object:
+        decoded = [v.decode() if isinstance(v, bytes) else str(v) for v in arr.ravel()]
+        return np.array(decoded, dtype=h5py.string_dtype()).reshape(arr.shape)
+    return value
