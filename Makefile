@@ -30,4 +30,4 @@ bench: $(STAMP)
 	$(PY) -m roloma bench
 
 clean:
-	rm -rf $(VENV) $(OUT) .roloma_cache
+	rm -rf $(VENV) $(OUT)

@@ -102,7 +102,7 @@ class Robot:
             if nominal_state not in model.referenceConfigurations:
                 raise RolomaError(
                     f"SRDF {Path(srdf_path).name} has no group_state {nominal_state!r}; it has: "
-                    f"{', '.join(sorted(model.referenceConfigurations.keys()))}"
+                    f"{', '.join(sorted(entry.key() for entry in model.referenceConfigurations))}"
                 )
             q_pin = np.array(model.referenceConfigurations[nominal_state], dtype=float)
         layout = ConfigLayout(n_joints=model.nv - 6)

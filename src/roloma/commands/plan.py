@@ -1,0 +1,50 @@
+"""``roloma plan TASK``: plan a task (preset name or TOML file), certify, write the HDF5 file."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "plan"
+HELP = "plan a task (preset name or TOML file) with NLP Problem 1 or 3 and write its trajectory file"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("task", help="preset name (wheel, lever, hind_foot_lift, pick_up, ...) or a .toml file")
+    parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz] (default: the task's)")
+    parser.add_argument("--problem", type=int, choices=(1, 3), default=1, help="1: baseline/feasibility, 3: maximize the SUF")
+    parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
+    parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
+    parser.add_argument("--max-iter", type=int, default=500, help="IPOPT iteration limit")
+    parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
+    parser.add_argument("--keep-failed", action="store_true", help="on failure, write the result to <out>.failed.h5")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from dataclasses import replace
+
+    from ..nlp.problem import SolverOptions
+    from ..planner import plan
+    from ..task import load_task
+    from ..trajectory import save_trajectory
+
+    task = load_task(args.task)
+    if args.rate is not None:
+        task = task.with_rate(args.rate)
+    if args.objective is not None:
+        task = replace(task, objective=args.objective)
+    options = SolverOptions(max_iter=args.max_iter, compiled=not args.no_compile, progress=not args.quiet)
+    result = plan(task, problem=args.problem, options=options)
+    print(result.summary())
+    out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
+    if result.success:
+        save_trajectory(result.trajectory, out)
+        print(f"wrote {out}")
+        return 0
+    print(f"roloma plan: FAILED: {result.failure_reason()}")
+    if args.keep_failed:
+        failed = out.with_suffix(".failed.h5")
+        save_trajectory(result.trajectory, failed)
+        print(f"wrote the failed result (success = false) to {failed}")
+    return 1

@@ -1,0 +1,240 @@
+"""Structure-exploiting assembly of the NLP from per-knot blocks.
+
+A :class:`Block` is one SX function ``r = fun(z, p)`` of a few variables ``z = x[index[:, k]]``
+and constants ``p = params[:, k]``, applied at K knots. From each block's function we derive,
+symbolically and once, its Jacobian and the Hessian of ``mu^T r`` (upper triangle), evaluate
+them for all K knots in one ``map`` call, and scatter the nonzeros into the global sparse
+matrices with precomputed index maps (duplicates summed by a constant 0/1 matrix). IPOPT gets
+these as custom ``jac_g``/``hess_lag``/``grad_f`` functions, so the per-knot derivatives are
+the compact symbolic ones, not AD through a large graph; the per-knot functions can be
+compiled to C (:mod:`roloma.codegen`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sps
+from numpy.typing import NDArray
+
+SX = ca.SX
+
+
+@dataclass
+class Block:
+    """``lb <= fun(x[index[:, k]], params[:, k]) <= ub`` for k = 0..K-1.
+
+    Attributes:
+        name: Group name (``dynamics``, ``contact/LF_FOOT``...).
+        fun: SX function ``(z, p) -> r`` (column of size ``n_rows``).
+        index: (nz, K) positions of ``z`` in the decision vector, increasing in each column.
+        params: (np, K) constants.
+        lb, ub: (n_rows, K) bounds.
+        linear: The block is linear in ``z`` (its Hessian is skipped).
+        row_names: Named sub-groups of the rows, ``(name, slice)``, for reporting.
+        knots: The knot of each instance (for reporting).
+    """
+
+    name: str
+    fun: ca.Function
+    index: NDArray[np.int64]
+    params: NDArray[np.float64]
+    lb: NDArray[np.float64]
+    ub: NDArray[np.float64]
+    linear: bool = False
+    row_names: tuple[tuple[str, slice], ...] = ()
+    knots: NDArray[np.int64] | None = None
+
+    @property
+    def n_rows(self) -> int:
+        return int(self.fun.size1_out(0))
+
+    @property
+    def n_instances(self) -> int:
+        return int(self.index.shape[1])
+
+    @property
+    def size(self) -> int:
+        return self.n_rows * self.n_instances
+
+    def named_rows(self) -> tuple[tuple[str, slice], ...]:
+        return self.row_names or ((self.name, slice(0, self.n_rows)),)
+
+
+def make_block(
+    name: str,
+    fun: ca.Function,
+    index: Sequence[Sequence[int]] | NDArray[np.int64],
+    params: NDArray[np.float64] | None = None,
+    lb: float | NDArray[np.float64] = 0.0,
+    ub: float | NDArray[np.float64] = 0.0,
+    linear: bool = False,
+    row_names: tuple[tuple[str, slice], ...] = (),
+    knots: Sequence[int] | None = None,
+) -> Block:
+    """Build a :class:`Block`, broadcasting bounds and checking shapes."""
+    index = np.asarray(index, dtype=np.int64)
+    if index.ndim == 1:
+        index = index[:, None]
+    K = index.shape[1]
+    if np.any(np.diff(index, axis=0) <= 0):
+        raise ValueError(f"block {name}: variable indices must increase within each instance")
+    n_p = int(fun.size1_in(1)) if fun.n_in() > 1 else 0
+    params = np.zeros((n_p, K)) if params is None else np.asarray(params, dtype=float).reshape(n_p, K)
+    nr = int(fun.size1_out(0))
+    lb_a = np.broadcast_to(np.asarray(lb, dtype=float).reshape(-1, 1) if np.ndim(lb) == 1 else lb, (nr, K)).astype(float)
+    ub_a = np.broadcast_to(np.asarray(ub, dtype=float).reshape(-1, 1) if np.ndim(ub) == 1 else ub, (nr, K)).astype(float)
+    return Block(name, fun, index, params, lb_a.copy(), ub_a.copy(), linear, row_names,
+                 None if knots is None else np.asarray(knots, dtype=np.int64))
+
+
+@dataclass
+class CostBlock:
+    """``sum_k fun(x[index[:, k]], params[:, k])`` (scalar ``fun``)."""
+
+    name: str
+    fun: ca.Function
+    index: NDArray[np.int64]
+    params: NDArray[np.float64]
+
+
+@dataclass
+class _Derived:
+    jac: ca.Function  # (z, p) -> nonzeros of dr/dz
+    jac_rows: NDArray[np.int64]
+    jac_cols: NDArray[np.int64]
+    hess: ca.Function | None  # (z, p, mu) -> nonzeros of triu d2(mu.r)/dz2
+    hess_rows: NDArray[np.int64]
+    hess_cols: NDArray[np.int64]
+
+
+def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
+    z = SX.sym("z", fun.size1_in(0))
+    p = SX.sym("p", fun.size1_in(1)) if fun.n_in() > 1 else SX.sym("p", 0)
+    r = fun(z, p) if fun.n_in() > 1 else fun(z)
+    J = ca.jacobian(r, z)
+    jr, jc = J.sparsity().get_triplet()
+    jac = compile_fn(ca.Function(f"{fun.name()}_jac", [z, p], [J.nz[:]]))
+    hess, hr, hc = None, np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if with_hessian:
+        mu = SX.sym("mu", r.shape[0])
+        H = ca.triu(ca.hessian(ca.dot(mu, r), z)[0])
+        if H.nnz():
+            hr_, hc_ = H.sparsity().get_triplet()
+            hr, hc = np.array(hr_), np.array(hc_)
+            hess = compile_fn(ca.Function(f"{fun.name()}_hess", [z, p, mu], [H.nz[:]]))
+    return _Derived(jac, np.array(jr), np.array(jc), hess, hr, hc)
+
+
+def _scatter(keys: NDArray[np.int64], n_rows: int, n_cols: int) -> tuple[ca.Sparsity, ca.DM]:
+    """Global CCS pattern of triplets ``key = col * n_rows + row`` and the 0/1 matrix that sums
+    triplet values into its nonzeros."""
+    uniq, inverse = np.unique(keys, return_inverse=True)
+    cols, rows = np.divmod(uniq, n_rows)
+    colind = np.searchsorted(cols, np.arange(n_cols + 1))
+    sp = ca.Sparsity(n_rows, n_cols, colind.tolist(), rows.tolist())
+    S = sps.csc_matrix((np.ones(len(keys)), (inverse, np.arange(len(keys)))), shape=(len(uniq), len(keys)))
+    return sp, ca.DM(ca.Sparsity(S.shape[0], S.shape[1], S.indptr.tolist(), S.indices.tolist()), S.data)
+
+
+@dataclass
+class Assembled:
+    """The global NLP functions built from blocks (all MX functions of ``x``)."""
+
+    f: ca.MX
+    g: ca.MX
+    grad_f: ca.Function
+    jac_g: ca.Function
+    hess_lag: ca.Function
+    jac_sparsity: ca.Sparsity
+    hess_sparsity: ca.Sparsity
+    derived: dict[str, _Derived] = field(default_factory=dict)
+
+
+def _gather(x: ca.MX, index: NDArray[np.int64]) -> ca.MX:
+    return ca.reshape(x[index.flatten(order="F").tolist()], index.shape[0], index.shape[1])
+
+
+def assemble(
+    x: ca.MX,
+    blocks: Sequence[Block],
+    costs: Sequence[CostBlock],
+    compile_fn: Callable[[ca.Function], ca.Function] = lambda f: f,
+) -> Assembled:
+    """Global ``f``, ``g`` and the custom derivative functions for IPOPT."""
+    nx = int(x.shape[0])
+    p_sym = ca.MX.sym("p", 0)
+    lam_f = ca.MX.sym("lam_f")
+    ng = sum(b.size for b in blocks)
+    lam_g = ca.MX.sym("lam_g", ng)
+    g_parts, jac_vals, jac_keys, hess_vals, hess_keys = [], [], [], [], []
+    derived: dict[str, _Derived] = {}
+    cache: dict[int, _Derived] = {}
+    row0 = 0
+    for b in blocks:
+        K = b.n_instances
+        Z = _gather(x, b.index)
+        P = ca.DM(b.params)
+        fmap = b.fun.map(K)
+        g_parts.append(ca.vec(fmap(Z, P)))
+        d = cache.get(id(b.fun))
+        if d is None:
+            d = cache[id(b.fun)] = _derive(b.fun, not b.linear, compile_fn)
+        derived[b.name] = d
+        nr = b.n_rows
+        if d.jac_rows.size:
+            jac_vals.append(ca.vec(d.jac.map(K)(Z, P)))
+            rows = row0 + d.jac_rows[:, None] + nr * np.arange(K)[None, :]
+            cols = b.index[d.jac_cols, :]
+            jac_keys.append((cols * ng + rows).flatten(order="F"))
+        if d.hess is not None:
+            Mu = ca.reshape(lam_g[row0 : row0 + b.size], nr, K)
+            hess_vals.append(ca.vec(d.hess.map(K)(Z, P, Mu)))
+            hr, hc = b.index[d.hess_rows, :], b.index[d.hess_cols, :]
+            hess_keys.append((hc * nx + hr).flatten(order="F"))
+        row0 += b.size
+    # objective
+    f = ca.MX(0)
+    grad_vals, grad_keys = [], []
+    for c in costs:
+        K = c.index.shape[1]
+        Z = _gather(x, c.index)
+        P = ca.DM(c.params)
+        f = f + ca.sum2(c.fun.map(K)(Z, P))
+        z = SX.sym("z", c.fun.size1_in(0))
+        pp = SX.sym("p", c.fun.size1_in(1))
+        val = c.fun(z, pp)
+        gz = ca.gradient(val, z)
+        gfun = compile_fn(ca.Function(f"{c.name}_grad", [z, pp], [gz]))
+        grad_vals.append(ca.vec(gfun.map(K)(Z, P)))
+        grad_keys.append(c.index.flatten(order="F"))
+        H = ca.triu(ca.hessian(val, z)[0])
+        if H.nnz():
+            hr_, hc_ = H.sparsity().get_triplet()
+            hfun = compile_fn(ca.Function(f"{c.name}_hess", [z, pp], [H.nz[:]]))
+            hess_vals.append(lam_f * ca.vec(hfun.map(K)(Z, P)))
+            hr, hc = c.index[np.array(hr_), :], c.index[np.array(hc_), :]
+            hess_keys.append((hc * nx + hr).flatten(order="F"))
+    g = ca.vertcat(*g_parts) if g_parts else ca.MX(0, 1)
+    # Jacobian
+    keys = np.concatenate(jac_keys) if jac_keys else np.zeros(0, np.int64)
+    sp_j, S_j = _scatter(keys, ng, nx)
+    jnz = ca.mtimes(S_j, ca.vertcat(*jac_vals)) if jac_vals else ca.MX(0, 1)
+    jac_g = ca.Function("nlp_jac_g", [x, p_sym], [g, ca.MX(sp_j, jnz)], ["x", "p"], ["g", "jac_g_x"])
+    # Hessian of the Lagrangian (upper triangle)
+    keys = np.concatenate(hess_keys) if hess_keys else np.zeros(0, np.int64)
+    sp_h, S_h = _scatter(keys, nx, nx)
+    hnz = ca.mtimes(S_h, ca.vertcat(*hess_vals)) if hess_vals else ca.MX(0, 1)
+    hess_lag = ca.Function(
+        "nlp_hess_l", [x, p_sym, lam_f, lam_g], [ca.MX(sp_h, hnz)], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
+    )
+    # gradient
+    keys = np.concatenate(grad_keys) if grad_keys else np.zeros(0, np.int64)
+    sp_gr, S_g = _scatter(keys, nx, 1)
+    gnz = ca.mtimes(S_g, ca.vertcat(*grad_vals)) if grad_vals else ca.MX(0, 1)
+    grad = ca.densify(ca.MX(sp_gr, gnz)) if grad_vals else ca.MX.zeros(nx)
+    grad_f = ca.Function("nlp_grad_f", [x, p_sym], [f, grad], ["x", "p"], ["f", "grad_f_x"])
+    return Assembled(f, g, grad_f, jac_g, hess_lag, sp_j, sp_h, derived)

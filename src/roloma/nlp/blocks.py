@@ -1,0 +1,168 @@
+"""Named constraint and cost blocks of the transcription (METHOD §2).
+
+Each function adds :class:`~roloma.nlp.assembly.Block` s to a
+:class:`~roloma.nlp.problem.Problem`; Problems 1 and 3 are compositions of these blocks. A
+block is one SX function of one knot's variables applied at the knots it concerns.
+"""
+
+from __future__ import annotations
+
+import casadi as ca
+import numpy as np
+
+from ..symbolic import SymbolicDynamics
+from .assembly import CostBlock, make_block
+from .guess import _tangents
+from .problem import Problem
+from .scenario import Scenario
+
+SX = ca.SX
+
+
+def friction_rows(normal: np.ndarray, mu: float) -> np.ndarray:
+    """Inner friction pyramid ``A f <= 0`` (5 x 3): ``±t·f <= mu/√2 n·f``, ``±b·f <= mu/√2
+    n·f`` and ``n·f >= 0``, for the unit ground ``normal``."""
+    n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    t, b = _tangents(n)
+    m = mu / np.sqrt(2.0)
+    return np.array([t - m * n, -t - m * n, b - m * n, -b - m * n, -n])
+
+
+FRICTION_ROW_NAMES = ("+t", "-t", "+b", "-b", "normal")
+
+
+def _cols(p: Problem, name: str, knots, rows: slice | None = None) -> np.ndarray:  # noqa: ANN001
+    """(size, K) decision-vector positions of component ``name`` at ``knots``."""
+    L = p.layout
+    out = [L.indices(name, int(k)) for k in knots]
+    arr = np.array(out).T
+    return arr if rows is None else arr[rows]
+
+
+def add_dynamics(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
+    """Rows ``integration``: ``q_{k+1} - q_k - h G(q_k) v_{k+1}``; ``dynamics/base``: the base
+    rows of ``ID(q_k, v_k, (v_{k+1} - v_k)/h, lambda_k, f_hand)``; ``dynamics/joints``: its joint
+    rows minus ``tau_k``. One instance per interval."""
+    robot, lay = sc.robot, sc.robot.layout
+    nf = len(robot.feet)
+    q, v, q1, v1 = SX.sym("q", lay.nq), SX.sym("v", lay.nv), SX.sym("q1", lay.nq), SX.sym("v1", lay.nv)
+    tau, lam = SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * nf)
+    par = SX.sym("p", 4)  # time step [s], hand force [N, world]: parameters, so one compiled
+    h = par[0]  #           function serves every rate and task
+    F = ca.horzcat(ca.reshape(lam, 3, nf), par[1:4])
+    tau_star = sym.inverse_dynamics((*robot.feet, robot.hand))(q, v, (v1 - v) / h, F)
+    r = ca.vertcat(q1 - lay.integrate(q, v1, h), tau_star[0:6], tau_star[lay.joints] - tau)
+    z = ca.vertcat(q, v, tau, lam, q1, v1)
+    fun = ca.Function("dynamics", [z, par], [r])
+    N = p.layout.n_stages
+    params = np.tile(np.concatenate([[sc.task.dt_s], sc.task.hand_force]).reshape(4, 1), (1, N))
+    ks = range(N)
+    index = np.vstack([_cols(p, "q", ks), _cols(p, "v", ks), _cols(p, "tau", ks), _cols(p, "lam", ks),
+                       _cols(p, "q", range(1, N + 1)), _cols(p, "v", range(1, N + 1))])
+    nq = lay.nq
+    names = (("integration", slice(0, nq)), ("dynamics/base", slice(nq, nq + 6)),
+             ("dynamics/joints", slice(nq + 6, nq + lay.nv)))
+    p.add(make_block("dynamics", fun, index, params, row_names=names, knots=np.arange(N)))
+
+
+def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
+    """``contact/<foot>``: stance feet at their stance positions; ``friction/<foot>``: stance
+    forces in the inner pyramid (linear); swing forces fixed to zero by bounds;
+    ``clearance/<foot>``: swing height along the ground normal at mid-swing."""
+    robot = sc.robot
+    mu = sc.task.friction_coefficient
+    q = SX.sym("q", robot.nq)
+    target = SX.sym("target", 3)
+    for i, foot in enumerate(robot.feet):
+        pos = sym.frame_placement(foot)(q)[0]
+        knots = np.flatnonzero(sc.schedule[:, i])
+        fun = ca.Function(f"contact_{i}", [q, target], [pos - target])
+        p.add(make_block(f"contact/{foot}", fun, _cols(p, "q", knots), sc.foot_targets[knots, i].T, knots=knots))
+        f = SX.sym("f", 3)
+        A = friction_rows(sc.normals[i], mu)
+        iv = np.flatnonzero(sc.interval_stance[:, i])
+        rows = slice(3 * i, 3 * i + 3)
+        ffun = ca.Function(f"friction_{i}", [f, SX.sym("p", 0)], [ca.mtimes(SX(A), f)])
+        p.add(make_block(f"friction/{foot}", ffun, _cols(p, "lam", iv, rows), lb=-np.inf, ub=0.0, linear=True, knots=iv))
+        for k in np.flatnonzero(~sc.interval_stance[:, i]):
+            p.fix(p.layout.indices("lam", int(k))[rows], 0.0)
+        cl = [c for c in sc.clearances if c.foot == i]
+        if cl:
+            plane = SX.sym("plane", 6)
+            cfun = ca.Function(f"clearance_{i}", [q, plane], [ca.dot(plane[3:], pos - plane[:3])])
+            params = np.array([np.concatenate([c.plane_point, sc.normals[i]]) for c in cl]).T
+            ks = [c.knot for c in cl]
+            lb = np.array([[c.height_m for c in cl]])
+            p.add(make_block(f"clearance/{foot}", cfun, _cols(p, "q", ks), params, lb=lb, ub=np.inf, knots=ks))
+
+
+def add_hand(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
+    """``hand/position`` at every target knot; ``hand/orientation`` where the target has a
+    rotation (``vee(Rd^T R - R^T Rd) / 2 = 0``) ; ``hand/axis`` where it has an axis (the hand
+    axis has no component across the world direction, 2 rows)."""
+    robot = sc.robot
+    q = SX.sym("q", robot.nq)
+    pos, rot = sym.frame_placement(robot.hand)(q)
+    targets = sc.hand_targets
+    if not targets:
+        return
+    knots = [t.knot for t in targets]
+    target = SX.sym("target", 3)
+    fun = ca.Function("hand_position", [q, target], [pos - target])
+    p.add(make_block("hand/position", fun, _cols(p, "q", knots), np.array([t.position for t in targets]).T, knots=knots))
+    rot_t = [t for t in targets if t.rotation is not None]
+    if rot_t:
+        Rd = SX.sym("Rd", 9)
+        E = ca.mtimes(ca.reshape(Rd, 3, 3).T, rot)
+        err = 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
+        fun = ca.Function("hand_orientation", [q, Rd], [err])
+        params = np.array([t.rotation.flatten(order="F") for t in rot_t]).T
+        ks = [t.knot for t in rot_t]
+        p.add(make_block("hand/orientation", fun, _cols(p, "q", ks), params, knots=ks))
+    ax_t = [t for t in targets if t.hand_axis is not None]
+    if ax_t:
+        par = SX.sym("axis_par", 9)  # hand axis (3, hand frame), two world tangents (3 + 3)
+        w = ca.mtimes(rot, par[0:3])
+        fun = ca.Function("hand_axis", [q, par], [ca.vertcat(ca.dot(par[3:6], w), ca.dot(par[6:9], w))])
+        params = np.array([np.concatenate([t.hand_axis, *_tangents(t.direction)]) for t in ax_t]).T
+        ks = [t.knot for t in ax_t]
+        p.add(make_block("hand/axis", fun, _cols(p, "q", ks), params, knots=ks))
+
+
+def add_bounds(p: Problem, sc: Scenario) -> None:
+    """Joint position, speed and torque limits from the URDF; ``v_1 = v_M = 0``; the base MRP
+    within [-1, 1] (rotations up to pi, far from the MRP singularity at 2 pi)."""
+    robot, lay, L = sc.robot, sc.robot.layout, p.layout
+    base_v = np.array([5.0, 5.0, 5.0, 10.0, 10.0, 10.0])  # [m/s, rad/s]: numerical safety only
+    for k in range(L.n_stages + 1):
+        iq, iv = L.indices("q", k), L.indices("v", k)
+        p.bound(iq[lay.joints], robot.q_lower, robot.q_upper)
+        p.bound(iq[lay.base_mrp], -1.0, 1.0)
+        p.bound(iv[lay.joints], -robot.v_max, robot.v_max)
+        p.bound(iv[:6], -base_v, base_v)
+        if k < L.n_stages:
+            p.bound(L.indices("tau", k), -robot.tau_max, robot.tau_max)
+    p.fix(L.indices("v", 0), 0.0)
+    p.fix(L.indices("v", L.n_stages), 0.0)
+    if sc.task.fix_initial_configuration:
+        p.fix(L.indices("q", 0), sc.q_init)
+
+
+#: Weight of the joint-speed regularization in the baseline cost: without it, motions that cost
+#: no torque (a wrist spinning about a free hand roll) wander to their speed limits.
+SPEED_WEIGHT = 1e-2
+
+
+def add_baseline_cost(p: Problem, sc: Scenario) -> None:
+    """Mean over intervals of ``|tau / tau_max|^2 + |lambda / (m g)|^2 + w |qdot / qdot_max|^2``
+    (dimensionless; ``w =`` :data:`SPEED_WEIGHT`)."""
+    robot, L = sc.robot, p.layout
+    N = L.n_stages
+    weight = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
+    v = SX.sym("v", robot.nv)
+    tau, lam = SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * len(robot.feet))
+    speed = ca.sumsqr(v[robot.layout.joints] / SX(robot.v_max))
+    val = (ca.sumsqr(tau / SX(robot.tau_max)) + ca.sumsqr(lam) / weight**2 + SPEED_WEIGHT * speed) / N
+    fun = ca.Function("baseline_cost", [ca.vertcat(v, tau, lam), SX.sym("p", 0)], [val])
+    index = np.vstack([_cols(p, "v", range(N)), _cols(p, "tau", range(N)), _cols(p, "lam", range(N))])
+    p.add_cost(CostBlock("baseline", fun, index, np.zeros((0, N))))

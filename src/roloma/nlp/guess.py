@@ -1,0 +1,127 @@
+"""Initial guess for the transcription: kinematic path by inverse kinematics, velocities by
+the discrete integration scheme, contact forces by a least-squares split of the base wrench,
+torques by inverse dynamics (all numerics with Pinocchio)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from .scenario import Scenario
+
+
+@dataclass(frozen=True)
+class Guess:
+    """A full trajectory guess: q, v (M, ...), tau, lam (N, ...) with lam (N, n_feet, 3)."""
+
+    q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    lam: NDArray[np.float64]
+
+
+def _ik_step_rows(sc: Scenario, data: pin.Data, k: int) -> tuple[list, list]:
+    robot = sc.robot
+    model = robot.model
+    rows, res = [], []
+    for i, foot in enumerate(robot.feet):
+        if sc.schedule[k, i]:
+            fid = robot.frame_id(foot)
+            J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
+            rows.append(J[:3])
+            res.append(data.oMf[fid].translation - sc.foot_targets[k, i])
+    target = next((t for t in sc.hand_targets if t.knot == k), None)
+    if target is not None:
+        hid = robot.frame_id(robot.hand)
+        J = pin.getFrameJacobian(model, data, hid, pin.LOCAL_WORLD_ALIGNED)
+        rows.append(J[:3])
+        res.append(data.oMf[hid].translation - target.position)
+        R = data.oMf[hid].rotation
+        if target.rotation is not None:
+            Jl = pin.getFrameJacobian(model, data, hid, pin.LOCAL)
+            rows.append(Jl[3:])
+            res.append(pin.log3(target.rotation.T @ R))
+        elif target.hand_axis is not None:
+            w = R @ target.hand_axis
+            for t in _tangents(target.direction):
+                rows.append(np.cross(w, t)[None, :] @ J[3:])
+                res.append(np.array([t @ w]))
+    return rows, res
+
+
+def _tangents(d: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Two unit vectors orthogonal to ``d`` and to each other."""
+    helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
+    t1 = np.cross(d, helper)
+    t1 /= np.linalg.norm(t1)
+    return t1, np.cross(d, t1)
+
+
+def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) -> NDArray[np.float64]:
+    """IK at every knot (warm-started from the previous knot), regularized toward the
+    previous configuration; returns q (M, nq) in roloma's layout."""
+    robot = sc.robot
+    model, data = robot.model, robot.model.createData()
+    lay = robot.layout
+    q_pin = lay.q_to_pinocchio(sc.q_init)
+    out = np.zeros((sc.n_knots, lay.nq))
+    for k in range(sc.n_knots):
+        q_ref = q_pin.copy()
+        for _ in range(iterations):
+            pin.computeJointJacobians(model, data, q_pin)
+            pin.framesForwardKinematics(model, data, q_pin)
+            rows, res = _ik_step_rows(sc, data, k)
+            if not rows:
+                break
+            J = np.vstack(rows)
+            e = np.concatenate(res)
+            if np.linalg.norm(e) < 1e-10:
+                break
+            # regularization toward the reference (previous knot) in the tangent space
+            reg = 1e-3
+            dq_ref = pin.difference(model, q_pin, q_ref)
+            A = J.T @ J + (reg + damping) * np.eye(model.nv)
+            step = np.linalg.solve(A, -J.T @ e + reg * dq_ref)
+            q_pin = pin.integrate(model, q_pin, step)
+            q_pin[7:] = np.clip(q_pin[7:], robot.q_lower, robot.q_upper)
+        out[k] = lay.q_from_pinocchio(q_pin)
+    return out
+
+
+def initial_guess(sc: Scenario) -> Guess:
+    """A dynamically consistent guess (defects small where the path is smooth)."""
+    robot = sc.robot
+    lay = robot.layout
+    model, data = robot.model, robot.model.createData()
+    h = sc.task.dt_s
+    q = kinematic_path(sc)
+    M, N = sc.n_knots, sc.n_intervals
+    v = np.zeros((M, lay.nv))
+    for k in range(N - 1):
+        G = lay.velocity_map(q[k])
+        v[k + 1] = np.linalg.solve(G, (q[k + 1] - q[k]) / h)
+    nf = len(robot.feet)
+    lam = np.zeros((N, nf, 3))
+    tau = np.zeros((N, robot.n_joints))
+    hid = robot.frame_id(robot.hand)
+    for k in range(N):
+        q_pin = lay.q_to_pinocchio(q[k])
+        a = (v[k + 1] - v[k]) / h
+        tau_free = pin.rnea(model, data, q_pin, v[k], a)
+        pin.computeJointJacobians(model, data, q_pin)
+        pin.framesForwardKinematics(model, data, q_pin)
+        J_hand = pin.getFrameJacobian(model, data, hid, pin.LOCAL_WORLD_ALIGNED)[:3]
+        tau_free = tau_free - J_hand.T @ sc.task.hand_force
+        stance = np.flatnonzero(sc.interval_stance[k])
+        Js = np.vstack(
+            [pin.getFrameJacobian(model, data, robot.frame_id(robot.feet[i]), pin.LOCAL_WORLD_ALIGNED)[:3] for i in stance]
+        )
+        # base rows: Js_base^T lam = tau_free_base; minimum-norm solution, vertical preferred
+        A = Js[:, :6].T
+        sol = np.linalg.lstsq(A, tau_free[:6], rcond=None)[0]
+        lam[k, stance] = sol.reshape(-1, 3)
+        tau[k] = (tau_free - Js.T @ sol)[lay.joints]
+    return Guess(q=q, v=v, tau=tau, lam=lam)

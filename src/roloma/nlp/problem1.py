@@ -1,0 +1,67 @@
+"""NLP Problem 1: whole-body trajectory optimization with a prescribed contact schedule."""
+
+from __future__ import annotations
+
+import time
+
+import casadi as ca
+import numpy as np  # noqa: F401
+
+from ..robot import Robot
+from ..symbolic import SymbolicDynamics
+from ..task import Task
+from . import blocks
+from .guess import Guess, initial_guess
+from .problem import Problem
+from .scenario import Scenario, resolve
+from .variables import VariableLayout
+
+
+def trajectory_layout(robot: Robot, n_intervals: int, extra: tuple[tuple[str, int], ...] = ()) -> VariableLayout:
+    """Stages ``[q, v, tau, lam, *extra]``, terminal ``[q, v]``."""
+    stage = (("q", robot.nq), ("v", robot.nv), ("tau", robot.n_joints), ("lam", 3 * len(robot.feet)), *extra)
+    return VariableLayout(stage=stage, terminal=(("q", robot.nq), ("v", robot.nv)), n_stages=n_intervals)
+
+
+def pack_guess(layout: VariableLayout, guess: Guess) -> np.ndarray:
+    return layout.pack(
+        {"q": guess.q, "v": guess.v, "tau": guess.tau, "lam": guess.lam.reshape(guess.lam.shape[0], -1)}
+    )
+
+
+def build_problem1(
+    task: Task,
+    robot: Robot,
+    sym: SymbolicDynamics | None = None,
+    guess: Guess | None = None,
+) -> Problem:
+    """Transcribe ``task`` on ``robot`` (METHOD §2) into an inspectable :class:`Problem`.
+
+    Groups: ``integration``, ``dynamics/base``, ``dynamics/joints``, ``contact/<foot>``,
+    ``friction/<foot>``, ``clearance/<foot>/...``, ``hand/position``, ``hand/orientation`` or
+    ``hand/axis``; variable bounds from the URDF. Objective per ``task.objective``.
+    """
+    t0 = time.perf_counter()
+    sym = sym or SymbolicDynamics(robot)
+    sc = resolve(task, robot)
+    guess = guess or initial_guess(sc)
+    layout = trajectory_layout(robot, sc.n_intervals)
+    x = ca.MX.sym("x", layout.size)
+    p = Problem(
+        name="problem1",
+        layout=layout,
+        x=x,
+        lbx=np.full(layout.size, -np.inf),
+        ubx=np.full(layout.size, np.inf),
+        x0=pack_guess(layout, guess),
+        meta={"scenario": sc, "sym": sym},
+    )
+    blocks.add_dynamics(p, sym, sc)
+    blocks.add_contacts(p, sym, sc)
+    blocks.add_hand(p, sym, sc)
+    blocks.add_bounds(p, sc)
+    if task.objective == "baseline":
+        blocks.add_baseline_cost(p, sc)
+    p.x0 = np.clip(p.x0, p.lbx, p.ubx)
+    p.build_time_s = time.perf_counter() - t0
+    return p

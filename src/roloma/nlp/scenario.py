@@ -1,0 +1,133 @@
+"""A task resolved against a robot: initial configuration, schedule, per-knot targets.
+
+Everything the transcription needs that is numbers, not symbols, is computed here once, so the
+problem builder only assembles constraint blocks.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, replace
+
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import TaskError
+from ..mrp import matrix_to_mrp, mrp_to_matrix, rotation_about
+from ..robot import Robot
+from ..task import HandTarget, Task
+
+
+@dataclass(frozen=True)
+class SwingClearance:
+    """At ``knot``, foot ``foot`` must be at least ``height_m`` above its stance plane."""
+
+    foot: int
+    knot: int
+    height_m: float
+    plane_point: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """Numeric data of one task on one robot.
+
+    Attributes:
+        task, robot: The inputs.
+        q_init: Initial configuration (roloma layout): nominal pose at the task's base pose.
+        schedule: Stance flags (M, n_feet); interval k uses the flags of knot k.
+        foot_targets: Stance position of each foot at each knot [m], (M, n_feet, 3); NaN
+            where the foot is in swing.
+        normals: Ground normal under each foot, (n_feet, 3).
+        hand_targets: Per-knot hand targets.
+        clearances: Swing-height conditions.
+    """
+
+    task: Task
+    robot: Robot
+    q_init: NDArray[np.float64]
+    schedule: NDArray[np.bool_]
+    foot_targets: NDArray[np.float64]
+    normals: NDArray[np.float64]
+    hand_targets: tuple[HandTarget, ...]
+    clearances: tuple[SwingClearance, ...]
+
+    @property
+    def n_knots(self) -> int:
+        return self.schedule.shape[0]
+
+    @property
+    def n_intervals(self) -> int:
+        return self.n_knots - 1
+
+    @property
+    def interval_stance(self) -> NDArray[np.bool_]:
+        """Stance flags of the intervals (N, n_feet): those of each interval's first knot."""
+        return self.schedule[:-1]
+
+
+def initial_configuration(task: Task, robot: Robot) -> NDArray[np.float64]:
+    """The robot's nominal pose moved to the task's base position and yaw."""
+    lay = robot.layout
+    q = robot.q_nominal.copy()
+    if task.base_position is not None:
+        pos = np.array(task.base_position, dtype=float)
+        nominal = q[lay.base_position]
+        q[lay.base_position] = np.where(np.isnan(pos), nominal, pos)
+    if task.base_yaw_deg:
+        R = rotation_about([0, 0, 1], np.radians(task.base_yaw_deg)) @ mrp_to_matrix(q[lay.base_mrp])
+        q[lay.base_mrp] = matrix_to_mrp(R)
+    return q
+
+
+def resolve(task: Task, robot: Robot) -> Scenario:
+    """Resolve ``task`` on ``robot``; raises :class:`TaskError` naming the field on bad input."""
+    task.validate(robot.feet)
+    q0 = initial_configuration(task, robot)
+    schedule = task.stance_schedule(robot.feet)
+    feet0 = robot.foot_positions(q0)
+    M, nf = schedule.shape
+    targets = np.full((M, nf, 3), np.nan)
+    clearances: list[SwingClearance] = []
+    for i, foot in enumerate(robot.feet):
+        extra = list(task.foot_positions.get(foot, ()))
+        phase = -1
+        current = feet0[i]
+        swing_start = None
+        for k in range(M):
+            if schedule[k, i]:
+                if k == 0 or not schedule[k - 1, i]:
+                    phase += 1
+                    if phase > 0:
+                        current = np.asarray(extra[phase - 1]) if phase - 1 < len(extra) else current
+                    if swing_start is not None and task.swing_height_m > 0:
+                        clearances.append(
+                            SwingClearance(i, (swing_start + k) // 2, task.swing_height_m, current.copy())
+                        )
+                        swing_start = None
+                targets[k, i] = current
+            elif k > 0 and schedule[k - 1, i]:
+                swing_start = k
+    hand0 = robot.frame_placement(q0, robot.hand)
+    hand_targets = tuple(_resolve_hand(t, hand0.translation) for t in _resolved_segments(task, hand0.translation))
+    normals = np.tile(task.ground_normal, (nf, 1))
+    return Scenario(task, robot, q0, schedule, targets, normals, hand_targets, tuple(clearances))
+
+
+def _resolved_segments(task: Task, hand0: NDArray[np.float64]) -> list[HandTarget]:
+    """Hand targets with placeholders (a 'hold' without position, NaN waypoints) replaced by
+    the hand's position in the initial configuration."""
+    segments = []
+    for seg in task.hand_segments:
+        if seg.kind == "hold" and seg.position is None and not segments:
+            seg = replace(seg, position=hand0.copy())
+        if seg.kind == "waypoints" and np.isnan(seg.positions).any():
+            pts = np.where(np.isnan(seg.positions), hand0[None, :], seg.positions)
+            seg = replace(seg, positions=pts)
+        segments.append(seg)
+    return replace(task, hand_segments=tuple(segments)).hand_targets()
+
+
+def _resolve_hand(target: HandTarget, hand0: NDArray[np.float64]) -> HandTarget:
+    if not np.all(np.isfinite(target.position)):
+        raise TaskError("hand.segments", f"target at knot {target.knot} is not finite")
+    return target

@@ -1,0 +1,103 @@
+"""Layout of the NLP decision vector: named per-interval components and terminal components.
+
+The vector is ``[w_0, w_1, ..., w_{N-1}, z_N]`` where every stage ``w_k`` holds the same
+named components (``q``, ``v``, ``tau``, ``lam``, ... in declaration order) and the terminal
+``z_N`` holds the state components (``q``, ``v``). Builders never compute offsets themselves:
+they ask :meth:`VariableLayout.stage_matrix` for a component over all stages as a
+(size x N) matrix and :meth:`VariableLayout.indices` for numeric positions.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+
+@dataclass(frozen=True)
+class VariableLayout:
+    """Stage components ``stage`` and terminal components ``terminal`` as (name, size) pairs."""
+
+    stage: tuple[tuple[str, int], ...]
+    terminal: tuple[tuple[str, int], ...]
+    n_stages: int
+
+    @property
+    def stage_size(self) -> int:
+        return sum(size for _, size in self.stage)
+
+    @property
+    def terminal_size(self) -> int:
+        return sum(size for _, size in self.terminal)
+
+    @property
+    def size(self) -> int:
+        return self.stage_size * self.n_stages + self.terminal_size
+
+    def _offset(self, name: str, parts: Sequence[tuple[str, int]]) -> tuple[int, int]:
+        off = 0
+        for n, size in parts:
+            if n == name:
+                return off, size
+            off += size
+        raise KeyError(f"no component {name!r}; components: {[n for n, _ in parts]}")
+
+    def component_size(self, name: str) -> int:
+        return self._offset(name, self.stage)[1]
+
+    def indices(self, name: str, k: int) -> NDArray[np.int64]:
+        """Positions in the decision vector of component ``name`` at knot ``k``
+        (``k == n_stages`` addresses the terminal knot)."""
+        if k == self.n_stages:
+            off, size = self._offset(name, self.terminal)
+            start = self.stage_size * self.n_stages + off
+        elif 0 <= k < self.n_stages:
+            off, size = self._offset(name, self.stage)
+            start = k * self.stage_size + off
+        else:
+            raise IndexError(f"knot {k} outside 0..{self.n_stages}")
+        return np.arange(start, start + size)
+
+    def stage_matrix(self, x: ca.MX, name: str) -> ca.MX:
+        """Component ``name`` over all stages as a (size x N) matrix (column k = stage k)."""
+        off, size = self._offset(name, self.stage)
+        W = ca.reshape(x[: self.stage_size * self.n_stages], self.stage_size, self.n_stages)
+        return W[off : off + size, :]
+
+    def terminal_vector(self, x: ca.MX, name: str) -> ca.MX:
+        off, size = self._offset(name, self.terminal)
+        start = self.stage_size * self.n_stages + off
+        return x[start : start + size]
+
+    def knot_matrix(self, x: ca.MX, name: str) -> ca.MX:
+        """A state component at all M = N + 1 knots as a (size x M) matrix."""
+        return ca.horzcat(self.stage_matrix(x, name), self.terminal_vector(x, name))
+
+    def pack(self, values: dict[str, NDArray[np.float64]]) -> NDArray[np.float64]:
+        """Build a vector from per-component arrays: stage components (N, size), state
+        components may be (N + 1, size) and then also fill the terminal knot."""
+        x = np.zeros(self.size)
+        for name, size in self.stage:
+            arr = np.asarray(values[name], dtype=float).reshape(-1, size)
+            for k in range(self.n_stages):
+                x[self.indices(name, k)] = arr[k]
+        for name, size in self.terminal:
+            arr = np.asarray(values[name], dtype=float).reshape(-1, size)
+            x[self.indices(name, self.n_stages)] = arr[self.n_stages]
+        return x
+
+    def unpack(self, x: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
+        """Inverse of :meth:`pack`: state components get N + 1 rows, others N rows."""
+        x = np.asarray(x, dtype=float).reshape(-1)
+        W = x[: self.stage_size * self.n_stages].reshape(self.n_stages, self.stage_size)
+        out: dict[str, NDArray[np.float64]] = {}
+        off = 0
+        for name, size in self.stage:
+            out[name] = W[:, off : off + size].copy()
+            off += size
+        for name, size in self.terminal:
+            out[name] = np.vstack([out[name], x[self.indices(name, self.n_stages)]])
+        return out

@@ -1,0 +1,152 @@
+"""High-level planning: task -> problem -> IPOPT -> certificate -> :class:`Trajectory`."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from .certificate import Certificate, certify
+from .nlp.problem import Problem, Solution, SolverOptions, solve
+from .nlp.scenario import Scenario
+from .robot import Robot, load_robot
+from .symbolic import SymbolicDynamics
+from .task import Task
+from .trajectory import Trajectory, urdf_sha256
+
+
+@dataclass
+class PlanResult:
+    """A plan: the trajectory (``success`` only if solver and certificate agree), the solver's
+    solution and the certificate."""
+
+    trajectory: Trajectory
+    solution: Solution
+    certificate: Certificate
+    problem: Problem
+
+    @property
+    def success(self) -> bool:
+        return self.trajectory.success
+
+    def summary(self) -> str:
+        s = self.solution
+        sz = s.sizes
+        verdict = "success" if self.success else "FAILURE"
+        lines = [
+            f"{self.problem.name} on task {self.trajectory.task_text.splitlines()[0] if self.trajectory.task_text else ''}: {verdict}",
+            f"  IPOPT: {s.status}, {s.iterations} iterations, solve {s.solve_time_s:.2f} s, build {s.build_time_s:.2f} s",
+        ]
+        if sz is not None:
+            lines.append(
+                f"  sizes: {sz.variables} variables ({sz.free_variables} free), {sz.nonlinear_equalities} equalities, "
+                f"{sz.linear_inequalities} linear inequalities, {sz.nonlinear_inequalities} nonlinear inequalities, "
+                f"{sz.jacobian_nonzeros} Jacobian nonzeros, {sz.hessian_nonzeros} Hessian nonzeros"
+            )
+        if not self.success:
+            lines.append("  reason: " + self.failure_reason())
+        lines.append(self.certificate.format())
+        return "\n".join(lines)
+
+    def failure_reason(self) -> str:
+        if not self.solution.success:
+            return self.solution.failure_reason()
+        worst = ", ".join(f"{n} ({v:.2e})" for n, v in self.certificate.worst(3) if v > self.certificate.tolerance)
+        return f"the solver converged but the certificate failed: {worst}"
+
+
+def certify_solution(problem: Problem, x: np.ndarray) -> tuple[dict[str, np.ndarray], Certificate]:
+    """Unpack ``x`` and re-check it with Pinocchio (see :mod:`roloma.certificate`)."""
+    sc: Scenario = problem.meta["scenario"]
+    robot = sc.robot
+    vals = problem.layout.unpack(x)
+    lam = vals["lam"].reshape(-1, len(robot.feet), 3)
+    cert = certify(
+        robot, vals["q"], vals["v"], vals["tau"], lam, sc.task.dt_s, sc.schedule, sc.foot_targets,
+        sc.normals, sc.task.friction_coefficient, sc.task.hand_force, sc.hand_targets, sc.clearances,
+    )
+    return vals, cert
+
+
+def to_trajectory(problem: Problem, solution: Solution, problem_number: int) -> tuple[Trajectory, Certificate]:
+    sc: Scenario = problem.meta["scenario"]
+    robot = sc.robot
+    vals, cert = certify_solution(problem, solution.x)
+    N = sc.n_intervals
+    solver: dict[str, Any] = {
+        "status": solution.status,
+        "success": solution.success,
+        "iterations": solution.iterations,
+        "solve_time_s": solution.solve_time_s,
+        "build_time_s": solution.build_time_s,
+        "objective": solution.objective,
+        "sizes": solution.sizes.as_dict() if solution.sizes else {},
+        "violations": solution.violations,
+    }
+    traj = Trajectory(
+        t=sc.task.times,
+        q=vals["q"],
+        v=vals["v"],
+        tau=vals["tau"],
+        contact_forces=vals["lam"].reshape(N, len(robot.feet), 3),
+        contact_schedule=sc.schedule,
+        contact_normals=sc.normals,
+        hand_force=np.tile(sc.task.hand_force, (N, 1)),
+        foot_frames=robot.feet,
+        hand_frame=robot.hand,
+        joint_names=robot.joint_names,
+        robot=robot.name,
+        urdf_sha256=urdf_sha256(robot.urdf_path),
+        friction_coefficient=sc.task.friction_coefficient,
+        task_text=task_to_text(sc.task),
+        problem=problem_number,
+        solver=solver,
+        certificate=cert.as_dict(),
+        success=bool(solution.success and cert.passed),
+    )
+    return traj, cert
+
+
+def task_to_text(task: Task) -> str:
+    """A readable record of the task (TOML-like), stored in trajectory files."""
+    lines = [f"# task {task.name}", f'name = "{task.name}"', f'robot = "{task.robot}"',
+             f"duration_s = {task.duration_s}", f"rate_hz = {task.rate_hz}",
+             f"friction_coefficient = {task.friction_coefficient}", f'objective = "{task.objective}"']
+    if task.params:
+        lines.append("[params]")
+        for k, v in task.params.items():
+            lines.append(f"{k} = {v!r}")
+    return "\n".join(lines) + "\n"
+
+
+def plan(
+    task: Task,
+    robot: Robot | None = None,
+    problem: int = 1,
+    options: SolverOptions | None = None,
+    sym: SymbolicDynamics | None = None,
+) -> PlanResult:
+    """Plan ``task``: build Problem 1 (or 3), solve, certify, return the result (never raises
+    on solver failure: ``result.success`` is False and ``failure_reason()`` says why)."""
+    robot = robot or load_robot(task.robot)
+    sym = sym or SymbolicDynamics(robot)
+    t0 = time.perf_counter()
+    if problem == 1:
+        from .nlp.problem1 import build_problem1
+
+        prob = build_problem1(task, robot, sym=sym)
+    elif problem == 3:
+        from .nlp.problem3 import build_problem3
+
+        prob = build_problem3(task, robot, sym=sym)
+    else:
+        from .errors import RolomaError
+
+        raise RolomaError(f"problem must be 1 or 3, got {problem}")
+    prob.build_time_s = time.perf_counter() - t0
+    solution = solve(prob, options)
+    solution.sizes = prob.sizes()
+    traj, cert = to_trajectory(prob, solution, problem)
+    return PlanResult(traj, solution, cert, prob)

@@ -1,0 +1,440 @@
+"""Task specifications: what the robot must do, validated, readable from TOML.
+
+A task fixes the horizon and rate, the ground and friction, the contact schedule, the hand's
+targets (as path segments sampled at every knot of their interval), the base pose relative to
+the task object, and the objective. Every error names the field (:class:`TaskError`).
+
+Hand path segments (``[[hand.segments]]`` in TOML), each active on ``[t_start, t_end]``:
+
+* ``hold``: the hand stays at ``position`` (default: where the previous segment ended).
+* ``line``: from ``start`` to ``end`` [m, world].
+* ``arc``: about ``center`` and unit ``axis`` (right-hand rule) by ``sweep_deg``, starting at
+  ``start`` (the radius is ``|start - center|`` projected on the plane).
+* ``waypoints``: ``positions`` (list of points) reached at ``times`` [s].
+
+Progress along ``line`` and ``arc`` follows a minimum-jerk profile (zero speed at both ends).
+The segment's ``orientation`` is ``"free"`` (default), ``"fixed"`` (rotation matrix
+``rotation`` held), ``"follow"`` (``rotation`` at the start, turning with the arc) or
+``"axis"`` (the hand's ``hand_axis``, a unit vector in the hand frame, kept along the world
+``direction``; rotation about it is free).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .errors import TaskError
+
+OBJECTIVES = ("baseline", "feasibility")
+SEGMENT_KINDS = ("hold", "line", "arc", "waypoints")
+ORIENTATION_MODES = ("free", "fixed", "follow", "axis")
+
+
+def _vector(value: Any, name: str, size: int = 3) -> NDArray[np.float64]:
+    try:
+        arr = np.asarray(value, dtype=float).reshape(-1)
+    except (TypeError, ValueError):
+        raise TaskError(name, f"must be a list of {size} numbers, got {value!r}") from None
+    if arr.shape != (size,):
+        raise TaskError(name, f"must have {size} components, got {arr.size}")
+    if not np.all(np.isfinite(arr)):
+        raise TaskError(name, f"must be finite, got {arr.tolist()}")
+    return arr
+
+
+def _unit(value: Any, name: str) -> NDArray[np.float64]:
+    arr = _vector(value, name)
+    norm = float(np.linalg.norm(arr))
+    if norm < 1e-9:
+        raise TaskError(name, "must be a non-zero vector")
+    return arr / norm
+
+
+def _number(value: Any, name: str, positive: bool = False, nonnegative: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TaskError(name, f"must be a number, got {value!r}")
+    x = float(value)
+    if not math.isfinite(x):
+        raise TaskError(name, f"must be finite, got {x}")
+    if positive and x <= 0:
+        raise TaskError(name, f"must be positive, got {x}")
+    if nonnegative and x < 0:
+        raise TaskError(name, f"must be non-negative, got {x}")
+    return x
+
+
+def min_jerk(s: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Minimum-jerk progress ``10 s^3 - 15 s^4 + 6 s^5`` on ``s`` in [0, 1]."""
+    s = np.clip(s, 0.0, 1.0)
+    return s**3 * (10.0 - 15.0 * s + 6.0 * s**2)
+
+
+@dataclass(frozen=True)
+class HandSegment:
+    """One piece of the hand's path; see the module docstring for the kinds."""
+
+    kind: str
+    t_start: float
+    t_end: float
+    position: NDArray[np.float64] | None = None  # hold
+    start: NDArray[np.float64] | None = None  # line, arc
+    end: NDArray[np.float64] | None = None  # line
+    center: NDArray[np.float64] | None = None  # arc
+    axis: NDArray[np.float64] | None = None  # arc
+    sweep_deg: float = 0.0  # arc
+    positions: NDArray[np.float64] | None = None  # waypoints (n, 3)
+    times: NDArray[np.float64] | None = None  # waypoints (n,)
+    orientation: str = "free"
+    rotation: NDArray[np.float64] | None = None  # fixed / follow: 3x3 hand rotation (world)
+    hand_axis: NDArray[np.float64] | None = None  # axis mode: unit vector in the hand frame
+    direction: NDArray[np.float64] | None = None  # axis mode: unit vector in the world
+
+    def position_at(self, t: float, previous_end: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        """Hand target position [m, world] at time ``t`` (inside the segment)."""
+        s = (t - self.t_start) / max(self.t_end - self.t_start, 1e-12)
+        if self.kind == "hold":
+            pos = self.position if self.position is not None else previous_end
+            if pos is None:
+                raise TaskError("hand.segments.position", "a first 'hold' segment needs a position")
+            return np.array(pos, dtype=float)
+        if self.kind == "line":
+            return self.start + float(min_jerk(np.array(s))) * (self.end - self.start)
+        if self.kind == "arc":
+            angle = math.radians(self.sweep_deg) * float(min_jerk(np.array(s)))
+            return self.center + _rotate(self.axis, angle) @ (self.start - self.center)
+        # waypoints: min-jerk between consecutive points
+        times, pts = self.times, self.positions
+        i = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
+        local = (t - times[i]) / max(times[i + 1] - times[i], 1e-12)
+        return pts[i] + float(min_jerk(np.array(local))) * (pts[i + 1] - pts[i])
+
+    def rotation_at(self, t: float) -> NDArray[np.float64] | None:
+        """Hand target rotation at ``t`` for ``fixed`` and ``follow`` modes, else None."""
+        if self.orientation == "fixed":
+            return self.rotation
+        if self.orientation == "follow":
+            s = (t - self.t_start) / max(self.t_end - self.t_start, 1e-12)
+            angle = math.radians(self.sweep_deg) * float(min_jerk(np.array(s)))
+            return _rotate(self.axis, angle) @ self.rotation
+        return None
+
+    def end_position(self, previous_end: NDArray[np.float64] | None) -> NDArray[np.float64]:
+        return self.position_at(self.t_end, previous_end)
+
+
+def _rotate(axis: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
+    from .mrp import rotation_about
+
+    return rotation_about(axis, angle)
+
+
+@dataclass(frozen=True)
+class HandTarget:
+    """The hand's target at one knot: position [m] and an optional orientation condition."""
+
+    knot: int
+    position: NDArray[np.float64]
+    rotation: NDArray[np.float64] | None = None
+    hand_axis: NDArray[np.float64] | None = None
+    direction: NDArray[np.float64] | None = None
+
+
+@dataclass(frozen=True)
+class Task:
+    """A whole-body planning task.
+
+    Attributes:
+        name: Display name.
+        robot: Registry name of the robot.
+        duration_s: Horizon [s].
+        rate_hz: Knots per second; ``M = round(duration * rate) + 1`` knots.
+        friction_coefficient: mu of the ground (inner pyramid uses mu / sqrt(2)).
+        ground_normal: Unit normal of the ground plane (world).
+        stance: Per foot, the list of stance intervals ``(t0, t1)`` [s]; feet not listed are
+            in stance throughout.
+        foot_positions: Per foot, optional positions [m] of each stance phase after the first
+            (the first is the foot's position in the initial configuration).
+        hand_segments: The hand's path.
+        base_position: Initial base position [m] (world); default: the robot's nominal.
+        base_yaw_deg: Initial base yaw [deg] about the world z axis.
+        objective: ``baseline`` (weighted squares of torques and contact forces) or
+            ``feasibility`` (no cost).
+        hand_force: Constant force the environment applies at the hand [N, world].
+        fix_initial_configuration: Pin ``q_1`` to the initial configuration.
+        swing_height_m: Minimum height [m] of a swing foot above its ground plane at the
+            middle knot of each swing phase (0: no clearance constraint).
+        params: Free-form preset parameters (kept for the record).
+    """
+
+    name: str
+    robot: str = "anymal_kinova"
+    duration_s: float = 4.0
+    rate_hz: float = 50.0
+    friction_coefficient: float = 0.7
+    ground_normal: NDArray[np.float64] = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
+    stance: Mapping[str, Sequence[tuple[float, float]]] = field(default_factory=dict)
+    foot_positions: Mapping[str, Sequence[NDArray[np.float64]]] = field(default_factory=dict)
+    hand_segments: tuple[HandSegment, ...] = ()
+    base_position: NDArray[np.float64] | None = None
+    base_yaw_deg: float = 0.0
+    objective: str = "baseline"
+    hand_force: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    fix_initial_configuration: bool = False
+    swing_height_m: float = 0.0
+    params: Mapping[str, Any] = field(default_factory=dict)
+
+    # ------------------------------------------------------------------ derived
+    @property
+    def n_knots(self) -> int:
+        return int(round(self.duration_s * self.rate_hz)) + 1
+
+    @property
+    def dt_s(self) -> float:
+        return self.duration_s / (self.n_knots - 1)
+
+    @property
+    def times(self) -> NDArray[np.float64]:
+        return np.linspace(0.0, self.duration_s, self.n_knots)
+
+    def with_rate(self, rate_hz: float) -> Task:
+        return replace(self, rate_hz=_number(rate_hz, "rate_hz", positive=True))
+
+    def stance_schedule(self, feet: Sequence[str]) -> NDArray[np.bool_]:
+        """Stance flags (M, n_feet): a foot is in stance at knot k if ``t_k`` lies in one of
+        its intervals (closed)."""
+        t = self.times
+        out = np.ones((len(t), len(feet)), dtype=bool)
+        eps = 1e-9
+        for i, foot in enumerate(feet):
+            if foot in self.stance:
+                flags = np.zeros(len(t), dtype=bool)
+                for t0, t1 in self.stance[foot]:
+                    flags |= (t >= t0 - eps) & (t <= t1 + eps)
+                out[:, i] = flags
+        return out
+
+    def hand_targets(self) -> list[HandTarget]:
+        """The hand's target at every knot covered by a segment (later segments win)."""
+        targets: dict[int, HandTarget] = {}
+        previous_end = None
+        # With v_M = 0 the semi-implicit Euler step forces q_M = q_{M-1}: a path that ends at
+        # the horizon is timed to arrive one interval early and rest over the last interval.
+        horizon = self.duration_s - self.dt_s
+        for seg in self.hand_segments:
+            if seg.t_end > horizon + 1e-9:
+                seg = _retimed(seg, seg.t_start, max(horizon, seg.t_start))
+            for k, tk in enumerate(self.times):
+                if seg.t_start - 1e-9 <= tk <= self.duration_s + 1e-9 and (tk <= seg.t_end + 1e-9 or seg.t_end >= horizon - 1e-9):
+                    tk = min(float(tk), seg.t_end)
+                    targets[k] = HandTarget(
+                        knot=k,
+                        position=seg.position_at(float(tk), previous_end),
+                        rotation=seg.rotation_at(float(tk)),
+                        hand_axis=seg.hand_axis if seg.orientation == "axis" else None,
+                        direction=seg.direction if seg.orientation == "axis" else None,
+                    )
+            previous_end = seg.end_position(previous_end)
+        return [targets[k] for k in sorted(targets)]
+
+    def validate(self, feet: Sequence[str] | None = None) -> Task:
+        """Check values that do not need the robot; with ``feet``, also the schedule."""
+        _number(self.duration_s, "duration_s", positive=True)
+        _number(self.rate_hz, "rate_hz", positive=True)
+        if self.n_knots < 3:
+            raise TaskError("rate_hz", f"gives {self.n_knots} knots over {self.duration_s} s; need >= 3")
+        _number(self.friction_coefficient, "friction_coefficient", positive=True)
+        if self.objective not in OBJECTIVES:
+            raise TaskError("objective", f"must be one of {OBJECTIVES}, got {self.objective!r}")
+        for seg in self.hand_segments:
+            if seg.t_end < seg.t_start:
+                raise TaskError("hand.segments", f"t_end {seg.t_end} < t_start {seg.t_start}")
+            if seg.t_start < 0 or seg.t_end > self.duration_s + 1e-9:
+                raise TaskError("hand.segments", f"[{seg.t_start}, {seg.t_end}] outside [0, {self.duration_s}]")
+        if feet is not None:
+            from .errors import FrameNotFound
+
+            for foot in list(self.stance) + list(self.foot_positions):
+                if foot not in feet:
+                    raise FrameNotFound(foot, feet, what="foot")
+            schedule = self.stance_schedule(feet)
+            low = np.flatnonzero(schedule.sum(axis=1) < 1)
+            if low.size:
+                raise TaskError(
+                    "stance",
+                    f"no foot is on the ground at t = {self.times[low[0]]:.3f} s; at least one must be",
+                )
+            for foot, positions in self.foot_positions.items():
+                phases = _count_phases(schedule[:, list(feet).index(foot)])
+                if len(positions) > max(phases - 1, 0):
+                    raise TaskError(
+                        f"foot_positions.{foot}",
+                        f"gives {len(positions)} positions but the foot has {phases} stance phases "
+                        f"(positions are for the phases after the first)",
+                    )
+        return self
+
+
+def _retimed(seg: HandSegment, t_start: float, t_end: float) -> HandSegment:
+    """``seg`` with its timing moved to [t_start, t_end] (waypoint times scaled)."""
+    times = seg.times
+    if times is not None:
+        scale = (t_end - t_start) / max(seg.t_end - seg.t_start, 1e-12)
+        times = t_start + (times - seg.t_start) * scale
+    return replace(seg, t_start=t_start, t_end=t_end, times=times)
+
+
+def _count_phases(flags: NDArray[np.bool_]) -> int:
+    return int(np.sum(flags[1:] & ~flags[:-1]) + (1 if flags[0] else 0))
+
+
+# ---------------------------------------------------------------------- TOML
+def task_from_dict(data: Mapping[str, Any]) -> Task:
+    """Build a task from a parsed TOML/YAML mapping; a ``preset`` key starts from a preset."""
+    data = dict(data)
+    known = {
+        "name", "robot", "duration_s", "rate_hz", "friction_coefficient", "ground", "stance",
+        "foot_positions", "hand", "base", "objective", "swing_height_m", "fix_initial_configuration", "preset", "params",
+    }
+    for key in data:
+        if key not in known:
+            raise TaskError(key, f"unknown field; known fields are: {', '.join(sorted(known))}")
+    if "preset" in data:
+        from .presets import preset_task
+
+        base = preset_task(str(data["preset"]), **dict(data.get("params", {})))
+    else:
+        if "name" not in data:
+            raise TaskError("name", "is required (or give a 'preset')")
+        base = Task(name=str(data["name"]))
+    kwargs: dict[str, Any] = {}
+    for key in ("duration_s", "rate_hz", "friction_coefficient"):
+        if key in data:
+            kwargs[key] = _number(data[key], key, positive=True)
+    if "swing_height_m" in data:
+        kwargs["swing_height_m"] = _number(data["swing_height_m"], "swing_height_m", nonnegative=True)
+    for key in ("name", "robot", "objective"):
+        if key in data:
+            kwargs[key] = str(data[key])
+    if "fix_initial_configuration" in data:
+        kwargs["fix_initial_configuration"] = bool(data["fix_initial_configuration"])
+    if "ground" in data:
+        kwargs["ground_normal"] = _unit(data["ground"].get("normal", [0, 0, 1]), "ground.normal")
+    if "stance" in data:
+        stance = {}
+        for foot, intervals in dict(data["stance"]).items():
+            try:
+                stance[foot] = [(float(a), float(b)) for a, b in intervals]
+            except (TypeError, ValueError):
+                raise TaskError(f"stance.{foot}", "must be a list of [t0, t1] pairs") from None
+            for a, b in stance[foot]:
+                if not (math.isfinite(a) and math.isfinite(b)) or b < a:
+                    raise TaskError(f"stance.{foot}", f"interval [{a}, {b}] is not increasing/finite")
+        kwargs["stance"] = stance
+    if "foot_positions" in data:
+        kwargs["foot_positions"] = {
+            foot: [_vector(p, f"foot_positions.{foot}") for p in pts]
+            for foot, pts in dict(data["foot_positions"]).items()
+        }
+    if "base" in data:
+        base_d = dict(data["base"])
+        if "position" in base_d:
+            kwargs["base_position"] = _vector(base_d["position"], "base.position")
+        if "yaw_deg" in base_d:
+            kwargs["base_yaw_deg"] = _number(base_d["yaw_deg"], "base.yaw_deg")
+    if "hand" in data:
+        hand = dict(data["hand"])
+        if "force" in hand:
+            kwargs["hand_force"] = _vector(hand["force"], "hand.force")
+        if "segments" in hand:
+            kwargs["hand_segments"] = tuple(
+                _segment_from_dict(s, f"hand.segments[{i}]") for i, s in enumerate(hand["segments"])
+            )
+    return replace(base, **kwargs).validate()
+
+
+def _segment_from_dict(d: Mapping[str, Any], where: str) -> HandSegment:
+    d = dict(d)
+    kind = d.get("kind")
+    if kind not in SEGMENT_KINDS:
+        raise TaskError(f"{where}.kind", f"must be one of {SEGMENT_KINDS}, got {kind!r}")
+    if "t_start" not in d or "t_end" not in d:
+        raise TaskError(where, "needs t_start and t_end")
+    kw: dict[str, Any] = dict(
+        kind=kind,
+        t_start=_number(d["t_start"], f"{where}.t_start", nonnegative=True),
+        t_end=_number(d["t_end"], f"{where}.t_end", nonnegative=True),
+    )
+    need = {"line": ("start", "end"), "arc": ("start", "center", "axis", "sweep_deg"), "waypoints": ("positions", "times")}
+    for key in need.get(kind, ()):
+        if key not in d:
+            raise TaskError(f"{where}.{key}", f"is required for a '{kind}' segment")
+    for key in ("position", "start", "end", "center"):
+        if key in d:
+            kw[key] = _vector(d[key], f"{where}.{key}")
+    if "axis" in d:
+        kw["axis"] = _unit(d["axis"], f"{where}.axis")
+    if "sweep_deg" in d:
+        kw["sweep_deg"] = _number(d["sweep_deg"], f"{where}.sweep_deg")
+    if kind == "waypoints":
+        pts = np.array([_vector(p, f"{where}.positions") for p in d["positions"]])
+        times = np.array([_number(t, f"{where}.times") for t in d["times"]])
+        if len(pts) != len(times) or len(pts) < 2 or np.any(np.diff(times) <= 0):
+            raise TaskError(f"{where}.times", "needs >= 2 increasing times, one per position")
+        kw["positions"], kw["times"] = pts, times
+    mode = d.get("orientation", "free")
+    if mode not in ORIENTATION_MODES:
+        raise TaskError(f"{where}.orientation", f"must be one of {ORIENTATION_MODES}, got {mode!r}")
+    kw["orientation"] = mode
+    if mode in ("fixed", "follow"):
+        if "rotation" not in d:
+            raise TaskError(f"{where}.rotation", f"is required for orientation '{mode}'")
+        rot = np.asarray(d["rotation"], dtype=float)
+        if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
+            raise TaskError(f"{where}.rotation", "must be a 3x3 rotation matrix")
+        kw["rotation"] = rot
+        if mode == "follow" and kind != "arc":
+            raise TaskError(f"{where}.orientation", "'follow' needs an 'arc' segment")
+    if mode == "axis":
+        kw["hand_axis"] = _unit(d.get("hand_axis", [1, 0, 0]), f"{where}.hand_axis")
+        if "direction" not in d:
+            raise TaskError(f"{where}.direction", "is required for orientation 'axis'")
+        kw["direction"] = _unit(d["direction"], f"{where}.direction")
+    return HandSegment(**kw)
+
+
+def load_task(path: str | Path) -> Task:
+    """Read a task from a TOML file (or a preset name such as ``wheel``)."""
+    path_s = str(path)
+    if not path_s.endswith((".toml", ".yaml", ".yml")):
+        from .presets import preset_task
+
+        return preset_task(path_s)
+    p = Path(path_s)
+    if not p.is_file():
+        raise TaskError("file", f"task file not found: {p}")
+    text = p.read_text()
+    if p.suffix == ".toml":
+        try:
+            import tomllib
+        except ModuleNotFoundError:  # Python 3.10
+            import tomli as tomllib
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise TaskError("file", f"{p.name} is not valid TOML: {exc}") from None
+    else:
+        try:
+            import yaml
+        except ModuleNotFoundError:
+            raise TaskError("file", "reading YAML needs PyYAML (`pip install pyyaml`); use TOML") from None
+        data = yaml.safe_load(text)
+    if not isinstance(data, dict):
+        raise TaskError("file", f"{p.name} must contain a table of fields")
+    return task_from_dict(data)

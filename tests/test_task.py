@@ -1,0 +1,116 @@
+"""Task specification: presets, TOML files, and the errors bad input gets."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from roloma.errors import FrameNotFound, TaskError
+from roloma.nlp.scenario import resolve
+from roloma.presets import PRESETS, preset_task
+from roloma.task import load_task, min_jerk
+
+EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
+
+
+def test_min_jerk_profile() -> None:
+    s = np.linspace(0, 1, 101)
+    y = min_jerk(s)
+    assert y[0] == 0 and y[-1] == pytest.approx(1.0)
+    dy = np.gradient(y, s)
+    assert abs(dy[0]) < 1e-3 and abs(dy[-1]) < 1e-3  # zero speed at both ends
+    assert dy.max() == pytest.approx(1.875, rel=1e-3)  # known peak speed of min-jerk
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_presets_and_example_files_agree(name: str, robots) -> None:
+    from_file = load_task(EXAMPLES / f"{name}.toml")
+    direct = preset_task(name)
+    assert from_file.name == direct.name
+    assert from_file.n_knots == direct.n_knots
+    robot = robots["anymal_kinova"]
+    a, b = resolve(from_file, robot).hand_targets, resolve(direct, robot).hand_targets
+    assert len(a) == len(b)
+    assert all(np.allclose(x.position, y.position, equal_nan=True) for x, y in zip(a, b))
+
+
+def test_wheel_targets_follow_the_rim(robots) -> None:
+    task = preset_task("wheel", rate_hz=20)
+    sc = resolve(task, robots["anymal_kinova"])
+    c = np.array(task.params["center"])
+    radii = [np.linalg.norm(t.position - c) for t in sc.hand_targets]
+    assert np.allclose(radii, task.params["radius_m"], atol=1e-12)
+    # all targets in the wheel plane (normal along +x)
+    assert np.allclose([t.position[0] for t in sc.hand_targets], c[0])
+    # clockwise as seen by the robot (looking along +x): from the top toward the robot's right (-y)
+    quarter = [t for t in sc.hand_targets if t.position[1] < -0.1]
+    assert quarter and quarter[0].knot < len(sc.hand_targets) // 2
+    # a full revolution: the last target is back at the start, and the last two coincide
+    assert np.allclose(sc.hand_targets[-1].position, sc.hand_targets[0].position, atol=1e-12)
+    assert np.allclose(sc.hand_targets[-1].position, sc.hand_targets[-2].position)
+
+
+def test_custom_task_file(robots) -> None:
+    task = load_task(EXAMPLES / "custom_reach.toml")
+    sc = resolve(task, robots["anymal_kinova"])
+    lf = robots["anymal_kinova"].feet.index("LF_FOOT")
+    assert not sc.schedule[:, lf].all() and sc.schedule[0, lf] and sc.schedule[-1, lf]
+    assert len(sc.clearances) == 1 and sc.clearances[0].height_m == pytest.approx(0.04)
+    assert sc.hand_targets[0].position == pytest.approx([0.90, 0.0, 0.85])
+
+
+def _write(tmp_path: Path, text: str) -> Path:
+    p = tmp_path / "task.toml"
+    p.write_text(text)
+    return p
+
+
+BASE = 'name = "t"\nduration_s = 2.0\nrate_hz = 10\n'
+
+
+@pytest.mark.parametrize(
+    "text, field",
+    [
+        ('name = "t"\nduration_s = -1.0\n', "duration_s"),
+        (BASE + "color = 3\n", "color"),
+        (BASE + 'objective = "fastest"\n', "objective"),
+        (BASE + "friction_coefficient = 0\n", "friction_coefficient"),
+        (BASE + '[[hand.segments]]\nkind = "line"\nt_start = 0.0\nt_end = 1.0\nstart = [0, 0, nan]\nend = [1, 0, 0]\n', "hand.segments[0].start"),
+        (BASE + '[[hand.segments]]\nkind = "spiral"\nt_start = 0.0\nt_end = 1.0\n', "hand.segments[0].kind"),
+        (BASE + '[[hand.segments]]\nkind = "arc"\nt_start = 0.0\nt_end = 1.0\nstart = [0, 0, 1]\n', "hand.segments[0].center"),
+        (BASE + "[stance]\nLF_FOOT = [[1.0, 0.5]]\n", "stance.LF_FOOT"),
+    ],
+)
+def test_bad_task_files_name_the_field(tmp_path: Path, text: str, field: str) -> None:
+    with pytest.raises(TaskError) as err:
+        load_task(_write(tmp_path, text))
+    assert err.value.field == field
+    assert field in str(err.value)
+
+
+def test_invalid_toml_is_reported(tmp_path: Path) -> None:
+    with pytest.raises(TaskError, match="not valid TOML"):
+        load_task(_write(tmp_path, "name = \n"))
+
+
+def test_unknown_foot_lists_valid_feet(tmp_path: Path, robots) -> None:
+    task = load_task(_write(tmp_path, BASE + "[stance]\nLF_TOE = [[0.0, 1.0]]\n"))
+    with pytest.raises(FrameNotFound) as err:
+        resolve(task, robots["anymal_kinova"])
+    assert "LF_FOOT" in str(err.value) and "LF_TOE" in str(err.value)
+
+
+def test_schedule_without_feet_on_the_ground_is_rejected(tmp_path: Path, robots) -> None:
+    stance = "".join(f"{f} = [[0.0, 0.8], [1.2, 2.0]]\n" for f in robots["anymal_kinova"].feet)
+    task = load_task(_write(tmp_path, BASE + "[stance]\n" + stance))
+    with pytest.raises(TaskError, match="at least one"):
+        resolve(task, robots["anymal_kinova"])
+
+
+def test_unknown_preset_lists_presets() -> None:
+    with pytest.raises(TaskError, match="wheel"):
+        preset_task("valve")
+    with pytest.raises(TaskError, match="params"):
+        preset_task("wheel", diameter=3)
