@@ -15,6 +15,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from .robot import Robot
+from .suf.friction import friction_rows
 
 #: Default tolerance on every group, in the group's own units (m, rad, N m, N).
 DEFAULT_TOLERANCE = 1e-6
@@ -46,13 +47,6 @@ class Certificate:
         return "\n".join(lines)
 
 
-def _tangents(n: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    helper = np.array([0.0, 0.0, 1.0]) if abs(n[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    t = np.cross(n, helper)
-    t /= np.linalg.norm(t)
-    return t, np.cross(n, t)
-
-
 def certify(
     robot: Robot,
     q: NDArray[np.float64],
@@ -82,11 +76,7 @@ def certify(
              "contact": "[m]", "friction": "[N]", "swing force": "[N]", "hand/position": "[m]",
              "hand/orientation": "[rad]", "limits/position": "[rad]", "limits/velocity": "[rad/s]",
              "limits/torque": "[N m]", "boundary velocity": "[m/s, rad/s]", "clearance": "[m]"}
-    m = mu / np.sqrt(2.0)
-    pyramids = []
-    for n in normals:
-        t, b = _tangents(n / np.linalg.norm(n))
-        pyramids.append(np.array([t - m * n, -t - m * n, b - m * n, -b - m * n, -n]))
+    pyramids = [friction_rows(n / np.linalg.norm(n), mu) for n in normals]
     targets = {t.knot: t for t in hand_targets}
     placements = []
     for k in range(M):

@@ -17,6 +17,11 @@ from .task import Task
 from .trajectory import Trajectory, urdf_sha256
 
 
+#: A hand target the initial guess's inverse kinematics misses by more than this [m] is
+#: reported as unreachable without running the solver.
+UNREACHABLE_M = 0.02
+
+
 @dataclass
 class PlanResult:
     """A plan: the trajectory (``success`` only if solver and certificate agree), the solver's
@@ -36,7 +41,7 @@ class PlanResult:
         sz = s.sizes
         verdict = "success" if self.success else "FAILURE"
         lines = [
-            f"{self.problem.name} on task {self.trajectory.task_text.splitlines()[0] if self.trajectory.task_text else ''}: {verdict}",
+            f"{self.problem.name}, task {self.problem.meta['scenario'].task.name}: {verdict}",
             f"  IPOPT: {s.status}, {s.iterations} iterations, solve {s.solve_time_s:.2f} s, build {s.build_time_s:.2f} s",
         ]
         if sz is not None:
@@ -146,7 +151,16 @@ def plan(
 
         raise RolomaError(f"problem must be 1 or 3, got {problem}")
     prob.build_time_s = time.perf_counter() - t0
-    solution = solve(prob, options)
+    reach = prob.meta.get("guess_hand_error_m", 0.0)
+    if reach > UNREACHABLE_M:
+        solution = Solution(
+            success=False,
+            status=f"Unreachable_Hand_Target (hand/position: inverse kinematics misses a target by {reach:.3f} m)",
+            iterations=0, solve_time_s=0.0, build_time_s=prob.build_time_s, x=prob.x0,
+            objective=float("nan"), violations=prob.violations(prob.x0),
+        )
+    else:
+        solution = solve(prob, options)
     solution.sizes = prob.sizes()
     traj, cert = to_trajectory(prob, solution, problem)
     return PlanResult(traj, solution, cert, prob)

@@ -12,23 +12,11 @@ import numpy as np
 
 from ..symbolic import SymbolicDynamics
 from .assembly import CostBlock, make_block
-from .guess import _tangents
+from ..suf.friction import friction_rows, tangent_basis
 from .problem import Problem
 from .scenario import Scenario
 
 SX = ca.SX
-
-
-def friction_rows(normal: np.ndarray, mu: float) -> np.ndarray:
-    """Inner friction pyramid ``A f <= 0`` (5 x 3): ``±t·f <= mu/√2 n·f``, ``±b·f <= mu/√2
-    n·f`` and ``n·f >= 0``, for the unit ground ``normal``."""
-    n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
-    t, b = _tangents(n)
-    m = mu / np.sqrt(2.0)
-    return np.array([t - m * n, -t - m * n, b - m * n, -b - m * n, -n])
-
-
-FRICTION_ROW_NAMES = ("+t", "-t", "+b", "-b", "normal")
 
 
 def _cols(p: Problem, name: str, knots, rows: slice | None = None) -> np.ndarray:  # noqa: ANN001
@@ -124,7 +112,7 @@ def add_hand(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
         par = SX.sym("axis_par", 9)  # hand axis (3, hand frame), two world tangents (3 + 3)
         w = ca.mtimes(rot, par[0:3])
         fun = ca.Function("hand_axis", [q, par], [ca.vertcat(ca.dot(par[3:6], w), ca.dot(par[6:9], w))])
-        params = np.array([np.concatenate([t.hand_axis, *_tangents(t.direction)]) for t in ax_t]).T
+        params = np.array([np.concatenate([t.hand_axis, *tangent_basis(t.direction)]) for t in ax_t]).T
         ks = [t.knot for t in ax_t]
         p.add(make_block("hand/axis", fun, _cols(p, "q", ks), params, knots=ks))
 

@@ -10,6 +10,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
+from ..suf.friction import tangent_basis
 from .scenario import Scenario
 
 
@@ -46,18 +47,10 @@ def _ik_step_rows(sc: Scenario, data: pin.Data, k: int) -> tuple[list, list]:
             res.append(pin.log3(target.rotation.T @ R))
         elif target.hand_axis is not None:
             w = R @ target.hand_axis
-            for t in _tangents(target.direction):
+            for t in tangent_basis(target.direction):
                 rows.append(np.cross(w, t)[None, :] @ J[3:])
                 res.append(np.array([t @ w]))
     return rows, res
-
-
-def _tangents(d: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Two unit vectors orthogonal to ``d`` and to each other."""
-    helper = np.array([0.0, 0.0, 1.0]) if abs(d[2]) < 0.9 else np.array([1.0, 0.0, 0.0])
-    t1 = np.cross(d, helper)
-    t1 /= np.linalg.norm(t1)
-    return t1, np.cross(d, t1)
 
 
 def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) -> NDArray[np.float64]:

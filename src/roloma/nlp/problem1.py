@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 
 import casadi as ca
-import numpy as np  # noqa: F401
+import numpy as np
 
 from ..robot import Robot
 from ..symbolic import SymbolicDynamics
@@ -27,6 +27,16 @@ def pack_guess(layout: VariableLayout, guess: Guess) -> np.ndarray:
     return layout.pack(
         {"q": guess.q, "v": guess.v, "tau": guess.tau, "lam": guess.lam.reshape(guess.lam.shape[0], -1)}
     )
+
+
+def hand_error(sc: Scenario, guess: Guess) -> float:
+    """Largest distance [m] between the guess's hand and its targets: the inverse kinematics of
+    the guess reaches every reachable target, so a large value means an unreachable target."""
+    errors = [
+        np.linalg.norm(sc.robot.frame_placement(guess.q[t.knot], sc.robot.hand).translation - t.position)
+        for t in sc.hand_targets
+    ]
+    return float(max(errors, default=0.0))
 
 
 def build_problem1(
@@ -54,7 +64,7 @@ def build_problem1(
         lbx=np.full(layout.size, -np.inf),
         ubx=np.full(layout.size, np.inf),
         x0=pack_guess(layout, guess),
-        meta={"scenario": sc, "sym": sym},
+        meta={"scenario": sc, "sym": sym, "guess_hand_error_m": hand_error(sc, guess)},
     )
     blocks.add_dynamics(p, sym, sc)
     blocks.add_contacts(p, sym, sc)
