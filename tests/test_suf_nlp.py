@@ -42,7 +42,7 @@ def test_nlp_sizes_per_knot_match_table_ii(robot, short_traj):
     sizes = problem.sizes()
     # Four knots with 4 stance feet (37 / 18 / 56 each), one with 3 (28 / 18 / 51).
     assert sizes == {"variables": 4 * 37 + 28, "equalities": 5 * 18, "inequalities": 4 * 56 + 51}
-    names = {con.name for _, con in problem.groups}
+    names = {name for _, name, _ in problem.rows}
     assert {"suf/base", "suf/torque", "suf/friction/LF_FOOT"} <= names
     assert not any(name.endswith("/margin") for name in names)  # constants in Problem 2: dropped
 
@@ -94,5 +94,5 @@ def test_infeasible_knot_is_dropped(robot, short_traj):
     tau[1, 0] = robot.tau_max[0] + 10.0
     traj.tau = tau
     res = suf_single_nlp(robot, traj)
-    assert np.isnan(res.rho[1]) and "suf/torque/margin" in res.dropped[1]
+    assert np.isnan(res.rho[1]) and "torque/LF_HAA/upper violated by 10 N m" in res.dropped[1]
     assert res.success and np.all(np.isfinite(res.rho[[0, 2]]))

@@ -1,9 +1,14 @@
 """SUF analysis of a whole trajectory: every knot, several frames, leg faults, exact values.
 
 Knot ``k`` (``k = 0 .. N-1``) uses ``q_k``, ``tau_k``, ``lambda_k`` and the stance flags of
-knot ``k`` (``contact_schedule[k]``). Each knot is one small SOCP (:mod:`roloma.suf.socp`);
-optionally the knots are split over worker processes (``fork``), which pays from a few
-hundred knots on.
+knot ``k`` (``contact_schedule[k]``); velocities do not enter (the motion is fixed). Each
+knot is one small SOCP (:mod:`roloma.suf.socp`), about 0.6-1 ms with Clarabel on the
+development machine (2 vCPUs), so 400 knots take about 0.3-0.45 s.
+
+The knots can be split over worker processes (``fork``; ``processes=2``). On the development
+machine this did not pay reliably: its two vCPUs deliver little more than one core when
+other work runs, and forking costs ~50 ms. The default is therefore one process;
+``processes=None`` picks :func:`default_processes`.
 """
 
 from __future__ import annotations

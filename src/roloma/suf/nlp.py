@@ -3,12 +3,16 @@
 Variables ``{rho_k, Kb_lambda_k}`` for ``k = 0 .. N-1`` (gain rows of stance feet only: 37
 per knot with four feet in stance), objective ``max sum_k rho_k``, constraints the block of
 :func:`roloma.suf.block.suf_constraints` per knot with the Jacobians evaluated numerically
-by Pinocchio (constants). The cones are in the exact squared form ``t^2 - ||u||^2 >= 0``
-(``t`` is constant here, so the ``t >= 0`` groups are checked and dropped): per knot 18
-equalities and 56 inequalities, the sizes of the paper's Table II.
+by Pinocchio. The cones are in the exact squared form ``t^2 - ||u||^2 >= 0``; ``t`` is
+constant here, so the ``t >= 0`` groups are checked numerically and left out, and
+``rho_k >= 0`` is a variable bound: per knot 18 equalities and 56 inequalities, the sizes
+of the paper's Table II (14,800 / 7,200 / 22,400 for 400 knots).
 
-This is the paper-faithful configuration; the per-knot SOCPs of :mod:`roloma.suf.socp` solve
-the same problem exactly and much faster.
+Transcription: one SX function per stance pattern, ``g_k = F(x_k, p_k)`` with the knot's
+numbers (structural nonzeros of the Jacobians, torques, forces) as parameters, mapped over
+the knots of that pattern; derivatives are generated for ``F`` once, not for a graph of
+all knots. This is the paper-faithful configuration; the per-knot SOCPs of
+:mod:`roloma.suf.socp` solve the same problem exactly and much faster.
 """
 
 from __future__ import annotations
@@ -23,8 +27,71 @@ from numpy.typing import NDArray
 from ..robot import Robot
 from ..trajectory import Trajectory
 from .analysis import check_trajectory
-from .block import NamedConstraint, suf_constraints
-from .kinematics import JacobianEvaluator
+from .block import suf_constraints
+from .kinematics import JacobianEvaluator, JacobianPattern, KnotData, trajectory_friction
+from .socp import SocpSettings, SufSocp
+
+
+@dataclass
+class KnotTemplate:
+    """The per-knot function of one stance pattern.
+
+    Attributes:
+        stance: Stance flags of the pattern.
+        function: ``(x_k, p_k) -> g_k`` (SX); ``x_k = [rho, vec(Kb^T)]`` (gains row-major).
+        js_rows, js_cols: Structural nonzeros of ``Js_T`` packed first in ``p_k``.
+        je_rows, je_cols: Those of ``Je_T``, packed next (then ``tau``, then ``lambda``).
+        groups: ``(name, rows of g_k)`` of the constraint groups kept.
+        lbg, ubg: Bounds of ``g_k``.
+    """
+
+    stance: tuple[bool, ...]
+    function: ca.Function
+    js_rows: NDArray[np.int_]
+    js_cols: NDArray[np.int_]
+    je_rows: NDArray[np.int_]
+    je_cols: NDArray[np.int_]
+    groups: list[tuple[str, slice]]
+    lbg: NDArray[np.float64]
+    ubg: NDArray[np.float64]
+
+    def pack(self, js_t: NDArray, je_t: NDArray, tau: NDArray, lam: NDArray) -> NDArray[np.float64]:
+        return np.concatenate([js_t[self.js_rows, self.js_cols], je_t[self.je_rows, self.je_cols],
+                               tau, np.asarray(lam).reshape(-1)])
+
+
+def knot_template(pattern: JacobianPattern, frame: str, stance: tuple[bool, ...], normals: NDArray,
+                  mu: float, tau_max: NDArray) -> KnotTemplate:
+    """Build the per-knot SX function of a stance pattern from :func:`suf_constraints`."""
+    nf, nj = len(pattern.feet), len(pattern.joint_names)
+    nv = 6 + nj
+    js_mask = np.repeat(pattern.foot_support.T, 3, axis=1)  # (nv, 3 nf)
+    je_mask = np.repeat(pattern.frame_support[frame][:, None], 3, axis=1)
+    js_sp = ca.Sparsity.triplet(nv, 3 * nf, *[list(map(int, a)) for a in np.nonzero(js_mask)])
+    je_sp = ca.Sparsity.triplet(nv, 3, *[list(map(int, a)) for a in np.nonzero(je_mask)])
+    js_t, je_t = ca.SX.sym("Js_T", js_sp), ca.SX.sym("Je_T", je_sp)
+    tau, lam = ca.SX.sym("tau", nj), ca.SX.sym("lam", 3 * nf)
+    n_s = int(sum(stance))
+    rho = ca.SX.sym("rho")
+    kb_s = ca.SX.sym("Kb", 3, 3 * n_s).T  # (3 n_s, 3); vec(kb_s.T) is row-major
+    rows, at = [], 0
+    for i in range(nf):
+        rows.append(kb_s[3 * at : 3 * at + 3, :] if stance[i] else ca.SX.zeros(3, 3))
+        at += int(stance[i])
+    x = ca.vertcat(rho, ca.vec(kb_s.T))
+    block = suf_constraints(js_t, je_t, tau, lam, ca.vertcat(*rows), rho, stance, normals, mu, tau_max,
+                            pattern.feet)
+    kept = [c for c in block if c.name != "suf/rho" and ca.depends_on(c.expr, x)]
+    groups, at = [], 0
+    for c in kept:
+        groups.append((c.name, slice(at, at + c.size)))
+        at += c.size
+    p = ca.vertcat(*js_t.nonzeros(), *je_t.nonzeros(), tau, lam)
+    fun = ca.Function("suf_knot", [x, p], [ca.vertcat(*[c.expr for c in kept])], ["x", "p"], ["g"])
+    js_r, js_c = js_sp.get_triplet()
+    je_r, je_c = je_sp.get_triplet()
+    return KnotTemplate(tuple(stance), fun, np.array(js_r), np.array(js_c), np.array(je_r), np.array(je_c),
+                        groups, np.concatenate([c.lb for c in kept]), np.concatenate([c.ub for c in kept]))
 
 
 @dataclass
@@ -32,32 +99,36 @@ class SufNlp:
     """The built NLP (inspectable before solving).
 
     Attributes:
-        x: Decision variables (SX column); ``rho_index[k]`` is the index of ``rho_k`` (-1 for
-            a knot left out), ``kb_slices[k]`` the slice of its gains (row-major, stance rows).
-        groups: Named constraint groups, knot by knot (``(k, NamedConstraint)``).
-        dropped: Knot -> reason, for knots whose constant margins are violated.
+        x, f, g: CasADi MX decision variables (grouped by stance pattern), objective
+            ``-sum rho_k`` and constraints.
+        lbx, lbg, ubg: Bounds.
+        rho_index: Index of ``rho_k`` in ``x`` (-1 for a knot left out); ``kb_slices[k]`` the
+            slice of its gains (row-major, stance rows).
+        rows: ``(k, group name, rows of g)`` for every constraint group.
+        dropped: Knot -> reason, for knots that violate their own limits.
         stance: (N, n_feet) stance flags used.
     """
 
-    x: ca.SX
-    f: ca.SX
-    groups: list[tuple[int, NamedConstraint]]
+    x: ca.MX
+    f: ca.MX
+    g: ca.MX
+    lbx: NDArray[np.float64]
+    lbg: NDArray[np.float64]
+    ubg: NDArray[np.float64]
     rho_index: NDArray[np.int_]
     kb_slices: list[slice | None]
+    rows: list[tuple[int, str, slice]]
     dropped: dict[int, str]
     stance: NDArray[np.bool_]
+    templates: dict[tuple[bool, ...], KnotTemplate] = field(default_factory=dict)
+    counts: dict[tuple[bool, ...], int] = field(default_factory=dict)
     build_time_s: float = 0.0
-
-    @property
-    def g(self) -> ca.SX:
-        return ca.vertcat(*[c.expr for _, c in self.groups])
 
     def sizes(self) -> dict[str, int]:
         """Variables, equalities and inequalities (rows), as counted in the paper's Table II
         (``rho_k >= 0`` is a variable bound, not a row)."""
-        eq = sum(c.size for _, c in self.groups if np.all(c.lb == c.ub))
-        total = sum(c.size for _, c in self.groups)
-        return {"variables": int(self.x.numel()), "equalities": eq, "inequalities": total - eq}
+        eq = int(np.sum(self.lbg == self.ubg))
+        return {"variables": int(self.x.numel()), "equalities": eq, "inequalities": int(self.lbg.size) - eq}
 
 
 @dataclass
@@ -70,8 +141,8 @@ class SufNlpResult:
         success: IPOPT converged.
         status: IPOPT's return status.
         iterations: IPOPT iterations.
-        solve_time_s: Wall time of ``nlpsol`` (IPOPT and derivative evaluations).
-        build_time_s: Time to build the expressions and the solver.
+        solve_time_s: Wall time of the IPOPT call (iterations and derivative evaluations).
+        build_time_s: Time to build the functions and the solver.
         sizes: Problem sizes (variables, equalities, inequalities, jacobian_nonzeros).
         dropped: Knot -> reason for knots left out (their own limits are violated).
     """
@@ -93,67 +164,91 @@ def build_suf_nlp(robot: Robot, traj: Trajectory, frame: str | None = None, marg
     check_trajectory(robot, traj)
     frame = frame or traj.hand_frame
     robot.frame_id(frame)
-    feet, nf = traj.foot_frames, len(traj.foot_frames)
+    feet = traj.foot_frames
     n = traj.n_knots - 1
+    pattern = JacobianPattern.of(robot, feet, [frame])
     evaluator = JacobianEvaluator(robot, feet, [frame])
-    xs, groups, dropped = [], [], {}
-    rho_index = np.full(n, -1, dtype=int)
-    kb_slices: list[slice | None] = [None] * n
-    offset = 0
+    friction = trajectory_friction(traj)
+    checker = SocpSettings(margin_tol=margin_tol)
+    templates: dict[tuple[bool, ...], KnotTemplate] = {}
+    knots_of: dict[tuple[bool, ...], list[int]] = {}
+    params: dict[int, NDArray] = {}
+    dropped: dict[int, str] = {}
     for k in range(n):
-        stance = np.asarray(traj.contact_schedule[k], bool)
-        n_s = int(stance.sum())
-        rho = ca.SX.sym(f"rho_{k}")
-        kb_s = ca.SX.sym(f"Kb_{k}", 3, 3 * n_s).T  # (3 n_s, 3), stored row-major in x
-        rows, at = [], 0
-        for i in range(nf):
-            rows.append(kb_s[3 * at : 3 * at + 3, :] if stance[i] else ca.SX.zeros(3, 3))
-            at += int(stance[i])
+        stance = tuple(bool(s) for s in traj.contact_schedule[k])
         js_t, je_t = evaluator(traj.q[k])
-        block = suf_constraints(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k].reshape(-1),
-                                ca.vertcat(*rows), rho, stance, traj.contact_normals,
-                                traj.friction_coefficient, robot.tau_max, feet)
-        kept, reason = [], ""
-        for con in block:
-            if con.name == "suf/rho":  # a bound on the variable rho_k, not a constraint row
-                continue
-            if con.is_constant():
-                value = np.array(ca.DM(con.expr)).ravel()
-                if np.any(value < con.lb - margin_tol) or np.any(value > con.ub + margin_tol):
-                    reason = f"{con.name} violated by the trajectory by {np.max(con.lb - value):.3g}"
-                continue
-            kept.append(con)
+        knot = KnotData(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k], np.array(stance), friction,
+                        robot.tau_max, frame=frame)
+        reason = ""
+        if _violates(knot, margin_tol):  # the SOCP's check names the violated limits
+            reason = SufSocp(pattern, frame, stance, stance, checker).fill(knot)[2]
         if reason:
             dropped[k] = reason
             continue
-        xs += [rho, ca.vec(kb_s.T)]
-        rho_index[k] = offset
-        kb_slices[k] = slice(offset + 1, offset + 1 + 9 * n_s)
-        offset += 1 + 9 * n_s
-        groups += [(k, con) for con in kept]
-    x = ca.vertcat(*xs) if xs else ca.SX(0, 1)
-    f = -ca.sum1(ca.vertcat(*[xs[i] for i in range(0, len(xs), 2)])) if xs else ca.SX(0)
-    return SufNlp(x, f, groups, rho_index, kb_slices, dropped,
-                  np.asarray(traj.contact_schedule[:n], bool), time.perf_counter() - t0)
+        if stance not in templates:
+            templates[stance] = knot_template(pattern, frame, stance, traj.contact_normals,
+                                              traj.friction_coefficient, robot.tau_max)
+        knots_of.setdefault(stance, []).append(k)
+        params[k] = templates[stance].pack(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k])
+    # Variables grouped by pattern (contiguous per group, knot after knot) so that each group
+    # is one reshape of x and one mapped call.
+    rho_index = np.full(n, -1, dtype=int)
+    kb_slices: list[slice | None] = [None] * n
+    offset = 0
+    for stance, ks in knots_of.items():
+        size = 1 + 9 * int(sum(stance))
+        for k in ks:
+            rho_index[k], kb_slices[k] = offset, slice(offset + 1, offset + size)
+            offset += size
+    x = ca.MX.sym("x", offset)
+    gs, lbg, ubg, rows = [], [], [], []
+    at = 0
+    for stance, ks in knots_of.items():
+        tpl = templates[stance]
+        size = 1 + 9 * int(sum(stance))
+        start = rho_index[ks[0]]
+        xs = ca.reshape(x[start : start + size * len(ks)], size, len(ks))
+        ps = ca.DM(np.array([params[k] for k in ks]).T)
+        gs.append(ca.vec(tpl.function.map(len(ks), "serial")(xs, ps)))
+        for k in ks:
+            rows += [(k, name, slice(at + sl.start, at + sl.stop)) for name, sl in tpl.groups]
+            at += tpl.lbg.size
+        lbg.append(np.tile(tpl.lbg, len(ks)))
+        ubg.append(np.tile(tpl.ubg, len(ks)))
+    lbx = np.full(offset, -np.inf)
+    lbx[rho_index[rho_index >= 0]] = 0.0  # rho_k >= 0 (group suf/rho of the block)
+    f = -ca.sum1(x[rho_index[rho_index >= 0].tolist()]) if offset else ca.MX(0)
+    return SufNlp(x, f, ca.vertcat(*gs) if gs else ca.MX(0, 1), lbx,
+                  np.concatenate(lbg) if lbg else np.zeros(0), np.concatenate(ubg) if ubg else np.zeros(0),
+                  rho_index, kb_slices, rows, dropped, np.asarray(traj.contact_schedule[:n], bool), templates,
+                  {s: len(ks) for s, ks in knots_of.items()}, time.perf_counter() - t0)
 
 
-def solve_suf_nlp(problem: SufNlp, hessian: str = "exact", ipopt_options: dict | None = None) -> SufNlpResult:
-    """Solve with IPOPT (``hessian``: ``"exact"`` or ``"limited-memory"``, the paper's L-BFGS)."""
+def _violates(knot: KnotData, tol: float) -> bool:
+    fr = knot.friction_margin()[knot.stance]
+    return bool(knot.torque_margin().min() < -tol or (fr.size and fr.min() < -tol))
+
+
+def solve_suf_nlp(problem: SufNlp, hessian: str = "exact", ipopt_options: dict | None = None,
+                  expand: bool = False) -> SufNlpResult:
+    """Solve with IPOPT.
+
+    Args:
+        hessian: ``"exact"`` or ``"limited-memory"`` (the paper's L-BFGS).
+        ipopt_options: Extra ``nlpsol`` options (``{"ipopt.tol": 1e-6}``).
+        expand: Expand the mapped MX graph to one SX graph: slower to build (~4 s for 400
+            knots vs ~1 s), faster derivatives (solve ~4 s vs ~7 s, measured).
+    """
     t0 = time.perf_counter()
-    g = problem.g
-    lbg = np.concatenate([c.lb for _, c in problem.groups]) if problem.groups else np.zeros(0)
-    ubg = np.concatenate([c.ub for _, c in problem.groups]) if problem.groups else np.zeros(0)
     opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-9,
-            "ipopt.max_iter": 3000, "ipopt.hessian_approximation": hessian}
+            "ipopt.max_iter": 3000, "ipopt.hessian_approximation": hessian, "expand": expand}
     opts.update(ipopt_options or {})
-    solver = ca.nlpsol("suf_nlp2", "ipopt", {"x": problem.x, "f": problem.f, "g": g}, opts)
-    lbx = np.full(int(problem.x.numel()), -np.inf)
-    lbx[problem.rho_index[problem.rho_index >= 0]] = 0.0  # rho_k >= 0 (group suf/rho of the block)
+    solver = ca.nlpsol("suf_nlp2", "ipopt", {"x": problem.x, "f": problem.f, "g": problem.g}, opts)
     build = problem.build_time_s + time.perf_counter() - t0
-    nx = int(problem.x.numel())
-    sizes = {**problem.sizes(), "jacobian_nonzeros": int(ca.jacobian_sparsity(g, problem.x).nnz())}
+    nnz = sum(int(tpl.function.sparsity_jac(0, 0).nnz()) * problem.counts[s] for s, tpl in problem.templates.items())
+    sizes = {**problem.sizes(), "jacobian_nonzeros": nnz}
     t1 = time.perf_counter()
-    sol = solver(x0=np.zeros(nx), lbx=lbx, lbg=lbg, ubg=ubg)
+    sol = solver(x0=np.zeros(int(problem.x.numel())), lbx=problem.lbx, lbg=problem.lbg, ubg=problem.ubg)
     solve_time = time.perf_counter() - t1
     stats = solver.stats()
     x = np.array(sol["x"]).ravel()
@@ -165,14 +260,16 @@ def solve_suf_nlp(problem: SufNlp, hessian: str = "exact", ipopt_options: dict |
         if problem.rho_index[k] < 0 or not success:
             continue
         rho[k] = x[problem.rho_index[k]]
-        gains = x[problem.kb_slices[k]].reshape(-1, 3)
         kb[k] = 0.0
-        kb[k][np.repeat(problem.stance[k], 3)] = gains
+        kb[k][np.repeat(problem.stance[k], 3)] = x[problem.kb_slices[k]].reshape(-1, 3)
     return SufNlpResult(rho, kb, success, str(stats.get("return_status", "")), int(stats.get("iter_count", 0)),
                         solve_time, build, sizes, dict(problem.dropped))
 
 
 def suf_single_nlp(robot: Robot, traj: Trajectory, frame: str | None = None, hessian: str = "exact",
-                   ipopt_options: dict | None = None) -> SufNlpResult:
-    """Build and solve NLP Problem 2 as one NLP (the paper's configuration; see module doc)."""
-    return solve_suf_nlp(build_suf_nlp(robot, traj, frame), hessian, ipopt_options)
+                   ipopt_options: dict | None = None, expand: bool = False) -> SufNlpResult:
+    """Build and solve NLP Problem 2 as one NLP (the paper's configuration; see module doc).
+
+    The result's ``solve_time_s`` is the IPOPT call, ``build_time_s`` the rest (Jacobians,
+    functions, ``nlpsol``)."""
+    return solve_suf_nlp(build_suf_nlp(robot, traj, frame), hessian, ipopt_options, expand)

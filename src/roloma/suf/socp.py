@@ -85,6 +85,9 @@ class KnotSuf:
     Attributes:
         rho: Smallest unrejectable force [N] (linear-decision-rule bound); NaN if not solved.
         status: Clarabel's status (``Solved``, ``AlmostSolved``, ...) or ``InfeasibleKnot``.
+            ``AlmostSolved`` (Clarabel's reduced tolerances, 5e-5) counts as success: it
+            occurs when a single linear row (an arm joint's torque) fixes rho and the gains
+            are not unique; rho then still matched the LPs to ~1e-7 in the tests.
         Kb_lambda: (3 n_feet, 3) scaled gains ``rho K_lambda`` [N/N * N]; zero rows for feet
             without free gains.
         Kb_tau: (n_j, 3) scaled torque gains [N m].
@@ -253,6 +256,9 @@ class SufSocp:
             list(self.linear_joints) + [0] * len(fr_names) + list(self.soc_joints), dtype=int)
         self._t_rows = np.concatenate([self.linear_rows, self._fr_t, self._tq_t]).astype(int)
         self._soc_u = self._t_rows[n_lin_t:, None] + np.arange(1, 4)
+        # x[1:] -> entries of the row-major (3 n_feet, 3) gain matrix.
+        self._kb_dst = np.concatenate([np.arange(9 * f, 9 * f + 9) for f in self.free_feet]).astype(int) \
+            if self.free_feet else np.zeros(0, int)
         self.sizes = dict(
             variables=self.n_variables, equalities=3 * N_BASE, soc=n_soc, linear=n_lin, rows=self.n_rows,
             nonzeros=int(self.A.nnz),
@@ -325,9 +331,9 @@ class SufSocp:
         elapsed = time.perf_counter() - t0
         status = str(sol.status)
         x, z, s = np.asarray(sol.x), np.asarray(sol.z), np.asarray(sol.s)
-        kb = np.zeros((3 * nf, 3))
-        for slot, f in enumerate(self.free_feet):
-            kb[3 * f : 3 * f + 3] = x[1 + 9 * slot : 10 + 9 * slot].reshape(3, 3)
+        kb = np.zeros(9 * nf)
+        kb[self._kb_dst] = x[1:]
+        kb = kb.reshape(3 * nf, 3)
         rho = float(x[0])
         kb_tau = -(knot.Js_T[6:] @ kb + rho * knot.Je_T[6:])
         names = self.cone_names(knot.tau)
