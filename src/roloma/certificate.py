@@ -28,21 +28,34 @@ class Certificate:
     violations: dict[str, float]
     tolerance: float = DEFAULT_TOLERANCE
     units: dict[str, str] = field(default_factory=dict)
+    tolerances: dict[str, float] = field(default_factory=dict)
+
+    def tolerance_of(self, name: str) -> float:
+        """The tolerance of group ``name`` (a per-group override, else :attr:`tolerance`)."""
+        return self.tolerances.get(name, self.tolerance)
 
     @property
     def passed(self) -> bool:
-        return all(v <= self.tolerance for v in self.violations.values())
+        return all(v <= self.tolerance_of(k) for k, v in self.violations.items())
+
+    def add(self, name: str, value: float, tolerance: float, unit: str = "") -> None:
+        """Add a check with its own tolerance (e.g. the SUF re-computed by the SOCP)."""
+        self.violations[name] = float(value)
+        self.tolerances[name] = float(tolerance)
+        self.units[name] = unit
 
     def worst(self, n: int = 3) -> list[tuple[str, float]]:
-        return sorted(self.violations.items(), key=lambda kv: -kv[1])[:n]
+        """The groups with the largest violation relative to their tolerance."""
+        return sorted(self.violations.items(), key=lambda kv: -kv[1] / self.tolerance_of(kv[0]))[:n]
 
     def as_dict(self) -> dict:
-        return {"passed": self.passed, "tolerance": self.tolerance, "violations": self.violations, "units": self.units}
+        return {"passed": self.passed, "tolerance": self.tolerance, "violations": self.violations,
+                "units": self.units, "tolerances": self.tolerances}
 
     def format(self) -> str:
         lines = [f"certificate ({'PASS' if self.passed else 'FAIL'}, tolerance {self.tolerance:.0e}):"]
         for name, val in self.violations.items():
-            mark = "" if val <= self.tolerance else "  <-- violated"
+            mark = "" if val <= self.tolerance_of(name) else "  <-- violated"
             lines.append(f"  {name:<28} {val:10.2e} {self.units.get(name, '')}{mark}")
         return "\n".join(lines)
 

@@ -58,7 +58,8 @@ class PlanResult:
     def failure_reason(self) -> str:
         if not self.solution.success:
             return self.solution.failure_reason()
-        worst = ", ".join(f"{n} ({v:.2e})" for n, v in self.certificate.worst(3) if v > self.certificate.tolerance)
+        cert = self.certificate
+        worst = ", ".join(f"{n} ({v:.2e})" for n, v in cert.worst(3) if v > cert.tolerance_of(n))
         return f"the solver converged but the certificate failed: {worst}"
 
 
@@ -126,41 +127,45 @@ def task_to_text(task: Task) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _solve_or_report(prob: Problem, options: SolverOptions | None) -> Solution:
+    reach = prob.meta.get("guess_hand_error_m", 0.0)
+    if reach > UNREACHABLE_M:
+        return Solution(
+            success=False,
+            status=f"Unreachable_Hand_Target (hand/position: inverse kinematics misses a target by {reach:.3f} m)",
+            iterations=0, solve_time_s=0.0, build_time_s=prob.build_time_s, x=prob.x0,
+            objective=float("nan"), violations=prob.violations(prob.x0),
+        )
+    return solve(prob, options)
+
+
 def plan(
     task: Task,
     robot: Robot | None = None,
     problem: int = 1,
     options: SolverOptions | None = None,
     sym: SymbolicDynamics | None = None,
+    baseline: PlanResult | None = None,
 ) -> PlanResult:
-    """Plan ``task``: build Problem 1 (or 3), solve, certify, return the result (never raises
-    on solver failure: ``result.success`` is False and ``failure_reason()`` says why)."""
+    """Plan ``task`` with Problem 1, or with Problem 3 warm-started from Problem 1 (``baseline``,
+    solved here if not given) and Problem 2. Never raises on solver failure:
+    ``result.success`` is False and ``failure_reason()`` says why."""
+    from .errors import RolomaError
+
     robot = robot or load_robot(task.robot)
     sym = sym or SymbolicDynamics(robot)
-    t0 = time.perf_counter()
-    if problem == 1:
-        from .nlp.problem1 import build_problem1
-
-        prob = build_problem1(task, robot, sym=sym)
-    elif problem == 3:
-        from .nlp.problem3 import build_problem3
-
-        prob = build_problem3(task, robot, sym=sym)
-    else:
-        from .errors import RolomaError
-
+    if problem not in (1, 3):
         raise RolomaError(f"problem must be 1 or 3, got {problem}")
+    if problem == 3:
+        from .robust import plan_robust
+
+        return plan_robust(task, robot, options=options, sym=sym, baseline=baseline)
+    from .nlp.problem1 import build_problem1
+
+    t0 = time.perf_counter()
+    prob = build_problem1(task, robot, sym=sym)
     prob.build_time_s = time.perf_counter() - t0
-    reach = prob.meta.get("guess_hand_error_m", 0.0)
-    if reach > UNREACHABLE_M:
-        solution = Solution(
-            success=False,
-            status=f"Unreachable_Hand_Target (hand/position: inverse kinematics misses a target by {reach:.3f} m)",
-            iterations=0, solve_time_s=0.0, build_time_s=prob.build_time_s, x=prob.x0,
-            objective=float("nan"), violations=prob.violations(prob.x0),
-        )
-    else:
-        solution = solve(prob, options)
+    solution = _solve_or_report(prob, options)
     solution.sizes = prob.sizes()
-    traj, cert = to_trajectory(prob, solution, problem)
+    traj, cert = to_trajectory(prob, solution, 1)
     return PlanResult(traj, solution, cert, prob)

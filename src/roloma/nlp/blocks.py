@@ -141,16 +141,16 @@ def add_bounds(p: Problem, sc: Scenario) -> None:
 SPEED_WEIGHT = 1e-2
 
 
-def add_baseline_cost(p: Problem, sc: Scenario) -> None:
-    """Mean over intervals of ``|tau / tau_max|^2 + |lambda / (m g)|^2 + w |qdot / qdot_max|^2``
-    (dimensionless; ``w =`` :data:`SPEED_WEIGHT`)."""
+def add_baseline_cost(p: Problem, sc: Scenario, weight: float = 1.0) -> None:
+    """``weight`` times the mean over intervals of ``|tau / tau_max|^2 + |lambda / (m g)|^2 +
+    w |qdot / qdot_max|^2`` (dimensionless; ``w =`` :data:`SPEED_WEIGHT`)."""
     robot, L = sc.robot, p.layout
     N = L.n_stages
-    weight = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
+    mg = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
     v = SX.sym("v", robot.nv)
     tau, lam = SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * len(robot.feet))
     speed = ca.sumsqr(v[robot.layout.joints] / SX(robot.v_max))
-    val = (ca.sumsqr(tau / SX(robot.tau_max)) + ca.sumsqr(lam) / weight**2 + SPEED_WEIGHT * speed) / N
+    val = weight * (ca.sumsqr(tau / SX(robot.tau_max)) + ca.sumsqr(lam) / mg**2 + SPEED_WEIGHT * speed) / N
     fun = ca.Function("baseline_cost", [ca.vertcat(v, tau, lam), SX.sym("p", 0)], [val])
     index = np.vstack([_cols(p, "v", range(N)), _cols(p, "tau", range(N)), _cols(p, "lam", range(N))])
     p.add_cost(CostBlock("baseline", fun, index, np.zeros((0, N))))

@@ -23,12 +23,6 @@ def trajectory_layout(robot: Robot, n_intervals: int, extra: tuple[tuple[str, in
     return VariableLayout(stage=stage, terminal=(("q", robot.nq), ("v", robot.nv)), n_stages=n_intervals)
 
 
-def pack_guess(layout: VariableLayout, guess: Guess) -> np.ndarray:
-    return layout.pack(
-        {"q": guess.q, "v": guess.v, "tau": guess.tau, "lam": guess.lam.reshape(guess.lam.shape[0], -1)}
-    )
-
-
 def hand_error(sc: Scenario, guess: Guess) -> float:
     """Largest distance [m] between the guess's hand and its targets: the inverse kinematics of
     the guess reaches every reachable target, so a large value means an unreachable target."""
@@ -39,39 +33,54 @@ def hand_error(sc: Scenario, guess: Guess) -> float:
     return float(max(errors, default=0.0))
 
 
-def build_problem1(
+def transcription(
+    name: str,
     task: Task,
     robot: Robot,
-    sym: SymbolicDynamics | None = None,
+    sym: SymbolicDynamics,
     guess: Guess | None = None,
+    extra: tuple[tuple[str, int], ...] = (),
 ) -> Problem:
-    """Transcribe ``task`` on ``robot`` (METHOD §2) into an inspectable :class:`Problem`.
+    """The system constraints shared by Problems 1 and 3 (METHOD §2), no objective.
 
     Groups: ``integration``, ``dynamics/base``, ``dynamics/joints``, ``contact/<foot>``,
-    ``friction/<foot>``, ``clearance/<foot>/...``, ``hand/position``, ``hand/orientation`` or
-    ``hand/axis``; variable bounds from the URDF. Objective per ``task.objective``.
+    ``friction/<foot>``, ``clearance/<foot>``, ``hand/position``, ``hand/orientation`` or
+    ``hand/axis``; variable bounds from the URDF. ``extra`` adds stage components.
     """
-    t0 = time.perf_counter()
-    sym = sym or SymbolicDynamics(robot)
     sc = resolve(task, robot)
     guess = guess or initial_guess(sc)
-    layout = trajectory_layout(robot, sc.n_intervals)
+    layout = trajectory_layout(robot, sc.n_intervals, extra)
     x = ca.MX.sym("x", layout.size)
+    values = {"q": guess.q, "v": guess.v, "tau": guess.tau, "lam": guess.lam.reshape(guess.lam.shape[0], -1)}
+    values.update({n: np.zeros((sc.n_intervals, size)) for n, size in extra})
     p = Problem(
-        name="problem1",
+        name=name,
         layout=layout,
         x=x,
         lbx=np.full(layout.size, -np.inf),
         ubx=np.full(layout.size, np.inf),
-        x0=pack_guess(layout, guess),
+        x0=layout.pack(values),
         meta={"scenario": sc, "sym": sym, "guess_hand_error_m": hand_error(sc, guess)},
     )
     blocks.add_dynamics(p, sym, sc)
     blocks.add_contacts(p, sym, sc)
     blocks.add_hand(p, sym, sc)
     blocks.add_bounds(p, sc)
+    return p
+
+
+def build_problem1(
+    task: Task,
+    robot: Robot,
+    sym: SymbolicDynamics | None = None,
+    guess: Guess | None = None,
+) -> Problem:
+    """NLP Problem 1: :func:`transcription` plus the task's objective (``baseline``: torques,
+    contact forces and a small joint-speed regularization; ``feasibility``: none)."""
+    t0 = time.perf_counter()
+    p = transcription("problem1", task, robot, sym or SymbolicDynamics(robot), guess)
     if task.objective == "baseline":
-        blocks.add_baseline_cost(p, sc)
+        blocks.add_baseline_cost(p, p.meta["scenario"])
     p.x0 = np.clip(p.x0, p.lbx, p.ubx)
     p.build_time_s = time.perf_counter() - t0
     return p

@@ -1,0 +1,166 @@
+"""NLP Problem 3: plan the trajectory that maximizes the SUF (METHOD §4).
+
+A composition: the system constraints of Problem 1 (:func:`~roloma.nlp.problem1.transcription`)
+plus, at every interval, the SUF block of Problem 2 (:func:`roloma.suf.suf_constraints`)
+written with the symbolic Jacobians ``J_s(q_k)``, ``J_e(q_k)`` and the decision variables
+``tau_k``, ``lambda_k``, ``rho_k`` and ``Kb_k``. Objective: ``max mean_k rho_k`` plus a small
+multiple of Problem 1's baseline cost (:data:`REGULARIZATION`), which keeps the directions
+that do not change the SUF (free wrist roll, joint speeds) well posed.
+
+The norms are in the exact squared form ``t^2 >= |u|^2`` with ``t >= 0`` (see
+:mod:`roloma.suf.block`): the same set as the cones, twice differentiable where ``u = 0`` (all
+gains start there), unlike ``|u|``. The ``t >= 0`` parts are already constraints of Problem 1
+(friction pyramid, torque bounds), so only the squared parts are added: per interval with four
+feet in stance, 18 equalities and 56 inequalities, as in the paper's Table II.
+
+Contact switching: the gain rows of a foot in swing are fixed to zero by their bounds.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from ..robot import Robot
+from ..suf import suf_constraints
+from ..symbolic import SymbolicDynamics
+from ..task import Task
+from . import blocks
+from .assembly import CostBlock, make_block
+from .guess import Guess
+from .problem import Problem
+from .problem1 import transcription
+
+SX = ca.SX
+
+#: Weight of Problem 1's baseline cost in Problem 3's objective (dimensionless; the SUF term
+#: is the mean SUF divided by the robot's weight, about 0.15 for the default robot).
+REGULARIZATION = 1e-2
+
+
+@dataclass(frozen=True)
+class WarmStart:
+    """Problem 3's starting point: a Problem 1 solution and its per-interval SUF (Problem 2).
+
+    ``rho`` (N,) [N] and ``Kb_lambda`` (N, 3 n_feet, 3) [N] come from the exact per-knot SOCPs.
+    """
+
+    guess: Guess
+    rho: NDArray[np.float64]
+    Kb_lambda: NDArray[np.float64]
+
+
+def _suf_block_function(robot: Robot, sym: SymbolicDynamics, frame: str, stance: tuple[bool, ...],
+                        normals: NDArray[np.float64], mu: float) -> tuple[ca.Function, tuple]:
+    """One interval's SUF rows as an SX function of ``z = [q, tau, lam, rho, Kb]``."""
+    nf = len(robot.feet)
+    q, tau, lam = SX.sym("q", robot.nq), SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * nf)
+    rho, kb = SX.sym("rho"), SX.sym("Kb", 3 * nf * 3)
+    Js_T = sym.stacked_jacobians(robot.feet)(q).T
+    Je_T = sym.point_jacobian(frame)(q).T
+    groups = suf_constraints(Js_T, Je_T, tau, lam, ca.reshape(kb, 3 * nf, 3), rho, stance, normals, mu,
+                             robot.tau_max, robot.feet)
+    keep = [g for g in groups if g.name != "suf/rho" and not g.name.endswith("/margin")]
+    mg = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
+    rows, names, off = [], [], 0
+    for g in keep:
+        rows.append(g.expr / _row_scale(g.name, mg, robot.tau_max))
+        names.append((g.name, slice(off, off + g.size)))
+        off += g.size
+    lb = np.concatenate([g.lb for g in keep])
+    ub = np.concatenate([g.ub for g in keep])
+    z = ca.vertcat(q, tau, lam, rho, kb)
+    return ca.Function("suf_" + "".join("1" if s else "0" for s in stance), [z, SX.sym("p", 0)], [ca.vertcat(*rows)]), (tuple(names), lb, ub)
+
+
+def _row_scale(name: str, mg: float, tau_max: NDArray[np.float64]) -> float | ca.DM:
+    """Scale of a SUF group, so that rows are O(1): the robot's weight [N] for the base rows,
+    its square for the squared friction cones, ``tau_max_j^2`` for the squared torque cones.
+    Positive scales leave the feasible set unchanged."""
+    if name == "suf/base":
+        return mg
+    if name.startswith("suf/friction/"):
+        return mg**2
+    if name == "suf/torque":
+        return ca.DM(np.repeat(tau_max, 2) ** 2)
+    raise ValueError(f"no scale for SUF group {name!r}")
+
+
+def add_suf(p: Problem, sym: SymbolicDynamics, frame: str) -> None:
+    """SUF blocks at every interval, one block per distinct stance pattern; ``rho >= 0`` and
+    the swing feet's gain rows fixed to zero by bounds."""
+    sc = p.meta["scenario"]
+    robot, L = sc.robot, p.layout
+    nf = len(robot.feet)
+    patterns: dict[tuple[bool, ...], list[int]] = {}
+    for k in range(L.n_stages):
+        patterns.setdefault(tuple(bool(s) for s in sc.interval_stance[k]), []).append(k)
+    for stance, knots in patterns.items():
+        fun, (names, lb, ub) = _suf_block_function(robot, sym, frame, stance, sc.normals, sc.task.friction_coefficient)
+        index = np.vstack([np.array([L.indices(n, k) for k in knots]).T for n in ("q", "tau", "lam", "rho", "Kb")])
+        label = "suf" if len(patterns) == 1 else "suf/" + "".join("1" if s else "0" for s in stance)
+        p.add(make_block(label, fun, index, lb=lb, ub=ub, row_names=names, knots=knots))
+        for k in knots:
+            kb = L.indices("Kb", k).reshape(3, 3 * nf).T  # (3 nf, 3), column-major like ca.reshape
+            for i in range(nf):
+                if not stance[i]:
+                    p.fix(kb[3 * i : 3 * i + 3, :].ravel(), 0.0)
+    for k in range(L.n_stages):
+        p.bound(L.indices("rho", k), 0.0, np.inf)
+
+
+#: Weight of the gains' regularization ``|Kb / (m g)|^2``: the gains of cones that are not
+#: active do not change the SUF, and without a little curvature their directions are flat.
+GAIN_REGULARIZATION = 1e-4
+
+
+def add_suf_objective(p: Problem) -> None:
+    """``mean_k (-rho_k / (m g) + GAIN_REGULARIZATION |Kb_k / (m g)|^2)`` (dimensionless)."""
+    sc = p.meta["scenario"]
+    robot, L = sc.robot, p.layout
+    weight = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
+    rho, kb = SX.sym("rho"), SX.sym("Kb", L.component_size("Kb"))
+    val = (-rho / weight + GAIN_REGULARIZATION * ca.sumsqr(kb) / weight**2) / L.n_stages
+    fun = ca.Function("suf_cost", [ca.vertcat(rho, kb), SX.sym("p", 0)], [val])
+    index = np.vstack([np.array([L.indices(n, k) for k in range(L.n_stages)]).T for n in ("rho", "Kb")])
+    p.add_cost(CostBlock("suf", fun, index, np.zeros((0, L.n_stages))))
+
+
+def build_problem3(
+    task: Task,
+    robot: Robot,
+    warm: WarmStart,
+    sym: SymbolicDynamics | None = None,
+    frame: str | None = None,
+    regularization: float = REGULARIZATION,
+) -> Problem:
+    """Problem 3 for ``task``, started at ``warm`` (a certified Problem 1 solution and its SUF).
+
+    Args:
+        frame: Where the SUF is maximized (default: the hand).
+        regularization: Weight of the baseline cost (0 for the paper's pure ``max sum rho``).
+    """
+    t0 = time.perf_counter()
+    sym = sym or SymbolicDynamics(robot)
+    frame = frame or robot.hand
+    robot.frame_id(frame)
+    nf = len(robot.feet)
+    p = transcription("problem3", task, robot, sym, warm.guess, extra=(("rho", 1), ("Kb", 9 * nf)))
+    sc = p.meta["scenario"]
+    p.meta["suf_frame"] = frame
+    add_suf(p, sym, frame)
+    add_suf_objective(p)
+    if regularization > 0:
+        blocks.add_baseline_cost(p, sc, weight=regularization)
+    rho = np.nan_to_num(np.asarray(warm.rho, dtype=float), nan=0.0)
+    kb = np.nan_to_num(np.asarray(warm.Kb_lambda, dtype=float), nan=0.0)
+    for k in range(sc.n_intervals):
+        p.x0[p.layout.indices("rho", k)] = rho[k]
+        p.x0[p.layout.indices("Kb", k)] = kb[k].flatten(order="F")
+    p.x0 = np.clip(p.x0, p.lbx, p.ubx)
+    p.build_time_s = time.perf_counter() - t0
+    return p
