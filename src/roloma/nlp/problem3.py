@@ -3,9 +3,10 @@
 A composition: the system constraints of Problem 1 (:func:`~roloma.nlp.problem1.transcription`)
 plus, at every interval, the SUF block of Problem 2 (:func:`roloma.suf.suf_constraints`)
 written with the symbolic Jacobians ``J_s(q_k)``, ``J_e(q_k)`` and the decision variables
-``tau_k``, ``lambda_k``, ``rho_k`` and ``Kb_k``. Objective: ``max mean_k rho_k`` plus a small
-multiple of Problem 1's baseline cost (:data:`REGULARIZATION`), which keeps the directions
-that do not change the SUF (free wrist roll, joint speeds) well posed.
+``tau_k``, ``lambda_k``, ``rho_k`` and ``Kb_k``. Objective: ``max sum_k rho_k`` plus a small
+multiple of Problem 1's baseline cost (:data:`REGULARIZATION`) and of the gains' squares
+(:data:`GAIN_REGULARIZATION`), which keep the directions that do not change the SUF (free
+wrist roll, joint speeds, gains of inactive cones) well posed.
 
 The norms are in the exact squared form ``t^2 >= |u|^2`` with ``t >= 0`` (see
 :mod:`roloma.suf.block`): the same set as the cones, twice differentiable where ``u = 0`` (all
@@ -37,9 +38,15 @@ from .problem1 import transcription
 
 SX = ca.SX
 
-#: Weight of Problem 1's baseline cost in Problem 3's objective (dimensionless; the SUF term
-#: is the mean SUF divided by the robot's weight, about 0.15 for the default robot).
-REGULARIZATION = 1e-2
+#: Smoothing of the cones in the default ``"smooth"`` form ``sqrt(|u|^2 + eps^2) <= t``, as a
+#: fraction of the row's scale (robot weight or torque limit): eps = 1e-4 m g (0.035 N for the
+#: default robot). It only shrinks the cones (conservative), so the optimizer's rho stays
+#: certified by the exact SOCP, which is at most ~eps larger.
+CONE_EPS = 1e-4
+
+#: Weight of Problem 1's baseline cost (a mean over intervals, ~0.3) per interval in Problem
+#: 3's objective, whose SUF term is ~1.2 per interval: the SUF dominates 80 to 1.
+REGULARIZATION = 5e-2
 
 
 @dataclass(frozen=True)
@@ -55,7 +62,7 @@ class WarmStart:
 
 
 def _suf_block_function(robot: Robot, sym: SymbolicDynamics, frame: str, stance: tuple[bool, ...],
-                        normals: NDArray[np.float64], mu: float) -> tuple[ca.Function, tuple]:
+                        normals: NDArray[np.float64], mu: float, cone_form: str) -> tuple[ca.Function, tuple]:
     """One interval's SUF rows as an SX function of ``z = [q, tau, lam, rho, Kb]``."""
     nf = len(robot.feet)
     q, tau, lam = SX.sym("q", robot.nq), SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * nf)
@@ -64,11 +71,19 @@ def _suf_block_function(robot: Robot, sym: SymbolicDynamics, frame: str, stance:
     Je_T = sym.point_jacobian(frame)(q).T
     groups = suf_constraints(Js_T, Je_T, tau, lam, ca.reshape(kb, 3 * nf, 3), rho, stance, normals, mu,
                              robot.tau_max, robot.feet)
+    by_name = {g.name: g for g in groups}
     keep = [g for g in groups if g.name != "suf/rho" and not g.name.endswith("/margin")]
     mg = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
     rows, names, off = [], [], 0
     for g in keep:
-        rows.append(g.expr / _row_scale(g.name, mg, robot.tau_max))
+        scale = _row_scale(g.name, mg, robot.tau_max)
+        if g.name == "suf/base" or cone_form == "squared":
+            expr = g.expr / (scale**2 if g.name != "suf/base" else scale)
+        else:  # t - sqrt(|u|^2 + eps^2) >= 0, with |u|^2 = t^2 - (t^2 - |u|^2)
+            t = by_name[g.name + "/margin"].expr
+            eps = CONE_EPS * scale
+            expr = (t - ca.sqrt(t * t - g.expr + eps * eps)) / scale
+        rows.append(expr)
         names.append((g.name, slice(off, off + g.size)))
         off += g.size
     lb = np.concatenate([g.lb for g in keep])
@@ -78,19 +93,17 @@ def _suf_block_function(robot: Robot, sym: SymbolicDynamics, frame: str, stance:
 
 
 def _row_scale(name: str, mg: float, tau_max: NDArray[np.float64]) -> float | ca.DM:
-    """Scale of a SUF group, so that rows are O(1): the robot's weight [N] for the base rows,
-    its square for the squared friction cones, ``tau_max_j^2`` for the squared torque cones.
-    Positive scales leave the feasible set unchanged."""
-    if name == "suf/base":
+    """Scale of a SUF group's rows [N or N m], so that rows are O(1): the robot's weight for
+    the base rows and the friction cones, ``tau_max_j`` for the torque cones. Positive scales
+    leave the feasible set unchanged."""
+    if name in ("suf/base",) or name.startswith("suf/friction/"):
         return mg
-    if name.startswith("suf/friction/"):
-        return mg**2
     if name == "suf/torque":
-        return ca.DM(np.repeat(tau_max, 2) ** 2)
+        return ca.DM(np.repeat(tau_max, 2))
     raise ValueError(f"no scale for SUF group {name!r}")
 
 
-def add_suf(p: Problem, sym: SymbolicDynamics, frame: str) -> None:
+def add_suf(p: Problem, sym: SymbolicDynamics, frame: str, cone_form: str = "smooth") -> None:
     """SUF blocks at every interval, one block per distinct stance pattern; ``rho >= 0`` and
     the swing feet's gain rows fixed to zero by bounds."""
     sc = p.meta["scenario"]
@@ -100,7 +113,7 @@ def add_suf(p: Problem, sym: SymbolicDynamics, frame: str) -> None:
     for k in range(L.n_stages):
         patterns.setdefault(tuple(bool(s) for s in sc.interval_stance[k]), []).append(k)
     for stance, knots in patterns.items():
-        fun, (names, lb, ub) = _suf_block_function(robot, sym, frame, stance, sc.normals, sc.task.friction_coefficient)
+        fun, (names, lb, ub) = _suf_block_function(robot, sym, frame, stance, sc.normals, sc.task.friction_coefficient, cone_form)
         index = np.vstack([np.array([L.indices(n, k) for k in knots]).T for n in ("q", "tau", "lam", "rho", "Kb")])
         label = "suf" if len(patterns) == 1 else "suf/" + "".join("1" if s else "0" for s in stance)
         p.add(make_block(label, fun, index, lb=lb, ub=ub, row_names=names, knots=knots))
@@ -118,13 +131,19 @@ def add_suf(p: Problem, sym: SymbolicDynamics, frame: str) -> None:
 GAIN_REGULARIZATION = 1e-4
 
 
+#: Scale of the SUF in the objective [N]. IPOPT's tolerances are absolute: with the mean SUF
+#: over the robot's weight (gradients ~1e-4 per knot) it crept for hundreds of iterations;
+#: one term ``-rho_k / RHO_SCALE`` per knot (gradient 0.02) converges in ~100 (wheel, 5 Hz).
+RHO_SCALE = 50.0
+
+
 def add_suf_objective(p: Problem) -> None:
-    """``mean_k (-rho_k / (m g) + GAIN_REGULARIZATION |Kb_k / (m g)|^2)`` (dimensionless)."""
+    """``sum_k (-rho_k / RHO_SCALE + GAIN_REGULARIZATION |Kb_k / (m g)|^2)`` (dimensionless)."""
     sc = p.meta["scenario"]
     robot, L = sc.robot, p.layout
     weight = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
     rho, kb = SX.sym("rho"), SX.sym("Kb", L.component_size("Kb"))
-    val = (-rho / weight + GAIN_REGULARIZATION * ca.sumsqr(kb) / weight**2) / L.n_stages
+    val = -rho / RHO_SCALE + GAIN_REGULARIZATION * ca.sumsqr(kb) / weight**2
     fun = ca.Function("suf_cost", [ca.vertcat(rho, kb), SX.sym("p", 0)], [val])
     index = np.vstack([np.array([L.indices(n, k) for k in range(L.n_stages)]).T for n in ("rho", "Kb")])
     p.add_cost(CostBlock("suf", fun, index, np.zeros((0, L.n_stages))))
@@ -137,12 +156,17 @@ def build_problem3(
     sym: SymbolicDynamics | None = None,
     frame: str | None = None,
     regularization: float = REGULARIZATION,
+    cone_form: str = "smooth",
 ) -> Problem:
     """Problem 3 for ``task``, started at ``warm`` (a certified Problem 1 solution and its SUF).
 
     Args:
         frame: Where the SUF is maximized (default: the hand).
         regularization: Weight of the baseline cost (0 for the paper's pure ``max sum rho``).
+        cone_form: ``"smooth"`` (default): ``t - sqrt(|u|^2 + eps^2) >= 0``, gradients of unit
+            size at every point, slightly conservative; ``"squared"``: the exact
+            ``t^2 - |u|^2 >= 0`` (with ``t >= 0`` from Problem 1), whose gradients vanish where
+            a cone is tight at zero margin.
     """
     t0 = time.perf_counter()
     sym = sym or SymbolicDynamics(robot)
@@ -152,10 +176,10 @@ def build_problem3(
     p = transcription("problem3", task, robot, sym, warm.guess, extra=(("rho", 1), ("Kb", 9 * nf)))
     sc = p.meta["scenario"]
     p.meta["suf_frame"] = frame
-    add_suf(p, sym, frame)
+    add_suf(p, sym, frame, cone_form)
     add_suf_objective(p)
     if regularization > 0:
-        blocks.add_baseline_cost(p, sc, weight=regularization)
+        blocks.add_baseline_cost(p, sc, weight=regularization * sc.n_intervals)
     rho = np.nan_to_num(np.asarray(warm.rho, dtype=float), nan=0.0)
     kb = np.nan_to_num(np.asarray(warm.Kb_lambda, dtype=float), nan=0.0)
     for k in range(sc.n_intervals):
