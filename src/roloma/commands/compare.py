@@ -1,0 +1,42 @@
+"""``roloma compare TASK``: baseline (Problem 1) vs proposed (Problem 3), SUF table and files."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "compare"
+HELP = "plan a task with the baseline cost and with Problem 3, and compare their SUF"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("task", help="preset name or .toml file")
+    parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz]")
+    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    parser.add_argument("--no-exact", action="store_true", help="skip the exact worst-case force")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..compare import compare
+    from ..task import load_task
+    from ..trajectory import save_trajectory
+
+    task = load_task(args.task)
+    if args.rate is not None:
+        task = task.with_rate(args.rate)
+    result = compare(task, exact=not args.no_exact)
+    print(result.format_table())
+    ok = True
+    for name, res in (("baseline", result.baseline), ("proposed", result.proposed)):
+        if res.success:
+            path = save_trajectory(res.trajectory, args.out / f"{task.name}_{name}.h5")
+            print(f"wrote {path}")
+        else:
+            ok = False
+            print(f"{name}: FAILED: {res.failure_reason()}")
+    if ok:
+        try:
+            from ..viz.plots import plot_suf_comparison  # noqa: F401  (viewing issue)
+        except ImportError:
+            pass
+    return 0 if ok else 1
