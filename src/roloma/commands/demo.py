@@ -48,4 +48,18 @@ def run(args: argparse.Namespace) -> int:
     traj.extras.update(analysis.to_extras())
     out = save_trajectory(traj, args.out / "wheel_p1.h5")
     print(f"\nwrote {out}")
+    return _report([out], args.out / "report", robot)
+
+
+def _report(paths: list[Path], out_dir: Path, robot) -> int:  # noqa: ANN001 - Robot
+    """The HTML report of the demo's trajectories (a list: more trajectories join it later)."""
+    from ..errors import MissingExtra
+    from ..viz import write_report
+
+    try:
+        index = write_report(paths, out_dir, robots={robot.name: robot})
+    except MissingExtra as exc:
+        print(f"roloma demo: report skipped: {exc}")
+        return 0
+    print(f"report: {index}")
     return 0

@@ -1,0 +1,45 @@
+"""``roloma report TRAJ.h5 [TRAJ2.h5 ...] --out DIR``: a folder to look at or send.
+
+Writes ``DIR/index.html`` with each trajectory's 3D animation (a self-contained meshcat
+page alongside, in an iframe), its plots (PNG) and a table of its numbers; see
+:mod:`roloma.viz.report`. Trajectory files are only read (a missing SUF is computed in
+memory). ``--live`` then serves the first trajectory in a live meshcat viewer until Enter.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "report"
+HELP = "write an HTML report (3D animation, plots, numbers) of one or more trajectory files"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("trajectories", type=Path, nargs="+", metavar="TRAJ.h5", help="trajectory files")
+    parser.add_argument("--out", type=Path, default=Path("out") / "report", help="output folder (default out/report)")
+    parser.add_argument("--meshes", choices=("compact", "full"), default="compact",
+                        help="robot meshes: simplified (a few MB per animation) or the URDF's own (~50 MB)")
+    parser.add_argument("--live", action="store_true",
+                        help="afterwards, open the first trajectory in a live meshcat viewer (until Enter)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    from ..viz import AnimationStyle, live_view, write_report
+
+    style = AnimationStyle(meshes=args.meshes)
+    index = write_report(args.trajectories, args.out, style=style, progress=False if args.quiet else None)
+    print(f"wrote {index}")
+    if args.live:
+        from ..robot import load_robot
+        from ..suf import analyze_trajectory
+        from ..trajectory import load_trajectory
+        from ..viz import series
+
+        traj = load_trajectory(args.trajectories[0])
+        robot = load_robot(traj.robot)
+        if not series.has_suf(traj):
+            traj.extras.update(analyze_trajectory(robot, traj).to_extras())
+        live_view(robot, traj, style)
+    return 0

@@ -1,0 +1,38 @@
+"""Seeing the results: 3D animations (meshcat), plots (matplotlib) and report folders.
+
+Public API (meshcat and matplotlib, the ``viz`` extra, are imported only when used)::
+
+    write_report(paths, out_dir) -> Path                       # index.html, plots, animations
+    write_animation(robot, traj, path, style=None) -> Path      # one self-contained HTML file
+    animation_html(robot, traj, style=None) -> str
+    live_view(robot, traj, style=None, seconds=None)           # meshcat server, always stopped
+    plot_suf(ax, trajs), plot_leg_faults(ax, traj), plot_support(ax, robot, traj),
+    plot_torques(ax, robot, traj), plot_contact_forces(ax, traj), plot_friction_margin(ax, traj)
+    task_object(task_text) -> TaskObject                       # wheel / lever geometry
+
+Modules: :mod:`.series` (time series from trajectory files), :mod:`.taskgeom` (the task
+object), :mod:`.meshes` (robot meshes), :mod:`.shapes`, :mod:`.scene` (meshcat windows),
+:mod:`.animation`, :mod:`.plots`, :mod:`.report`.
+"""
+
+from __future__ import annotations
+
+from .animation import AnimationStyle, animation_html, build_scene, live_view, write_animation
+from .errors import VizError
+from .plots import (
+    plot_contact_forces,
+    plot_friction_margin,
+    plot_leg_faults,
+    plot_support,
+    plot_suf,
+    plot_torques,
+)
+from .report import write_report
+from .taskgeom import TaskObject, parse_task_text, task_from_text, task_object
+
+__all__ = [
+    "AnimationStyle", "TaskObject", "VizError", "animation_html", "build_scene", "live_view",
+    "parse_task_text", "plot_contact_forces", "plot_friction_margin", "plot_leg_faults",
+    "plot_support", "plot_suf", "plot_torques", "task_from_text", "task_object", "write_animation",
+    "write_report",
+]
