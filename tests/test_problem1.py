@@ -107,9 +107,12 @@ def test_presets_solve_and_pass_the_certificate(name, robot, sym) -> None:
     assert np.abs(traj.v[0]).max() == 0 and np.abs(traj.v[-1]).max() == 0
     if name == "hind_foot_lift":
         sc = result.problem.meta["scenario"]
-        c = sc.clearances[0]
+        c = max(sc.clearances, key=lambda c: c.height_m)
         foot_z = robot.foot_positions(traj.q[c.knot])[c.foot, 2]
         assert foot_z >= c.height_m - 1e-6  # the foot really lifts (Pinocchio FK)
+        swing = [cl.knot for cl in sc.clearances]
+        heights = np.array([robot.foot_positions(traj.q[k])[c.foot, 2] for k in swing])
+        assert np.all(heights >= -1e-6) and np.all(heights <= c.max_height_m + 1e-6)  # above ground, below ceiling
         assert np.all(traj.contact_forces[~sc.interval_stance] == 0)
 
 

@@ -169,12 +169,6 @@ def test_from_urdf_bad_inputs(tmp_path: Path, tiny_path: Path) -> None:
         Robot.from_urdf(tiny_path, feet=TINY_FEET, hand="hand", srdf_path=srdf)
 
 
-@pytest.mark.xfail(
-    strict=True,
-    raises=AttributeError,
-    reason="robot.py lists the SRDF states with referenceConfigurations.keys(), which Pinocchio's "
-    "StdMap binding lacks; fix: sorted(entry.key() for entry in model.referenceConfigurations)",
-)
 def test_unknown_srdf_state_lists_known_states(tmp_path: Path, tiny_path: Path) -> None:
     srdf = tmp_path / "tiny.srdf"
     srdf.write_text(TINY_SRDF)

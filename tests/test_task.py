@@ -57,7 +57,9 @@ def test_custom_task_file(robots) -> None:
     sc = resolve(task, robots["anymal_kinova"])
     lf = robots["anymal_kinova"].feet.index("LF_FOOT")
     assert not sc.schedule[:, lf].all() and sc.schedule[0, lf] and sc.schedule[-1, lf]
-    assert len(sc.clearances) == 1 and sc.clearances[0].height_m == pytest.approx(0.04)
+    mid = [c for c in sc.clearances if c.height_m > 0]
+    assert len(mid) == 1 and mid[0].height_m == pytest.approx(0.04)
+    assert all(c.height_m == 0.0 for c in sc.clearances if c is not mid[0])  # above ground elsewhere
     assert sc.hand_targets[0].position == pytest.approx([0.90, 0.0, 0.85])
 
 

@@ -138,6 +138,6 @@ def certify(
     viol["boundary velocity"] = float(max(np.abs(v[0]).max(), np.abs(v[-1]).max()))
     for c in clearances:
         height = float(normals[c.foot] @ (placements[c.knot][c.foot] - c.plane_point))
-        viol["clearance"] = max(viol["clearance"], c.height_m - height)
+        viol["clearance"] = max(viol["clearance"], c.height_m - height, height - c.max_height_m)
     viol = {k: max(0.0, val) for k, val in viol.items()}
     return Certificate(viol, tolerance, units)

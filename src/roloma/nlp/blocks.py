@@ -56,7 +56,8 @@ def add_dynamics(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
 def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
     """``contact/<foot>``: stance feet at their stance positions; ``friction/<foot>``: stance
     forces in the inner pyramid (linear); swing forces fixed to zero by bounds;
-    ``clearance/<foot>``: swing height along the ground normal at mid-swing."""
+    ``clearance/<foot>``: swing feet above the ground at every swing knot, by the task's
+    swing height at mid-swing, below a ceiling (:class:`~roloma.nlp.scenario.SwingClearance`)."""
     robot = sc.robot
     mu = sc.task.friction_coefficient
     q = SX.sym("q", robot.nq)
@@ -81,7 +82,8 @@ def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
             params = np.array([np.concatenate([c.plane_point, sc.normals[i]]) for c in cl]).T
             ks = [c.knot for c in cl]
             lb = np.array([[c.height_m for c in cl]])
-            p.add(make_block(f"clearance/{foot}", cfun, _cols(p, "q", ks), params, lb=lb, ub=np.inf, knots=ks))
+            ub = np.array([[c.max_height_m for c in cl]])
+            p.add(make_block(f"clearance/{foot}", cfun, _cols(p, "q", ks), params, lb=lb, ub=ub, knots=ks))
 
 
 def add_hand(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
@@ -142,15 +144,19 @@ SPEED_WEIGHT = 1e-2
 
 
 def add_baseline_cost(p: Problem, sc: Scenario, weight: float = 1.0) -> None:
-    """``weight`` times the mean over intervals of ``|tau / tau_max|^2 + |lambda / (m g)|^2 +
-    w |qdot / qdot_max|^2`` (dimensionless; ``w =`` :data:`SPEED_WEIGHT`)."""
+    """``weight`` times the sum over intervals of ``|tau / tau_max|^2 + |lambda / (m g)|^2 +
+    w |qdot / qdot_max|^2`` (dimensionless; ``w =`` :data:`SPEED_WEIGHT`).
+
+    A sum, not a mean: IPOPT's tolerances are absolute, and the mean's gradients shrink with
+    the number of knots (the lever at 10 Hz took 179 iterations with the mean, 30 with the sum).
+    """
     robot, L = sc.robot, p.layout
     N = L.n_stages
     mg = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
     v = SX.sym("v", robot.nv)
     tau, lam = SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * len(robot.feet))
     speed = ca.sumsqr(v[robot.layout.joints] / SX(robot.v_max))
-    val = weight * (ca.sumsqr(tau / SX(robot.tau_max)) + ca.sumsqr(lam) / mg**2 + SPEED_WEIGHT * speed) / N
+    val = weight * (ca.sumsqr(tau / SX(robot.tau_max)) + ca.sumsqr(lam) / mg**2 + SPEED_WEIGHT * speed)
     fun = ca.Function("baseline_cost", [ca.vertcat(v, tau, lam), SX.sym("p", 0)], [val])
     index = np.vstack([_cols(p, "v", range(N)), _cols(p, "tau", range(N)), _cols(p, "lam", range(N))])
     p.add_cost(CostBlock("baseline", fun, index, np.zeros((0, N))))

@@ -44,8 +44,8 @@ SX = ca.SX
 #: certified by the exact SOCP, which is at most ~eps larger.
 CONE_EPS = 1e-4
 
-#: Weight of Problem 1's baseline cost (a mean over intervals, ~0.3) per interval in Problem
-#: 3's objective, whose SUF term is ~1.2 per interval: the SUF dominates 80 to 1.
+#: Weight of Problem 1's baseline cost (~0.3 per interval) in Problem 3's objective, whose
+#: SUF term is ~1.2 per interval: the SUF dominates 80 to 1.
 REGULARIZATION = 5e-2
 
 
@@ -179,7 +179,7 @@ def build_problem3(
     add_suf(p, sym, frame, cone_form)
     add_suf_objective(p)
     if regularization > 0:
-        blocks.add_baseline_cost(p, sc, weight=regularization * sc.n_intervals)
+        blocks.add_baseline_cost(p, sc, weight=regularization)
     rho = np.nan_to_num(np.asarray(warm.rho, dtype=float), nan=0.0)
     kb = np.nan_to_num(np.asarray(warm.Kb_lambda, dtype=float), nan=0.0)
     for k in range(sc.n_intervals):

@@ -17,14 +17,22 @@ from ..robot import Robot
 from ..task import HandTarget, Task
 
 
+#: Highest a swing foot may go above the plane it left [m] (nothing else bounds a swing leg,
+#: whose motion costs almost no torque).
+SWING_CEILING_M = 0.30
+
+
 @dataclass(frozen=True)
 class SwingClearance:
-    """At ``knot``, foot ``foot`` must be at least ``height_m`` above its stance plane."""
+    """At ``knot``, foot ``foot`` is between ``height_m`` and ``max_height_m`` above the plane
+    through ``plane_point`` (along the ground normal): ``height_m`` is the task's swing height
+    at mid-swing and 0 (above the ground) at the other swing knots."""
 
     foot: int
     knot: int
     height_m: float
     plane_point: NDArray[np.float64]
+    max_height_m: float = SWING_CEILING_M
 
 
 @dataclass(frozen=True)
@@ -99,18 +107,28 @@ def resolve(task: Task, robot: Robot) -> Scenario:
                     phase += 1
                     if phase > 0:
                         current = np.asarray(extra[phase - 1]) if phase - 1 < len(extra) else current
-                    if swing_start is not None and task.swing_height_m > 0:
-                        clearances.append(
-                            SwingClearance(i, (swing_start + k) // 2, task.swing_height_m, current.copy())
-                        )
+                    if swing_start is not None:
+                        clearances.extend(_swing_conditions(i, swing_start, k, task.swing_height_m, lifted_from))
                         swing_start = None
                 targets[k, i] = current
             elif k > 0 and schedule[k - 1, i]:
                 swing_start = k
+                lifted_from = current.copy()
     hand0 = robot.frame_placement(q0, robot.hand)
     hand_targets = tuple(_resolve_hand(t, hand0.translation) for t in _resolved_segments(task, hand0.translation))
     normals = np.tile(task.ground_normal, (nf, 1))
     return Scenario(task, robot, q0, schedule, targets, normals, hand_targets, tuple(clearances))
+
+
+def _swing_conditions(foot: int, first: int, landing: int, height_m: float,
+                      plane_point: NDArray[np.float64]) -> list[SwingClearance]:
+    """Every swing knot in ``[first, landing)`` above the ground, the middle one by
+    ``height_m``, all below :data:`SWING_CEILING_M`."""
+    middle = (first + landing) // 2
+    return [
+        SwingClearance(foot, k, height_m if k == middle else 0.0, plane_point, max(SWING_CEILING_M, 2.0 * height_m))
+        for k in range(first, landing)
+    ]
 
 
 def _resolved_segments(task: Task, hand0: NDArray[np.float64]) -> list[HandTarget]:
