@@ -43,8 +43,8 @@ def test_analyze_writes_results(robot, traj_file, tmp_path, capsys):
     assert np.all(traj.extras[f"{hand}/exact"] >= traj.extras[f"{hand}/rho"] - 1e-6)
     k_lambda = traj.extras[f"{hand}/K_lambda"]
     assert k_lambda.shape == (4, 12, 3) and np.all(k_lambda[1, 0:3] == 0.0)
-    status = [s.decode() for s in traj.extras[f"{hand}/status"]]
-    limiting = [s.decode() for s in traj.extras["suf/base/limiting"]]
+    status = list(traj.extras[f"{hand}/status"])
+    limiting = list(traj.extras["suf/base/limiting"])
     assert status == ["Solved"] * 4 and all(name.startswith(("friction/", "torque/")) for name in limiting)
     for foot in robot.feet:
         assert traj.extras[f"suf/leg_fault/{foot}/rho"].shape == (4,)

@@ -116,3 +116,18 @@ def test_unknown_preset_lists_presets() -> None:
         preset_task("valve")
     with pytest.raises(TaskError, match="params"):
         preset_task("wheel", diameter=3)
+
+
+@pytest.mark.parametrize("name", sorted(PRESETS))
+def test_task_text_in_trajectory_files_rebuilds_the_task(name: str, robots) -> None:
+    import tomllib
+
+    from roloma.planner import task_to_text
+    from roloma.task import task_from_dict
+
+    task = preset_task(name, rate_hz=20)
+    again = task_from_dict(tomllib.loads(task_to_text(task)))
+    assert again.params == task.params and again.n_knots == task.n_knots
+    robot = robots["anymal_kinova"]
+    a, b = resolve(task, robot).hand_targets, resolve(again, robot).hand_targets
+    assert all(np.allclose(x.position, y.position) for x, y in zip(a, b))

@@ -156,8 +156,13 @@ def test_missing_suf_and_bad_labels_raise_viz_errors(robot):
 def test_task_text_with_numpy_reprs_rebuilds_the_preset_geometry():
     wheel = preset_task("wheel", center=(0.8, 0.1, 0.65), radius_m=0.2)
     text = task_to_text(wheel)
-    assert "np.float64(" in text  # what the planner writes today
+    import tomllib
+
+    assert tomllib.loads(text)["params"]["center"] == [0.8, 0.1, 0.65]  # the planner writes TOML
     assert parse_task_text(text)["params"]["center"] == [0.8, 0.1, 0.65]
+    # files written before the planner wrote plain TOML hold NumPy reprs: still readable
+    old = text.replace("radius_m = 0.2", "radius_m = np.float64(0.2)")
+    assert parse_task_text(old)["params"]["radius_m"] == pytest.approx(0.2)
     obj = task_object(text)
     assert obj.kind == "wheel"
     np.testing.assert_allclose(obj.center, [0.8, 0.1, 0.65])

@@ -26,9 +26,12 @@ Root attributes: ``schema`` ("roloma-trajectory"), ``schema_version`` (1), ``rob
 ``urdf_sha256``, ``friction_coefficient``, ``task`` (TOML text), ``problem`` (1, 2 or 3),
 ``solver`` (JSON), ``certificate`` (JSON), ``success`` (bool).
 
-Later analyses add groups (e.g. ``suf/<frame>/rho``) that older readers ignore; rewriting a
-file keeps every group it does not own. Files are written to a temporary file in the same
-folder and renamed, so an interrupted write never leaves a half-written file.
+Later analyses add groups (e.g. ``suf/<frame>/rho``) that older readers ignore. Rewriting a
+file keeps every group it does not own as long as the trajectory data are unchanged (root
+attribute ``data_sha256``, :func:`data_fingerprint`); if the data changed, those groups are
+stale and dropped. String datasets read back as ``str`` object arrays and are written with
+HDF5's string type. Files are written to a temporary file in the same folder and renamed, so
+an interrupted write never leaves a half-written file.
 """
 
 from __future__ import annotations
@@ -133,6 +136,28 @@ class Trajectory:
             raise TrajectoryFileError("'t' must be strictly increasing")
 
 
+def data_fingerprint(traj: Trajectory) -> str:
+    """SHA-256 of the trajectory data that analyses depend on (motion, torques, forces,
+    schedule, ground, friction); analyses stored with a different fingerprint are stale."""
+    h = hashlib.sha256()
+    for arr in (traj.t, traj.q, traj.v, traj.tau, traj.contact_forces, traj.contact_schedule,
+                traj.contact_normals, traj.hand_force, np.array([traj.friction_coefficient])):
+        h.update(np.ascontiguousarray(arr).tobytes())
+    return h.hexdigest()
+
+
+def _write_dataset(f: Any, key: str, value: Any) -> None:
+    import h5py
+
+    arr = np.asarray(value)
+    if arr.dtype.kind in ("O", "U", "S"):
+        flat = [v.decode() if isinstance(v, bytes) else str(v) for v in arr.ravel()]
+        data = np.array(flat, dtype=object).reshape(arr.shape)
+        f.create_dataset(key, data=data, dtype=h5py.string_dtype())
+    else:
+        f[key] = arr
+
+
 def urdf_sha256(path: str | os.PathLike) -> str:
     """SHA-256 of a URDF file's bytes (the robot's identity in trajectory files)."""
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
@@ -172,13 +197,16 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
     layout = ConfigLayout(n_joints=len(traj.joint_names))
     q_pin = np.array([layout.q_to_pinocchio(q) for q in traj.q])
 
+    fingerprint = data_fingerprint(traj)
+
     def write(tmp: Path) -> None:
         with h5py.File(tmp, "w") as f:
             if path.exists():
                 with h5py.File(path, "r") as old:
-                    for key in old:
-                        if key not in _OWNED:
-                            old.copy(old[key], f, name=key)
+                    if old.attrs.get("data_sha256") == fingerprint:
+                        for key in old:
+                            if key not in _OWNED:
+                                old.copy(old[key], f, name=key)
             str_dt = h5py.string_dtype()
             f["t"] = traj.t
             f["q"] = q_pin
@@ -195,7 +223,8 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
             for key, value in traj.extras.items():
                 if key in f:
                     del f[key]
-                f[key] = value
+                _write_dataset(f, key, value)
+            f.attrs["data_sha256"] = fingerprint
             f.attrs["schema"] = SCHEMA
             f.attrs["schema_version"] = SCHEMA_VERSION
             f.attrs["robot"] = traj.robot
@@ -251,7 +280,10 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
 
         def collect(name: str, obj: Any) -> None:
             if isinstance(obj, h5py.Dataset) and name.split("/")[0] not in _OWNED:
-                extras[name] = obj[()]
+                if h5py.check_string_dtype(obj.dtype) is not None:
+                    extras[name] = np.array(obj.asstr()[()], dtype=object)
+                else:
+                    extras[name] = obj[()]
 
         f.visititems(collect)
         traj = Trajectory(

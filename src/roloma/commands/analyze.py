@@ -34,8 +34,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import numpy as np
-
     from ..errors import TrajectoryFileError
     from ..robot import load_robot
     from ..suf import analyze_trajectory, check_trajectory
@@ -51,36 +49,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"roloma analyze: warning: {warning}", file=sys.stderr)
     analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,
                                   exact=args.exact, processes=args.processes, exact_tol_N=args.exact_tol)
-    traj.extras = {key: _writable(value) for key, value in traj.extras.items()}
     traj.extras.update(analysis.to_extras())
-    traj.extras["suf/source_sha256"] = np.array(trajectory_fingerprint(traj), dtype=object)
     out = save_trajectory(traj, args.out or args.trajectory)
     print(analysis.format_table())
     print(f"wrote {', '.join(sorted({k.rsplit('/', 1)[0] for k in analysis.to_extras()}))} to {out}")
     return 0
-
-
-def trajectory_fingerprint(traj) -> str:  # noqa: ANN001 - Trajectory
-    """SHA-256 of the data the SUF depends on (to tell stale ``suf/`` results)."""
-    import hashlib
-
-    import numpy as np
-
-    h = hashlib.sha256()
-    for arr in (traj.q, traj.tau, traj.contact_forces, traj.contact_schedule, traj.contact_normals,
-                np.array([traj.friction_coefficient])):
-        h.update(np.ascontiguousarray(arr).tobytes())
-    return h.hexdigest()
-
-
-def _writable(value):  # noqa: ANN001, ANN202
-    """Extras read back from a file hold strings as object arrays of bytes, which h5py cannot
-    write back as they are: give them h5py's string dtype."""
-    import h5py
-    import numpy as np
-
-    arr = np.asarray(value)
-    if arr.dtype == object:
-        decoded = [v.decode() if isinstance(v, bytes) else str(v) for v in arr.ravel()]
-        return np.array(decoded, dtype=h5py.string_dtype()).reshape(arr.shape)
-    return value
