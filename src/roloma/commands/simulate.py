@@ -1,0 +1,109 @@
+"""``roloma simulate TRAJ.h5``: closed-loop playback in MuJoCo and, with ``--push``, push tests.
+
+Playback: the plan is tracked by feed-forward torque plus joint PD at 400 Hz on a MuJoCo model
+written from the Pinocchio model; the report gives hand, base and joint tracking errors and
+whether a stance foot slipped or lifted. ``--push`` holds one knot (default: the knot of the
+smallest predicted SUF), ramps a force at the hand along each of ``--directions`` Fibonacci
+directions plus three horizontal pulls until the robot fails, and compares the smallest force
+at failure (the empirical SUF) with the predicted SUF (``suf/<hand>/rho`` of the file, or
+computed). Results go to ``DIR/<stem>_sim.json`` and, with ``--push``, the plot
+``DIR/<stem>_push.png``.
+"""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+NAME = "simulate"
+HELP = "play a trajectory in closed loop in MuJoCo; --push: measure the force the hand can take"
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("trajectory", type=Path, metavar="TRAJ.h5", help="trajectory file")
+    parser.add_argument("--push", action="store_true", help="also run the push test")
+    parser.add_argument("--directions", type=int, default=26, metavar="N",
+                        help="Fibonacci-sphere push directions (plus 3 horizontal pulls; default 26)")
+    parser.add_argument("--knot", type=int, default=None, metavar="K",
+                        help="knot to hold for the push test (default: the knot of the smallest SUF)")
+    parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR", help="output folder (default out)")
+    parser.add_argument("--processes", type=int, default=2, help="worker processes for the pushes (default 2)")
+    parser.add_argument("--ramp", type=float, default=25.0, metavar="N_PER_S",
+                        help="force ramp rate [N/s] (default 25)")
+    parser.add_argument("--max-force", type=float, default=400.0, metavar="N",
+                        help="stop a push without failure at this force [N] (default 400)")
+    parser.add_argument("--feedback", choices=("drive", "hold"), default="drive",
+                        help="drive (default): references updated at 400 Hz, PD at every physics step; "
+                             "hold: the whole torque computed at 400 Hz and held")
+    parser.add_argument("--kp", type=float, nargs=2, default=None, metavar=("LEG", "ARM"),
+                        help="PD position gains [N m/rad] of leg and arm joints "
+                             "(default: 1000 1000 for drive, 300 300 for hold)")
+    parser.add_argument("--kd", type=float, nargs=2, default=None, metavar=("LEG", "ARM"),
+                        help="PD velocity gains [N m s/rad] of leg and arm joints "
+                             "(default: 10 10 for drive, 6 6 for hold)")
+    parser.add_argument("--no-playback", action="store_true", help="skip the playback (push test only)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    import sys
+
+    import numpy as np
+
+    from ..errors import TrajectoryFileError
+    from ..robot import load_robot
+    from ..sim.controller import DEFAULT_GAINS, PdGains
+    from ..sim.errors import SimError, import_mujoco
+    from ..suf import check_trajectory
+    from ..trajectory import load_trajectory
+
+    import_mujoco()  # fail early with the name of the extra
+    traj = load_trajectory(args.trajectory)
+    if not traj.robot:
+        raise TrajectoryFileError(f"{args.trajectory}: attribute 'robot' is empty; cannot pick the model")
+    if args.directions < 1:
+        raise SimError(f"--directions must be >= 1, got {args.directions}")
+    robot = load_robot(traj.robot)
+    for warning in check_trajectory(robot, traj):
+        print(f"roloma simulate: warning: {warning}", file=sys.stderr)
+    if not traj.success:
+        print("roloma simulate: warning: the trajectory file says success = false", file=sys.stderr)
+
+    defaults = DEFAULT_GAINS[args.feedback]
+    kp = args.kp or (defaults["leg"][0], defaults["arm"][0])
+    kd = args.kd or (defaults["leg"][1], defaults["arm"][1])
+    stem = args.trajectory.stem
+    payload: dict = {"trajectory": args.trajectory.name, "problem": traj.problem, "feedback": args.feedback,
+                     "gains": {"kp_leg_arm": list(kp), "kd_leg_arm": list(kd)}}
+
+    if not args.no_playback:
+        from ..sim.playback import PlaybackSettings, play_trajectory
+
+        gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[0], feedback=args.feedback)
+        report = play_trajectory(robot, traj, PlaybackSettings(gains=gains, feedback=args.feedback))
+        print(report.summary())
+        payload["playback"] = report.to_dict()
+
+    if args.push:
+        from ..sim.experiment import predicted_suf, push_test, save_plot
+        from ..sim.push import PushSettings
+
+        rho, _ = predicted_suf(robot, traj)
+        knot = int(np.argmin(rho)) if args.knot is None else args.knot
+        gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[knot], feedback=args.feedback)
+        settings = PushSettings(ramp_N_s=args.ramp, max_force_N=args.max_force, gains=gains, feedback=args.feedback)
+        result = push_test(robot, traj, knot=knot, n_directions=args.directions, settings=settings,
+                           processes=args.processes, progress=not args.quiet, label=stem)
+        print(result.summary())
+        payload["push"] = result.to_dict()
+        plot = save_plot(result, args.out / f"{stem}_push.png")
+        print(f"wrote {plot}")
+
+    from ..sim.experiment import json_default
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    out = args.out / f"{stem}_sim.json"
+    out.write_text(json.dumps(payload, indent=2, default=json_default))
+    print(f"wrote {out}")
+    return 0
