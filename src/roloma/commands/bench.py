@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 NAME = "bench"
-HELP = "benchmarks: building blocks (ID and its Jacobian: CasADi VM, compiled C, Pinocchio)"
+HELP = "benchmarks: NLP Problems 1-3 vs the paper's Tables I and II; building blocks"
 
 
 @dataclass(frozen=True)
@@ -48,12 +48,34 @@ def _format_blocks(result: dict[str, Any]) -> str:
     return format_blocks(result)
 
 
+def _run_nlp(args: argparse.Namespace) -> dict[str, Any]:
+    from ..benchmarks.nlp import run_nlp
+
+    if args.quick:
+        return run_nlp(rates=(25.0,), n_instances=1, paper=not args.no_paper, paper_p3=args.paper_p3,
+                       scaling_rates=(10.0, 25.0))
+    return run_nlp(rates=tuple(args.rates), n_instances=args.instances, seed=args.seed,
+                   paper=not args.no_paper, paper_p3=args.paper_p3, scaling_rates=tuple(args.scaling_rates))
+
+
+def _format_nlp(result: dict[str, Any]) -> str:
+    from ..benchmarks.nlp import format_nlp
+
+    return format_nlp(result)
+
+
 SECTIONS: tuple[Section, ...] = (
     Section(
         name="blocks",
         help="inverse dynamics and its full Jacobian: CasADi VM vs compiled C vs Pinocchio",
         run=_run_blocks,
         format=_format_blocks,
+    ),
+    Section(
+        name="nlp",
+        help="wheel task: Problems 1, 2, 3 beside the paper's Tables I and II and a paper-faithful configuration",
+        run=_run_nlp,
+        format=_format_nlp,
     ),
 )
 
@@ -65,6 +87,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robot", default="anymal_kinova", help="registry name of the robot")
     parser.add_argument("--repeats", type=int, default=200, help="timing samples (the median is reported)")
     parser.add_argument("--json", type=Path, metavar="FILE", help="also write the results as JSON")
+    nlp = parser.add_argument_group("nlp")
+    nlp.add_argument("--rates", type=float, nargs="+", default=[50.0, 100.0], help="knot rates [Hz]")
+    nlp.add_argument("--instances", type=int, default=3, help="random base poses per rate")
+    nlp.add_argument("--seed", type=int, default=0, help="seed of the instances")
+    nlp.add_argument("--scaling-rates", type=float, nargs="+", default=[25.0, 50.0, 100.0, 200.0])
+    nlp.add_argument("--no-paper", action="store_true", help="skip the paper-faithful configuration")
+    nlp.add_argument("--paper-p3", action="store_true", help="also Problem 3 with L-BFGS (slow)")
+    nlp.add_argument("--quick", action="store_true", help="one instance at 25 Hz (a smoke run)")
     blocks = parser.add_argument_group("blocks")
     blocks.add_argument("--batch", type=int, default=100, help="evaluations per Function.map call")
     blocks.add_argument(

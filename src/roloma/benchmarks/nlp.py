@@ -1,0 +1,175 @@
+"""NLP benchmarks: the wheel task's Problems 1, 2, 3 timed beside the paper's Table I, sizes
+beside Table II, the paper-faithful configuration in the same run, a scaling table and memory.
+
+Instances: random base translations (±``translation_m`` in x and y) and yaws (±``yaw_deg``)
+relative to the wheel, from a fixed seed, as the paper's averages were made. Every solve is
+certified (Pinocchio re-check, and for Problem 3 the SOCP re-check of rho); a solve that fails
+its certificate is counted as a failure, whatever its time.
+
+Configurations:
+
+* ``ours``: exact Hessian assembled from per-knot symbolic blocks compiled to C, MUMPS (AMD);
+  Problem 2 as per-knot Clarabel SOCPs; Problem 3 warm-started from Problems 1 and 2.
+* ``paper``: the same transcription with IPOPT's L-BFGS Hessian (the paper used Knitro with
+  L-BFGS); Problem 2 as one NLP over all knots (IPOPT, exact Hessian); Problem 3 with L-BFGS
+  (only with ``paper_p3``, it takes long).
+"""
+
+from __future__ import annotations
+
+import resource
+import time
+from dataclasses import replace
+from typing import Any
+
+import numpy as np
+
+
+def instances(n: int, seed: int, translation_m: float = 0.05, yaw_deg: float = 10.0) -> list[dict[str, float]]:
+    rng = np.random.default_rng(seed)
+    return [
+        {"base_x": float(rng.uniform(-translation_m, translation_m)),
+         "base_y": float(rng.uniform(-translation_m, translation_m)),
+         "base_yaw_deg": float(rng.uniform(-yaw_deg, yaw_deg))}
+        for _ in range(n)
+    ]
+
+
+def _wheel(rate_hz: float, inst: dict[str, float]):  # noqa: ANN202
+    from ..presets import preset_task
+
+    return preset_task("wheel", rate_hz=rate_hz, base_xy=(inst["base_x"], inst["base_y"]),
+                       base_yaw_deg=inst["base_yaw_deg"])
+
+
+def _stats(times: list[float]) -> dict[str, float]:
+    arr = np.array(times, dtype=float)
+    return {"mean": float(arr.mean()) if arr.size else float("nan"),
+            "std": float(arr.std()) if arr.size > 1 else 0.0, "n": int(arr.size)}
+
+
+def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed: int = 0,
+            paper: bool = True, paper_p3: bool = False, scaling_rates: tuple[float, ...] = (25.0, 50.0, 100.0, 200.0),
+            max_iter: int = 500) -> dict[str, Any]:
+    """Run the benchmark; returns a JSON-serializable dict (see :func:`format_nlp`)."""
+    from tqdm import tqdm
+
+    from ..nlp.problem import SolverOptions
+    from ..planner import plan
+    from ..robot import load_robot
+    from ..suf import analyze_trajectory, suf_single_nlp
+    from ..symbolic import SymbolicDynamics
+
+    robot = load_robot()
+    sym = SymbolicDynamics(robot)
+    ours = SolverOptions(max_iter=max_iter)
+    lbfgs = SolverOptions(max_iter=max(max_iter, 3000), hessian="limited-memory")
+    out: dict[str, Any] = {"robot": robot.name, "instances": instances(n_instances, seed), "seed": seed,
+                           "rates": {}, "scaling": {}}
+    t_cold = time.perf_counter()
+    plan(_wheel(rates[0], out["instances"][0]), robot, problem=1, options=ours, sym=sym)  # compiles, or loads the cache
+    out["cold_start_s"] = time.perf_counter() - t_cold
+    total = len(rates) * n_instances
+    bar = tqdm(total=total, desc="bench: wheel instances", unit="instance")
+    for rate in rates:
+        rec: dict[str, Any] = {k: [] for k in ("p1", "p2", "p3", "p1_paper", "p2_paper", "p3_paper")}
+        fails: dict[str, int] = {k: 0 for k in rec}
+        sizes: dict[str, Any] = {}
+        iters: dict[str, list[int]] = {"p1": [], "p3": [], "p1_paper": [], "p3_paper": []}
+        for inst in out["instances"]:
+            task = _wheel(rate, inst)
+            r1 = plan(task, robot, problem=1, options=ours, sym=sym)
+            sizes["p1"] = r1.solution.sizes.as_dict() if r1.solution.sizes else {}
+            (rec["p1"] if r1.success else []).append(r1.solution.solve_time_s)
+            fails["p1"] += 0 if r1.success else 1
+            iters["p1"].append(r1.solution.iterations)
+            if r1.success:
+                t0 = time.perf_counter()
+                analysis = analyze_trajectory(robot, r1.trajectory)
+                rec["p2"].append(time.perf_counter() - t0)
+                fails["p2"] += int(np.sum(~np.isfinite(analysis.frames[robot.hand].rho)) > 0)
+                r3 = plan(task, robot, problem=3, options=ours, sym=sym, baseline=r1)
+                sizes["p3"] = r3.solution.sizes.as_dict() if r3.solution.sizes else {}
+                (rec["p3"] if r3.success else []).append(r3.solution.solve_time_s)
+                fails["p3"] += 0 if r3.success else 1
+                iters["p3"].append(r3.solution.iterations)
+                if paper:
+                    nlp2 = suf_single_nlp(robot, r1.trajectory)
+                    ok2 = bool(np.allclose(nlp2.rho, analysis.frames[robot.hand].rho, rtol=1e-3, atol=1e-2))
+                    (rec["p2_paper"] if ok2 else []).append(nlp2.solve_time_s)
+                    fails["p2_paper"] += 0 if ok2 else 1
+                    sizes["p2"] = getattr(nlp2, "sizes", {}) or {}
+                    if paper_p3:
+                        r3p = plan(task, robot, problem=3, options=lbfgs, sym=sym, baseline=r1)
+                        (rec["p3_paper"] if r3p.success else []).append(r3p.solution.solve_time_s)
+                        fails["p3_paper"] += 0 if r3p.success else 1
+                        iters["p3_paper"].append(r3p.solution.iterations)
+            else:
+                fails["p2"] += 1
+                fails["p3"] += 1
+            if paper:
+                r1p = plan(task, robot, problem=1, options=lbfgs, sym=sym)
+                (rec["p1_paper"] if r1p.success else []).append(r1p.solution.solve_time_s)
+                fails["p1_paper"] += 0 if r1p.success else 1
+                iters["p1_paper"].append(r1p.solution.iterations)
+            bar.update(1)
+        out["rates"][f"{rate:g}"] = {"times": {k: _stats(v) for k, v in rec.items()}, "failures": fails,
+                                    "iterations": iters, "sizes": sizes}
+    bar.close()
+    for rate in tqdm(scaling_rates, desc="bench: scaling", unit="rate"):
+        task = _wheel(rate, out["instances"][0])
+        r1 = plan(task, robot, problem=1, options=ours, sym=sym)
+        entry = {"knots": task.n_knots, "p1_s": r1.solution.solve_time_s if r1.success else None,
+                 "p1_iterations": r1.solution.iterations}
+        if r1.success:
+            t0 = time.perf_counter()
+            analyze_trajectory(robot, r1.trajectory)
+            entry["p2_s"] = time.perf_counter() - t0
+        out["scaling"][f"{rate:g}"] = entry
+    pts = [(v["knots"], v["p1_s"]) for v in out["scaling"].values() if v.get("p1_s")]
+    if len(pts) >= 2:
+        k, t = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+        out["scaling_exponent_p1"] = float(np.polyfit(k, t, 1)[0])
+    pts = [(v["knots"], v["p2_s"]) for v in out["scaling"].values() if v.get("p2_s")]
+    if len(pts) >= 2:
+        k, t = np.log([p[0] for p in pts]), np.log([p[1] for p in pts])
+        out["scaling_exponent_p2"] = float(np.polyfit(k, t, 1)[0])
+    out["peak_memory_mb"] = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    return out
+
+
+def format_nlp(res: dict[str, Any]) -> str:
+    """Tables: ours vs the paper's Table I and vs the paper-faithful configuration; sizes vs
+    Table II; scaling; memory."""
+    from ..compare import paper_tables
+
+    paper = paper_tables()
+    t1, t2 = paper["table1_seconds_valve_task"], paper["table2_sizes_4s_100Hz_401_knots"]
+    lines = [f"wheel task, {len(res['instances'])} instances (seed {res['seed']}), solve times [s] mean (std); "
+             f"failures (certificate included) in brackets; cold start {res.get('cold_start_s', float('nan')):.1f} s",
+             f"  {'':<14} {'rate':>5} {'ours':>16} {'paper-faithful':>18} {'paper (M1)':>14} {'ours/paper':>11} {'ours/faithful':>14}"]
+    for rate, rec in res["rates"].items():
+        for prob, label in (("p1", "NLP Problem 1"), ("p2", "NLP Problem 2"), ("p3", "NLP Problem 3")):
+            o, f = rec["times"][prob], rec["times"][f"{prob}_paper"]
+            pp = t1[f"nlp{prob[1]}"].get(f"{rate}Hz")
+            pm = pp["mean"] if pp else float("nan")
+            lines.append(
+                f"  {label:<14} {rate:>5} {o['mean']:>8.3f} ({o['std']:.3f}) [{rec['failures'][prob]}] "
+                f"{f['mean']:>9.3f} ({f['std']:.3f}) [{rec['failures'][f'{prob}_paper']}] "
+                f"{pm:>8.2f}      {pm / o['mean'] if o['mean'] else float('nan'):>8.1f}x "
+                f"{f['mean'] / o['mean'] if o['mean'] and f['n'] else float('nan'):>12.1f}x")
+    r100 = res["rates"].get("100")
+    if r100:
+        lines.append("sizes at 100 Hz (ours | paper's Table II):")
+        for prob in ("p1", "p2", "p3"):
+            ours = r100["sizes"].get(prob, {})
+            ref = t2[f"nlp{prob[1]}"]
+            lines.append(f"  {prob}: " + ", ".join(f"{k} {ours.get(k, '-')} | {v}" for k, v in ref.items()))
+    lines.append("scaling (one instance): " + ", ".join(
+        f"{r} Hz ({v['knots']} knots): P1 {v['p1_s'] if v['p1_s'] is not None else float('nan'):.2f} s, "
+        f"P2 {v.get('p2_s', float('nan')):.3f} s" for r, v in res["scaling"].items()))
+    for key in ("scaling_exponent_p1", "scaling_exponent_p2"):
+        if key in res:
+            lines.append(f"  {key}: time ~ knots^{res[key]:.2f}")
+    lines.append(f"peak memory: {res['peak_memory_mb']:.0f} MB")
+    return "\n".join(lines)
