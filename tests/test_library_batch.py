@@ -175,7 +175,7 @@ def test_worker_killed_mid_batch_every_instance_planned_once(client, tmp_path) -
     assert (n, unique, statuses) == (8, 8, {"planned": 8})
     assert set(_rows(tmp_path / "lib")) == {i.instance_id for i in spec.instances()}
     for row in _rows(tmp_path / "lib").values():
-        assert load_trajectory(tmp_path / "lib" / row.file).extras["library/instance_id"].decode() == row.instance_id
+        assert load_trajectory(tmp_path / "lib" / row.file).extras["library/instance_id"] == row.instance_id
     deadline = time.monotonic() + 30.0  # the nanny restarts the killed worker
     while len(worker_pids(client)) < 2 and time.monotonic() < deadline:
         time.sleep(0.2)

@@ -93,7 +93,7 @@ def test_parameter_filter_on_a_library_that_varies_the_radius(tmp_path) -> None:
     lib = BehaviourLibrary.load(tmp_path)
     m = lib.nearest(0.09, 0.0, 0.0, params={"radius_m": 0.15})[0]
     assert (m.base_x_m, m.params["radius_m"]) == (0.1, 0.15)
-    assert m.load().extras["library/instance_id"].decode() == m.instance_id
+    assert m.load().extras["library/instance_id"] == m.instance_id
     with pytest.raises(NoMatch, match="values in the library: 0.12, 0.15"):
         lib.nearest(0.0, 0.0, 0.0, params={"radius_m": 0.2})
 

@@ -281,7 +281,8 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
         def collect(name: str, obj: Any) -> None:
             if isinstance(obj, h5py.Dataset) and name.split("/")[0] not in _OWNED:
                 if h5py.check_string_dtype(obj.dtype) is not None:
-                    extras[name] = np.array(obj.asstr()[()], dtype=object)
+                    text = obj.asstr()[()]
+                    extras[name] = text if isinstance(text, str) else np.array(text, dtype=object)
                 else:
                     extras[name] = obj[()]
 
