@@ -1,8 +1,9 @@
 """``roloma demo``: the main job on the default robot and task (what ``make demo`` runs).
 
 Loads ANYmal B + Kinova, checks the symbolic dynamics against Pinocchio, plans the wheel
-task with NLP Problem 1 (baseline), certifies it, computes its SUF along the trajectory
-(NLP Problem 2, per-knot SOCPs) and writes the trajectory file with the analysis.
+task with NLP Problem 1 (baseline) and NLP Problem 3 (robust), certifies both, computes their
+SUF along the trajectory (NLP Problem 2, per-knot SOCPs, with leg faults), writes both
+trajectory files and an HTML report.
 """
 
 from __future__ import annotations
@@ -36,19 +37,33 @@ def run(args: argparse.Namespace) -> int:
         return 1
     task = preset_task("wheel", rate_hz=args.rate)
     print(f"\nplanning the wheel task ({task.duration_s} s at {task.rate_hz} Hz, NLP Problem 1, baseline cost)")
-    result = plan(task, robot, problem=1, options=SolverOptions(progress=True))
-    print(result.summary())
-    if not result.success:
-        print(f"roloma demo: planning FAILED: {result.failure_reason()}")
+    baseline = plan(task, robot, problem=1, options=SolverOptions(progress=True))
+    print(baseline.summary())
+    if not baseline.success:
+        print(f"roloma demo: planning FAILED: {baseline.failure_reason()}")
         return 1
-    traj = result.trajectory
-    analysis = analyze_trajectory(robot, traj, leg_faults=True)
-    print()
-    print(analysis.format_table())
-    traj.extras.update(analysis.to_extras())
-    out = save_trajectory(traj, args.out / "wheel_p1.h5")
-    print(f"\nwrote {out}")
-    return _report([out], args.out / "report", robot)
+    print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 and 2)")
+    robust = plan(task, robot, problem=3, options=SolverOptions(progress=True), baseline=baseline)
+    print(robust.summary())
+    paths = []
+    rho = {}
+    for name, res in (("baseline", baseline), ("robust", robust)):
+        if not res.success:
+            print(f"roloma demo: {name} planning FAILED: {res.failure_reason()}")
+            continue
+        analysis = analyze_trajectory(robot, res.trajectory, leg_faults=True)
+        print(f"\nSUF of the {name} trajectory (rho: the paper's bound, NLP Problem 2):")
+        print(analysis.format_table())
+        res.trajectory.extras.update(analysis.to_extras())
+        rho[name] = analysis.frames[robot.hand].rho
+        paths.append(save_trajectory(res.trajectory, args.out / f"wheel_{name}.h5"))
+        print(f"wrote {paths[-1]}")
+    if len(rho) == 2:
+        gain = 100.0 * (rho["robust"].mean() / rho["baseline"].mean() - 1.0)
+        print(f"\nmean SUF: baseline {rho['baseline'].mean():.1f} N, robust {rho['robust'].mean():.1f} N "
+              f"({gain:+.1f} %; the paper reports +24 % on its robot)")
+    status = _report(paths, args.out / "report", robot)
+    return status if len(paths) == 2 else 1
 
 
 def _report(paths: list[Path], out_dir: Path, robot) -> int:  # noqa: ANN001 - Robot
