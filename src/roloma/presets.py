@@ -190,3 +190,115 @@ def preset_task(name: str, **params) -> Task:
         return PRESETS[name](**params)
     except TypeError as exc:
         raise TaskError(f"params", f"preset {name!r}: {exc}") from None
+
+
+# ------------------------------------------------------------------ loco-manipulation (issue 6)
+def _nominal_feet(robot: str, base_xy: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
+    """The robot's feet [m, world] in its nominal pose with the base at ``base_xy``."""
+    from .nlp.scenario import initial_configuration
+    from .robot import load_robot
+
+    model = load_robot(robot)
+    q0 = initial_configuration(Task(name="feet", robot=robot, base_position=_base(base_xy)), model)
+    return dict(zip(model.feet, model.foot_positions(q0)))
+
+
+#: Rope tension of the paper's 1.1 kg bucket hanging over a pulley [N] (1.1 kg x 9.81 m/s^2).
+BUCKET_ROPE_N = 10.8
+
+
+def bucket(
+    *,
+    handle_start: tuple[float, float, float] = (0.85, 0.0, 0.60),
+    pull_m: float = 0.50,
+    walk_back_m: float = 0.24,
+    rope_force_n: float = BUCKET_ROPE_N,
+    step_length_m: float = 0.25,
+    swing_s: float = 0.6,
+    shift_s: float = 0.4,
+    start_s: float = 0.4,
+    end_s: float = 0.4,
+    swing_height_m: float = 0.05,
+    rate_hz: float = 50.0,
+    robot: str = "anymal_kinova",
+    objective: str = "baseline",
+) -> Task:
+    """Pull a bucket up on a rope over a pulley: the hand holds the handle and pulls it along
+    -x (toward the robot) by ``pull_m`` while the base walks backward by ``walk_back_m`` with a
+    crawl gait (one step per foot per cycle, at least 4 steps), so the handle travels farther
+    than the arm alone reaches.
+
+    The rope pulls the hand toward the pulley, horizontally along +x, with ``rope_force_n``
+    (default: the paper's 1.1 kg bucket, 10.8 N), a constant ``hand_force``.
+    """
+    from .gait import crawl_gait
+
+    if pull_m <= 0 or walk_back_m < 0:
+        raise TaskError("pull_m", f"needs pull_m > 0 and walk_back_m >= 0, got {pull_m}, {walk_back_m}")
+    gait = crawl_gait(_nominal_feet(robot), (-walk_back_m, 0.0), 0.0, step_length_m=step_length_m,
+                      swing_s=swing_s, shift_s=shift_s, start_s=start_s, end_s=end_s)
+    start = np.asarray(handle_start, dtype=float)
+    seg = HandSegment(kind="line", t_start=0.0, t_end=gait.duration_s, start=start,
+                      end=start - np.array([pull_m, 0.0, 0.0]))
+    return Task(
+        name="bucket",
+        robot=robot,
+        duration_s=gait.duration_s,
+        rate_hz=rate_hz,
+        stance=gait.stance,
+        foot_positions=gait.foot_positions,
+        hand_segments=(seg,),
+        hand_force=np.array([rope_force_n, 0.0, 0.0]),
+        swing_height_m=swing_height_m,
+        objective=objective,
+        params=dict(handle_start=list(start), pull_m=pull_m, walk_back_m=walk_back_m, rope_force_n=rope_force_n,
+                    step_length_m=step_length_m, swing_s=swing_s, shift_s=shift_s, start_s=start_s,
+                    end_s=end_s, swing_height_m=swing_height_m),
+    ).validate()
+
+
+def ramp_normal(pitch_deg: float) -> np.ndarray:
+    """Unit normal of a plane through the origin rising along +x by ``pitch_deg`` [deg]."""
+    a = np.radians(pitch_deg)
+    return np.array([-np.sin(a), 0.0, np.cos(a)])
+
+
+def gate_ramp(
+    *,
+    pitch_deg: float = 12.0,
+    hinge: tuple[float, float, float] = (0.80, 0.35, 0.85),
+    radius_m: float = 0.35,
+    sweep_deg: float = 40.0,
+    duration_s: float = 3.0,
+    rate_hz: float = 50.0,
+    robot: str = "anymal_kinova",
+    objective: str = "baseline",
+) -> Task:
+    """Push a gate open while standing on a ramp that rises along +x by ``pitch_deg``.
+
+    The gate turns about a vertical hinge axis through ``hinge`` [m, world]; its handle starts
+    ``radius_m`` to the robot's right of the hinge (the closed gate faces the robot) and the hand
+    pushes it away by ``sweep_deg`` along the arc. The feet stand on the ramp plane through the
+    origin (friction pyramids about its normal); the initial pose is the nominal one tilted
+    onto the plane (:func:`roloma.nlp.scenario.initial_configuration`).
+    """
+    if not 0.0 <= abs(pitch_deg) < 45.0:
+        raise TaskError("pitch_deg", f"must be within (-45, 45) deg, got {pitch_deg}")
+    h = np.asarray(hinge, dtype=float)
+    axis = np.array([0.0, 0.0, 1.0])  # +z: the handle at -y of the hinge moves toward +x
+    seg = HandSegment(kind="arc", t_start=0.0, t_end=duration_s, start=h - np.array([0.0, radius_m, 0.0]),
+                      center=h, axis=axis, sweep_deg=sweep_deg)
+    return Task(
+        name="gate_ramp",
+        robot=robot,
+        duration_s=duration_s,
+        rate_hz=rate_hz,
+        ground_normal=ramp_normal(pitch_deg),
+        hand_segments=(seg,),
+        objective=objective,
+        params=dict(pitch_deg=pitch_deg, hinge=list(h), radius_m=radius_m, sweep_deg=sweep_deg, duration_s=duration_s),
+    ).validate()
+
+
+PRESETS["bucket"] = bucket
+PRESETS["gate_ramp"] = gate_ramp

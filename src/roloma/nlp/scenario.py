@@ -73,8 +73,13 @@ class Scenario:
         return self.schedule[:-1]
 
 
+#: Ground normals closer to +z than this (1 - cos of the angle) count as flat ground.
+FLAT_GROUND_TOL = 1e-12
+
+
 def initial_configuration(task: Task, robot: Robot) -> NDArray[np.float64]:
-    """The robot's nominal pose moved to the task's base position and yaw."""
+    """The robot's nominal pose moved to the task's base position and yaw, then, on inclined
+    ground, tilted onto the ground plane (:func:`tilt_onto_plane`)."""
     lay = robot.layout
     q = robot.q_nominal.copy()
     if task.base_position is not None:
@@ -84,7 +89,34 @@ def initial_configuration(task: Task, robot: Robot) -> NDArray[np.float64]:
     if task.base_yaw_deg:
         R = rotation_about([0, 0, 1], np.radians(task.base_yaw_deg)) @ mrp_to_matrix(q[lay.base_mrp])
         q[lay.base_mrp] = matrix_to_mrp(R)
+    n = np.asarray(task.ground_normal, dtype=float)
+    if 1.0 - n[2] / np.linalg.norm(n) > FLAT_GROUND_TOL:
+        q = tilt_onto_plane(robot, q, n)
     return q
+
+
+def tilt_onto_plane(robot: Robot, q: NDArray[np.float64], normal: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``q`` (feet on z = 0) turned rigidly onto the plane through the origin with unit
+    ``normal``: the whole robot rotates by the smallest rotation taking +z to ``normal``, about
+    the point of z = 0 under the base, and moves along z to the plane's point under the base
+    (the base height over the ground adjusts with it). Joint angles are unchanged, so every
+    foot ends on the plane exactly (checked by forward kinematics)."""
+    lay = robot.layout
+    n = np.asarray(normal, dtype=float) / np.linalg.norm(normal)
+    ez = np.array([0.0, 0.0, 1.0])
+    axis = np.cross(ez, n)
+    R = rotation_about(axis, float(np.arctan2(np.linalg.norm(axis), n @ ez)))
+    out = q.copy()
+    base = q[lay.base_position]
+    under = np.array([base[0], base[1], 0.0])  # on z = 0
+    on_plane = np.array([base[0], base[1], -(n[0] * base[0] + n[1] * base[1]) / n[2]])  # n . p = 0
+    out[lay.base_position] = on_plane + R @ (base - under)
+    out[lay.base_mrp] = matrix_to_mrp(R @ mrp_to_matrix(q[lay.base_mrp]))
+    heights = robot.foot_positions(out) @ n
+    if np.abs(heights).max() > 1e-6:
+        raise TaskError("ground.normal", f"the tilted stance leaves the feet {np.abs(heights).max():.2e} m off the plane "
+                        "(the nominal pose must stand on z = 0)")
+    return out
 
 
 def resolve(task: Task, robot: Robot) -> Scenario:
