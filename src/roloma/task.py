@@ -170,6 +170,9 @@ class Task:
         fix_initial_configuration: Pin ``q_1`` to the initial configuration.
         swing_height_m: Minimum height [m] of a swing foot above its ground plane at the
             middle knot of each swing phase (0: no clearance constraint).
+        foot_box_m: Foot location optimization (paper Section VI): if positive, the xy of each
+            foot at the start of each stance phase is a decision variable (flat ground, z = 0)
+            within +- ``foot_box_m`` [m] of its given position; 0 (default): feet as given.
         params: Free-form preset parameters (kept for the record).
     """
 
@@ -188,6 +191,7 @@ class Task:
     hand_force: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
     fix_initial_configuration: bool = False
     swing_height_m: float = 0.0
+    foot_box_m: float = 0.0
     params: Mapping[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ derived
@@ -250,6 +254,9 @@ class Task:
         if self.n_knots < 3:
             raise TaskError("rate_hz", f"gives {self.n_knots} knots over {self.duration_s} s; need >= 3")
         _number(self.friction_coefficient, "friction_coefficient", positive=True)
+        _number(self.foot_box_m, "foot_box_m", nonnegative=True)
+        if self.foot_box_m > 0 and not np.allclose(self.ground_normal, [0.0, 0.0, 1.0]):
+            raise TaskError("foot_box_m", "foot location optimization needs flat ground (ground.normal = [0, 0, 1])")
         if self.objective not in OBJECTIVES:
             raise TaskError("objective", f"must be one of {OBJECTIVES}, got {self.objective!r}")
         for seg in self.hand_segments:
@@ -300,7 +307,7 @@ def task_from_dict(data: Mapping[str, Any]) -> Task:
     data = dict(data)
     known = {
         "name", "robot", "duration_s", "rate_hz", "friction_coefficient", "ground", "stance",
-        "foot_positions", "hand", "base", "objective", "swing_height_m", "fix_initial_configuration", "preset", "params",
+        "foot_positions", "hand", "base", "objective", "swing_height_m", "fix_initial_configuration", "preset", "params", "foot_box_m",
     }
     for key in data:
         if key not in known:
@@ -319,6 +326,8 @@ def task_from_dict(data: Mapping[str, Any]) -> Task:
             kwargs[key] = _number(data[key], key, positive=True)
     if "swing_height_m" in data:
         kwargs["swing_height_m"] = _number(data["swing_height_m"], "swing_height_m", nonnegative=True)
+    if "foot_box_m" in data:
+        kwargs["foot_box_m"] = _number(data["foot_box_m"], "foot_box_m", nonnegative=True)
     for key in ("name", "robot", "objective"):
         if key in data:
             kwargs[key] = str(data[key])

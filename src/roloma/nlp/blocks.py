@@ -18,6 +18,10 @@ from .scenario import Scenario
 
 SX = ca.SX
 
+#: Name of the stage-independent component holding the optimized foot locations: the xy [m]
+#: of each stance phase (numbered by :meth:`~roloma.nlp.scenario.Scenario.stance_phases`).
+FOOT_XY = "feet_xy"
+
 
 def _cols(p: Problem, name: str, knots, rows: slice | None = None) -> np.ndarray:  # noqa: ANN001
     """(size, K) decision-vector positions of component ``name`` at ``knots``."""
@@ -57,7 +61,9 @@ def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
     """``contact/<foot>``: stance feet at their stance positions; ``friction/<foot>``: stance
     forces in the inner pyramid (linear); swing forces fixed to zero by bounds;
     ``clearance/<foot>``: swing feet above the ground at every swing knot, by the task's
-    swing height at mid-swing, below a ceiling (:class:`~roloma.nlp.scenario.SwingClearance`)."""
+    swing height at mid-swing, below a ceiling (:class:`~roloma.nlp.scenario.SwingClearance`).
+    With a :data:`FOOT_XY` component in the layout, the stance targets are those variables
+    (z = 0, flat ground) instead of fixed positions."""
     robot = sc.robot
     mu = sc.task.friction_coefficient
     q = SX.sym("q", robot.nq)
@@ -65,8 +71,14 @@ def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
     for i, foot in enumerate(robot.feet):
         pos = sym.frame_placement(foot)(q)[0]
         knots = np.flatnonzero(sc.schedule[:, i])
-        fun = ca.Function(f"contact_{i}", [q, target], [pos - target])
-        p.add(make_block(f"contact/{foot}", fun, _cols(p, "q", knots), sc.foot_targets[knots, i].T, knots=knots))
+        if p.layout.has_global(FOOT_XY):  # optimized locations: target [xy_phase, 0]
+            xy = SX.sym("xy", 2)
+            fun = ca.Function(f"contact_{i}", [ca.vertcat(q, xy), SX.sym("p", 0)], [pos - ca.vertcat(xy, 0.0)])
+            cols = p.layout.global_indices(FOOT_XY).reshape(-1, 2).T[:, sc.stance_phases()[knots, i]]
+            p.add(make_block(f"contact/{foot}", fun, np.vstack([_cols(p, "q", knots), cols]), knots=knots))
+        else:
+            fun = ca.Function(f"contact_{i}", [q, target], [pos - target])
+            p.add(make_block(f"contact/{foot}", fun, _cols(p, "q", knots), sc.foot_targets[knots, i].T, knots=knots))
         f = SX.sym("f", 3)
         A = friction_rows(sc.normals[i], mu)
         iv = np.flatnonzero(sc.interval_stance[:, i])

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import time
+from dataclasses import replace
 
 import casadi as ca
 import numpy as np
@@ -21,6 +22,15 @@ def trajectory_layout(robot: Robot, n_intervals: int, extra: tuple[tuple[str, in
     """Stages ``[q, v, tau, lam, *extra]``, terminal ``[q, v]``."""
     stage = (("q", robot.nq), ("v", robot.nv), ("tau", robot.n_joints), ("lam", 3 * len(robot.feet)), *extra)
     return VariableLayout(stage=stage, terminal=(("q", robot.nq), ("v", robot.nv)), n_stages=n_intervals)
+
+
+def nominal_foot_xy(sc: Scenario) -> np.ndarray:
+    """The given xy [m] of every stance phase (:meth:`Scenario.stance_phases` order), flat."""
+    phases = sc.stance_phases()
+    out = np.zeros((int(phases.max()) + 1, 2))
+    for k, i in zip(*np.nonzero(phases >= 0)):
+        out[phases[k, i]] = sc.foot_targets[k, i, :2]
+    return out.ravel()
 
 
 def hand_error(sc: Scenario, guess: Guess) -> float:
@@ -45,11 +55,16 @@ def transcription(
 
     Groups: ``integration``, ``dynamics/base``, ``dynamics/joints``, ``contact/<foot>``,
     ``friction/<foot>``, ``clearance/<foot>``, ``hand/position``, ``hand/orientation`` or
-    ``hand/axis``; variable bounds from the URDF. ``extra`` adds stage components.
+    ``hand/axis``; variable bounds from the URDF. ``extra`` adds stage components. With
+    ``task.foot_box_m > 0`` the foot locations are a global component (``feet_xy``) boxed
+    around their given positions.
     """
     sc = resolve(task, robot)
     guess = guess or initial_guess(sc)
     layout = trajectory_layout(robot, sc.n_intervals, extra)
+    phases = sc.stance_phases()
+    if task.foot_box_m > 0:
+        layout = replace(layout, globals=((blocks.FOOT_XY, 2 * (int(phases.max()) + 1)),))
     x = ca.MX.sym("x", layout.size)
     values = {"q": guess.q, "v": guess.v, "tau": guess.tau, "lam": guess.lam.reshape(guess.lam.shape[0], -1)}
     values.update({n: np.zeros((sc.n_intervals, size)) for n, size in extra})
@@ -62,6 +77,11 @@ def transcription(
         x0=layout.pack(values),
         meta={"scenario": sc, "sym": sym, "guess_hand_error_m": hand_error(sc, guess)},
     )
+    if task.foot_box_m > 0:
+        nominal = nominal_foot_xy(sc)
+        ig = layout.global_indices(blocks.FOOT_XY)
+        p.x0[ig] = nominal
+        p.bound(ig, nominal - task.foot_box_m, nominal + task.foot_box_m)
     blocks.add_dynamics(p, sym, sc)
     blocks.add_contacts(p, sym, sc)
     blocks.add_hand(p, sym, sc)

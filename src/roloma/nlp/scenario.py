@@ -67,6 +67,22 @@ class Scenario:
     def n_intervals(self) -> int:
         return self.n_knots - 1
 
+    def stance_phases(self) -> NDArray[np.int64]:
+        """(M, n_feet): the stance phase of each foot at each knot, numbered over all feet in
+        foot-then-time order (the order of the optimized foot locations), -1 in swing."""
+        out = np.full(self.schedule.shape, -1, dtype=np.int64)
+        count = 0
+        for i in range(self.schedule.shape[1]):
+            flags = self.schedule[:, i]
+            for k in range(len(flags)):
+                if flags[k]:
+                    if k > 0 and flags[k - 1]:
+                        out[k, i] = out[k - 1, i]
+                    else:
+                        out[k, i] = count
+                        count += 1
+        return out
+
     @property
     def interval_stance(self) -> NDArray[np.bool_]:
         """Stance flags of the intervals (N, n_feet): those of each interval's first knot."""

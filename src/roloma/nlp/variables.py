@@ -1,8 +1,9 @@
 """Layout of the NLP decision vector: named per-interval components and terminal components.
 
-The vector is ``[w_0, w_1, ..., w_{N-1}, z_N]`` where every stage ``w_k`` holds the same
-named components (``q``, ``v``, ``tau``, ``lam``, ... in declaration order) and the terminal
-``z_N`` holds the state components (``q``, ``v``). Builders never compute offsets themselves:
+The vector is ``[w_0, w_1, ..., w_{N-1}, z_N, g]`` where every stage ``w_k`` holds the same
+named components (``q``, ``v``, ``tau``, ``lam``, ... in declaration order), the terminal
+``z_N`` holds the state components (``q``, ``v``) and ``g`` the stage-independent ("global")
+components, such as optimized foot locations (empty by default). Builders never compute offsets themselves:
 they ask :meth:`VariableLayout.stage_matrix` for a component over all stages as a
 (size x N) matrix and :meth:`VariableLayout.indices` for numeric positions.
 """
@@ -19,11 +20,13 @@ from numpy.typing import NDArray
 
 @dataclass(frozen=True)
 class VariableLayout:
-    """Stage components ``stage`` and terminal components ``terminal`` as (name, size) pairs."""
+    """Stage components ``stage``, terminal components ``terminal`` and stage-independent
+    components ``globals`` as (name, size) pairs."""
 
     stage: tuple[tuple[str, int], ...]
     terminal: tuple[tuple[str, int], ...]
     n_stages: int
+    globals: tuple[tuple[str, int], ...] = ()
 
     @property
     def stage_size(self) -> int:
@@ -34,8 +37,18 @@ class VariableLayout:
         return sum(size for _, size in self.terminal)
 
     @property
+    def globals_size(self) -> int:
+        return sum(size for _, size in self.globals)
+
+    @property
     def size(self) -> int:
-        return self.stage_size * self.n_stages + self.terminal_size
+        return self.stage_size * self.n_stages + self.terminal_size + self.globals_size
+
+    def global_indices(self, name: str) -> NDArray[np.int64]:
+        """Positions in the decision vector of the stage-independent component ``name``."""
+        off, size = self._offset(name, self.globals)
+        start = self.stage_size * self.n_stages + self.terminal_size + off
+        return np.arange(start, start + size)
 
     def _offset(self, name: str, parts: Sequence[tuple[str, int]]) -> tuple[int, int]:
         off = 0
@@ -60,6 +73,9 @@ class VariableLayout:
         else:
             raise IndexError(f"knot {k} outside 0..{self.n_stages}")
         return np.arange(start, start + size)
+
+    def has_global(self, name: str) -> bool:
+        return any(n == name for n, _ in self.globals)
 
     def stage_matrix(self, x: ca.MX, name: str) -> ca.MX:
         """Component ``name`` over all stages as a (size x N) matrix (column k = stage k)."""
@@ -87,6 +103,8 @@ class VariableLayout:
         for name, size in self.terminal:
             arr = np.asarray(values[name], dtype=float).reshape(-1, size)
             x[self.indices(name, self.n_stages)] = arr[self.n_stages]
+        for name, size in self.globals:
+            x[self.global_indices(name)] = np.asarray(values.get(name, np.zeros(size)), dtype=float).reshape(size)
         return x
 
     def unpack(self, x: NDArray[np.float64]) -> dict[str, NDArray[np.float64]]:
@@ -100,4 +118,6 @@ class VariableLayout:
             off += size
         for name, size in self.terminal:
             out[name] = np.vstack([out[name], x[self.indices(name, self.n_stages)]])
+        for name, _ in self.globals:
+            out[name] = x[self.global_indices(name)].copy()
         return out
