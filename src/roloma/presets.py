@@ -302,3 +302,36 @@ def gate_ramp(
 
 PRESETS["bucket"] = bucket
 PRESETS["gate_ramp"] = gate_ramp
+
+
+def reach(
+    *,
+    target: tuple[float, float, float] = (0.80, 0.30, 0.40),
+    reach_s: float = 1.5,
+    duration_s: float = 3.0,
+    foot_box_m: float = 0.0,
+    rate_hz: float = 50.0,
+    robot: str = "anymal_kinova",
+    objective: str = "baseline",
+) -> Task:
+    """Reach ``target`` [m, world] with the hand by ``reach_s`` and hold it there (the paper's
+    foot location experiment, Section VI). ``foot_box_m > 0`` makes the feet's xy decision
+    variables within that box [m] (plan with :func:`roloma.loco.plan_with_feet`)."""
+    if not 0.0 < reach_s < duration_s:
+        raise TaskError("reach_s", f"needs 0 < reach_s < duration_s, got {reach_s}, {duration_s}")
+    seg = HandSegment(kind="waypoints", t_start=0.0, t_end=reach_s,
+                      positions=np.array([[np.nan] * 3, target], dtype=float), times=np.array([0.0, reach_s]))
+    hold = HandSegment(kind="hold", t_start=reach_s, t_end=duration_s, position=np.asarray(target, dtype=float))
+    return Task(
+        name="reach",
+        robot=robot,
+        duration_s=duration_s,
+        rate_hz=rate_hz,
+        hand_segments=(seg, hold),
+        foot_box_m=foot_box_m,
+        objective=objective,
+        params=dict(target=list(target), reach_s=reach_s, duration_s=duration_s, foot_box_m=foot_box_m),
+    ).validate()
+
+
+PRESETS["reach"] = reach

@@ -10,7 +10,7 @@ HELP = "plan a task (preset name or TOML file) with NLP Problem 1 or 3 and write
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("task", help="preset name (wheel, lever, hind_foot_lift, pick_up, ...) or a .toml file")
+    parser.add_argument("task", help="preset name (wheel, lever, hind_foot_lift, pick_up, bucket, gate_ramp, reach, ...) or a .toml file")
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz] (default: the task's)")
     parser.add_argument("--problem", type=int, choices=(1, 3), default=1, help="1: baseline/feasibility, 3: maximize the SUF")
     parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
@@ -19,6 +19,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
     parser.add_argument("--keep-failed", action="store_true", help="on failure, write the result to <out>.failed.h5")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--optimize-feet", type=float, nargs="?", const=0.15, default=None, metavar="BOX_M",
+                        help="make each stance foot's xy a decision variable within +- BOX_M [m] "
+                             "(default 0.15; flat ground only; paper Section VI)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -35,7 +38,15 @@ def run(args: argparse.Namespace) -> int:
     if args.objective is not None:
         task = replace(task, objective=args.objective)
     options = SolverOptions(max_iter=args.max_iter, compiled=not args.no_compile, progress=not args.quiet)
-    result = plan(task, problem=args.problem, options=options)
+    if args.optimize_feet is not None:
+        task = replace(task, foot_box_m=args.optimize_feet).validate()
+    if task.foot_box_m > 0:
+        from ..loco import plan_with_feet
+        from ..robot import load_robot
+
+        result = plan_with_feet(task, load_robot(task.robot), problem=args.problem, options=options)
+    else:
+        result = plan(task, problem=args.problem, options=options)
     print(result.summary())
     out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:
