@@ -149,7 +149,8 @@ def task_to_text(task: Task) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _solve_or_report(prob: Problem, options: SolverOptions | None) -> Solution:
+def solve_or_report(prob: Problem, options: SolverOptions | None) -> Solution:
+    """Solve ``prob``, or report an unreachable hand target without running the solver."""
     reach = prob.meta.get("guess_hand_error_m", 0.0)
     if reach > UNREACHABLE_M:
         return Solution(
@@ -187,7 +188,7 @@ def plan(
     t0 = time.perf_counter()
     prob = build_problem1(task, robot, sym=sym)
     prob.build_time_s = time.perf_counter() - t0
-    solution = _solve_or_report(prob, options)
+    solution = solve_or_report(prob, options)
     solution.sizes = prob.sizes()
     traj, cert = to_trajectory(prob, solution, 1)
     return PlanResult(traj, solution, cert, prob)

@@ -11,7 +11,7 @@ import numpy as np
 from .nlp.guess import Guess
 from .nlp.problem import Solution, SolverOptions
 from .nlp.problem3 import WarmStart, build_problem3
-from .planner import PlanResult, _solve_or_report, plan, to_trajectory
+from .planner import PlanResult, solve_or_report, plan, to_trajectory
 from .robot import Robot
 from .suf import analyze_trajectory
 from .symbolic import SymbolicDynamics
@@ -53,7 +53,7 @@ def plan_robust(
     warm = warm_start(robot, baseline.trajectory, frame)
     prob = build_problem3(task, robot, warm, sym=sym, frame=frame)
     prob.build_time_s = time.perf_counter() - t0
-    solution: Solution = _solve_or_report(prob, options)
+    solution: Solution = solve_or_report(prob, options)
     solution.sizes = prob.sizes()
     traj, cert = to_trajectory(prob, solution, 3)
     check = analyze_trajectory(robot, traj, frames=[frame])
