@@ -23,7 +23,7 @@ from .nlp.problem import Problem, Solution, SolverOptions
 from .nlp.problem1 import build_problem1
 from .nlp.problem3 import build_problem3
 from .nlp.scenario import Scenario
-from .planner import PlanResult, _solve_or_report, to_trajectory
+from .planner import PlanResult, solve_or_report, to_trajectory
 from .robot import Robot
 from .robust import SUF_MATCH_RTOL, warm_start
 from .suf import analyze_trajectory
@@ -95,7 +95,7 @@ def plan_with_feet(
                 iq = p.layout.indices("q", k)[robot.layout.joints][legs]
                 p.fix(iq, q0[robot.layout.joints][legs])
         p.build_time_s = time.perf_counter() - t0
-        solution = _solve_or_report(p, options)
+        solution = solve_or_report(p, options)
         solution.sizes = p.sizes()
         return _finish(p, solution, 1)
     if baseline is None:
@@ -108,7 +108,7 @@ def plan_with_feet(
     if p.layout.has_global(FOOT_XY):
         p.x0[p.layout.global_indices(FOOT_XY)] = baseline.solution.x[baseline.problem.layout.global_indices(FOOT_XY)]
     p.build_time_s = time.perf_counter() - t0
-    solution = _solve_or_report(p, options)
+    solution = solve_or_report(p, options)
     solution.sizes = p.sizes()
     result = _finish(p, solution, 3)
     rho_socp = analyze_trajectory(robot, result.trajectory, frames=[frame]).frames[frame].rho
