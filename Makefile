@@ -25,9 +25,9 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -q
 
-## bench: building-block timings (CasADi VM vs compiled vs Pinocchio)
+## bench: NLP Problems 1-3 vs the paper's Tables I and II, and building blocks
 bench: $(STAMP)
-	$(PY) -m roloma bench
+	$(PY) -m roloma bench --nlp --json $(OUT)/bench.json
 
 clean:
 	rm -rf $(VENV) $(OUT)
