@@ -131,3 +131,15 @@ def test_task_text_in_trajectory_files_rebuilds_the_task(name: str, robots) -> N
     robot = robots["anymal_kinova"]
     a, b = resolve(task, robot).hand_targets, resolve(again, robot).hand_targets
     assert all(np.allclose(x.position, y.position) for x, y in zip(a, b))
+
+
+def test_task_text_keeps_the_base_pose_relative_to_the_object() -> None:
+    import tomllib
+
+    from roloma.planner import task_to_text
+    from roloma.task import task_from_dict
+
+    task = preset_task("wheel", base_xy=(0.03, -0.02), base_yaw_deg=7.0, rate_hz=10)
+    again = task_from_dict(tomllib.loads(task_to_text(task)))
+    assert again.base_yaw_deg == pytest.approx(7.0)
+    assert again.base_position[:2] == pytest.approx([0.03, -0.02])

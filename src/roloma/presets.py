@@ -39,30 +39,12 @@ def wheel(
     c = np.asarray(center, dtype=float)
     axis = np.array([1.0, 0.0, 0.0])  # positive rotation about +x: top -> robot's right
     start = c + np.array([0.0, 0.0, radius_m])
-    seg = HandSegment(
-        kind="arc",
-        t_start=0.0,
-        t_end=duration_s,
-        start=start,
-        center=c,
-        axis=axis,
-        sweep_deg=sweep_deg,
-        orientation=orientation,
-        rotation=np.eye(3) if orientation == "follow" else None,
-        hand_axis=np.array([1.0, 0.0, 0.0]) if orientation == "axis" else None,
-        direction=axis if orientation == "axis" else None,
-    )
-    return Task(
-        name="wheel",
-        robot=robot,
-        duration_s=duration_s,
-        rate_hz=rate_hz,
-        hand_segments=(seg,),
-        base_position=_base(base_xy),
-        base_yaw_deg=base_yaw_deg,
-        objective=objective,
+    return _arc_task(
+        "wheel", center=c, start=start, axis=axis, sweep_deg=sweep_deg, orientation=orientation,
+        duration_s=duration_s, rate_hz=rate_hz, base_xy=base_xy, base_yaw_deg=base_yaw_deg,
+        robot=robot, objective=objective,
         params=dict(center=list(c), radius_m=radius_m, sweep_deg=sweep_deg, orientation=orientation),
-    ).validate()
+    )
 
 
 def lever(
@@ -86,19 +68,38 @@ def lever(
     a = np.radians(start_deg)
     start = p + length_m * np.array([-np.sin(a), 0.0, np.cos(a)])
     axis = np.array([0.0, -1.0, 0.0])  # rotating about -y moves the handle from +z toward -x, -z
+    return _arc_task(
+        "lever", center=p, start=start, axis=axis, sweep_deg=sweep_deg, orientation=orientation,
+        duration_s=duration_s, rate_hz=rate_hz, base_xy=base_xy, base_yaw_deg=base_yaw_deg,
+        robot=robot, objective=objective,
+        params=dict(pivot=list(p), length_m=length_m, start_deg=start_deg, sweep_deg=sweep_deg,
+                    orientation=orientation),
+    )
+
+
+def _arc_task(name: str, *, center: np.ndarray, start: np.ndarray, axis: np.ndarray, sweep_deg: float,
+              orientation: str, duration_s: float, rate_hz: float, base_xy: tuple[float, float],
+              base_yaw_deg: float, robot: str, objective: str, params: dict) -> Task:
+    """A task whose hand follows one arc over the whole horizon (wheel, lever). In ``axis``
+    mode the gripper's approach axis (hand x) stays along the arc's axis; in ``follow`` mode
+    the hand turns with the arc from the world-aligned orientation."""
     seg = HandSegment(
         kind="arc",
         t_start=0.0,
         t_end=duration_s,
         start=start,
-        center=p,
+        center=center,
         axis=axis,
         sweep_deg=sweep_deg,
         orientation=orientation,
         rotation=np.eye(3) if orientation == "follow" else None,
+        hand_axis=np.array([1.0, 0.0, 0.0]) if orientation == "axis" else None,
+        direction=axis if orientation == "axis" else None,
     )
+    if tuple(base_xy) != (0.0, 0.0) or base_yaw_deg:
+        params = dict(params, base_xy=[float(v) for v in base_xy], base_yaw_deg=float(base_yaw_deg))
     return Task(
-        name="lever",
+        name=name,
         robot=robot,
         duration_s=duration_s,
         rate_hz=rate_hz,
@@ -106,7 +107,7 @@ def lever(
         base_position=_base(base_xy),
         base_yaw_deg=base_yaw_deg,
         objective=objective,
-        params=dict(pivot=list(p), length_m=length_m, start_deg=start_deg, sweep_deg=sweep_deg),
+        params=params,
     ).validate()
 
 
