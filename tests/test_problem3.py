@@ -55,3 +55,17 @@ def test_robust_plan_beats_the_baseline_and_stays_feasible(plans, robot) -> None
     rho_opt = robust.trajectory.extras[f"suf/{robot.hand}/rho_optimizer"]
     assert np.allclose(rho_opt, rho_p, rtol=1e-3, atol=0.05)
     assert np.all(rho_opt <= rho_p + 1e-6)  # smoothed cones are conservative
+
+
+def test_floor_objective_lifts_every_knot_above_the_baseline(robot) -> None:
+    """With the paper's sum objective a lifted foot's knots can be traded for the others;
+    the ``min`` objective maximizes the smallest SUF, so no knot falls below the baseline."""
+    sym = SymbolicDynamics(robot)
+    task = preset_task("hind_foot_lift", duration_s=1.2, lift_start_s=0.4, lift_end_s=0.8, rate_hz=10)
+    baseline = plan(task, robot, problem=1, sym=sym)
+    robust = plan(task, robot, problem=3, sym=sym, baseline=baseline, suf_objective="min")
+    assert robust.success, robust.failure_reason()
+    rho_b = analyze_trajectory(robot, baseline.trajectory).frames[robot.hand].rho
+    rho_p = analyze_trajectory(robot, robust.trajectory).frames[robot.hand].rho
+    assert rho_p.min() > rho_b.min() + 1.0
+    assert np.all(rho_p >= rho_b - 1e-6)

@@ -169,8 +169,10 @@ def plan(
     options: SolverOptions | None = None,
     sym: SymbolicDynamics | None = None,
     baseline: PlanResult | None = None,
+    suf_objective: str = "sum",
 ) -> PlanResult:
-    """Plan ``task`` with Problem 1, or with Problem 3 warm-started from Problem 1 (``baseline``,
+    """Plan ``task`` with Problem 1, or with Problem 3 (``suf_objective``: ``"sum"``, the
+    paper's, or ``"min"``, the smallest SUF over the trajectory) warm-started from Problem 1 (``baseline``,
     solved here if not given) and Problem 2. Never raises on solver failure:
     ``result.success`` is False and ``failure_reason()`` says why."""
     from .errors import RolomaError
@@ -182,7 +184,7 @@ def plan(
     if problem == 3:
         from .robust import plan_robust
 
-        return plan_robust(task, robot, options=options, sym=sym, baseline=baseline)
+        return plan_robust(task, robot, options=options, sym=sym, baseline=baseline, objective=suf_objective)
     from .nlp.problem1 import build_problem1
 
     t0 = time.perf_counter()

@@ -14,6 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz] (default: the task's)")
     parser.add_argument("--problem", type=int, choices=(1, 3), default=1, help="1: baseline/feasibility, 3: maximize the SUF")
     parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
+    parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
+                        help="Problem 3: maximize the sum of the SUF over the knots (the paper's) or its minimum")
     parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
     parser.add_argument("--max-iter", type=int, default=500, help="IPOPT iteration limit")
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
@@ -46,7 +48,7 @@ def run(args: argparse.Namespace) -> int:
 
         result = plan_with_feet(task, load_robot(task.robot), problem=args.problem, options=options)
     else:
-        result = plan(task, problem=args.problem, options=options)
+        result = plan(task, problem=args.problem, options=options, suf_objective=args.suf_objective)
     print(result.summary())
     out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:

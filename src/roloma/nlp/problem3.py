@@ -149,6 +149,38 @@ def add_suf_objective(p: Problem) -> None:
     p.add_cost(CostBlock("suf", fun, index, np.zeros((0, L.n_stages))))
 
 
+OBJECTIVES = ("sum", "min")
+
+#: Share of the sum of rho in the ``"min"`` objective (the floor carries the rest).
+FLOOR_SUM_SHARE = 0.1
+
+
+def add_floor_objective(p: Problem, floor0: float) -> None:
+    """``max N floor + FLOOR_SUM_SHARE sum_k rho_k`` with ``rho_k >= floor`` (``suf/floor``):
+    the floor is a per-interval copy ``rho_floor_k``, equal along the trajectory
+    (``suf/floor/equal``), so every block stays a function of neighbouring knots."""
+    sc = p.meta["scenario"]
+    L = p.layout
+    N = L.n_stages
+    rho, f, f1 = SX.sym("rho"), SX.sym("floor"), SX.sym("floor_next")
+    ge = ca.Function("suf_floor", [ca.vertcat(rho, f), SX.sym("p", 0)], [rho - f])
+    idx = np.array([[L.indices("rho", k)[0], L.indices("rho_floor", k)[0]] for k in range(N)]).T
+    p.add(make_block("suf/floor", ge, idx, lb=0.0, ub=np.inf, linear=True, knots=range(N)))
+    if N > 1:
+        eq = ca.Function("suf_floor_equal", [ca.vertcat(f, f1), SX.sym("p", 0)], [f1 - f])
+        idx = np.array([[L.indices("rho_floor", k)[0], L.indices("rho_floor", k + 1)[0]] for k in range(N - 1)]).T
+        p.add(make_block("suf/floor/equal", eq, idx, linear=True, knots=range(N - 1)))
+    weight = sc.robot.mass_kg * float(np.linalg.norm(sc.robot.model.gravity.linear))
+    kb = SX.sym("Kb", L.component_size("Kb"))
+    val = -(FLOOR_SUM_SHARE * rho + f) / RHO_SCALE + GAIN_REGULARIZATION * ca.sumsqr(kb) / weight**2
+    fun = ca.Function("suf_floor_cost", [ca.vertcat(rho, kb, f), SX.sym("p", 0)], [val])
+    index = np.vstack([np.array([L.indices(n, k) for k in range(N)]).T for n in ("rho", "Kb", "rho_floor")])
+    p.add_cost(CostBlock("suf_floor", fun, index, np.zeros((0, N))))
+    for k in range(N):
+        p.x0[L.indices("rho_floor", k)] = max(float(floor0), 0.0)
+        p.bound(L.indices("rho_floor", k), 0.0, np.inf)
+
+
 def build_problem3(
     task: Task,
     robot: Robot,
@@ -157,12 +189,16 @@ def build_problem3(
     frame: str | None = None,
     regularization: float = REGULARIZATION,
     cone_form: str = "smooth",
+    objective: str = "sum",
 ) -> Problem:
     """Problem 3 for ``task``, started at ``warm`` (a certified Problem 1 solution and its SUF).
 
     Args:
         frame: Where the SUF is maximized (default: the hand).
         regularization: Weight of the baseline cost (0 for the paper's pure ``max sum rho``).
+        objective: ``"sum"`` (the paper's ``max sum_k rho_k``) or ``"min"``: maximize the
+            smallest rho over the trajectory (an epigraph floor), plus a small share of the sum,
+            so no knot is traded for the others.
         cone_form: ``"smooth"`` (default): ``t - sqrt(|u|^2 + eps^2) >= 0``, gradients of unit
             size at every point, slightly conservative; ``"squared"``: the exact
             ``t^2 - |u|^2 >= 0`` (with ``t >= 0`` from Problem 1), whose gradients vanish where
@@ -173,11 +209,17 @@ def build_problem3(
     frame = frame or robot.hand
     robot.frame_id(frame)
     nf = len(robot.feet)
-    p = transcription("problem3", task, robot, sym, warm.guess, extra=(("rho", 1), ("Kb", 9 * nf)))
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    extra = (("rho", 1), ("Kb", 9 * nf)) + ((("rho_floor", 1),) if objective == "min" else ())
+    p = transcription("problem3", task, robot, sym, warm.guess, extra=extra)
     sc = p.meta["scenario"]
     p.meta["suf_frame"] = frame
     add_suf(p, sym, frame, cone_form)
-    add_suf_objective(p)
+    if objective == "min":
+        add_floor_objective(p, np.nanmin(warm.rho))
+    else:
+        add_suf_objective(p)
     if regularization > 0:
         blocks.add_baseline_cost(p, sc, weight=regularization)
     rho = np.nan_to_num(np.asarray(warm.rho, dtype=float), nan=0.0)
