@@ -14,6 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz]")
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact worst-case force")
+    parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
+                        help="Problem 3: maximize the sum of the SUF (the paper's) or its minimum")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -24,7 +26,7 @@ def run(args: argparse.Namespace) -> int:
     task = load_task(args.task)
     if args.rate is not None:
         task = task.with_rate(args.rate)
-    result = compare(task, exact=not args.no_exact)
+    result = compare(task, exact=not args.no_exact, suf_objective=args.suf_objective)
     print(result.format_table())
     ok = True
     for name, res in (("baseline", result.baseline), ("proposed", result.proposed)):
@@ -35,8 +37,26 @@ def run(args: argparse.Namespace) -> int:
             ok = False
             print(f"{name}: FAILED: {res.failure_reason()}")
     if ok:
-        try:
-            from ..viz.plots import plot_suf_comparison  # noqa: F401  (viewing issue)
-        except ImportError:
-            pass
+        _plot(result, args.out / f"{task.name}_suf.png")
     return 0 if ok else 1
+
+
+def _plot(result, path: Path) -> None:  # noqa: ANN001 - Comparison
+    """SUF over time of both plans on one axis (the paper's Fig. 5c), if matplotlib is there."""
+    try:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+    except ImportError:
+        print("plot skipped: matplotlib is not installed (`pip install 'roloma[viz]'`)")
+        return
+    from ..trajectory import atomic_write
+    from ..viz.plots import plot_suf
+
+    fig, ax = plt.subplots(figsize=(7, 3.5))
+    plot_suf(ax, [result.baseline.trajectory, result.proposed.trajectory], labels=["baseline (Problem 1)", "proposed (Problem 3)"])
+    fig.tight_layout()
+    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
+    plt.close(fig)
+    print(f"wrote {path}")
