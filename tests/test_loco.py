@@ -13,19 +13,10 @@ from roloma.planner import plan
 from roloma.presets import preset_task
 from roloma.suf import analyze_trajectory
 from roloma.suf.friction import friction_rows
-from roloma.symbolic import SymbolicDynamics
 
 RATE_HZ = 10.0  # keeps each solve to seconds; 50 Hz figures are in the issue note
 
 
-@pytest.fixture(scope="module")
-def robot(robots):
-    return robots["anymal_kinova"]
-
-
-@pytest.fixture(scope="module")
-def sym(robot):
-    return SymbolicDynamics(robot)
 
 
 @pytest.fixture(scope="module")

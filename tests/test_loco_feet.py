@@ -12,19 +12,10 @@ from roloma.nlp.blocks import FOOT_XY
 from roloma.nlp.problem import SolverOptions
 from roloma.nlp.problem1 import build_problem1, trajectory_layout
 from roloma.presets import preset_task
-from roloma.symbolic import SymbolicDynamics
 
 BOX_M = 0.15
 
 
-@pytest.fixture(scope="module")
-def robot(robots):
-    return robots["anymal_kinova"]
-
-
-@pytest.fixture(scope="module")
-def sym(robot):
-    return SymbolicDynamics(robot)
 
 
 def test_global_components_extend_the_layout(robot) -> None:

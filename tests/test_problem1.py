@@ -11,19 +11,10 @@ from roloma.nlp.problem import SolverOptions
 from roloma.nlp.problem1 import build_problem1
 from roloma.planner import certify_solution, plan
 from roloma.presets import preset_task
-from roloma.symbolic import SymbolicDynamics
 
 RATE_HZ = 10.0  # keeps the suite fast; 50 Hz and 100 Hz run in the benchmark
 
 
-@pytest.fixture(scope="module")
-def robot(robots):
-    return robots["anymal_kinova"]
-
-
-@pytest.fixture(scope="module")
-def sym(robot):
-    return SymbolicDynamics(robot)
 
 
 @pytest.fixture(scope="module")

@@ -12,10 +12,6 @@ from roloma.suf import analyze_trajectory
 from roloma.symbolic import SymbolicDynamics
 
 
-@pytest.fixture(scope="module")
-def robot(robots):
-    return robots["anymal_kinova"]
-
 
 @pytest.fixture(scope="module")
 def plans(robot):

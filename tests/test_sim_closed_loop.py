@@ -30,10 +30,6 @@ from roloma.trajectory import save_trajectory  # noqa: E402
 HAND_TRACKING_M = 0.005
 
 
-@pytest.fixture(scope="module")
-def robot(robots):
-    return robots["anymal_kinova"]
-
 
 @pytest.fixture(scope="module")
 def standing(robot):

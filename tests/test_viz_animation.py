@@ -21,10 +21,6 @@ from roloma.viz.scene import SceneRecorder, live_server, recording_visualizer  #
 from roloma.viz.shapes import HIDDEN_SCALE  # noqa: E402
 
 
-@pytest.fixture(scope="module")
-def robot(robots):
-    return robots["anymal_kinova"]
-
 
 @pytest.fixture(scope="module")
 def traj(robot):

@@ -42,10 +42,6 @@ from roloma.viz.shapes import arrow_poses, rotation_y_to, torus_mesh  # noqa: E4
 SWING = slice(3, 6)  # knots where the last foot is in swing
 
 
-@pytest.fixture(scope="module")
-def robot(robots):
-    return robots["anymal_kinova"]
-
 
 def _synthetic(robot, n_knots: int = 9, offset: float = 0.0, swing: bool = True):
     """A standing trajectory with a swing phase of the last foot and synthetic SUF groups."""
