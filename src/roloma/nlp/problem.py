@@ -252,7 +252,7 @@ def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=Non
     if options.progress:
         from tqdm import tqdm
 
-        bar = tqdm(desc=f"{problem.name}: IPOPT", unit="it", leave=False, mininterval=0.5)
+        bar = tqdm(desc=f"{problem.name}: IPOPT", unit="it", leave=False, mininterval=0.5, disable=None)
         opts["iteration_callback"] = _Progress(problem.layout.size, int(asm.g.shape[0]), bar)
     solver = ca.nlpsol(problem.name, "ipopt", nlp, opts)
     setup_s = time.perf_counter() - t0
