@@ -6,14 +6,9 @@ import numpy as np
 import pytest
 
 from roloma.errors import FrameNotFound
-from roloma.robot import load_robot
 from roloma.suf import TrajectoryRobotMismatch, analyze_trajectory, suf_at_knot
 from roloma.suf.testing import random_knots_trajectory, random_static_knot, static_trajectory
 
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("anymal_kinova")
 
 
 @pytest.fixture(scope="module")

@@ -7,14 +7,9 @@ import numpy as np
 import pytest
 
 from roloma.__main__ import main
-from roloma.robot import load_robot
 from roloma.suf.testing import static_trajectory
 from roloma.trajectory import load_trajectory, save_trajectory
 
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("anymal_kinova")
 
 
 @pytest.fixture

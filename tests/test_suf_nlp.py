@@ -7,14 +7,9 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from roloma.robot import load_robot
 from roloma.suf import FRICTION_ROW_NAMES, analyze_trajectory, build_suf_nlp, knot_data, suf_at_knot, suf_constraints, suf_single_nlp
 from roloma.suf.testing import random_knots_trajectory, random_static_knot
 
-
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("anymal_kinova")
 
 
 @pytest.fixture(scope="module")

@@ -15,10 +15,6 @@ from roloma.suf.testing import random_static_knot, static_forces
 from roloma.symbolic import SymbolicDynamics
 
 
-@pytest.fixture(scope="module")
-def robot():
-    return load_robot("anymal_kinova")
-
 
 @pytest.fixture(scope="module")
 def nominal(robot):
