@@ -98,7 +98,12 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                     ok2 = bool(np.allclose(nlp2.rho, analysis.frames[robot.hand].rho, rtol=1e-3, atol=1e-2))
                     (rec["p2_paper"] if ok2 else []).append(nlp2.solve_time_s)
                     fails["p2_paper"] += 0 if ok2 else 1
-                    sizes["p2"] = getattr(nlp2, "sizes", {}) or {}
+                    raw = dict(getattr(nlp2, "sizes", {}) or {})
+                    # the single NLP's cones are nonlinear inequalities, its base rows equalities
+                    sizes["p2"] = {"variables": raw.get("variables"), "linear_inequalities": 0,
+                                   "nonlinear_equalities": raw.get("equalities"),
+                                   "nonlinear_inequalities": raw.get("inequalities"),
+                                   "jacobian_nonzeros": raw.get("jacobian_nonzeros")}
                     if paper_p3:
                         r3p = plan(task, robot, problem=3, options=lbfgs, sym=sym, baseline=r1)
                         (rec["p3_paper"] if r3p.success else []).append(r3p.solution.solve_time_s)
