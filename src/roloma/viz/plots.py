@@ -31,6 +31,19 @@ from .errors import VizError, require_matplotlib
 FOOT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
 
 
+def _finish_time_plot(ax: Any, ylabel: str, title: str, nonnegative: bool = True) -> Any:
+    """Common finish of the plots over time: axis labels with units, title, grid, legend, and
+    the y axis from zero for quantities that cannot be negative."""
+    ax.set_xlabel("time [s]")
+    ax.set_ylabel(ylabel)
+    ax.set_title(title)
+    if nonnegative:
+        ax.set_ylim(bottom=0.0)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize="small")
+    return ax
+
+
 def _foot_colour(i: int) -> str:
     return FOOT_COLOURS[i % len(FOOT_COLOURS)]
 
@@ -64,13 +77,7 @@ def plot_suf(ax: Any, trajectories: Sequence[Trajectory], labels: Sequence[str] 
         key = f"suf/{frame or traj.hand_frame}/exact"
         if exact and key in traj.extras:
             ax.plot(t, np.asarray(traj.extras[key], float), ":", color=line.get_color(), label=f"{label}, exact")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("SUF [N]")
-    ax.set_title(f"smallest unrejectable force at {frame or trajectories[0].hand_frame}")
-    ax.set_ylim(bottom=0.0)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    return ax
+    return _finish_time_plot(ax, "SUF [N]", f"smallest unrejectable force at {frame or trajectories[0].hand_frame}")
 
 
 def plot_leg_faults(ax: Any, traj: Trajectory) -> Any:
@@ -84,13 +91,7 @@ def plot_leg_faults(ax: Any, traj: Trajectory) -> Any:
     ax.plot(t, series.suf_rho(traj), "-", color="black", label="nominal")
     for foot, rho in faults.items():
         ax.plot(t, rho, "--", color=_foot_colour(traj.foot_frames.index(foot)), label=f"{foot} faulted")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("SUF [N]")
-    ax.set_title("SUF with one leg faulted")
-    ax.set_ylim(bottom=0.0)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    return ax
+    return _finish_time_plot(ax, "SUF [N]", "SUF with one leg faulted")
 
 
 def support_knots(traj: Trajectory) -> list[int]:
@@ -187,13 +188,7 @@ def plot_contact_forces(ax: Any, traj: Trajectory) -> Any:
     t = series.interval_times(traj)
     for i, foot in enumerate(traj.foot_frames):
         ax.plot(t, fn[:, i], color=_foot_colour(i), label=foot)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("normal force [N]")
-    ax.set_title("contact forces")
-    ax.set_ylim(bottom=0.0)
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    return ax
+    return _finish_time_plot(ax, "normal force [N]", "contact forces")
 
 
 def plot_friction_margin(ax: Any, traj: Trajectory) -> Any:
@@ -205,9 +200,5 @@ def plot_friction_margin(ax: Any, traj: Trajectory) -> Any:
     for i, foot in enumerate(traj.foot_frames):
         ax.plot(t, margin[:, i], color=_foot_colour(i), label=foot)
     ax.axhline(0.0, color="black", linewidth=1.0)
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("friction margin [N]")
-    ax.set_title(f"friction-pyramid margin (mu = {traj.friction_coefficient:g})")
-    ax.grid(True, alpha=0.3)
-    ax.legend(fontsize="small")
-    return ax
+    return _finish_time_plot(ax, "friction margin [N]", f"friction-pyramid margin (mu = {traj.friction_coefficient:g})",
+                             nonnegative=False)
