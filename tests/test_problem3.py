@@ -55,7 +55,10 @@ def test_robust_plan_beats_the_baseline_and_stays_feasible(plans, robot) -> None
 
 def test_floor_objective_lifts_every_knot_above_the_baseline(robot) -> None:
     """With the paper's sum objective a lifted foot's knots can be traded for the others;
-    the ``min`` objective maximizes the smallest SUF, so no knot falls below the baseline."""
+    the ``min`` objective maximizes the smallest SUF: the dip while the foot is in the air is
+    lifted above the baseline there, and no knot falls below the baseline's minimum by far.
+    (Not every knot is above the baseline: at touchdown the baseline peaks, 51.5 N at 10 Hz,
+    and the floor objective with its acceleration cost does not chase that peak: 48.8 N.)"""
     sym = SymbolicDynamics(robot)
     task = preset_task("hind_foot_lift", duration_s=1.2, lift_start_s=0.4, lift_end_s=0.8, rate_hz=10)
     baseline = plan(task, robot, problem=1, sym=sym)
@@ -63,5 +66,35 @@ def test_floor_objective_lifts_every_knot_above_the_baseline(robot) -> None:
     assert robust.success, robust.failure_reason()
     rho_b = analyze_trajectory(robot, baseline.trajectory).frames[robot.hand].rho
     rho_p = analyze_trajectory(robot, robust.trajectory).frames[robot.hand].rho
-    assert rho_p.min() > rho_b.min() + 1.0
-    assert np.all(rho_p >= rho_b - 1e-6)
+    assert rho_p.min() > rho_b.min() + 10.0
+    swing = ~baseline.trajectory.contact_schedule[:-1].all(axis=1)
+    assert swing.any()
+    assert np.all(rho_p[swing] > rho_b[swing] + 5.0), (rho_b, rho_p)
+    assert rho_p.mean() > rho_b.mean()
+
+
+def test_smoothness_cost_value_and_gradient(robot, sym) -> None:
+    """The acceleration cost of Problem 3 against its formula in NumPy and central differences."""
+    from roloma.nlp import blocks
+    from roloma.nlp.problem1 import build_problem1
+
+    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10, objective="feasibility")
+    p = build_problem1(task, robot, sym=sym)
+    weight = 0.3
+    blocks.add_smoothness_cost(p, p.meta["scenario"], weight)
+    asm = p.assembled()
+    rng = np.random.default_rng(3)
+    x = p.x0 + 1e-2 * rng.normal(size=p.x0.size)
+    v = np.array([x[p.layout.indices("v", k)] for k in range(p.layout.n_stages + 1)])
+    scale = np.ones(robot.nv)  # ACCELERATION_SCALE is 1 m/s^2, 1 rad/s^2, 1 rad/s^2
+    expected = weight * np.sum((np.diff(v, axis=0) / task.dt_s / scale) ** 2)
+    f, grad = asm.grad_f(x, [])
+    assert float(f) == pytest.approx(expected, rel=1e-12)
+    grad = np.array(grad).ravel()
+    eps = 1e-6
+    for j in rng.choice(p.layout.indices("v", 2), size=4, replace=False):
+        e = np.zeros_like(x)
+        e[j] = eps
+        fp, _ = asm.grad_f(x + e, [])
+        fm, _ = asm.grad_f(x - e, [])
+        assert grad[j] == pytest.approx((float(fp) - float(fm)) / (2 * eps), rel=1e-6, abs=1e-6)

@@ -1,4 +1,5 @@
-"""``roloma simulate TRAJ.h5``: closed-loop playback in MuJoCo and, with ``--push``, push tests.
+"""``roloma simulate TRAJ.h5 [TRAJ.h5 ...]``: closed-loop playback in MuJoCo and, with
+``--push``, push tests.
 
 Playback: the plan is tracked by feed-forward torque plus joint PD at 400 Hz on a MuJoCo model
 written from the Pinocchio model; the report gives hand, base and joint tracking errors and
@@ -7,7 +8,12 @@ smallest predicted SUF), ramps a force at the hand along each of ``--directions`
 directions plus three horizontal pulls until the robot fails, and compares the smallest force
 at failure (the empirical SUF) with the predicted SUF (``suf/<hand>/rho`` of the file, or
 computed). Results go to ``DIR/<stem>_sim.json`` and, with ``--push``, the plot
-``DIR/<stem>_push.png``.
+``DIR/<stem>_push.png``; ``--animate`` also records the worst direction's push as the 3D
+animation ``DIR/<stem>_push.html``. With several trajectories and ``--push``, a table compares
+predicted and empirical SUF across them (``DIR/simulate_comparison.json``).
+
+The exit status is 1 if a playback failed (a stance foot slipped or lifted beyond its
+threshold, or the base fell), so scripts can tell.
 """
 
 from __future__ import annotations
@@ -20,7 +26,7 @@ HELP = "play a trajectory in closed loop in MuJoCo; --push: measure the force th
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("trajectory", type=Path, metavar="TRAJ.h5", help="trajectory file")
+    parser.add_argument("trajectories", type=Path, nargs="+", metavar="TRAJ.h5", help="trajectory file(s)")
     parser.add_argument("--push", action="store_true", help="also run the push test")
     parser.add_argument("--directions", type=int, default=26, metavar="N",
                         help="Fibonacci-sphere push directions (plus 3 horizontal pulls; default 26)")
@@ -42,11 +48,60 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="PD velocity gains [N m s/rad] of leg and arm joints "
                              "(default: 10 10 for drive, 6 6 for hold)")
     parser.add_argument("--no-playback", action="store_true", help="skip the playback (push test only)")
+    parser.add_argument("--response", choices=("pd", "decision_rule"), default="pd",
+                        help="how the controller meets a push: pd (default; feed-forward + joint PD, the "
+                             "paper's controller) or decision_rule (adds K_tau f, the SUF's own response, "
+                             "with the push f measured at the wrist)")
+    parser.add_argument("--animate", action="store_true",
+                        help="with --push: write the worst direction's push as a 3D animation (HTML)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from ..sim.errors import SimError, import_mujoco
+
+    import_mujoco()  # fail early with the name of the extra
+    if args.directions < 1:
+        raise SimError(f"--directions must be >= 1, got {args.directions}")
+    stems = [p.stem for p in args.trajectories]
+    if len(set(stems)) != len(stems):
+        raise SimError(f"trajectory file names must differ (outputs are named after them): {stems}")
+    results, failed_playbacks = [], []
+    for path in args.trajectories:
+        playback_ok, result = _simulate_one(args, path)
+        if not playback_ok:
+            failed_playbacks.append(path.name)
+        if result is not None:
+            results.append(result)
+    if len(results) > 1:
+        from ..sim.experiment import compare_push_tests
+
+        table = compare_push_tests(results)
+        print("\n" + table)
+        out = _write_json(args.out / "simulate_comparison.json",
+                          {"trajectories": [r.to_dict() for r in results], "table": table.splitlines()})
+        print(f"wrote {out}")
+    if failed_playbacks:
+        print(f"roloma simulate: playback FAILED for {', '.join(failed_playbacks)}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _write_json(path: Path, payload: dict) -> Path:
     import json
+
+    from ..sim.experiment import json_default
+    from ..trajectory import atomic_write
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(payload, indent=2, default=json_default)
+    return atomic_write(path, lambda tmp: tmp.write_text(text))
+
+
+def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool, PushTestResult | None)
+    """Playback and push test of one file; returns (playback passed, push result or None)."""
     import sys
 
     import numpy as np
@@ -54,56 +109,60 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import TrajectoryFileError
     from ..robot import load_robot
     from ..sim.controller import DEFAULT_GAINS, PdGains
-    from ..sim.errors import SimError, import_mujoco
     from ..suf import check_trajectory
     from ..trajectory import load_trajectory
 
-    import_mujoco()  # fail early with the name of the extra
-    traj = load_trajectory(args.trajectory)
+    traj = load_trajectory(path)
     if not traj.robot:
-        raise TrajectoryFileError(f"{args.trajectory}: attribute 'robot' is empty; cannot pick the model")
-    if args.directions < 1:
-        raise SimError(f"--directions must be >= 1, got {args.directions}")
+        raise TrajectoryFileError(f"{path}: attribute 'robot' is empty; cannot pick the model")
     robot = load_robot(traj.robot)
     for warning in check_trajectory(robot, traj):
         print(f"roloma simulate: warning: {warning}", file=sys.stderr)
     if not traj.success:
-        print("roloma simulate: warning: the trajectory file says success = false", file=sys.stderr)
+        print(f"roloma simulate: warning: {path.name} says success = false", file=sys.stderr)
 
     defaults = DEFAULT_GAINS[args.feedback]
     kp = args.kp or (defaults["leg"][0], defaults["arm"][0])
     kd = args.kd or (defaults["leg"][1], defaults["arm"][1])
-    stem = args.trajectory.stem
-    payload: dict = {"trajectory": args.trajectory.name, "problem": traj.problem, "feedback": args.feedback,
+    stem = path.stem
+    payload: dict = {"trajectory": path.name, "problem": traj.problem, "feedback": args.feedback,
                      "gains": {"kp_leg_arm": list(kp), "kd_leg_arm": list(kd)}}
+    playback_ok, result = True, None
 
     if not args.no_playback:
         from ..sim.playback import PlaybackSettings, play_trajectory
 
         gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[0], feedback=args.feedback)
         report = play_trajectory(robot, traj, PlaybackSettings(gains=gains, feedback=args.feedback))
-        print(report.summary())
+        print(f"{path.name}: " + report.summary())
         payload["playback"] = report.to_dict()
+        playback_ok = not report.failed
 
     if args.push:
         from ..sim.experiment import predicted_suf, push_test, save_plot
-        from ..sim.push import PushSettings
+        from ..sim.push import KnotPush, PushSettings
 
         rho, _ = predicted_suf(robot, traj)
         knot = int(np.argmin(rho)) if args.knot is None else args.knot
         gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[knot], feedback=args.feedback)
-        settings = PushSettings(ramp_N_s=args.ramp, max_force_N=args.max_force, gains=gains, feedback=args.feedback)
+        settings = PushSettings(ramp_N_s=args.ramp, max_force_N=args.max_force, gains=gains, feedback=args.feedback,
+                                response=args.response)
         result = push_test(robot, traj, knot=knot, n_directions=args.directions, settings=settings,
                            processes=args.processes, progress=not args.quiet, label=stem)
         print(result.summary())
         payload["push"] = result.to_dict()
         plot = save_plot(result, args.out / f"{stem}_push.png")
         print(f"wrote {plot}")
+        if args.animate:
+            from ..sim.push import PushDirection
+            from ..sim.recording import write_push_animation
 
-    from ..sim.experiment import json_default
+            w = result.worst
+            direction = PushDirection(w.name, np.asarray(w.direction))
+            _, html = write_push_animation(KnotPush(robot, traj, knot, settings), direction,
+                                           args.out / f"{stem}_push.html")
+            print(f"wrote {html} (push {w.name} until {w.mode} {w.foot})")
 
-    args.out.mkdir(parents=True, exist_ok=True)
-    out = args.out / f"{stem}_sim.json"
-    out.write_text(json.dumps(payload, indent=2, default=json_default))
+    out = _write_json(args.out / f"{stem}_sim.json", payload)
     print(f"wrote {out}")
-    return 0
+    return playback_ok, result

@@ -155,6 +155,36 @@ def add_bounds(p: Problem, sc: Scenario) -> None:
 SPEED_WEIGHT = 1e-2
 
 
+#: Reference accelerations of the smoothness cost: base linear [m/s^2], base angular
+#: [rad/s^2], joints [rad/s^2].
+ACCELERATION_SCALE = (1.0, 1.0, 1.0)
+
+
+def add_smoothness_cost(p: Problem, sc: Scenario, weight: float) -> None:
+    """``weight`` times the sum over intervals of ``|a_k / a_ref|^2`` with the generalized
+    acceleration ``a_k = (v_{k+1} - v_k) / dt`` and ``a_ref`` from :data:`ACCELERATION_SCALE`
+    (dimensionless).
+
+    Problem 1's baseline cost does not see the floating base; without this term Problem 3 may
+    lurch the base (0.5 m/s sideways within 0.2 s in the 25 Hz wheel plan) to reach a pose with
+    a larger SUF, which the transcription's semi-implicit Euler allows but a joint-PD tracker
+    on soft contacts does not follow.
+    """
+    robot, L = sc.robot, p.layout
+    N = L.n_stages
+    dt = sc.task.dt_s
+    lin, ang, jnt = ACCELERATION_SCALE
+    lay = robot.layout
+    scale = np.full(robot.nv, jnt)
+    scale[lay.base_linear] = lin
+    scale[lay.base_angular] = ang
+    v0, v1 = SX.sym("v0", robot.nv), SX.sym("v1", robot.nv)
+    val = weight * ca.sumsqr((v1 - v0) / (dt * SX(scale)))
+    fun = ca.Function("smoothness_cost", [ca.vertcat(v0, v1), SX.sym("p", 0)], [val])
+    index = np.vstack([_cols(p, "v", range(N)), _cols(p, "v", range(1, N + 1))])
+    p.add_cost(CostBlock("smoothness", fun, index, np.zeros((0, N))))
+
+
 def add_baseline_cost(p: Problem, sc: Scenario, weight: float = 1.0) -> None:
     """``weight`` times the sum over intervals of ``|tau / tau_max|^2 + |lambda / (m g)|^2 +
     w |qdot / qdot_max|^2`` (dimensionless; ``w =`` :data:`SPEED_WEIGHT`).

@@ -3,15 +3,16 @@
 A composition: the system constraints of Problem 1 (:func:`~roloma.nlp.problem1.transcription`)
 plus, at every interval, the SUF block of Problem 2 (:func:`roloma.suf.suf_constraints`)
 written with the symbolic Jacobians ``J_s(q_k)``, ``J_e(q_k)`` and the decision variables
-``tau_k``, ``lambda_k``, ``rho_k`` and ``Kb_k``. Objective: ``max sum_k rho_k`` plus a small
-multiple of Problem 1's baseline cost (:data:`REGULARIZATION`) and of the gains' squares
-(:data:`GAIN_REGULARIZATION`), which keep the directions that do not change the SUF (free
-wrist roll, joint speeds, gains of inactive cones) well posed.
+``tau_k``, ``lambda_k``, ``rho_k`` and ``Kb_k``. Objective: ``max sum_k rho_k`` plus small
+multiples of Problem 1's baseline cost (:data:`REGULARIZATION`), of the gains' squares
+(:data:`GAIN_REGULARIZATION`) and of the accelerations' squares (:data:`SMOOTHNESS`), which keep
+the directions that do not change the SUF (free wrist roll, joint speeds, gains of inactive
+cones, the floating base's motion) well posed.
 
-The norms are in the exact squared form ``t^2 >= |u|^2`` with ``t >= 0`` (see
-:mod:`roloma.suf.block`): the same set as the cones, twice differentiable where ``u = 0`` (all
-gains start there), unlike ``|u|``. The ``t >= 0`` parts are already constraints of Problem 1
-(friction pyramid, torque bounds), so only the squared parts are added: per interval with four
+The norms are, by default, in the smooth conservative form ``t - sqrt(|u|^2 + eps^2) >= 0``
+(:data:`CONE_EPS`); ``cone_form="squared"`` gives the exact ``t^2 >= |u|^2`` with ``t >= 0``
+(see :mod:`roloma.suf.block`). The ``t >= 0`` parts are already constraints of Problem 1
+(friction pyramid, torque bounds), so only the cone parts are added: per interval with four
 feet in stance, 18 equalities and 56 inequalities, as in the paper's Table II.
 
 Contact switching: the gain rows of a foot in swing are fixed to zero by their bounds.
@@ -47,6 +48,12 @@ CONE_EPS = 1e-4
 #: Weight of Problem 1's baseline cost (~0.3 per interval) in Problem 3's objective, whose
 #: SUF term is ~1.2 per interval: the SUF dominates 80 to 1.
 REGULARIZATION = 5e-2
+
+#: Weight of the acceleration cost (:func:`~roloma.nlp.blocks.add_smoothness_cost`). Measured on
+#: the 25 Hz wheel: 0 -> base lurch of 0.52 m/s, playback lifts a hind foot 27 mm, rho 58.7 / 64.1
+#: N (min / mean); 1e-3 -> 0.07 m/s, lift 12 mm; 1e-2 -> 0.08 m/s, slip 4.7 / lift 5.6 mm,
+#: rho 60.9 / 64.2 N; 1e-1 -> IPOPT did not converge.
+SMOOTHNESS = 1e-2
 
 
 @dataclass(frozen=True)
@@ -190,6 +197,7 @@ def build_problem3(
     regularization: float = REGULARIZATION,
     cone_form: str = "smooth",
     objective: str = "sum",
+    smoothness: float = SMOOTHNESS,
 ) -> Problem:
     """Problem 3 for ``task``, started at ``warm`` (a certified Problem 1 solution and its SUF).
 
@@ -199,6 +207,7 @@ def build_problem3(
         objective: ``"sum"`` (the paper's ``max sum_k rho_k``) or ``"min"``: maximize the
             smallest rho over the trajectory (an epigraph floor), plus a small share of the sum,
             so no knot is traded for the others.
+        smoothness: Weight of the acceleration cost (:data:`SMOOTHNESS`; 0 turns it off).
         cone_form: ``"smooth"`` (default): ``t - sqrt(|u|^2 + eps^2) >= 0``, gradients of unit
             size at every point, slightly conservative; ``"squared"``: the exact
             ``t^2 - |u|^2 >= 0`` (with ``t >= 0`` from Problem 1), whose gradients vanish where
@@ -222,6 +231,8 @@ def build_problem3(
         add_suf_objective(p)
     if regularization > 0:
         blocks.add_baseline_cost(p, sc, weight=regularization)
+    if smoothness > 0:
+        blocks.add_smoothness_cost(p, sc, weight=smoothness)
     rho = np.nan_to_num(np.asarray(warm.rho, dtype=float), nan=0.0)
     kb = np.nan_to_num(np.asarray(warm.Kb_lambda, dtype=float), nan=0.0)
     for k in range(sc.n_intervals):

@@ -36,6 +36,12 @@ from .push import ground_of
 from .reference import PlanReference
 
 
+#: A playback *tracks* the plan if the hand stays within this distance of its planned position
+#: at every knot [m] and no stance foot slips or lifts beyond its threshold, and the base does
+#: not tilt or drop beyond its thresholds (:class:`~roloma.sim.monitor.FailureThresholds`).
+HAND_TOLERANCE_M = 0.02
+
+
 @dataclass(frozen=True)
 class PlaybackSettings:
     """How a playback runs.
@@ -48,6 +54,7 @@ class PlaybackSettings:
         feedback: ``"hold"`` or ``"drive"`` (see :class:`TrackingController`).
         thresholds: Slip/lift/tilt/fall criteria (the hand criterion is not used).
         mjcf: MJCF options.
+        hand_tolerance_m: Largest hand position error of a tracking playback [m].
     """
 
     settle_s: float = 0.5
@@ -57,8 +64,11 @@ class PlaybackSettings:
     feedback: str = "drive"
     thresholds: FailureThresholds = field(default_factory=FailureThresholds)
     mjcf: MjcfOptions = field(default_factory=MjcfOptions)
+    hand_tolerance_m: float = HAND_TOLERANCE_M
 
     def __post_init__(self) -> None:
+        if not self.hand_tolerance_m > 0:
+            raise SimError(f"hand_tolerance_m must be positive, got {self.hand_tolerance_m}")
         if self.settle_s < 0 or self.tail_s < 0:
             raise SimError(f"settle_s and tail_s must be >= 0, got {self.settle_s}, {self.tail_s}")
 
@@ -105,6 +115,18 @@ class PlaybackReport:
     saturated_fraction: float
     saturated_joints: tuple[str, ...]
     thresholds: FailureThresholds
+    hand_tolerance_m: float = HAND_TOLERANCE_M
+
+    @property
+    def hand_off(self) -> bool:
+        """The hand left its tolerance at some knot."""
+        return bool(self.hand_error_m.max() > self.hand_tolerance_m)
+
+    @property
+    def failed(self) -> bool:
+        """The plan was not tracked: a foot slipped or lifted, the base tilted or dropped, or
+        the hand left its tolerance."""
+        return self.failure != "none" or self.slipped or self.lifted or self.hand_off
 
     @property
     def slipped(self) -> bool:
@@ -131,7 +153,8 @@ class PlaybackReport:
                                 "worst_joint": worst_joint},
             "max_slip_m": dict(zip(self.feet, map(float, self.max_slip_m))),
             "max_lift_m": dict(zip(self.feet, map(float, self.max_lift_m))),
-            "slipped": self.slipped, "lifted": self.lifted,
+            "slipped": self.slipped, "lifted": self.lifted, "hand_tolerance_m": self.hand_tolerance_m,
+            "hand_off": self.hand_off, "tracked": not self.failed,
             "max_tilt_deg": self.max_tilt_deg, "max_fall_m": self.max_fall_m,
             "failure": {"mode": self.failure, "time_s": self.failure_time_s, "foot": self.failure_foot},
             "settle_foot_drift_m": self.settle_foot_drift_m, "settle_base_drop_m": self.settle_base_drop_m,
@@ -154,9 +177,11 @@ class PlaybackReport:
         if failure != "none":
             failure += f" at {self.failure_time_s:.3f} s {self.failure_foot}"
         saturated = f" ({', '.join(self.saturated_joints)})" if self.saturated_joints else ""
+        verdict = "FAILED (not tracked)" if self.failed else "tracked"
         return "\n".join([
-            f"playback: {len(self.t_s)} knots over {self.t_s[-1]:.2f} s",
-            row("hand position error", "hand_error_m", 1e3, "mm", "7.2f"),
+            f"playback: {len(self.t_s)} knots over {self.t_s[-1]:.2f} s: {verdict}",
+            row("hand position error", "hand_error_m", 1e3, "mm", "7.2f")
+            + f"  (tolerance {1e3 * self.hand_tolerance_m:.0f} mm) {ok(self.hand_off)}",
             row("base position error", "base_position_error_m", 1e3, "mm", "7.2f"),
             row("base orientation error", "base_orientation_error_deg", 1.0, "deg", "7.3f"),
             row("joint error", "joint_error_rad", 1.0, "rad", "7.4f")
@@ -247,5 +272,5 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
         settle_foot_drift_m=settle_drift, settle_base_drop_m=settle_drop,
         saturated_fraction=sat_ticks[0] / max(ticks[0], 1),
         saturated_joints=tuple(robot.joint_names[i] for i in np.flatnonzero(sat_any)),
-        thresholds=settings.thresholds,
+        thresholds=settings.thresholds, hand_tolerance_m=settings.hand_tolerance_m,
     )

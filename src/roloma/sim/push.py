@@ -23,7 +23,8 @@ in the base's heading frame at the knot). The minimum capacity over the directio
 from __future__ import annotations
 
 import multiprocessing
-from dataclasses import dataclass, field
+from collections.abc import Callable
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,7 +36,14 @@ from .errors import SimError
 from .mjcf import Ground, MjcfOptions
 from .model import SimModel
 from .monitor import FailureMode, FailureThresholds, StabilityMonitor
-from .reference import KnotHold
+from .reference import JointReference, KnotHold
+
+#: Called after every control tick of a push with the reference time [s] and the applied
+#: hand force (world frame) [N].
+Observer = Callable[[float, NDArray[np.float64]], None]
+
+#: Controller responses to the push (see :class:`PushSettings`).
+RESPONSES = ("pd", "decision_rule")
 
 #: Golden angle [rad] of the Fibonacci sphere.
 _GOLDEN = np.pi * (3.0 - np.sqrt(5.0))
@@ -93,6 +101,12 @@ class PushSettings:
         control_rate_hz: Controller rate [Hz].
         feedback: ``"hold"`` or ``"drive"`` (see :class:`TrackingController`).
         mjcf: MJCF options (timestep, feet, contacts).
+        response: How the controller answers the push: ``"pd"`` (the paper's controller:
+            feed-forward plus joint PD only; the push is met by the PD's reaction to the
+            deflection it causes) or ``"decision_rule"``: the SUF's own response, the
+            feed-forward torque plus ``K_tau f`` with the push ``f`` measured at the wrist (an
+            ideal force sensor read one control tick late) and ``K_tau = Kb_tau / rho`` of the
+            knot's SUF SOCP: the torques that reject ``f`` without changing the motion.
     """
 
     ramp_N_s: float = 25.0
@@ -104,8 +118,11 @@ class PushSettings:
     control_rate_hz: float = CONTROL_RATE_HZ
     feedback: str = "drive"
     mjcf: MjcfOptions = field(default_factory=MjcfOptions)
+    response: str = "pd"
 
     def __post_init__(self) -> None:
+        if self.response not in RESPONSES:
+            raise SimError(f"response must be one of {RESPONSES}, got {self.response!r}")
         if not (self.ramp_N_s > 0 and np.isfinite(self.ramp_N_s)):
             raise SimError(f"ramp_N_s must be positive, got {self.ramp_N_s}")
         if not (self.max_force_N > 0 and np.isfinite(self.max_force_N)):
@@ -201,6 +218,40 @@ def ground_of(traj: Trajectory, robot: Robot, knot: int = 0) -> Ground:
     return Ground(normal=tuple(n), point=tuple(float(point @ n) * n), friction_coefficient=traj.friction_coefficient)
 
 
+def decision_rule_gains(robot: Robot, traj: Trajectory, knot: int) -> NDArray[np.float64]:
+    """``K_tau = Kb_tau / rho`` (n_j, 3) [N m/N] of ``knot``'s SUF SOCP at the hand: the joint
+    torques that, with contact forces ``lambda + K_lambda f``, hold the motion under a hand
+    force ``f`` (world frame)."""
+    from ..suf import analyze_trajectory
+
+    one = replace(traj, t=traj.t[knot:knot + 2], q=traj.q[knot:knot + 2], v=traj.v[knot:knot + 2],
+                  tau=traj.tau[knot:knot + 1], contact_forces=traj.contact_forces[knot:knot + 1],
+                  contact_schedule=traj.contact_schedule[knot:knot + 2], hand_force=traj.hand_force[knot:knot + 1],
+                  extras={})
+    res = analyze_trajectory(robot, one, frames=[traj.hand_frame], leg_faults=False).frames[traj.hand_frame]
+    rho = float(res.rho[0])
+    if not (np.isfinite(rho) and rho > 0):
+        raise SimError(f"knot {knot} has no positive SUF (rho = {rho}); no decision rule to apply")
+    return np.asarray(res.Kb_tau[0], dtype=float) / rho
+
+
+class ForceFeedforward:
+    """A reference whose feed-forward torque adds ``K_tau f``, ``f`` the push of ``source``
+    when the tick's controls are written (the force of the previous tick: one tick of sensor
+    delay)."""
+
+    def __init__(self, reference: KnotHold, k_tau: NDArray[np.float64], source: HandForce) -> None:
+        self.reference, self.k_tau, self.source = reference, np.asarray(k_tau, dtype=float), source
+
+    def joints(self, t_s: float) -> JointReference:
+        ref = self.reference.joints(t_s)
+        f = self.source.magnitude_N * self.source.direction
+        return JointReference(ref.q_rad, ref.v_rad_s, ref.tau_ff_Nm + self.k_tau @ f)
+
+    def stance(self, t_s: float) -> NDArray[np.bool_]:
+        return self.reference.stance(t_s)
+
+
 class KnotPush:
     """The simulation of one knot held still, ready to be pushed in any direction.
 
@@ -225,6 +276,7 @@ class KnotPush:
         self.controller = TrackingController(self.sim, gains, self.settings.control_rate_hz,
                                              self.settings.feedback)
         self.hold = KnotHold(traj, robot.layout, knot)
+        self.k_tau = decision_rule_gains(robot, traj, knot) if st.response == "decision_rule" else None
 
     def settle(self) -> StabilityMonitor:
         """Reset to the knot at rest and settle; returns a monitor with fresh references."""
@@ -235,8 +287,14 @@ class KnotPush:
         monitor.reset(self.hold.stance(0.0))
         return monitor
 
-    def run(self, direction: PushDirection) -> PushOutcome:
-        """Push along ``direction`` until failure or ``max_force_N``."""
+    def run(self, direction: PushDirection, observer: Observer | None = None,
+            after_failure_s: float = 0.0) -> PushOutcome:
+        """Push along ``direction`` until failure or ``max_force_N``.
+
+        ``observer(t_s, force_N)`` is called after every control tick with the reference time
+        [s] and the applied force (world, [N]), e.g. to record the run; ``after_failure_s``
+        keeps the ramp going that long after a failure (for a recording; the outcome is that
+        of the failure)."""
         s = self.settings
         monitor = self.settle()
         push = HandForce(self.sim, direction.vector, s.ramp_N_s, t0_s=0.0)
@@ -251,16 +309,28 @@ class KnotPush:
                 new = np.isnan(onset[key]) & monitor.in_stance & (value > s.onset_fraction * limit)
                 onset[key][new] = push.magnitude_N
             state["saturated"] = saturated
+            if observer is not None:
+                observer(t_s, push.magnitude_N * push.direction)
             if mode is not FailureMode.NONE:
-                state["mode"], state["foot"] = mode, foot
+                state["mode"], state["foot"], state["at_N"] = mode, foot, push.magnitude_N
                 return True
             return False
 
-        run_loop(self.controller, self.hold, s.max_force_N / s.ramp_N_s, t0_s=0.0, disturbance=push, monitor=watch)
+        reference = self.hold if self.k_tau is None else ForceFeedforward(self.hold, self.k_tau, push)
+        t_end = run_loop(self.controller, reference, s.max_force_N / s.ramp_N_s, t0_s=0.0, disturbance=push,
+                         monitor=watch)
+        if after_failure_s > 0 and state["mode"] is not FailureMode.NONE:
+            def keep_observing(t_s: float, tau: NDArray[np.float64], saturated: NDArray[np.bool_]) -> bool:  # noqa: ARG001
+                if observer is not None:
+                    observer(t_s, push.magnitude_N * push.direction)
+                return False
+
+            run_loop(self.controller, reference, after_failure_s, t0_s=t_end, disturbance=push,
+                     monitor=keep_observing)
         self.sim.data.xfrc_applied[:] = 0.0
         mode = state["mode"]
         failed = mode is not FailureMode.NONE
-        at_failure = float(min(push.magnitude_N, s.max_force_N)) if failed else float(s.max_force_N)
+        at_failure = float(min(state["at_N"], s.max_force_N)) if failed else float(s.max_force_N)
         capacity = at_failure
         if mode in (FailureMode.SLIP, FailureMode.LIFT):
             start = onset[mode.value][self.robot.feet.index(state["foot"])]
