@@ -261,6 +261,8 @@ def _legend(style: AnimationStyle, traj: Trajectory) -> str:
         f"radius {1000 * style.suf_scale_m_per_N:.1f} mm per N",
         f"{swatch.format(FORCE_COLOUR)}contact force, {1000 * style.force_scale_m_per_N:.1f} mm per N",
     ]
+    if np.any(np.abs(traj.hand_force) > 1e-9):
+        rows.append(f"{swatch.format(HAND_FORCE_COLOUR)}force on the hand, {1000 * style.force_scale_m_per_N:.1f} mm per N")
     return ('<div id="roloma-legend" style="position:fixed;left:8px;bottom:8px;font:12px sans-serif;'
             'background:rgba(255,255,255,0.8);padding:4px 6px;border-radius:4px;pointer-events:none">'
             + "<br>".join(rows) + "</div>")
