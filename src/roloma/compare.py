@@ -47,13 +47,22 @@ class Comparison:
                 f"  {name:<10} {res.solution.status[:22]:<22} {res.solution.iterations:>5} "
                 f"{res.solution.solve_time_s:>9.2f} {'pass' if res.certificate.passed else 'FAIL':>5}  "
                 f"{np.nanmin(r):>7.1f} {np.nanmean(r):>7.1f} {np.nanmax(r):>7.1f}  "
-                f"{np.nanmin(e):>9.1f} {np.nanmean(e):>8.1f}  {pr if pr else '-'}"
+                f"{_min_mean(e)}  {pr if pr else '-'}"
             )
         below = int(np.sum(self.rho["proposed"] < self.rho["baseline"] - 1e-6))
         paper_inc = paper.get("mean_increase_percent")
         lines.append(f"  mean SUF increase: {self.mean_increase_percent:+.1f} % (paper: "
                      f"{f'+{paper_inc} %' if paper_inc else '-'}); knots where proposed < baseline: {below}")
         return "\n".join(lines)
+
+
+def _min_mean(values: np.ndarray) -> str:
+    """``min mean`` of the finite values, or dashes if there are none (not computed)."""
+    finite = np.asarray(values, dtype=float)
+    finite = finite[np.isfinite(finite)]
+    if finite.size == 0:
+        return f"{'-':>9} {'-':>8}"
+    return f"{finite.min():>9.1f} {finite.mean():>8.1f}"
 
 
 def compare(task: Task, robot: Robot | None = None, options: SolverOptions | None = None,
