@@ -138,7 +138,21 @@ class SolverOptions:
     #: MUMPS ordering: 0 = AMD. Measured on the wheel task at 50 Hz: 5.7 s of IPOPT CPU time
     #: against 8.1 s with MUMPS's automatic choice (same 21 iterations).
     mumps_pivot_order: int = 0
+    #: MUMPS's extra working space [% of its estimate] (IPOPT's default 1000; IPOPT enlarges it
+    #: and refactorizes if MUMPS runs short).
+    mumps_mem_percent: int = 100
+    #: IPOPT's NLP scaling: ``none`` or ``gradient-based`` (IPOPT's default). Measured on the
+    #: wheel task, CPU time of the solve, same solutions and certificates, with
+    #: ``mumps_mem_percent`` 100 against IPOPT's defaults (1000, gradient-based): Problem 1 at
+    #: 50 Hz 16 iterations and 3.3 s against 21 and 4.4 s (-26 %); Problem 3 at 25 Hz 78
+    #: iterations against 93 (26-33 s against 36-40 s), at 50 Hz 63.8 s against 69.8 s, same
+    #: SUF. More in docs/perf-notes.md.
+    nlp_scaling_method: str = "none"
+    #: ``adaptive`` or ``monotone`` (with ``mu_init``). Monotone with mu_init 1e-2 took Problem 3
+    #: at 25 Hz from 93 to 51 iterations (-30 % CPU) but was slower at 50 Hz (61 iterations,
+    #: 56-65 s against 71 and 50-64 s) and Problem 1 (25 Hz: 31 iterations against 21).
     mu_strategy: str = "adaptive"
+    mu_init: float | None = None
     print_level: int = 0
     max_wall_time_s: float = 600.0
     progress: bool = False
@@ -154,8 +168,11 @@ class SolverOptions:
             "max_iter": self.max_iter,
             "hessian_approximation": self.hessian,
             "linear_solver": self.linear_solver,
-            **({"mumps_pivot_order": self.mumps_pivot_order} if self.linear_solver == "mumps" else {}),
+            **({"mumps_pivot_order": self.mumps_pivot_order, "mumps_mem_percent": self.mumps_mem_percent}
+               if self.linear_solver == "mumps" else {}),
+            "nlp_scaling_method": self.nlp_scaling_method,
             "mu_strategy": self.mu_strategy,
+            **({"mu_init": self.mu_init} if self.mu_init is not None else {}),
             "print_level": self.print_level,
             "max_wall_time": self.max_wall_time_s,
             "sb": "yes",
