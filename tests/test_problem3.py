@@ -86,7 +86,8 @@ def test_smoothness_cost_value_and_gradient(robot, sym) -> None:
     rng = np.random.default_rng(3)
     x = p.x0 + 1e-2 * rng.normal(size=p.x0.size)
     v = np.array([x[p.layout.indices("v", k)] for k in range(p.layout.n_stages + 1)])
-    scale = np.ones(robot.nv)  # ACCELERATION_SCALE is 1 m/s^2, 1 rad/s^2, 1 rad/s^2
+    scale = np.full(robot.nv, blocks.ACCELERATION_SCALE[2])
+    scale[:3], scale[3:6] = blocks.ACCELERATION_SCALE[0], blocks.ACCELERATION_SCALE[1]
     expected = weight * np.sum((np.diff(v, axis=0) / task.dt_s / scale) ** 2)
     f, grad = asm.grad_f(x, [])
     assert float(f) == pytest.approx(expected, rel=1e-12)

@@ -1,5 +1,5 @@
-"""The wheel plans in closed loop (issue 9): the baseline (Problem 1) and robust (Problem 3)
-plans of the 4 s wheel turn at 25 Hz are tracked by the paper's controller, and with the
+"""The wheel plans in closed loop (issue 9): the baseline (Problem 1) and robust (Problem 3,
+with the acceleration cost for tracking) plans of the 4 s wheel turn at 25 Hz are tracked by the paper's controller, and with the
 SUF's decision-rule response a push at 0.9 rho never fails.
 
 Independent sources: the plans' own knots (tracking errors, measured in MuJoCo) and the
@@ -13,13 +13,14 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from roloma.nlp.problem3 import TRACKING_SMOOTHNESS  # noqa: E402
 from roloma.planner import plan  # noqa: E402
 from roloma.presets import preset_task  # noqa: E402
 from roloma.sim.experiment import predicted_suf, push_directions, static_capacities  # noqa: E402
 from roloma.sim.playback import play_trajectory  # noqa: E402
 from roloma.sim.push import KnotPush, PushSettings, run_pushes  # noqa: E402
 
-#: Stated playback bound for the wheel plans [m] (measured: 3.3 mm baseline, 9.6 mm robust).
+#: Stated playback bound for the wheel plans [m] (measured: 3.3 mm baseline, 7.3 mm robust).
 HAND_TRACKING_M = 0.015
 
 
@@ -27,7 +28,7 @@ HAND_TRACKING_M = 0.015
 def wheel_plans(robot, sym):
     task = preset_task("wheel", rate_hz=25)
     baseline = plan(task, robot, problem=1, sym=sym)
-    robust = plan(task, robot, problem=3, sym=sym, baseline=baseline)
+    robust = plan(task, robot, problem=3, sym=sym, baseline=baseline, smoothness=TRACKING_SMOOTHNESS)
     assert baseline.success, baseline.failure_reason()
     assert robust.success, robust.failure_reason()
     return {"baseline": baseline.trajectory, "robust": robust.trajectory}

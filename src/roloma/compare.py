@@ -66,13 +66,14 @@ def _min_mean(values: np.ndarray) -> str:
 
 
 def compare(task: Task, robot: Robot | None = None, options: SolverOptions | None = None,
-            exact: bool = True, suf_objective: str = "sum") -> Comparison:
+            exact: bool = True, suf_objective: str = "sum", smoothness: float | None = None) -> Comparison:
     """Plan ``task`` with the baseline cost and with Problem 3 (warm-started from the former);
     analyse both with the per-knot SOCPs (and the exact worst-case force)."""
     robot = robot or load_robot(task.robot)
     sym = SymbolicDynamics(robot)
     baseline = plan(replace(task, objective="baseline"), robot, problem=1, options=options, sym=sym)
-    proposed = plan(task, robot, problem=3, options=options, sym=sym, baseline=baseline, suf_objective=suf_objective)
+    proposed = plan(task, robot, problem=3, options=options, sym=sym, baseline=baseline, suf_objective=suf_objective,
+                    smoothness=smoothness)
     rho, ex = {}, {}
     for name, res in (("baseline", baseline), ("proposed", proposed)):
         n = res.trajectory.t.shape[0] - 1

@@ -79,11 +79,13 @@ def plan_with_feet(
     sym: SymbolicDynamics | None = None,
     baseline: PlanResult | None = None,
     fix_legs: bool = False,
+    smoothness: float | None = None,
 ) -> PlanResult:
     """Plan ``task`` (its ``foot_box_m`` > 0 makes the feet free) with Problem 1 or with
     Problem 3 warm-started from ``baseline`` (a Problem 1 plan of the same task, solved here if
     None). ``fix_legs``: the leg joints stay at their angles of the initial configuration (the
-    paper's *nominal* version: only the arm moves)."""
+    paper's *nominal* version: only the arm moves). ``smoothness``: Problem 3's acceleration
+    cost weight (default :data:`roloma.nlp.problem3.SMOOTHNESS`)."""
     sym = sym or SymbolicDynamics(robot)
     t0 = time.perf_counter()
     if problem == 1:
@@ -104,7 +106,8 @@ def plan_with_feet(
         return baseline
     frame = robot.hand
     warm = warm_start(robot, baseline.trajectory, frame)
-    p = build_problem3(task, robot, warm, sym=sym, frame=frame)
+    extra = {} if smoothness is None else {"smoothness": float(smoothness)}
+    p = build_problem3(task, robot, warm, sym=sym, frame=frame, **extra)
     if p.layout.has_global(FOOT_XY):
         p.x0[p.layout.global_indices(FOOT_XY)] = baseline.solution.x[baseline.problem.layout.global_indices(FOOT_XY)]
     p.build_time_s = time.perf_counter() - t0

@@ -170,10 +170,12 @@ def plan(
     sym: SymbolicDynamics | None = None,
     baseline: PlanResult | None = None,
     suf_objective: str = "sum",
+    smoothness: float | None = None,
 ) -> PlanResult:
     """Plan ``task`` with Problem 1, or with Problem 3 (``suf_objective``: ``"sum"``, the
     paper's, or ``"min"``, the smallest SUF over the trajectory) warm-started from Problem 1 (``baseline``,
-    solved here if not given) and Problem 2. Never raises on solver failure:
+    solved here if not given) and Problem 2; ``smoothness``: Problem 3's acceleration-cost
+    weight (default :data:`roloma.nlp.problem3.SMOOTHNESS`). Never raises on solver failure:
     ``result.success`` is False and ``failure_reason()`` says why."""
     from .errors import RolomaError
 
@@ -184,7 +186,8 @@ def plan(
     if problem == 3:
         from .robust import plan_robust
 
-        return plan_robust(task, robot, options=options, sym=sym, baseline=baseline, objective=suf_objective)
+        return plan_robust(task, robot, options=options, sym=sym, baseline=baseline, objective=suf_objective,
+                           smoothness=smoothness)
     from .nlp.problem1 import build_problem1
 
     t0 = time.perf_counter()

@@ -38,12 +38,14 @@ def plan_robust(
     baseline: PlanResult | None = None,
     frame: str | None = None,
     objective: str = "sum",
+    smoothness: float | None = None,
 ) -> PlanResult:
     """Problem 3 warm-started from Problem 1 (``baseline``; solved here with the baseline cost
     if not given) and Problem 2. The result's certificate is Problem 1's plus
     ``suf/rho vs SOCP``: the relative difference between the optimizer's rho and the rho of
     the exact per-knot SOCPs recomputed on the result (the SOCP's rho is what is stored).
-    ``objective``: ``"sum"`` (the paper's) or ``"min"`` (see :func:`build_problem3`)."""
+    ``objective``: ``"sum"`` (the paper's) or ``"min"``; ``smoothness``: the acceleration
+    cost's weight (default :data:`~roloma.nlp.problem3.SMOOTHNESS`; see :func:`build_problem3`)."""
     sym = sym or SymbolicDynamics(robot)
     frame = frame or robot.hand
     if baseline is None:
@@ -53,7 +55,8 @@ def plan_robust(
         return baseline
     t0 = time.perf_counter()
     warm = warm_start(robot, baseline.trajectory, frame)
-    prob = build_problem3(task, robot, warm, sym=sym, frame=frame, objective=objective)
+    extra = {} if smoothness is None else {"smoothness": float(smoothness)}
+    prob = build_problem3(task, robot, warm, sym=sym, frame=frame, objective=objective, **extra)
     prob.build_time_s = time.perf_counter() - t0
     solution: Solution = solve_or_report(prob, options)
     solution.sizes = prob.sizes()

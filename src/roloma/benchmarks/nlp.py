@@ -48,6 +48,31 @@ def _stats(times: list[float]) -> dict[str, float]:
             "std": float(arr.std()) if arr.size > 1 else 0.0, "n": int(arr.size)}
 
 
+def _cold_start(task, robot, options, sym) -> dict[str, Any]:  # noqa: ANN001
+    """First plans in a fresh compiled-code cache: build, compile and solve Problem 1, then
+    Problem 3 from it [s, wall]. The fresh cache stays this process's cache (``$ROLOMA_CACHE``)
+    for the rest of the run, so nothing compiles twice and the user's cache is not used."""
+    import os
+    import tempfile
+
+    from .. import codegen
+    from ..planner import plan
+
+    os.environ[codegen.CACHE_ENV] = tempfile.mkdtemp(prefix="roloma-bench-cache-")
+    runs0 = codegen.compile_count
+    t0 = time.perf_counter()
+    r1 = plan(task, robot, problem=1, options=options, sym=sym)
+    t1 = time.perf_counter()
+    runs1 = codegen.compile_count
+    r3 = plan(task, robot, problem=3, options=options, sym=sym, baseline=r1) if r1.success else None
+    t3 = time.perf_counter()
+    return {"rate_hz": task.rate_hz, "p1_s": t1 - t0, "p1_compiles": runs1 - runs0,
+            "p1_solve_s": r1.solution.solve_time_s, "p1_success": bool(r1.success),
+            "p3_s": t3 - t1 if r3 is not None else float("nan"), "p3_compiles": codegen.compile_count - runs1,
+            "p3_solve_s": r3.solution.solve_time_s if r3 is not None else float("nan"),
+            "p3_success": bool(r3 is not None and r3.success)}
+
+
 def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed: int = 0,
             paper: bool = True, paper_p3: bool = False, scaling_rates: tuple[float, ...] = (25.0, 50.0, 100.0, 200.0),
             max_iter: int = 500) -> dict[str, Any]:
@@ -66,9 +91,8 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
     lbfgs = SolverOptions(max_iter=max(max_iter, 3000), hessian="limited-memory")
     out: dict[str, Any] = {"robot": robot.name, "instances": instances(n_instances, seed), "seed": seed,
                            "rates": {}, "scaling": {}}
-    t_cold = time.perf_counter()
-    plan(_wheel(rates[0], out["instances"][0]), robot, problem=1, options=ours, sym=sym)  # compiles, or loads the cache
-    out["cold_start_s"] = time.perf_counter() - t_cold
+    out["cold"] = _cold_start(_wheel(rates[0], out["instances"][0]), robot, ours, sym)
+    out["cold_start_s"] = out["cold"]["p1_s"]
     total = len(rates) * n_instances
     bar = tqdm(total=total, desc="bench: wheel instances", unit="instance")
     for rate in rates:
@@ -151,8 +175,9 @@ def format_nlp(res: dict[str, Any]) -> str:
     paper = paper_tables()
     t1, t2 = paper["table1_seconds_valve_task"], paper["table2_sizes_4s_100Hz_401_knots"]
     lines = [f"wheel task, {len(res['instances'])} instances (seed {res['seed']}), solve times [s] mean (std); "
-             f"failures (certificate included) in brackets; cold start {res.get('cold_start_s', float('nan')):.1f} s",
-             f"  {'':<14} {'rate':>5} {'ours':>16} {'paper-faithful':>18} {'paper (M1)':>14} {'ours/paper':>11} {'ours/faithful':>14}"]
+             f"failures (certificate included) in brackets; speed-up = their time / ours",
+             f"  {'':<14} {'rate':>5} {'ours':>16} {'paper-faithful':>18} {'paper (M1)':>14} "
+             f"{'vs paper':>11} {'vs faithful':>14}"]
     for rate, rec in res["rates"].items():
         for prob, label in (("p1", "NLP Problem 1"), ("p2", "NLP Problem 2"), ("p3", "NLP Problem 3")):
             o, f = rec["times"][prob], rec["times"][f"{prob}_paper"]
@@ -177,4 +202,10 @@ def format_nlp(res: dict[str, Any]) -> str:
         if key in res:
             lines.append(f"  {key}: time ~ knots^{res[key]:.2f}")
     lines.append(f"peak memory: {res['peak_memory_mb']:.0f} MB")
+    cold = res.get("cold")
+    if cold:
+        lines.append(
+            f"cold start at {cold['rate_hz']:g} Hz (fresh compiled-code cache; build + compile + solve, wall): "
+            f"P1 {cold['p1_s']:.1f} s ({cold['p1_compiles']} compiler runs; solve {cold['p1_solve_s']:.1f} s), "
+            f"P3 {cold['p3_s']:.1f} s ({cold['p3_compiles']} compiler runs; solve {cold['p3_solve_s']:.1f} s)")
     return "\n".join(lines)

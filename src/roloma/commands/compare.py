@@ -14,6 +14,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz]")
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact worst-case force")
+    parser.add_argument("--smoothness", type=float, default=None, metavar="W",
+                        help="Problem 3: weight of an acceleration cost (default 0, the paper's objective; "
+                             "0.01 for plans a joint-PD tracker must follow, see roloma simulate)")
     parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
                         help="Problem 3: maximize the sum of the SUF (the paper's) or its minimum")
 
@@ -26,7 +29,7 @@ def run(args: argparse.Namespace) -> int:
     task = load_task(args.task)
     if args.rate is not None:
         task = task.with_rate(args.rate)
-    result = compare(task, exact=not args.no_exact, suf_objective=args.suf_objective)
+    result = compare(task, exact=not args.no_exact, suf_objective=args.suf_objective, smoothness=args.smoothness)
     print(result.format_table())
     ok = True
     for name, res in (("baseline", result.baseline), ("proposed", result.proposed)):

@@ -23,6 +23,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from ..checks import check_symbolic_dynamics
     from ..nlp.problem import SolverOptions
+    from ..nlp.problem3 import TRACKING_SMOOTHNESS
     from ..planner import plan
     from ..presets import preset_task
     from ..robot import load_robot
@@ -42,8 +43,10 @@ def run(args: argparse.Namespace) -> int:
     if not baseline.success:
         print(f"roloma demo: planning FAILED: {baseline.failure_reason()}")
         return 1
-    print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 and 2)")
-    robust = plan(task, robot, problem=3, options=SolverOptions(progress=True), baseline=baseline)
+    print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 and 2, "
+          "with the acceleration cost that keeps it trackable by a joint-PD controller)")
+    robust = plan(task, robot, problem=3, options=SolverOptions(progress=True), baseline=baseline,
+                  smoothness=TRACKING_SMOOTHNESS)
     print(robust.summary())
     paths = []
     rho = {}

@@ -16,6 +16,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
     parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
                         help="Problem 3: maximize the sum of the SUF over the knots (the paper's) or its minimum")
+    parser.add_argument("--smoothness", type=float, default=None, metavar="W",
+                        help="Problem 3: weight of an acceleration cost (default 0, the paper's objective; "
+                             "0.01 for plans a joint-PD tracker must follow, see roloma simulate)")
     parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
     parser.add_argument("--max-iter", type=int, default=500, help="IPOPT iteration limit")
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
@@ -46,9 +49,11 @@ def run(args: argparse.Namespace) -> int:
         from ..loco import plan_with_feet
         from ..robot import load_robot
 
-        result = plan_with_feet(task, load_robot(task.robot), problem=args.problem, options=options)
+        result = plan_with_feet(task, load_robot(task.robot), problem=args.problem, options=options,
+                                smoothness=args.smoothness)
     else:
-        result = plan(task, problem=args.problem, options=options, suf_objective=args.suf_objective)
+        result = plan(task, problem=args.problem, options=options, suf_objective=args.suf_objective,
+                      smoothness=args.smoothness)
     print(result.summary())
     out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:

@@ -156,14 +156,17 @@ SPEED_WEIGHT = 1e-2
 
 
 #: Reference accelerations of the smoothness cost: base linear [m/s^2], base angular
-#: [rad/s^2], joints [rad/s^2].
-ACCELERATION_SCALE = (1.0, 1.0, 1.0)
+#: [rad/s^2], joints [rad/s^2]; ``inf`` leaves that part out. Joints at 1 rad/s^2 made the
+#: cost of a leg swing (up to 180 rad/s^2 in the 50 Hz hind_foot_lift plan) dominate Problem 3;
+#: the base alone does not keep the robust wheel trackable (a front foot slipped 21 mm in
+#: playback); 5 rad/s^2 keeps it trackable (hand 7.3 mm, slip 5.3 mm, lift 5.6 mm).
+ACCELERATION_SCALE = (1.0, 1.0, 5.0)
 
 
 def add_smoothness_cost(p: Problem, sc: Scenario, weight: float) -> None:
-    """``weight`` times the sum over intervals of ``|a_k / a_ref|^2`` with the generalized
-    acceleration ``a_k = (v_{k+1} - v_k) / dt`` and ``a_ref`` from :data:`ACCELERATION_SCALE`
-    (dimensionless).
+    """``weight`` times the sum over intervals of ``|a_k / a_scale|^2`` with the generalized
+    acceleration ``a_k = (v_{k+1} - v_k) / dt`` and ``a_scale`` from
+    :data:`ACCELERATION_SCALE` (dimensionless).
 
     Problem 1's baseline cost does not see the floating base; without this term Problem 3 may
     lurch the base (0.5 m/s sideways within 0.2 s in the 25 Hz wheel plan) to reach a pose with
@@ -175,13 +178,14 @@ def add_smoothness_cost(p: Problem, sc: Scenario, weight: float) -> None:
     dt = sc.task.dt_s
     lin, ang, jnt = ACCELERATION_SCALE
     lay = robot.layout
-    scale = np.full(robot.nv, jnt)
-    scale[lay.base_linear] = lin
-    scale[lay.base_angular] = ang
-    v0, v1 = SX.sym("v0", robot.nv), SX.sym("v1", robot.nv)
-    val = weight * ca.sumsqr((v1 - v0) / (dt * SX(scale)))
+    inv = np.full(robot.nv, 1.0 / jnt)
+    inv[lay.base_linear] = 1.0 / lin
+    inv[lay.base_angular] = 1.0 / ang
+    dofs = np.flatnonzero(inv > 0)
+    v0, v1 = SX.sym("v0", len(dofs)), SX.sym("v1", len(dofs))
+    val = weight * ca.sumsqr((v1 - v0) * SX(inv[dofs] / dt))
     fun = ca.Function("smoothness_cost", [ca.vertcat(v0, v1), SX.sym("p", 0)], [val])
-    index = np.vstack([_cols(p, "v", range(N)), _cols(p, "v", range(1, N + 1))])
+    index = np.vstack([_cols(p, "v", range(N))[dofs], _cols(p, "v", range(1, N + 1))[dofs]])
     p.add_cost(CostBlock("smoothness", fun, index, np.zeros((0, N))))
 
 

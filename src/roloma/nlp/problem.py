@@ -138,16 +138,17 @@ class SolverOptions:
     #: MUMPS ordering: 0 = AMD. Measured on the wheel task at 50 Hz: 5.7 s of IPOPT CPU time
     #: against 8.1 s with MUMPS's automatic choice (same 21 iterations).
     mumps_pivot_order: int = 0
-    #: MUMPS's extra working space [% of its estimate] (IPOPT's default 1000; IPOPT enlarges it
-    #: and refactorizes if MUMPS runs short).
-    mumps_mem_percent: int = 100
-    #: IPOPT's NLP scaling: ``none`` or ``gradient-based`` (IPOPT's default). Measured on the
-    #: wheel task, CPU time of the solve, same solutions and certificates, with
-    #: ``mumps_mem_percent`` 100 against IPOPT's defaults (1000, gradient-based): Problem 1 at
-    #: 50 Hz 16 iterations and 3.3 s against 21 and 4.4 s (-26 %); Problem 3 at 25 Hz 78
-    #: iterations against 93 (26-33 s against 36-40 s), at 50 Hz 63.8 s against 69.8 s, same
-    #: SUF. More in docs/perf-notes.md.
-    nlp_scaling_method: str = "none"
+    #: MUMPS's extra working space [% of its estimate]; IPOPT enlarges it and refactorizes if
+    #: MUMPS runs short.
+    mumps_mem_percent: int = 1000
+    #: IPOPT's NLP scaling: ``gradient-based`` (IPOPT's default) or ``none``. ``none`` with
+    #: ``mumps_mem_percent = 100`` was faster on the one wheel instance it was tuned on (Problem 1
+    #: at 50 Hz 16 iterations and 3.3 s CPU against 21 and 4.4 s; docs/perf-notes.md) but not on
+    #: others: on the bench's randomized 50 Hz instances Problem 1 took 35-55 iterations against
+    #: 32-33, and Problem 3 of one instance ran out of time (42 iterations in 659 s under load);
+    #: ``none`` alone took hind_foot_lift's Problem 3 at 50 Hz 412 iterations against 183. So
+    #: IPOPT's defaults stay.
+    nlp_scaling_method: str = "gradient-based"
     #: ``adaptive`` or ``monotone`` (with ``mu_init``). Monotone with mu_init 1e-2 took Problem 3
     #: at 25 Hz from 93 to 51 iterations (-30 % CPU) but was slower at 50 Hz (61 iterations,
     #: 56-65 s against 71 and 50-64 s) and Problem 1 (25 Hz: 31 iterations against 21).

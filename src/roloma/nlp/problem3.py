@@ -49,11 +49,18 @@ CONE_EPS = 1e-4
 #: SUF term is ~1.2 per interval: the SUF dominates 80 to 1.
 REGULARIZATION = 5e-2
 
-#: Weight of the acceleration cost (:func:`~roloma.nlp.blocks.add_smoothness_cost`). Measured on
-#: the 25 Hz wheel: 0 -> base lurch of 0.52 m/s, playback lifts a hind foot 27 mm, rho 58.7 / 64.1
-#: N (min / mean); 1e-3 -> 0.07 m/s, lift 12 mm; 1e-2 -> 0.08 m/s, slip 4.7 / lift 5.6 mm,
-#: rho 60.9 / 64.2 N; 1e-1 -> IPOPT did not converge.
-SMOOTHNESS = 1e-2
+#: Default weight of the acceleration cost (:func:`~roloma.nlp.blocks.add_smoothness_cost`):
+#: off, the paper's objective. See :data:`TRACKING_SMOOTHNESS`.
+SMOOTHNESS = 0.0
+
+#: The weight for plans to be executed by a joint-PD tracker. Measured on the 25 Hz wheel
+#: (joints scaled by 1 rad/s^2): 0 -> base lurch of 0.52 m/s, playback lifts a hind foot
+#: 27 mm, rho 58.7 / 64.1 N (min / mean); 1e-3 -> 0.07 m/s, lift 12 mm; 1e-2 -> 0.08 m/s,
+#: slip 4.7 / lift 5.6 mm, rho 60.9 / 64.2 N; 1e-1 -> IPOPT did not converge; with the
+#: default joint scale 5 rad/s^2 and 1e-2: 82 iterations, rho 61.0 / 64.4 N, tracked. Not the
+#: default: hind_foot_lift's Problem 3 at 50 Hz does not converge with it (500 iterations),
+#: and the 10 Hz floor objective needed 143 iterations.
+TRACKING_SMOOTHNESS = 1e-2
 
 
 @dataclass(frozen=True)
@@ -207,7 +214,8 @@ def build_problem3(
         objective: ``"sum"`` (the paper's ``max sum_k rho_k``) or ``"min"``: maximize the
             smallest rho over the trajectory (an epigraph floor), plus a small share of the sum,
             so no knot is traded for the others.
-        smoothness: Weight of the acceleration cost (:data:`SMOOTHNESS`; 0 turns it off).
+        smoothness: Weight of the acceleration cost (default :data:`SMOOTHNESS`, off;
+            :data:`TRACKING_SMOOTHNESS` for plans a joint-PD tracker must follow).
         cone_form: ``"smooth"`` (default): ``t - sqrt(|u|^2 + eps^2) >= 0``, gradients of unit
             size at every point, slightly conservative; ``"squared"``: the exact
             ``t^2 - |u|^2 >= 0`` (with ``t >= 0`` from Problem 1), whose gradients vanish where
