@@ -76,28 +76,17 @@ def run(args: argparse.Namespace) -> int:
         if result is not None:
             results.append(result)
     if len(results) > 1:
-        from ..sim.experiment import compare_push_tests
+        from ..sim.experiment import compare_push_tests, write_json
 
         table = compare_push_tests(results)
         print("\n" + table)
-        out = _write_json(args.out / "simulate_comparison.json",
+        out = write_json(args.out / "simulate_comparison.json",
                           {"trajectories": [r.to_dict() for r in results], "table": table.splitlines()})
         print(f"wrote {out}")
     if failed_playbacks:
         print(f"roloma simulate: playback FAILED for {', '.join(failed_playbacks)}", file=sys.stderr)
         return 1
     return 0
-
-
-def _write_json(path: Path, payload: dict) -> Path:
-    import json
-
-    from ..sim.experiment import json_default
-    from ..trajectory import atomic_write
-
-    path.parent.mkdir(parents=True, exist_ok=True)
-    text = json.dumps(payload, indent=2, default=json_default)
-    return atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool, PushTestResult | None)
@@ -163,6 +152,8 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
                                            args.out / f"{stem}_push.html")
             print(f"wrote {html} (push {w.name} until {w.mode} {w.foot})")
 
-    out = _write_json(args.out / f"{stem}_sim.json", payload)
+    from ..sim.experiment import write_json
+
+    out = write_json(args.out / f"{stem}_sim.json", payload)
     print(f"wrote {out}")
     return playback_ok, result

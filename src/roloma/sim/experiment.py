@@ -163,11 +163,17 @@ class PushTestResult:
         return "\n".join(lines)
 
     def write_json(self, path: str | Path, extra: dict[str, Any] | None = None) -> Path:
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        payload = self.to_dict() | (extra or {})
-        path.write_text(json.dumps(payload, indent=2, default=json_default))
-        return path
+        return write_json(path, self.to_dict() | (extra or {}))
+
+
+def write_json(path: str | Path, payload: dict[str, Any]) -> Path:
+    """Write ``payload`` as indented JSON to ``path`` atomically (NumPy values allowed)."""
+    from ..trajectory import atomic_write
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(payload, indent=2, default=json_default)
+    return atomic_write(path, lambda tmp: tmp.write_text(text))
 
 
 def json_default(obj: Any) -> Any:
