@@ -81,7 +81,7 @@ def run(args: argparse.Namespace) -> int:
         table = compare_push_tests(results)
         print("\n" + table)
         out = write_json(args.out / "simulate_comparison.json",
-                          {"trajectories": [r.to_dict() for r in results], "table": table.splitlines()})
+                         {"trajectories": [r.to_dict() for r in results], "table": table.splitlines()})
         print(f"wrote {out}")
     if failed_playbacks:
         print(f"roloma simulate: playback FAILED for {', '.join(failed_playbacks)}", file=sys.stderr)
