@@ -120,6 +120,8 @@ def test_playback_verdict_and_exit_status(robot, standing, tmp_path):
     bad_path = save_trajectory(limp, tmp_path / "limp.h5")
     assert main(["simulate", str(ok_path), "--out", str(tmp_path / "o")]) == 0
     assert main(["simulate", str(ok_path), str(bad_path), "--out", str(tmp_path / "o")]) == 1
+    assert main(["simulate", str(ok_path), "--animate", "--out", str(tmp_path / "o")]) == 2  # needs --push
+    assert main(["simulate", str(ok_path), str(ok_path), "--out", str(tmp_path / "o")]) == 2  # same output names
     with pytest.raises(SimError, match="tolerance"):
         PlaybackSettings(hand_tolerance_m=0.0)
     with pytest.raises(SimError, match="response"):

@@ -65,6 +65,8 @@ def run(args: argparse.Namespace) -> int:
     import_mujoco()  # fail early with the name of the extra
     if args.directions < 1:
         raise SimError(f"--directions must be >= 1, got {args.directions}")
+    if args.animate and not args.push:
+        raise SimError("--animate records a push test: give --push too")
     stems = [p.stem for p in args.trajectories]
     if len(set(stems)) != len(stems):
         raise SimError(f"trajectory file names must differ (outputs are named after them): {stems}")
