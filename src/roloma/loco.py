@@ -106,8 +106,7 @@ def plan_with_feet(
         return baseline
     frame = robot.hand
     warm = warm_start(robot, baseline.trajectory, frame)
-    extra = {} if smoothness is None else {"smoothness": float(smoothness)}
-    p = build_problem3(task, robot, warm, sym=sym, frame=frame, **extra)
+    p = build_problem3(task, robot, warm, sym=sym, frame=frame, smoothness=smoothness)
     if p.layout.has_global(FOOT_XY):
         p.x0[p.layout.global_indices(FOOT_XY)] = baseline.solution.x[baseline.problem.layout.global_indices(FOOT_XY)]
     p.build_time_s = time.perf_counter() - t0

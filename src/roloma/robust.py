@@ -55,8 +55,7 @@ def plan_robust(
         return baseline
     t0 = time.perf_counter()
     warm = warm_start(robot, baseline.trajectory, frame)
-    extra = {} if smoothness is None else {"smoothness": float(smoothness)}
-    prob = build_problem3(task, robot, warm, sym=sym, frame=frame, objective=objective, **extra)
+    prob = build_problem3(task, robot, warm, sym=sym, frame=frame, objective=objective, smoothness=smoothness)
     prob.build_time_s = time.perf_counter() - t0
     solution: Solution = solve_or_report(prob, options)
     solution.sizes = prob.sizes()

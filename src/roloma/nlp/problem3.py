@@ -204,7 +204,7 @@ def build_problem3(
     regularization: float = REGULARIZATION,
     cone_form: str = "smooth",
     objective: str = "sum",
-    smoothness: float = SMOOTHNESS,
+    smoothness: float | None = None,
 ) -> Problem:
     """Problem 3 for ``task``, started at ``warm`` (a certified Problem 1 solution and its SUF).
 
@@ -214,7 +214,7 @@ def build_problem3(
         objective: ``"sum"`` (the paper's ``max sum_k rho_k``) or ``"min"``: maximize the
             smallest rho over the trajectory (an epigraph floor), plus a small share of the sum,
             so no knot is traded for the others.
-        smoothness: Weight of the acceleration cost (default :data:`SMOOTHNESS`, off;
+        smoothness: Weight of the acceleration cost (None: :data:`SMOOTHNESS`, off;
             :data:`TRACKING_SMOOTHNESS` for plans a joint-PD tracker must follow).
         cone_form: ``"smooth"`` (default): ``t - sqrt(|u|^2 + eps^2) >= 0``, gradients of unit
             size at every point, slightly conservative; ``"squared"``: the exact
@@ -239,6 +239,7 @@ def build_problem3(
         add_suf_objective(p)
     if regularization > 0:
         blocks.add_baseline_cost(p, sc, weight=regularization)
+    smoothness = SMOOTHNESS if smoothness is None else float(smoothness)
     if smoothness > 0:
         blocks.add_smoothness_cost(p, sc, weight=smoothness)
     rho = np.nan_to_num(np.asarray(warm.rho, dtype=float), nan=0.0)

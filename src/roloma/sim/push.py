@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import multiprocessing
 from collections.abc import Callable
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -222,17 +222,15 @@ def decision_rule_gains(robot: Robot, traj: Trajectory, knot: int) -> NDArray[np
     """``K_tau = Kb_tau / rho`` (n_j, 3) [N m/N] of ``knot``'s SUF SOCP at the hand: the joint
     torques that, with contact forces ``lambda + K_lambda f``, hold the motion under a hand
     force ``f`` (world frame)."""
-    from ..suf import analyze_trajectory
+    from ..suf import suf_at_knot
 
-    one = replace(traj, t=traj.t[knot:knot + 2], q=traj.q[knot:knot + 2], v=traj.v[knot:knot + 2],
-                  tau=traj.tau[knot:knot + 1], contact_forces=traj.contact_forces[knot:knot + 1],
-                  contact_schedule=traj.contact_schedule[knot:knot + 2], hand_force=traj.hand_force[knot:knot + 1],
-                  extras={})
-    res = analyze_trajectory(robot, one, frames=[traj.hand_frame], leg_faults=False).frames[traj.hand_frame]
-    rho = float(res.rho[0])
+    res = suf_at_knot(robot, traj.q[knot], traj.tau[knot], traj.contact_forces[knot],
+                      stance=traj.contact_schedule[knot], frame=traj.hand_frame, normals=traj.contact_normals,
+                      mu=traj.friction_coefficient)
+    rho = float(res.rho)
     if not (np.isfinite(rho) and rho > 0):
         raise SimError(f"knot {knot} has no positive SUF (rho = {rho}); no decision rule to apply")
-    return np.asarray(res.Kb_tau[0], dtype=float) / rho
+    return np.asarray(res.Kb_tau, dtype=float) / rho
 
 
 class ForceFeedforward:
