@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from roloma.errors import FrameNotFound
-from roloma.suf import TrajectoryRobotMismatch, analyze_trajectory, suf_at_knot
+from roloma.suf import SufError, TrajectoryRobotMismatch, analyze_trajectory, suf_at_knot
 from roloma.suf.testing import random_knots_trajectory, random_static_knot, static_trajectory
 
 
@@ -67,6 +67,27 @@ def test_two_processes_give_the_same_numbers(robot, traj):
     np.testing.assert_array_equal(serial.frames[robot.hand].rho, forked.frames[robot.hand].rho)
     for foot in robot.feet:
         np.testing.assert_array_equal(serial.leg_faults[foot], forked.leg_faults[foot])
+
+
+def test_two_threads_give_the_same_numbers(robot, traj):
+    serial = analyze_trajectory(robot, traj, leg_faults=True, threads=1)
+    threaded = analyze_trajectory(robot, traj, leg_faults=True, threads=2)
+    assert (serial.threads, threaded.threads) == (1, 2)
+    fs, ft = serial.frames[robot.hand], threaded.frames[robot.hand]
+    np.testing.assert_array_equal(fs.rho, ft.rho)
+    np.testing.assert_array_equal(fs.Kb_tau, ft.Kb_tau)
+    assert list(fs.limiting) == list(ft.limiting)
+    for foot in robot.feet:
+        np.testing.assert_array_equal(serial.leg_faults[foot], threaded.leg_faults[foot])
+    with pytest.raises(SufError, match="threads"):
+        analyze_trajectory(robot, traj, threads=0)
+
+
+def test_default_threads():
+    from roloma.suf.analysis import MIN_KNOTS_PER_THREAD, default_threads
+
+    assert default_threads(MIN_KNOTS_PER_THREAD - 1) == 1
+    assert default_threads(400) <= 2
 
 
 def test_names_are_checked(robot, traj):

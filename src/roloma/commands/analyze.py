@@ -29,6 +29,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--exact-tol", type=float, default=1e-3, metavar="N",
                         help="gap of the exact bracket [N] (default 1e-3)")
     parser.add_argument("--processes", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--threads", type=int, default=None,
+                        help="threads in one process (default: up to 2, by the number of knots)")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE",
                         help="write a copy with the results here instead of updating TRAJ.h5")
 
@@ -48,7 +50,8 @@ def run(args: argparse.Namespace) -> int:
     for warning in check_trajectory(robot, traj):
         print(f"roloma analyze: warning: {warning}", file=sys.stderr)
     analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,
-                                  exact=args.exact, processes=args.processes, exact_tol_N=args.exact_tol)
+                                  exact=args.exact, processes=args.processes, exact_tol_N=args.exact_tol,
+                                  threads=args.threads)
     traj.extras.update(analysis.to_extras())
     out = save_trajectory(traj, args.out or args.trajectory)
     print(analysis.format_table())

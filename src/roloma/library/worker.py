@@ -149,7 +149,7 @@ def plan_and_analyse(task: Task, job: InstanceJob) -> PlannedInstance:
     )
     if result.success:
         traj = result.trajectory
-        analysis = analyze_trajectory(robot, traj, frames=[traj.hand_frame])
+        analysis = analyze_trajectory(robot, traj, frames=[traj.hand_frame], threads=1)  # cores: other workers
         traj.extras.update(analysis.to_extras())
         out.rho_N = analysis.frames[traj.hand_frame].rho
         out.trajectory = traj

@@ -5,10 +5,14 @@ knot ``k`` (``contact_schedule[k]``); velocities do not enter (the motion is fix
 knot is one small SOCP (:mod:`roloma.suf.socp`), about 0.6-1 ms with Clarabel on the
 development machine (2 vCPUs), so 400 knots take about 0.3-0.45 s.
 
-The knots can be split over worker processes (``fork``; ``processes=2``). On the development
-machine this did not pay reliably: its two vCPUs deliver little more than one core when
-other work runs, and forking costs ~50 ms. The default is therefore one process;
-``processes=None`` picks :func:`default_processes`.
+The knots are split over threads (``threads``; default: up to two, :func:`default_threads`):
+Clarabel releases the GIL while it solves, so two threads take the 100 Hz wheel trajectory
+(400 knots) from 0.23-0.38 s to 0.14-0.23 s on the development machine (1.6-1.7x; the per-knot
+Python work, ~0.2 ms, stays serial). The knots can also be split over worker processes
+(``fork``; ``processes=2``); that did not pay reliably (forking costs ~50 ms and its two vCPUs
+deliver little more than one core when other work runs), so the default is one process;
+``processes=None`` picks :func:`default_processes`. Processes and threads do not combine:
+with several processes each runs one thread.
 """
 
 from __future__ import annotations
@@ -16,6 +20,7 @@ from __future__ import annotations
 import multiprocessing
 import os
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -32,6 +37,10 @@ from .socp import KnotSuf, SocpSettings, SufSolver
 
 #: Below this many knots, worker processes cost more than they save.
 MIN_KNOTS_PER_PROCESS = 150
+
+#: Below this many knots per thread, a second thread is not worth its set-up (each thread
+#: builds its own conic problems, ~1 ms per stance pattern).
+MIN_KNOTS_PER_THREAD = 20
 
 
 def check_trajectory(robot: Robot, traj: Trajectory) -> list[str]:
@@ -129,10 +138,20 @@ def _run(job: _Job, ks: NDArray[np.int_]) -> dict:
     return out
 
 
+def _cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
 def default_processes(n_knots: int) -> int:
     """Worker processes worth using for ``n_knots`` (1 below :data:`MIN_KNOTS_PER_PROCESS`)."""
-    cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    return max(1, min(cpus, 2, n_knots // MIN_KNOTS_PER_PROCESS))
+    return max(1, min(_cpus(), 2, n_knots // MIN_KNOTS_PER_PROCESS))
+
+
+def default_threads(n_knots: int) -> int:
+    """Threads worth using for ``n_knots`` in one process: up to two (the per-knot Python
+    work holds the GIL, so more threads gain little), 1 below :data:`MIN_KNOTS_PER_THREAD`
+    knots per thread."""
+    return max(1, min(_cpus(), 2, n_knots // MIN_KNOTS_PER_THREAD))
 
 
 def analyze_trajectory(
@@ -144,6 +163,7 @@ def analyze_trajectory(
     processes: int | None = 1,
     settings: SocpSettings | None = None,
     exact_tol_N: float = 1e-3,
+    threads: int | None = None,
 ) -> SufAnalysis:
     """The SUF of every knot ``k = 0 .. N-1`` of ``traj`` at each of ``frames``.
 
@@ -157,6 +177,9 @@ def analyze_trajectory(
         exact: Also bracket the exact worst-case force (about 30 LPs per knot and frame,
             ~100x slower than the SOCP).
         processes: Worker processes (``None``: :func:`default_processes`).
+        threads: Threads in this process when ``processes`` is 1 (``None``:
+            :func:`default_threads`; pass 1 where the cores are already busy, e.g. in batch
+            workers).
         settings: Clarabel settings.
         exact_tol_N: Gap of the exact bracket [N].
     """
@@ -171,9 +194,15 @@ def analyze_trajectory(
     if procs < 1:
         raise SufError(f"processes must be >= 1, got {processes}")
     procs = min(procs, n)
-    chunks = np.array_split(np.arange(n), procs)
-    if procs == 1:
+    if threads is not None and int(threads) < 1:
+        raise SufError(f"threads must be >= 1, got {threads}")
+    n_threads = 1 if procs > 1 else min(n, default_threads(n) if threads is None else int(threads))
+    chunks = np.array_split(np.arange(n), procs * n_threads)
+    if procs == 1 and n_threads == 1:
         parts = [_run(job, chunks[0])]
+    elif procs == 1:
+        with ThreadPoolExecutor(n_threads, thread_name_prefix="suf") as pool:
+            parts = list(pool.map(lambda ks: _run(job, ks), chunks))
     else:
         global _FORKED_JOB
         _FORKED_JOB = job
@@ -182,7 +211,8 @@ def analyze_trajectory(
                 parts = pool.map(_run_forked, chunks)
         finally:
             _FORKED_JOB = None
-    result = SufAnalysis(frames={}, leg_fault_frame=frames[0] if leg_faults else None, processes=procs)
+    result = SufAnalysis(frames={}, leg_fault_frame=frames[0] if leg_faults else None, processes=procs,
+                         threads=n_threads)
     for frame in frames:
         cat = {key: np.concatenate([p[frame][key] for p in parts]) for key in parts[0][frame]}
         result.frames[frame] = FrameSuf(

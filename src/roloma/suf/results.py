@@ -75,8 +75,11 @@ class SufAnalysis:
         leg_faults: Foot -> (N,) SUF [N] with that foot's gains forced to zero (empty if not
             asked); computed at ``leg_fault_frame``.
         leg_fault_frame: The frame of the leg-fault analysis (the first frame).
-        timings_s: Wall times [s]: ``jacobians``, ``socp``, ``leg_faults``, ``exact``, ``total``.
+        timings_s: Times [s]: ``total`` is wall time; ``jacobians``, ``socp``, ``leg_faults``
+            and ``exact`` are summed over the workers (with two threads or processes they add
+            up to more than ``total``).
         processes: Worker processes used.
+        threads: Threads used (in one process).
     """
 
     frames: dict[str, FrameSuf]
@@ -84,6 +87,7 @@ class SufAnalysis:
     leg_fault_frame: str | None = None
     timings_s: dict[str, float] = field(default_factory=dict)
     processes: int = 1
+    threads: int = 1
 
     @property
     def n_intervals(self) -> int:
@@ -147,7 +151,7 @@ class SufAnalysis:
         lines.append(
             f"time: {t.get('total', 0.0):.3f} s for {self.n_intervals} knots x {len(self.frames)} frame(s) "
             f"({1e3 * t.get('socp', 0.0) / max(1, self.n_intervals * len(self.frames)):.3f} ms per SOCP, "
-            f"{self.processes} process(es))"
+            f"{self.processes} process(es), {self.threads} thread(s))"
             + "".join(f", {key} {val:.3f} s" for key, val in t.items() if key not in ("total",))
         )
         return "\n".join(lines)
