@@ -111,6 +111,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                 t0 = time.perf_counter()
                 analysis = analyze_trajectory(robot, r1.trajectory)
                 rec["p2"].append(time.perf_counter() - t0)
+                out["p2_threads"] = analysis.threads
                 fails["p2"] += int(np.sum(~np.isfinite(analysis.frames[robot.hand].rho)) > 0)
                 r3 = plan(task, robot, problem=3, options=ours, sym=sym, baseline=r1)
                 sizes["p3"] = r3.solution.sizes.as_dict() if r3.solution.sizes else {}
@@ -188,6 +189,14 @@ def format_nlp(res: dict[str, Any]) -> str:
                 f"{f['mean']:>9.3f} ({f['std']:.3f}) [{rec['failures'][f'{prob}_paper']}] "
                 f"{pm:>8.2f}      {pm / o['mean'] if o['mean'] else float('nan'):>8.1f}x "
                 f"{f['mean'] / o['mean'] if o['mean'] and f['n'] else float('nan'):>12.1f}x")
+    for rate, rec in res["rates"].items():
+        its = rec.get("iterations", {})
+        lines.append(f"  IPOPT iterations at {rate} Hz: " + ", ".join(
+            f"{label} {min(its[key])}-{max(its[key])}" for key, label in
+            (("p1", "P1"), ("p3", "P3"), ("p1_paper", "P1 paper-faithful"), ("p3_paper", "P3 paper-faithful"))
+            if its.get(key)))
+    if res.get("p2_threads"):
+        lines.append(f"  Problem 2: per-knot SOCPs (Clarabel) on {res['p2_threads']} thread(s)")
     r100 = res["rates"].get("100")
     if r100:
         lines.append("sizes at 100 Hz (ours | paper's Table II):")
