@@ -20,6 +20,23 @@ def test_plan_writes_a_certified_trajectory(tmp_path: Path, capsys) -> None:
     assert "certificate (PASS" in capsys.readouterr().out
 
 
+def test_plan_with_free_feet_certifies_the_chosen_locations(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "reach.h5"
+    assert main(["plan", "reach", "--rate", "5", "--optimize-feet", "0.1", "--quiet", "--out", str(out)]) == 0
+    traj = load_trajectory(out)
+    assert traj.success and traj.certificate["violations"]["feet/box"] <= 1e-6
+    xy = np.asarray(traj.extras["feet_xy"]).reshape(-1, 2)
+    from roloma.robot import load_robot
+
+    robot = load_robot()
+    for q in traj.q:  # Pinocchio FK (roloma configurations): feet at the chosen spots
+        assert np.allclose(robot.foot_positions(q)[:, :2], xy, atol=1e-6)
+    code = main(["plan", "reach", "--rate", "5", "--optimize-feet", "--problem", "3", "--suf-objective", "min",
+                 "--quiet", "--out", str(tmp_path / "min.h5")])
+    assert code != 0 and "foot_box_m" in capsys.readouterr().err
+    assert not (tmp_path / "min.h5").exists()
+
+
 def test_failed_plan_is_reported_and_not_written(tmp_path: Path, capsys) -> None:
     task = tmp_path / "far.toml"
     task.write_text('preset = "wheel"\nrate_hz = 5\n[params]\ncenter = [3.0, 0.0, 0.7]\nduration_s = 1.0\n')

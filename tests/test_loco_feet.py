@@ -7,15 +7,15 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from roloma.errors import RolomaError
 from roloma.loco import foot_experiment, leg_joints, plan_with_feet
 from roloma.nlp.blocks import FOOT_XY
 from roloma.nlp.problem import SolverOptions
 from roloma.nlp.problem1 import build_problem1, trajectory_layout
+from roloma.planner import plan
 from roloma.presets import preset_task
 
 BOX_M = 0.15
-
-
 
 
 def test_global_components_extend_the_layout(robot) -> None:
@@ -36,7 +36,7 @@ def test_free_feet_move_within_their_box_and_certify(robot, sym) -> None:
     task = preset_task("reach", rate_hz=10, foot_box_m=BOX_M)
     p = build_problem1(task, robot, sym=sym)
     assert p.layout.global_indices(FOOT_XY).size == 2 * len(robot.feet)  # one stance phase per foot
-    result = plan_with_feet(task, robot, 1, SolverOptions(progress=False), sym)
+    result = plan(task, robot, 1, SolverOptions(progress=False), sym)  # routed to plan_with_feet
     assert result.success, result.failure_reason()
     assert result.certificate.violations["contact"] <= 1e-6 and result.certificate.violations["feet/box"] <= 1e-6  # IPOPT relaxes bounds by ~1e-8
     xy = result.trajectory.extras[FOOT_XY]
@@ -46,6 +46,12 @@ def test_free_feet_move_within_their_box_and_certify(robot, sym) -> None:
     for q in result.trajectory.q:  # Pinocchio FK: every foot at its chosen spot on the floor
         feet = robot.foot_positions(q)
         assert np.allclose(feet[:, :2], xy, atol=1e-6) and np.abs(feet[:, 2]).max() < 1e-6
+
+
+def test_free_feet_reject_the_floor_objective(robot, sym) -> None:
+    task = preset_task("reach", rate_hz=10, foot_box_m=BOX_M)
+    with pytest.raises(RolomaError, match="foot_box_m"):
+        plan(task, robot, 3, SolverOptions(progress=False), sym, suf_objective="min")
 
 
 def test_nominal_version_moves_only_the_arm(robot, sym) -> None:

@@ -5,8 +5,7 @@ of the reach experiment (nominal, baseline, proposed).
 A task with ``foot_box_m > 0`` gets a stage-independent component ``feet_xy`` (the xy [m] of
 every stance phase, flat ground) boxed around the given positions; the stance constraints use
 it (:func:`roloma.nlp.blocks.add_contacts`). :func:`plan_with_feet` solves such a task and
-re-checks it against the chosen locations: use it, not :func:`roloma.planner.plan`, whose
-certificate compares the feet with the given positions.
+re-checks it against the chosen locations; :func:`roloma.planner.plan` sends such tasks here.
 """
 
 from __future__ import annotations

@@ -175,7 +175,9 @@ def plan(
     """Plan ``task`` with Problem 1, or with Problem 3 (``suf_objective``: ``"sum"``, the
     paper's, or ``"min"``, the smallest SUF over the trajectory) warm-started from Problem 1 (``baseline``,
     solved here if not given) and Problem 2; ``smoothness``: Problem 3's acceleration-cost
-    weight (default :data:`roloma.nlp.problem3.SMOOTHNESS`). Never raises on solver failure:
+    weight (default :data:`roloma.nlp.problem3.SMOOTHNESS`). A task with ``foot_box_m > 0``
+    (foot locations as decision variables) goes to :func:`roloma.loco.plan_with_feet`, which
+    certifies the plan against the locations it chose. Never raises on solver failure:
     ``result.success`` is False and ``failure_reason()`` says why."""
     from .errors import RolomaError
 
@@ -183,6 +185,14 @@ def plan(
     sym = sym or SymbolicDynamics(robot)
     if problem not in (1, 3):
         raise RolomaError(f"problem must be 1 or 3, got {problem}")
+    if task.foot_box_m > 0:
+        if suf_objective != "sum":
+            raise RolomaError(f"suf_objective {suf_objective!r} is not available with free foot locations "
+                              f"(foot_box_m > 0); use 'sum'")
+        from .loco import plan_with_feet
+
+        return plan_with_feet(task, robot, problem=problem, options=options, sym=sym, baseline=baseline,
+                              smoothness=smoothness)
     if problem == 3:
         from .robust import plan_robust
 

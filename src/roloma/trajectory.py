@@ -232,14 +232,15 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
             f.attrs["friction_coefficient"] = float(traj.friction_coefficient)
             f.attrs["task"] = traj.task_text
             f.attrs["problem"] = int(traj.problem)
-            f.attrs["solver"] = json.dumps(traj.solver, default=_json_default)
-            f.attrs["certificate"] = json.dumps(traj.certificate, default=_json_default)
+            f.attrs["solver"] = json.dumps(traj.solver, default=json_default)
+            f.attrs["certificate"] = json.dumps(traj.certificate, default=json_default)
             f.attrs["success"] = bool(traj.success)
 
     return atomic_write(path, write)
 
 
-def _json_default(obj: Any) -> Any:
+def json_default(obj: Any) -> Any:
+    """``json.dumps(default=...)`` for NumPy scalars and arrays."""
     if isinstance(obj, np.generic):
         return obj.item()
     if isinstance(obj, np.ndarray):

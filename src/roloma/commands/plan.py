@@ -45,15 +45,8 @@ def run(args: argparse.Namespace) -> int:
     options = SolverOptions(max_iter=args.max_iter, compiled=not args.no_compile, progress=not args.quiet)
     if args.optimize_feet is not None:
         task = replace(task, foot_box_m=args.optimize_feet).validate()
-    if task.foot_box_m > 0:
-        from ..loco import plan_with_feet
-        from ..robot import load_robot
-
-        result = plan_with_feet(task, load_robot(task.robot), problem=args.problem, options=options,
-                                smoothness=args.smoothness)
-    else:
-        result = plan(task, problem=args.problem, options=options, suf_objective=args.suf_objective,
-                      smoothness=args.smoothness)
+    result = plan(task, problem=args.problem, options=options, suf_objective=args.suf_objective,
+                  smoothness=args.smoothness)
     print(result.summary())
     out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:

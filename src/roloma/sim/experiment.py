@@ -29,7 +29,7 @@ from numpy.typing import NDArray
 
 from ..mrp import mrp_to_matrix
 from ..robot import Robot
-from ..trajectory import Trajectory
+from ..trajectory import Trajectory, json_default
 from .errors import SimError
 from .push import KnotPush, PushDirection, PushOutcome, PushSettings, fibonacci_directions, horizontal_pulls, run_pushes
 
@@ -174,15 +174,6 @@ def write_json(path: str | Path, payload: dict[str, Any]) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     text = json.dumps(payload, indent=2, default=json_default)
     return atomic_write(path, lambda tmp: tmp.write_text(text))
-
-
-def json_default(obj: Any) -> Any:
-    """``json.dumps(default=...)`` for NumPy scalars and arrays."""
-    if isinstance(obj, np.generic):
-        return obj.item()
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    raise TypeError(f"not JSON serializable: {type(obj).__name__}")
 
 
 def push_test(
