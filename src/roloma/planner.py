@@ -186,7 +186,7 @@ def plan(
     if problem not in (1, 3):
         raise RolomaError(f"problem must be 1 or 3, got {problem}")
     if task.foot_box_m > 0:
-        if suf_objective != "sum":
+        if problem == 3 and suf_objective != "sum":
             raise RolomaError(f"suf_objective {suf_objective!r} is not available with free foot locations "
                               f"(foot_box_m > 0); use 'sum'")
         from .loco import plan_with_feet
