@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._problem3_options import add_problem3_arguments
+
 NAME = "compare"
 HELP = "plan a task with the baseline cost and with Problem 3, and compare their SUF"
 
@@ -14,11 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz]")
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact worst-case force")
-    parser.add_argument("--smoothness", type=float, default=None, metavar="W",
-                        help="Problem 3: weight of an acceleration cost (default 0, the paper's objective; "
-                             "0.01 for plans a joint-PD tracker must follow, see roloma simulate)")
-    parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
-                        help="Problem 3: maximize the sum of the SUF (the paper's) or its minimum")
+    add_problem3_arguments(parser)
 
 
 def run(args: argparse.Namespace) -> int:

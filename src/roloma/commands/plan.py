@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._problem3_options import add_problem3_arguments
+
 NAME = "plan"
 HELP = "plan a task (preset name or TOML file) with NLP Problem 1 or 3 and write its trajectory file"
 
@@ -14,11 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz] (default: the task's)")
     parser.add_argument("--problem", type=int, choices=(1, 3), default=1, help="1: baseline/feasibility, 3: maximize the SUF")
     parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
-    parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
-                        help="Problem 3: maximize the sum of the SUF over the knots (the paper's) or its minimum")
-    parser.add_argument("--smoothness", type=float, default=None, metavar="W",
-                        help="Problem 3: weight of an acceleration cost (default 0, the paper's objective; "
-                             "0.01 for plans a joint-PD tracker must follow, see roloma simulate)")
+    add_problem3_arguments(parser)
     parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
     parser.add_argument("--max-iter", type=int, default=500, help="IPOPT iteration limit")
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
