@@ -181,7 +181,7 @@ class LibraryStore:
                 conn.executescript(_SCHEMA)
             meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
             if not meta:
-                from .. import __version__
+                from .._version import __version__
 
                 with conn:
                     conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", [
