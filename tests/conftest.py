@@ -4,7 +4,11 @@ from __future__ import annotations
 
 import pytest
 
-from roloma.robot import Robot, load_robot
+from roloma.__main__ import limit_library_threads
+
+limit_library_threads()  # as the CLI does, before NumPy/CasADi load (import roloma changes nothing)
+
+from roloma.robot import Robot, load_robot  # noqa: E402 - after the thread limits
 
 ROBOT_NAMES = ("anymal_kinova", "b1_z1")
 

@@ -1,16 +1,89 @@
 """roloma: robust whole-body loco-manipulation planning for legged robots with arms.
 
-The method of the RoLoMa paper (Ferrolho et al.): NLP Problem 1 (whole-body trajectory
-optimization), Problem 2 (the smallest unrejectable force, SUF, of a trajectory) and
-Problem 3 (the trajectory that maximizes it).
+The method of the RoLoMa paper (Ferrolho et al.; ``docs/method.md``): NLP Problem 1
+(whole-body trajectory optimization), Problem 2 (the smallest unrejectable force, SUF, of a
+trajectory) and Problem 3 (the trajectory that maximizes it). The layers and what each owns:
+``docs/architecture.md``.
+
+Public API (everything a script needs; deeper modules are for extending the method)::
+
+    robot = roloma.load_robot("anymal_c_kinova")            # Robot (Pinocchio model + limits)
+    task = roloma.preset_task("wheel")                       # Task; or roloma.load_task("t.toml")
+    result = roloma.plan(robot, task, roloma.PlanOptions())  # PlanResult
+    analysis = roloma.analyze_trajectory(robot, traj)        # SufAnalysis of a Trajectory
+    roloma.save_trajectory(traj, "t.h5"); roloma.load_trajectory("t.h5")
+
+Every error raised on purpose derives from :class:`RolomaError`.
+
+The names are loaded on first use (PEP 562 ``__getattr__``): ``import roloma`` imports no
+NumPy, Pinocchio or CasADi, so the CLI and ``roloma --help`` stay fast, and importing the
+package changes nothing in the process (no environment variables; the CLI sets its thread
+counts itself, see :func:`roloma.__main__.main`).
 """
 
-import os as _os
+from __future__ import annotations
 
-# IPOPT's sparse solver (MUMPS) and its BLAS run on small dense blocks: threads only spin and
-# contend for the two cores (measured: wall time halved on the hind-foot-lift task). Set
-# before CasADi loads its libraries; a value the user set is kept.
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS"):
-    _os.environ.setdefault(_var, "1")
+import sys
+from importlib import import_module
+from types import ModuleType
+from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from ._version import __version__
+
+if TYPE_CHECKING:  # for type checkers and IDEs; at run time ``__getattr__`` loads them
+    from .errors import RolomaError
+    from .plan import PlanOptions, PlanResult, plan
+    from .robot import Robot, load_robot
+    from .suf import SufAnalysis, analyze_trajectory
+    from .task import Task, load_task, preset_task
+    from .trajectory import Trajectory, load_trajectory, save_trajectory
+
+# public name -> module that defines it (relative to this package)
+_EXPORTS: dict[str, str] = {
+    "load_robot": ".robot", "Robot": ".robot",
+    "Task": ".task", "preset_task": ".task", "load_task": ".task",
+    "PlanOptions": ".plan", "plan": ".plan", "PlanResult": ".plan",
+    "analyze_trajectory": ".suf", "SufAnalysis": ".suf",
+    "Trajectory": ".trajectory", "load_trajectory": ".trajectory", "save_trajectory": ".trajectory",
+    "RolomaError": ".errors",
+}
+
+__all__ = [
+    "load_robot", "Robot", "Task", "preset_task", "load_task", "PlanOptions", "plan",
+    "PlanResult", "analyze_trajectory", "SufAnalysis", "Trajectory", "load_trajectory",
+    "save_trajectory", "RolomaError", "__version__",
+]
+
+
+def __getattr__(name: str) -> Any:
+    """Load a public name from its module on first access and keep it (PEP 562)."""
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+    value = getattr(import_module(module, __name__), name)
+    globals()[name] = value  # later accesses skip __getattr__
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_EXPORTS))
+
+
+class _Package(ModuleType):
+    """The package module, whose public names win over its submodules of the same name.
+
+    ``roloma.plan`` is the function and ``roloma/plan/`` the package that defines it. When a
+    submodule is first imported, Python sets it as an attribute of its parent
+    (``roloma.plan = <module roloma.plan>``); whoever imported ``roloma.plan.pipeline`` first
+    would then decide what ``roloma.plan`` means. This class drops that one assignment, so
+    ``roloma.plan`` is always the function; the package stays reachable as
+    ``from roloma.plan import ...`` and in ``sys.modules``.
+    """
+
+    def __setattr__(self, name: str, value: Any) -> None:
+        if isinstance(value, ModuleType) and name in _EXPORTS and value.__name__ == f"{__name__}.{name}":
+            return
+        super().__setattr__(name, value)
+
+
+sys.modules[__name__].__class__ = _Package

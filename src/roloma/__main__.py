@@ -9,12 +9,31 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import pkgutil
 import sys
 from collections.abc import Sequence
 
 from . import commands
 from .errors import RolomaError
+
+# IPOPT's sparse solver (MUMPS) and its BLAS run on small dense blocks: threads only spin and
+# contend for the cores (measured: wall time halved on the hind-foot-lift task).
+SINGLE_THREADED_LIBRARIES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+
+def limit_library_threads() -> None:
+    """Run OpenMP and OpenBLAS on one thread unless the user set a count.
+
+    Done here, in the program, and not on ``import roloma``: a library must not change the
+    environment of the process that imports it (a script may run its own BLAS-heavy code).
+    It must happen before CasADi, NumPy's BLAS or IPOPT load, because those read the
+    variables once when their shared libraries start; the command modules keep their heavy
+    imports inside ``run``, so nothing heavy is loaded before :func:`main` calls this. Child
+    processes (batch workers of a local cluster) inherit the setting.
+    """
+    for var in SINGLE_THREADED_LIBRARIES:
+        os.environ.setdefault(var, "1")
 
 
 def _command_modules() -> list:
@@ -39,6 +58,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``roloma <command> ...``; returns the exit code (2 on a :class:`RolomaError`)."""
+    limit_library_threads()
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
