@@ -62,3 +62,18 @@ def test_bad_files_name_the_problem(traj, tmp_path: Path) -> None:
     with pytest.raises(TrajectoryFileError, match="'q' contains NaN"):
         save_trajectory(traj, tmp_path / "nan.h5")
     assert not (tmp_path / "nan.h5").exists()  # nothing half-written
+
+
+def test_the_robot_named_in_a_file(traj, robots, tmp_path: Path) -> None:
+    from dataclasses import replace
+
+    from roloma.trajectory import load_trajectory_robot
+
+    back = load_trajectory(save_trajectory(traj, tmp_path / "t.h5"))
+    cache: dict = {}
+    robot = load_trajectory_robot(back, tmp_path / "t.h5", cache=cache)
+    assert robot.name == back.robot == "anymal_kinova"
+    assert robot.joint_names == robots["anymal_kinova"].joint_names == back.joint_names
+    assert load_trajectory_robot(back, cache=cache) is robot  # loaded once per name
+    with pytest.raises(TrajectoryFileError, match=r"t\.h5: attribute 'robot' is empty"):
+        load_trajectory_robot(replace(back, robot=""), tmp_path / "t.h5")

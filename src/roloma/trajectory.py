@@ -40,15 +40,18 @@ import hashlib
 import json
 import os
 import tempfile
-from collections.abc import Callable
+from collections.abc import Callable, MutableMapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from .errors import TrajectoryFileError
+
+if TYPE_CHECKING:
+    from .robot import Robot
 
 SCHEMA = "roloma-trajectory"
 SCHEMA_VERSION = 1
@@ -314,3 +317,28 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
         raise TrajectoryFileError(f"{path}: attribute 'friction_coefficient' must be positive")
     traj.validate()
     return traj
+
+
+def load_trajectory_robot(
+    traj: Trajectory,
+    source: str | os.PathLike | None = None,
+    cache: MutableMapping[str, Robot] | None = None,
+) -> Robot:
+    """The registry robot named by ``traj.robot`` (:func:`roloma.robot.load_robot`).
+
+    Here and not in :mod:`roloma.robot` because the model layer knows nothing of trajectory
+    files; Pinocchio loads only when this is called. ``source`` (the file) goes into the
+    error message; ``cache`` (name -> robot) loads each robot once over many files. Check the
+    trajectory against the robot afterwards with :func:`roloma.suf.check_trajectory`.
+    """
+    if not traj.robot:
+        where = f"{source}: " if source is not None else ""
+        raise TrajectoryFileError(f"{where}attribute 'robot' is empty; cannot pick the robot model")
+    if cache is not None and traj.robot in cache:
+        return cache[traj.robot]
+    from .robot import load_robot
+
+    robot = load_robot(traj.robot)
+    if cache is not None:
+        cache[traj.robot] = robot
+    return robot

@@ -37,16 +37,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import TrajectoryFileError
-    from ..robot import load_robot
     from ..suf import analyze_trajectory, check_trajectory
-    from ..trajectory import load_trajectory, save_trajectory
+    from ..trajectory import load_trajectory, load_trajectory_robot, save_trajectory
 
     traj = load_trajectory(args.trajectory)
-    if not traj.robot:
-        raise TrajectoryFileError(f"{args.trajectory}: attribute 'robot' is empty; cannot pick the model")
     if args.exact_tol <= 0:
         raise TrajectoryFileError(f"--exact-tol must be positive, got {args.exact_tol}")
-    robot = load_robot(traj.robot)
+    robot = load_trajectory_robot(traj, args.trajectory)
     for warning in check_trajectory(robot, traj):
         print(f"roloma analyze: warning: {warning}", file=sys.stderr)
     analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,

@@ -32,14 +32,11 @@ def run(args: argparse.Namespace) -> int:
     index = write_report(args.trajectories, args.out, style=style, progress=False if args.quiet else None)
     print(f"wrote {index}")
     if args.live:
-        from ..robot import load_robot
-        from ..suf import analyze_trajectory
-        from ..trajectory import load_trajectory
+        from ..trajectory import load_trajectory, load_trajectory_robot
         from ..viz import series
 
         traj = load_trajectory(args.trajectories[0])
-        robot = load_robot(traj.robot)
-        if not series.has_suf(traj):
-            traj.extras.update(analyze_trajectory(robot, traj).to_extras())
+        robot = load_trajectory_robot(traj, args.trajectories[0])
+        series.ensure_suf(robot, traj, leg_faults=False)  # the live view shows the hand's SUF only
         live_view(robot, traj, style)
     return 0

@@ -97,16 +97,12 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
 
     import numpy as np
 
-    from ..errors import TrajectoryFileError
-    from ..robot import load_robot
     from ..sim.controller import DEFAULT_GAINS, PdGains
     from ..suf import check_trajectory
-    from ..trajectory import load_trajectory
+    from ..trajectory import load_trajectory, load_trajectory_robot
 
     traj = load_trajectory(path)
-    if not traj.robot:
-        raise TrajectoryFileError(f"{path}: attribute 'robot' is empty; cannot pick the model")
-    robot = load_robot(traj.robot)
+    robot = load_trajectory_robot(traj, path)
     for warning in check_trajectory(robot, traj):
         print(f"roloma simulate: warning: {warning}", file=sys.stderr)
     if not traj.success:

@@ -1,7 +1,8 @@
 """Plots of trajectories and their SUF (matplotlib; each function draws on ``ax`` and returns it).
 
 * :func:`plot_suf`: SUF over time, several trajectories on one axis (the paper's Figs. 5c,
-  7, 9: baseline vs proposed);
+  7, 9: baseline vs proposed); :func:`plot_comparison` for the result of
+  :func:`roloma.plan.compare`, and :func:`save_comparison_plot` to write it as a PNG;
 * :func:`plot_leg_faults`: SUF with each leg faulted (Fig. 6b: solid nominal, one dashed
   curve per foot);
 * :func:`plot_support`: top view of the feet, support polygons and the projected centre of
@@ -17,8 +18,10 @@ is in swing or a SUF is missing. Make figures with ``matplotlib.figure.Figure`` 
 
 from __future__ import annotations
 
+import os
 from collections.abc import Sequence
-from typing import Any
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -26,6 +29,9 @@ from ..robot import Robot
 from ..trajectory import Trajectory
 from . import series
 from .errors import VizError, require_matplotlib
+
+if TYPE_CHECKING:
+    from ..plan import Comparison
 
 #: Colours of the feet, in file order (matplotlib's tab10).
 FOOT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -57,9 +63,10 @@ def _labels(trajectories: Sequence[Trajectory], labels: Sequence[str] | None) ->
 
 
 def _default_label(traj: Trajectory, index: int) -> str:
-    from .taskgeom import parse_task_text
+    from .taskgeom import task_of
 
-    name = parse_task_text(traj.task_text).get("name", "") if traj.task_text.strip() else ""
+    task = task_of(traj.task_text)
+    name = task.name if task is not None else ""
     problem = f"Problem {traj.problem}" if traj.problem else "hand-made"
     return f"{name or f'trajectory {index + 1}'} ({problem})"
 
@@ -202,3 +209,29 @@ def plot_friction_margin(ax: Any, traj: Trajectory) -> Any:
     ax.axhline(0.0, color="black", linewidth=1.0)
     return _finish_time_plot(ax, "friction margin [N]", f"friction-pyramid margin (mu = {traj.friction_coefficient:g})",
                              nonnegative=False)
+
+
+#: Legend labels of :func:`plot_comparison`.
+COMPARISON_LABELS = ("baseline (Problem 1)", "proposed (Problem 3)")
+#: Size [in] and resolution [dots per inch] of :func:`save_comparison_plot`.
+COMPARISON_FIGSIZE_IN = (7.0, 3.5)
+COMPARISON_DPI = 120
+
+
+def plot_comparison(ax: Any, comparison: Comparison) -> Any:
+    """SUF [N] over time [s] of the baseline and the proposed plan of a comparison
+    (:func:`roloma.plan.compare`) on one axis, the paper's Fig. 5c."""
+    trajectories = [comparison.baseline.trajectory, comparison.proposed.trajectory]
+    return plot_suf(ax, trajectories, labels=list(COMPARISON_LABELS))
+
+
+def save_comparison_plot(comparison: Comparison, path: str | os.PathLike) -> Path:
+    """Write :func:`plot_comparison` to ``path`` (PNG, written atomically); returns the path.
+    Raises :class:`roloma.errors.MissingExtra` without matplotlib (the ``viz`` extra)."""
+    from ..trajectory import atomic_write
+
+    Figure = require_matplotlib()
+    fig = Figure(figsize=COMPARISON_FIGSIZE_IN)
+    plot_comparison(fig.add_subplot(), comparison)
+    fig.tight_layout()
+    return atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=COMPARISON_DPI, format="png"))

@@ -136,18 +136,14 @@ def _plots(entry: Entry, out_dir: Path) -> None:
 
 
 def _load(paths: Sequence[str | os.PathLike], robots: dict[str, Robot]) -> list[Entry]:
-    from ..robot import load_robot
     from ..suf import check_trajectory
+    from ..trajectory import load_trajectory_robot
 
     entries = []
     for i, p in enumerate(paths):
         path = Path(p)
         traj = load_trajectory(path)
-        if not traj.robot:
-            raise VizError(f"{path}: attribute 'robot' is empty; cannot pick the robot model")
-        if traj.robot not in robots:
-            robots[traj.robot] = load_robot(traj.robot)
-        robot = robots[traj.robot]
+        robot = load_trajectory_robot(traj, path, cache=robots)
         entry = Entry(path=path, slug=_slug(i, path), traj=traj, robot=robot)
         entry.notes += check_trajectory(robot, traj)
         entries.append(entry)
