@@ -42,22 +42,12 @@ def run(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _plot(result, path: Path) -> None:  # noqa: ANN001 - Comparison
-    """SUF over time of both plans on one axis (the paper's Fig. 5c), if matplotlib is there."""
+def _plot(result, path: Path) -> None:  # noqa: ANN001 - roloma.plan.Comparison
+    """The SUF of both plans (:func:`roloma.viz.plots.save_comparison_plot`), if matplotlib is there."""
+    from ..errors import MissingExtra
+    from ..viz.plots import save_comparison_plot
+
     try:
-        import matplotlib
-
-        matplotlib.use("Agg")
-        import matplotlib.pyplot as plt
-    except ImportError:
+        print(f"wrote {save_comparison_plot(result, path)}")
+    except MissingExtra:
         print("plot skipped: matplotlib is not installed (`pip install 'roloma[viz]'`)")
-        return
-    from ..trajectory import atomic_write
-    from ..viz.plots import plot_suf
-
-    fig, ax = plt.subplots(figsize=(7, 3.5))
-    plot_suf(ax, [result.baseline.trajectory, result.proposed.trajectory], labels=["baseline (Problem 1)", "proposed (Problem 3)"])
-    fig.tight_layout()
-    atomic_write(path, lambda tmp: fig.savefig(tmp, dpi=120, format="png"))
-    plt.close(fig)
-    print(f"wrote {path}")
