@@ -7,11 +7,13 @@ trajectory) and Problem 3 (the trajectory that maximizes it). The layers and wha
 
 Public API (everything a script needs; deeper modules are for extending the method)::
 
-    robot = roloma.load_robot("anymal_c_kinova")            # Robot (Pinocchio model + limits)
-    task = roloma.preset_task("wheel")                       # Task; or roloma.load_task("t.toml")
-    result = roloma.plan(robot, task, roloma.PlanOptions())  # PlanResult
-    analysis = roloma.analyze_trajectory(robot, traj)        # SufAnalysis of a Trajectory
-    roloma.save_trajectory(traj, "t.h5"); roloma.load_trajectory("t.h5")
+    robot = roloma.load_robot("anymal_kinova")                # Robot (Pinocchio model, limits)
+    task = roloma.preset_task("wheel")                        # Task; or roloma.load_task("t.toml")
+    result = roloma.plan(task, robot, roloma.PlanOptions(problem=3))   # PlanResult
+    if result.success:                                        # solver converged and certified
+        roloma.save_trajectory(result.trajectory, "wheel.h5")
+    traj = roloma.load_trajectory("wheel.h5")                 # Trajectory
+    analysis = roloma.analyze_trajectory(robot, traj)         # SufAnalysis: the SUF per knot
 
 Every error raised on purpose derives from :class:`RolomaError`.
 
