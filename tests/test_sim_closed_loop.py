@@ -37,7 +37,7 @@ def standing(robot):
     traj = static_knot_trajectory(robot)
     knot = suf_at_knot(robot, traj.q[0], traj.tau[0], traj.contact_forces[0],
                        normals=traj.contact_normals, mu=traj.friction_coefficient)
-    assert knot.rho == pytest.approx(43.8, abs=0.5)  # METHOD.md section 6 sanity value
+    assert knot.rho == pytest.approx(43.8, abs=0.5)  # docs/method.md §6 sanity value
     traj.extras[f"suf/{traj.hand_frame}/rho"] = np.array([knot.rho])
     return traj, knot.rho
 

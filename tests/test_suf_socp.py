@@ -23,7 +23,7 @@ def nominal(robot):
 
 
 def test_nominal_pose_value(robot, nominal):
-    """METHOD.md §6: rho = 43.8 N at the nominal pose with minimum-norm static forces."""
+    """docs/method.md §6: rho = 43.8 N at the nominal pose with minimum-norm static forces."""
     res = suf_at_knot(robot, *nominal)
     assert res.status == "Solved"
     assert res.rho == pytest.approx(43.8, abs=0.05)

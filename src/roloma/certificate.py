@@ -1,7 +1,7 @@
 """Independent re-check of a planned trajectory with Pinocchio numerics.
 
 Nothing here uses the CasADi model or the solver's constraint values: the discrete equations
-of METHOD §2 are recomputed with ``pin.rnea`` and Pinocchio's frame Jacobians and placements,
+of ``docs/method.md`` §2 are recomputed with ``pin.rnea`` and Pinocchio's frame Jacobians and placements,
 and every limit is checked against the URDF. A plan is ``success`` only if every group's
 largest violation is within the tolerance.
 """

@@ -1,4 +1,4 @@
-"""Named constraint and cost blocks of the transcription (METHOD §2).
+"""Named constraint and cost blocks of the transcription (``docs/method.md`` §2).
 
 Each function adds :class:`~roloma.nlp.assembly.Block` s to a
 :class:`~roloma.nlp.problem.Problem`; Problems 1 and 3 are compositions of these blocks. A

@@ -51,7 +51,7 @@ def transcription(
     guess: Guess | None = None,
     extra: tuple[tuple[str, int], ...] = (),
 ) -> Problem:
-    """The system constraints shared by Problems 1 and 3 (METHOD §2), no objective.
+    """The system constraints shared by Problems 1 and 3 (``docs/method.md`` §2), no objective.
 
     Groups: ``integration``, ``dynamics/base``, ``dynamics/joints``, ``contact/<foot>``,
     ``friction/<foot>``, ``clearance/<foot>``, ``hand/position``, ``hand/orientation`` or

@@ -1,4 +1,4 @@
-"""NLP Problem 3: plan the trajectory that maximizes the SUF (METHOD §4).
+"""NLP Problem 3: plan the trajectory that maximizes the SUF (``docs/method.md`` §4).
 
 A composition: the system constraints of Problem 1 (:func:`~roloma.nlp.problem1.transcription`)
 plus, at every interval, the SUF block of Problem 2 (:func:`roloma.suf.suf_constraints`)

@@ -1,4 +1,4 @@
-"""Closed-loop validation in MuJoCo (issue 9): playback of planned trajectories and push tests.
+"""Closed-loop validation in MuJoCo: playback of planned trajectories and push tests.
 
 The MuJoCo model is written from the Pinocchio model (:mod:`.mjcf`), not imported from the
 URDF; a tracking controller like the paper's (feed-forward torque plus joint PD at 400 Hz,

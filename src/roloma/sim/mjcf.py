@@ -1,7 +1,7 @@
 """MJCF (MuJoCo's XML) written from the robot's Pinocchio model, not from its URDF.
 
 MuJoCo's URDF import rejects the default robot (COLLADA meshes, a base link whose mass sits in
-a fixed child, no free joint; see ``METHOD.md`` section 6). Writing the MJCF from the
+a fixed child, no free joint; see ``docs/method.md`` §6). Writing the MJCF from the
 Pinocchio model sidesteps all three and makes the model agreement direct:
 
 * one MuJoCo body per Pinocchio joint, named like the joint (the root body is ``base``),

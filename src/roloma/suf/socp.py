@@ -1,7 +1,7 @@
 """The per-knot SUF second-order cone program (NLP Problem 2 at one knot), solved by Clarabel.
 
 Variables ``x = [rho, Kb_lambda]`` with ``Kb_lambda = rho K_lambda`` (3 rows per foot whose
-gain is free, 3 columns: the components of the hand force). Constraints (METHOD.md §3):
+gain is free, 3 columns: the components of the hand force). Constraints (``docs/method.md`` §3):
 
 * ``suf/base`` (18 equalities): ``J_s,base^T Kb_lambda + rho J_e,base^T = 0``;
 * ``rho >= 0``;
