@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from roloma.errors import TaskError
-from roloma.gait import CRAWL_ORDER, crawl_gait, insert_step
+from roloma.task import CRAWL_ORDER, crawl_gait, insert_step
 from roloma.task import Task
 
 FEET = {  # ANYmal's nominal stance [m]

@@ -10,7 +10,7 @@ import pytest
 from roloma.nlp.problem import SolverOptions
 from roloma.nlp.scenario import resolve
 from roloma.planner import plan
-from roloma.presets import preset_task
+from roloma.task import preset_task
 from roloma.suf import analyze_trajectory
 from roloma.suf.friction import friction_rows
 
@@ -37,9 +37,9 @@ def test_bucket_solves_and_walks_backward(bucket_plan, robot) -> None:
     assert sc.schedule.sum(axis=1).min() == 3  # it steps, one foot at a time
     # every foot ends where the gait put it, the base moved backward, the handle 0.5 m
     task = sc.task
-    feet_end = robot.foot_positions(traj.q[-1])
-    for i, foot in enumerate(robot.feet):
-        assert np.allclose(feet_end[i], task.foot_positions[foot][-1], atol=1e-6)
+    feet_start, feet_end = robot.foot_positions(sc.q_init), robot.foot_positions(traj.q[-1])
+    for i, foot in enumerate(robot.feet):  # the preset steps by offsets from the initial stance
+        assert np.allclose(feet_end[i], feet_start[i] + task.foot_offsets[foot][-1], atol=1e-6)
     lay = robot.layout
     assert traj.q[-1][lay.base_position][0] - traj.q[0][lay.base_position][0] < -0.15
     hand = [robot.frame_placement(q, robot.hand).translation for q in traj.q]

@@ -13,7 +13,7 @@ from roloma.nlp.blocks import FOOT_XY
 from roloma.nlp.problem import SolverOptions
 from roloma.nlp.problem1 import build_problem1, trajectory_layout
 from roloma.planner import plan
-from roloma.presets import preset_task
+from roloma.task import preset_task
 
 BOX_M = 0.15
 

@@ -10,7 +10,7 @@ from roloma.certificate import certify
 from roloma.nlp.problem import SolverOptions
 from roloma.nlp.problem1 import build_problem1
 from roloma.planner import certify_solution, plan
-from roloma.presets import preset_task
+from roloma.task import preset_task
 
 RATE_HZ = 10.0  # keeps the suite fast; 50 Hz and 100 Hz run in the benchmark
 

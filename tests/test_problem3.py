@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from roloma.planner import plan
-from roloma.presets import preset_task
+from roloma.task import preset_task
 from roloma.suf import analyze_trajectory
 from roloma.symbolic import SymbolicDynamics
 

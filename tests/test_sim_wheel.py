@@ -15,7 +15,7 @@ pytest.importorskip("mujoco")
 
 from roloma.nlp.problem3 import TRACKING_SMOOTHNESS  # noqa: E402
 from roloma.planner import plan  # noqa: E402
-from roloma.presets import preset_task  # noqa: E402
+from roloma.task import preset_task  # noqa: E402
 from roloma.sim.experiment import predicted_suf, push_directions, static_capacities  # noqa: E402
 from roloma.sim.playback import play_trajectory  # noqa: E402
 from roloma.sim.push import KnotPush, PushSettings, run_pushes  # noqa: E402

@@ -9,8 +9,7 @@ import pytest
 
 from roloma.errors import FrameNotFound, TaskError
 from roloma.nlp.scenario import resolve
-from roloma.presets import PRESETS, preset_task
-from roloma.task import load_task, min_jerk
+from roloma.task import PRESETS, load_task, min_jerk, preset_task, task_from_text, task_to_text
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -120,13 +119,8 @@ def test_unknown_preset_lists_presets() -> None:
 
 @pytest.mark.parametrize("name", sorted(PRESETS))
 def test_task_text_in_trajectory_files_rebuilds_the_task(name: str, robots) -> None:
-    import tomllib
-
-    from roloma.planner import task_to_text
-    from roloma.task import task_from_dict
-
     task = preset_task(name, rate_hz=20)
-    again = task_from_dict(tomllib.loads(task_to_text(task)))
+    again = task_from_text(task_to_text(task))
     assert again.params == task.params and again.n_knots == task.n_knots
     robot = robots["anymal_kinova"]
     a, b = resolve(task, robot).hand_targets, resolve(again, robot).hand_targets
@@ -134,12 +128,7 @@ def test_task_text_in_trajectory_files_rebuilds_the_task(name: str, robots) -> N
 
 
 def test_task_text_keeps_the_base_pose_relative_to_the_object() -> None:
-    import tomllib
-
-    from roloma.planner import task_to_text
-    from roloma.task import task_from_dict
-
     task = preset_task("wheel", base_xy=(0.03, -0.02), base_yaw_deg=7.0, rate_hz=10)
-    again = task_from_dict(tomllib.loads(task_to_text(task)))
+    again = task_from_text(task_to_text(task))
     assert again.base_yaw_deg == pytest.approx(7.0)
     assert again.base_position[:2] == pytest.approx([0.03, -0.02])

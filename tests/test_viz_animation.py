@@ -12,8 +12,7 @@ import pytest
 
 pytest.importorskip("meshcat")
 
-from roloma.planner import task_to_text  # noqa: E402
-from roloma.presets import preset_task  # noqa: E402
+from roloma.task import preset_task, task_to_text  # noqa: E402
 from roloma.suf.testing import static_trajectory  # noqa: E402
 from roloma.viz import AnimationStyle, build_scene, live_view  # noqa: E402
 from roloma.viz.meshes import visual_meshes  # noqa: E402

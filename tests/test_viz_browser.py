@@ -99,8 +99,7 @@ def screenshot(chromium: str, page: Path, out: Path, size: tuple[int, int] = (12
 @pytest.fixture(scope="module")
 def report(robots, tmp_path_factory) -> Path:
     """A report of a short standing trajectory with the wheel task (SUF computed on the fly)."""
-    from roloma.planner import task_to_text
-    from roloma.presets import preset_task
+    from roloma.task import preset_task, task_to_text
     from roloma.suf.testing import static_trajectory
     from roloma.trajectory import save_trajectory
     from roloma.viz import write_report

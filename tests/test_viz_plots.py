@@ -18,14 +18,12 @@ pytest.importorskip("matplotlib")
 
 from matplotlib.figure import Figure  # noqa: E402
 
-from roloma.planner import task_to_text  # noqa: E402
-from roloma.presets import preset_task  # noqa: E402
+from roloma.task import preset_task, task_from_text, task_to_text  # noqa: E402
 from roloma.suf import analyze_trajectory  # noqa: E402
 from roloma.suf.testing import static_trajectory  # noqa: E402
 from roloma.trajectory import save_trajectory  # noqa: E402
 from roloma.viz import (  # noqa: E402
     VizError,
-    parse_task_text,
     plot_contact_forces,
     plot_friction_margin,
     plot_leg_faults,
@@ -155,10 +153,10 @@ def test_task_text_with_numpy_reprs_rebuilds_the_preset_geometry():
     import tomllib
 
     assert tomllib.loads(text)["params"]["center"] == [0.8, 0.1, 0.65]  # the planner writes TOML
-    assert parse_task_text(text)["params"]["center"] == [0.8, 0.1, 0.65]
+    assert task_from_text(text).params["center"] == [0.8, 0.1, 0.65]
     # files written before the planner wrote plain TOML hold NumPy reprs: still readable
     old = text.replace("radius_m = 0.2", "radius_m = np.float64(0.2)")
-    assert parse_task_text(old)["params"]["radius_m"] == pytest.approx(0.2)
+    assert task_from_text(old).params["radius_m"] == pytest.approx(0.2)
     obj = task_object(text)
     assert obj.kind == "wheel"
     np.testing.assert_allclose(obj.center, [0.8, 0.1, 0.65])
@@ -169,7 +167,7 @@ def test_task_text_with_numpy_reprs_rebuilds_the_preset_geometry():
     assert task_object(task_to_text(preset_task("hind_foot_lift"))).kind == "none"
     assert task_object("").kind == "none"
     with pytest.raises(VizError, match="line 2"):
-        parse_task_text('name = "wheel"\ncenter = os.system("x")\n')
+        task_object('name = "wheel"\ncenter = os.system("x")\n')
 
 
 # ---------------------------------------------------------------------------- shapes, meshes

@@ -13,7 +13,7 @@ from .nlp.problem import Problem, Solution, SolverOptions, solve
 from .nlp.scenario import Scenario
 from .robot import Robot, load_robot
 from .symbolic import SymbolicDynamics
-from .task import Task
+from .task import Task, task_to_text
 from .trajectory import Trajectory, urdf_sha256
 
 
@@ -113,40 +113,6 @@ def to_trajectory(problem: Problem, solution: Solution, problem_number: int) -> 
         success=bool(solution.success and cert.passed),
     )
     return traj, cert
-
-
-def _toml_value(value: Any) -> str:
-    """A TOML literal (also a Python literal) for numbers, strings and (nested) sequences."""
-    if isinstance(value, (bool, np.bool_)):
-        return "true" if value else "false"
-    if isinstance(value, (int, np.integer)):
-        return str(int(value))
-    if isinstance(value, (float, np.floating)):
-        return repr(float(value))
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
-    if isinstance(value, (list, tuple, np.ndarray)):
-        return "[" + ", ".join(_toml_value(v) for v in list(value)) + "]"
-    raise TypeError(f"cannot write {type(value).__name__} into the task text")
-
-
-def task_to_text(task: Task) -> str:
-    """The task as TOML, stored in trajectory files: for a preset, its name and parameters
-    (``roloma.task.load_task`` on this text rebuilds the task); other tasks record their
-    scalar fields."""
-    from .presets import PRESETS
-
-    lines = [f"# task {task.name}", f"name = {_toml_value(task.name)}"]
-    if task.name in PRESETS and task.params:
-        lines.append(f"preset = {_toml_value(task.name)}")
-    lines += [f"robot = {_toml_value(task.robot)}", f"duration_s = {_toml_value(task.duration_s)}",
-              f"rate_hz = {_toml_value(task.rate_hz)}",
-              f"friction_coefficient = {_toml_value(task.friction_coefficient)}",
-              f"objective = {_toml_value(task.objective)}"]
-    if task.params:
-        lines.append("[params]")
-        lines += [f"{k} = {_toml_value(v)}" for k, v in task.params.items()]
-    return "\n".join(lines) + "\n"
 
 
 def solve_or_report(prob: Problem, options: SolverOptions | None) -> Solution:

@@ -36,7 +36,7 @@ def instances(n: int, seed: int, translation_m: float = 0.05, yaw_deg: float = 1
 
 
 def _wheel(rate_hz: float, inst: dict[str, float]):  # noqa: ANN202
-    from ..presets import preset_task
+    from ..task import preset_task
 
     return preset_task("wheel", rate_hz=rate_hz, base_xy=(inst["base_x"], inst["base_y"]),
                        base_yaw_deg=inst["base_yaw_deg"])

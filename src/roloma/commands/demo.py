@@ -25,7 +25,7 @@ def run(args: argparse.Namespace) -> int:
     from ..nlp.problem import SolverOptions
     from ..nlp.problem3 import TRACKING_SMOOTHNESS
     from ..planner import plan
-    from ..presets import preset_task
+    from ..task import preset_task
     from ..robot import load_robot
     from ..suf import analyze_trajectory
     from ..trajectory import save_trajectory

@@ -3,7 +3,7 @@
 A spec is a TOML file::
 
     name = "wheel_front"        # optional label (default: the file's stem); not hashed
-    preset = "wheel"            # a preset of roloma.presets
+    preset = "wheel"            # a preset of roloma.task.PRESETS
     problem = 1                 # 1 (baseline / feasibility) or 3 (robust, maximizes the SUF)
     rate_hz = 10.0              # knots per second [Hz]
     max_iter = 500              # optional IPOPT iteration limit
@@ -226,7 +226,7 @@ class BatchSpec:
         return out
 
     def preset_kwargs(self, inst: Instance) -> dict[str, Any]:
-        """The keyword arguments of :func:`roloma.presets.preset_task` for ``inst``."""
+        """The keyword arguments of :func:`roloma.task.preset_task` for ``inst``."""
         kwargs: dict[str, Any] = dict(self.params)
         kwargs.update(inst.params)
         kwargs["rate_hz"] = self.rate_hz
@@ -249,13 +249,13 @@ class BatchSpec:
 
     def task(self, inst: Instance):  # noqa: ANN201 - roloma.task.Task
         """The task of ``inst`` (raises :class:`roloma.errors.TaskError` for bad values)."""
-        from ..presets import preset_task
+        from ..task import preset_task
 
         return preset_task(self.preset, **self.preset_kwargs(inst))
 
 
 def _preset_parameters(preset: str) -> dict[str, inspect.Parameter]:
-    from ..presets import PRESETS
+    from ..task import PRESETS
 
     if preset not in PRESETS:
         raise SpecError("preset", f"unknown preset {preset!r}; known presets: {', '.join(sorted(PRESETS))}")

@@ -145,7 +145,8 @@ def resolve(task: Task, robot: Robot) -> Scenario:
     targets = np.full((M, nf, 3), np.nan)
     clearances: list[SwingClearance] = []
     for i, foot in enumerate(robot.feet):
-        extra = list(task.foot_positions.get(foot, ()))
+        # later stance phases: given positions, or offsets from where the foot starts
+        extra = list(task.foot_positions.get(foot, ())) or [feet0[i] + np.asarray(d) for d in task.foot_offsets.get(foot, ())]
         phase = -1
         current = feet0[i]
         swing_start = None

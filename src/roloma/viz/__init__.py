@@ -9,6 +9,7 @@ Public API (meshcat and matplotlib, the ``viz`` extra, are imported only when us
     plot_suf(ax, trajs), plot_leg_faults(ax, traj), plot_support(ax, robot, traj),
     plot_torques(ax, robot, traj), plot_contact_forces(ax, traj), plot_friction_margin(ax, traj)
     task_object(task_text) -> TaskObject                       # wheel / lever geometry
+    task_of(task_text) -> Task | None                          # roloma.task.task_from_text
 
 Modules: :mod:`.series` (time series from trajectory files), :mod:`.taskgeom` (the task
 object), :mod:`.meshes` (robot meshes), :mod:`.shapes`, :mod:`.scene` (meshcat windows),
@@ -28,11 +29,11 @@ from .plots import (
     plot_torques,
 )
 from .report import write_report
-from .taskgeom import TaskObject, parse_task_text, task_from_text, task_object
+from .taskgeom import TaskObject, task_object, task_of
 
 __all__ = [
     "AnimationStyle", "TaskObject", "VizError", "animation_html", "build_scene", "live_view",
-    "parse_task_text", "plot_contact_forces", "plot_friction_margin", "plot_leg_faults",
-    "plot_support", "plot_suf", "plot_torques", "task_from_text", "task_object", "write_animation",
+    "plot_contact_forces", "plot_friction_margin", "plot_leg_faults",
+    "plot_support", "plot_suf", "plot_torques", "task_object", "task_of", "write_animation",
     "write_report",
 ]

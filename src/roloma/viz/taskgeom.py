@@ -1,71 +1,37 @@
 """The task object of a trajectory (wheel, lever), rebuilt from the task text in its file.
 
-Trajectory files store the task as the text of :func:`roloma.planner.task_to_text`: a few
-``key = value`` lines and a ``[params]`` table with the preset's keyword parameters, whose
-values are Python ``repr``\\ s (NumPy scalars appear as ``np.float64(0.85)``). This module
-reads that text without evaluating code (``ast.literal_eval`` after unwrapping NumPy scalar
-reprs) and, for a preset name, rebuilds the :class:`roloma.task.Task` with
-:func:`roloma.presets.preset_task`. Geometry comes from the preset's parameters:
+Trajectory files store the task as the text of :func:`roloma.task.task_to_text`; this module
+reads it with the one reader, :func:`roloma.task.task_from_text`, so the geometry is the
+planner's own. Geometry comes from the task's hand arc:
 
 * ``wheel``: a ring about the hand arc's centre and axis, of the arc's radius;
 * ``lever``: a bar from the arc's centre (the pivot) to the handle, turning about the arc's
   axis by its sweep;
-* other tasks: nothing to draw.
+* other tasks (``bucket``, ``pick_up``, ...): nothing to draw.
 """
 
 from __future__ import annotations
 
-import ast
 import math
-import re
 from dataclasses import dataclass
-from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import TaskError
+from ..task import Task, task_from_text
 from .errors import VizError
 
-_NUMPY_SCALAR = re.compile(r"np\.(?:float|int|uint|bool|str)_?\d*\(([^()]*)\)|np\.(True|False)_")
 
-
-def parse_task_text(text: str) -> dict[str, Any]:
-    """``{"name": ..., ..., "params": {...}}`` from a task text; raises :class:`VizError`
-    naming the line it cannot read."""
-    out: dict[str, Any] = {}
-    table: dict[str, Any] = out
-    for number, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line or line.startswith("#"):
-            continue
-        if line.startswith("[") and line.endswith("]"):
-            table = out.setdefault(line[1:-1].strip(), {})
-            continue
-        key, sep, value = line.partition("=")
-        if not sep:
-            raise VizError(f"task text line {number}: expected 'key = value', got {raw!r}")
-        clean = _NUMPY_SCALAR.sub(lambda m: m.group(1) if m.group(1) is not None else m.group(2), value.strip())
-        try:
-            table[key.strip()] = ast.literal_eval(clean)
-        except (ValueError, SyntaxError):
-            raise VizError(f"task text line {number}: cannot read the value of {key.strip()!r}: {value.strip()!r}") from None
-    return out
-
-
-def task_from_text(text: str):  # noqa: ANN201 - roloma.task.Task or None
-    """The preset task the text describes (with its stored parameters and rate), or None if
-    the text names no preset."""
-    from ..presets import PRESETS, preset_task
-
-    fields = parse_task_text(text)
-    name = fields.get("name")
-    if name not in PRESETS:
+def task_of(text: str) -> Task | None:
+    """The task a trajectory's task text describes, or None for an empty text; a text the
+    reader rejects raises :class:`VizError` with the reader's message (field named)."""
+    if not text.strip():
         return None
-    params = dict(fields.get("params", {}))
-    for key in ("duration_s", "rate_hz", "robot", "objective"):
-        if key in fields:
-            params[key] = fields[key]
-    return preset_task(name, **params)
+    try:
+        return task_from_text(text)
+    except TaskError as exc:
+        raise VizError(f"cannot read the trajectory's task text: {exc}") from exc
 
 
 @dataclass(frozen=True)
@@ -101,12 +67,9 @@ NO_OBJECT = TaskObject(kind="none", center=np.zeros(3), axis=np.array([0.0, 0.0,
 
 
 def task_object(text: str) -> TaskObject:
-    """The object of the task described by ``text`` (see the module docstring), from the
-    preset rebuilt with its stored parameters, so the geometry is the planner's own; an
-    empty text or a task without an object gives :data:`NO_OBJECT`."""
-    if not text.strip():
-        return NO_OBJECT
-    task = task_from_text(text)
+    """The object of the task described by ``text`` (see the module docstring); an empty
+    text or a task without an object gives :data:`NO_OBJECT`."""
+    task = task_of(text)
     if task is None or task.name not in ("wheel", "lever"):
         return NO_OBJECT
     arcs = [seg for seg in task.hand_segments if seg.kind == "arc"]

@@ -1,4 +1,4 @@
-"""Task specifications: what the robot must do, validated, readable from TOML.
+"""Task specifications: what the robot must do, validated without the robot model.
 
 A task fixes the horizon and rate, the ground and friction, the contact schedule, the hand's
 targets (as path segments sampled at every knot of their interval), the base pose relative to
@@ -17,6 +17,11 @@ The segment's ``orientation`` is ``"free"`` (default), ``"fixed"`` (rotation mat
 ``rotation`` held), ``"follow"`` (``rotation`` at the start, turning with the arc) or
 ``"axis"`` (the hand's ``hand_axis``, a unit vector in the hand frame, kept along the world
 ``direction``; rotation about it is free).
+
+Placeholders that only the robot can fill in are resolved in :func:`roloma.nlp.scenario.resolve`:
+a NaN component of ``base_position`` (the nominal base), NaN waypoint positions and a first
+``hold`` without ``position`` (the hand's initial position), and ``foot_offsets`` (steps
+relative to where each foot starts). Reading and writing tasks as TOML is :mod:`.io`.
 """
 
 from __future__ import annotations
@@ -24,36 +29,46 @@ from __future__ import annotations
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from .errors import TaskError
+from ..errors import FrameNotFound, TaskError
 
 OBJECTIVES = ("baseline", "feasibility")
 SEGMENT_KINDS = ("hold", "line", "arc", "waypoints")
 ORIENTATION_MODES = ("free", "fixed", "follow", "axis")
 
 
-def _vector(value: Any, name: str, size: int = 3) -> NDArray[np.float64]:
+#: Vectors whose norm is this close to 1 are taken as unit vectors as they are (so that a unit
+#: vector written out and read back is bit-for-bit the same).
+UNIT_NORM_TOL = 4.0 * np.finfo(float).eps
+
+
+def _vector(value: Any, name: str, size: int = 3, allow_nan: bool = False) -> NDArray[np.float64]:
+    """``value`` as a float vector of ``size`` finite components (NaN too with ``allow_nan``:
+    a placeholder the robot fills in)."""
     try:
         arr = np.asarray(value, dtype=float).reshape(-1)
     except (TypeError, ValueError):
         raise TaskError(name, f"must be a list of {size} numbers, got {value!r}") from None
     if arr.shape != (size,):
         raise TaskError(name, f"must have {size} components, got {arr.size}")
-    if not np.all(np.isfinite(arr)):
+    bad = ~np.isfinite(arr) & ~(np.isnan(arr) if allow_nan else False)
+    if np.any(bad):
         raise TaskError(name, f"must be finite, got {arr.tolist()}")
     return arr
 
 
 def _unit(value: Any, name: str) -> NDArray[np.float64]:
+    """``value`` scaled to unit length (kept as it is if already unit to :data:`UNIT_NORM_TOL`)."""
     arr = _vector(value, name)
     norm = float(np.linalg.norm(arr))
     if norm < 1e-9:
         raise TaskError(name, "must be a non-zero vector")
+    if abs(norm - 1.0) <= UNIT_NORM_TOL:
+        return arr
     return arr / norm
 
 
@@ -130,7 +145,7 @@ class HandSegment:
 
 
 def _rotate(axis: NDArray[np.float64], angle: float) -> NDArray[np.float64]:
-    from .mrp import rotation_about
+    from ..mrp import rotation_about
 
     return rotation_about(axis, angle)
 
@@ -161,6 +176,9 @@ class Task:
             in stance throughout.
         foot_positions: Per foot, optional positions [m] of each stance phase after the first
             (the first is the foot's position in the initial configuration).
+        foot_offsets: Per foot, optional displacements [m, world] of each stance phase after
+            the first from the foot's position in the initial configuration (so a task can step
+            without knowing the robot's stance); a foot has positions or offsets, not both.
         hand_segments: The hand's path.
         base_position: Initial base position [m] (world); default: the robot's nominal.
         base_yaw_deg: Initial base yaw [deg] about the world z axis.
@@ -184,6 +202,7 @@ class Task:
     ground_normal: NDArray[np.float64] = field(default_factory=lambda: np.array([0.0, 0.0, 1.0]))
     stance: Mapping[str, Sequence[tuple[float, float]]] = field(default_factory=dict)
     foot_positions: Mapping[str, Sequence[NDArray[np.float64]]] = field(default_factory=dict)
+    foot_offsets: Mapping[str, Sequence[NDArray[np.float64]]] = field(default_factory=dict)
     hand_segments: tuple[HandSegment, ...] = ()
     base_position: NDArray[np.float64] | None = None
     base_yaw_deg: float = 0.0
@@ -264,10 +283,11 @@ class Task:
                 raise TaskError("hand.segments", f"t_end {seg.t_end} < t_start {seg.t_start}")
             if seg.t_start < 0 or seg.t_end > self.duration_s + 1e-9:
                 raise TaskError("hand.segments", f"[{seg.t_start}, {seg.t_end}] outside [0, {self.duration_s}]")
+        both = sorted(set(self.foot_positions) & set(self.foot_offsets))
+        if both:
+            raise TaskError(f"foot_offsets.{both[0]}", "a foot has foot_positions or foot_offsets, not both")
         if feet is not None:
-            from .errors import FrameNotFound
-
-            for foot in list(self.stance) + list(self.foot_positions):
+            for foot in list(self.stance) + list(self.foot_positions) + list(self.foot_offsets):
                 if foot not in feet:
                     raise FrameNotFound(foot, feet, what="foot")
             schedule = self.stance_schedule(feet)
@@ -277,11 +297,13 @@ class Task:
                     "stance",
                     f"no foot is on the ground at t = {self.times[low[0]]:.3f} s; at least one must be",
                 )
-            for foot, positions in self.foot_positions.items():
+            steps = [("foot_positions", f, p) for f, p in self.foot_positions.items()]
+            steps += [("foot_offsets", f, p) for f, p in self.foot_offsets.items()]
+            for kind, foot, positions in steps:
                 phases = _count_phases(schedule[:, list(feet).index(foot)])
                 if len(positions) > max(phases - 1, 0):
                     raise TaskError(
-                        f"foot_positions.{foot}",
+                        f"{kind}.{foot}",
                         f"gives {len(positions)} positions but the foot has {phases} stance phases "
                         f"(positions are for the phases after the first)",
                     )
@@ -299,151 +321,3 @@ def _retimed(seg: HandSegment, t_start: float, t_end: float) -> HandSegment:
 
 def _count_phases(flags: NDArray[np.bool_]) -> int:
     return int(np.sum(flags[1:] & ~flags[:-1]) + (1 if flags[0] else 0))
-
-
-# ---------------------------------------------------------------------- TOML
-def task_from_dict(data: Mapping[str, Any]) -> Task:
-    """Build a task from a parsed TOML/YAML mapping; a ``preset`` key starts from a preset."""
-    data = dict(data)
-    known = {
-        "name", "robot", "duration_s", "rate_hz", "friction_coefficient", "ground", "stance",
-        "foot_positions", "hand", "base", "objective", "swing_height_m", "fix_initial_configuration", "preset", "params", "foot_box_m",
-    }
-    for key in data:
-        if key not in known:
-            raise TaskError(key, f"unknown field; known fields are: {', '.join(sorted(known))}")
-    if "preset" in data:
-        from .presets import preset_task
-
-        base = preset_task(str(data["preset"]), **dict(data.get("params", {})))
-    else:
-        if "name" not in data:
-            raise TaskError("name", "is required (or give a 'preset')")
-        base = Task(name=str(data["name"]))
-    kwargs: dict[str, Any] = {}
-    for key in ("duration_s", "rate_hz", "friction_coefficient"):
-        if key in data:
-            kwargs[key] = _number(data[key], key, positive=True)
-    if "swing_height_m" in data:
-        kwargs["swing_height_m"] = _number(data["swing_height_m"], "swing_height_m", nonnegative=True)
-    if "foot_box_m" in data:
-        kwargs["foot_box_m"] = _number(data["foot_box_m"], "foot_box_m", nonnegative=True)
-    for key in ("name", "robot", "objective"):
-        if key in data:
-            kwargs[key] = str(data[key])
-    if "fix_initial_configuration" in data:
-        kwargs["fix_initial_configuration"] = bool(data["fix_initial_configuration"])
-    if "ground" in data:
-        kwargs["ground_normal"] = _unit(data["ground"].get("normal", [0, 0, 1]), "ground.normal")
-    if "stance" in data:
-        stance = {}
-        for foot, intervals in dict(data["stance"]).items():
-            try:
-                stance[foot] = [(float(a), float(b)) for a, b in intervals]
-            except (TypeError, ValueError):
-                raise TaskError(f"stance.{foot}", "must be a list of [t0, t1] pairs") from None
-            for a, b in stance[foot]:
-                if not (math.isfinite(a) and math.isfinite(b)) or b < a:
-                    raise TaskError(f"stance.{foot}", f"interval [{a}, {b}] is not increasing/finite")
-        kwargs["stance"] = stance
-    if "foot_positions" in data:
-        kwargs["foot_positions"] = {
-            foot: [_vector(p, f"foot_positions.{foot}") for p in pts]
-            for foot, pts in dict(data["foot_positions"]).items()
-        }
-    if "base" in data:
-        base_d = dict(data["base"])
-        if "position" in base_d:
-            kwargs["base_position"] = _vector(base_d["position"], "base.position")
-        if "yaw_deg" in base_d:
-            kwargs["base_yaw_deg"] = _number(base_d["yaw_deg"], "base.yaw_deg")
-    if "hand" in data:
-        hand = dict(data["hand"])
-        if "force" in hand:
-            kwargs["hand_force"] = _vector(hand["force"], "hand.force")
-        if "segments" in hand:
-            kwargs["hand_segments"] = tuple(
-                _segment_from_dict(s, f"hand.segments[{i}]") for i, s in enumerate(hand["segments"])
-            )
-    return replace(base, **kwargs).validate()
-
-
-def _segment_from_dict(d: Mapping[str, Any], where: str) -> HandSegment:
-    d = dict(d)
-    kind = d.get("kind")
-    if kind not in SEGMENT_KINDS:
-        raise TaskError(f"{where}.kind", f"must be one of {SEGMENT_KINDS}, got {kind!r}")
-    if "t_start" not in d or "t_end" not in d:
-        raise TaskError(where, "needs t_start and t_end")
-    kw: dict[str, Any] = dict(
-        kind=kind,
-        t_start=_number(d["t_start"], f"{where}.t_start", nonnegative=True),
-        t_end=_number(d["t_end"], f"{where}.t_end", nonnegative=True),
-    )
-    need = {"line": ("start", "end"), "arc": ("start", "center", "axis", "sweep_deg"), "waypoints": ("positions", "times")}
-    for key in need.get(kind, ()):
-        if key not in d:
-            raise TaskError(f"{where}.{key}", f"is required for a '{kind}' segment")
-    for key in ("position", "start", "end", "center"):
-        if key in d:
-            kw[key] = _vector(d[key], f"{where}.{key}")
-    if "axis" in d:
-        kw["axis"] = _unit(d["axis"], f"{where}.axis")
-    if "sweep_deg" in d:
-        kw["sweep_deg"] = _number(d["sweep_deg"], f"{where}.sweep_deg")
-    if kind == "waypoints":
-        pts = np.array([_vector(p, f"{where}.positions") for p in d["positions"]])
-        times = np.array([_number(t, f"{where}.times") for t in d["times"]])
-        if len(pts) != len(times) or len(pts) < 2 or np.any(np.diff(times) <= 0):
-            raise TaskError(f"{where}.times", "needs >= 2 increasing times, one per position")
-        kw["positions"], kw["times"] = pts, times
-    mode = d.get("orientation", "free")
-    if mode not in ORIENTATION_MODES:
-        raise TaskError(f"{where}.orientation", f"must be one of {ORIENTATION_MODES}, got {mode!r}")
-    kw["orientation"] = mode
-    if mode in ("fixed", "follow"):
-        if "rotation" not in d:
-            raise TaskError(f"{where}.rotation", f"is required for orientation '{mode}'")
-        rot = np.asarray(d["rotation"], dtype=float)
-        if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
-            raise TaskError(f"{where}.rotation", "must be a 3x3 rotation matrix")
-        kw["rotation"] = rot
-        if mode == "follow" and kind != "arc":
-            raise TaskError(f"{where}.orientation", "'follow' needs an 'arc' segment")
-    if mode == "axis":
-        kw["hand_axis"] = _unit(d.get("hand_axis", [1, 0, 0]), f"{where}.hand_axis")
-        if "direction" not in d:
-            raise TaskError(f"{where}.direction", "is required for orientation 'axis'")
-        kw["direction"] = _unit(d["direction"], f"{where}.direction")
-    return HandSegment(**kw)
-
-
-def load_task(path: str | Path) -> Task:
-    """Read a task from a TOML file (or a preset name such as ``wheel``)."""
-    path_s = str(path)
-    if not path_s.endswith((".toml", ".yaml", ".yml")):
-        from .presets import preset_task
-
-        return preset_task(path_s)
-    p = Path(path_s)
-    if not p.is_file():
-        raise TaskError("file", f"task file not found: {p}")
-    text = p.read_text()
-    if p.suffix == ".toml":
-        try:
-            import tomllib
-        except ModuleNotFoundError:  # Python 3.10
-            import tomli as tomllib
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as exc:
-            raise TaskError("file", f"{p.name} is not valid TOML: {exc}") from None
-    else:
-        try:
-            import yaml
-        except ModuleNotFoundError:
-            raise TaskError("file", "reading YAML needs PyYAML (`pip install pyyaml`); use TOML") from None
-        data = yaml.safe_load(text)
-    if not isinstance(data, dict):
-        raise TaskError("file", f"{p.name} must contain a table of fields")
-    return task_from_dict(data)

@@ -3,6 +3,9 @@
 Geometry is in the world frame with the robot's base at the origin facing +x (before the
 preset's ``base_xy``/``base_yaw_deg`` offsets, which move the robot relative to the object).
 Defaults are inside the ANYmal-Kinova arm's reach; every number is a keyword parameter.
+Presets know nothing of the robot model: what depends on it (the nominal base height, where
+the hand and the feet start) stays a placeholder that :func:`roloma.nlp.scenario.resolve`
+fills in.
 """
 
 from __future__ import annotations
@@ -11,8 +14,9 @@ from collections.abc import Callable
 
 import numpy as np
 
-from .errors import TaskError
-from .task import HandSegment, Task
+from ..errors import TaskError
+from .gait import CRAWL_ORDER, crawl_offsets
+from .spec import HandSegment, Task
 
 
 def wheel(
@@ -193,17 +197,7 @@ def preset_task(name: str, **params) -> Task:
         raise TaskError(f"params", f"preset {name!r}: {exc}") from None
 
 
-# ------------------------------------------------------------------ loco-manipulation (issue 6)
-def _nominal_feet(robot: str, base_xy: tuple[float, float] = (0.0, 0.0)) -> dict[str, np.ndarray]:
-    """The robot's feet [m, world] in its nominal pose with the base at ``base_xy``."""
-    from .nlp.scenario import initial_configuration
-    from .robot import load_robot
-
-    model = load_robot(robot)
-    q0 = initial_configuration(Task(name="feet", robot=robot, base_position=_base(base_xy)), model)
-    return dict(zip(model.feet, model.foot_positions(q0)))
-
-
+# ------------------------------------------------------------------ loco-manipulation
 #: Rope tension of the paper's 1.1 kg bucket hanging over a pulley [N] (1.1 kg x 9.81 m/s^2).
 BUCKET_ROPE_N = 10.8
 
@@ -227,17 +221,16 @@ def bucket(
     """Pull a bucket up on a rope over a pulley: the hand holds the handle and pulls it along
     -x (toward the robot) by ``pull_m`` while the base walks backward by ``walk_back_m`` with a
     crawl gait (one step per foot per cycle, at least 4 steps), so the handle travels farther
-    than the arm alone reaches.
+    than the arm alone reaches. The steps are ``foot_offsets`` (each foot moves by the base's
+    displacement from wherever the robot's nominal stance puts it).
 
     The rope pulls the hand toward the pulley, horizontally along +x, with ``rope_force_n``
     (default: the paper's 1.1 kg bucket, 10.8 N), a constant ``hand_force``.
     """
-    from .gait import crawl_gait
-
     if pull_m <= 0 or walk_back_m < 0:
         raise TaskError("pull_m", f"needs pull_m > 0 and walk_back_m >= 0, got {pull_m}, {walk_back_m}")
-    gait = crawl_gait(_nominal_feet(robot), (-walk_back_m, 0.0), 0.0, step_length_m=step_length_m,
-                      swing_s=swing_s, shift_s=shift_s, start_s=start_s, end_s=end_s)
+    gait = crawl_offsets(sorted(CRAWL_ORDER), (-walk_back_m, 0.0), step_length_m=step_length_m,
+                         swing_s=swing_s, shift_s=shift_s, start_s=start_s, end_s=end_s)
     start = np.asarray(handle_start, dtype=float)
     seg = HandSegment(kind="line", t_start=0.0, t_end=gait.duration_s, start=start,
                       end=start - np.array([pull_m, 0.0, 0.0]))
@@ -247,7 +240,7 @@ def bucket(
         duration_s=gait.duration_s,
         rate_hz=rate_hz,
         stance=gait.stance,
-        foot_positions=gait.foot_positions,
+        foot_offsets=gait.foot_positions,
         hand_segments=(seg,),
         hand_force=np.array([rope_force_n, 0.0, 0.0]),
         swing_height_m=swing_height_m,

@@ -2,7 +2,8 @@
 
 The output feeds :class:`roloma.task.Task`: ``stance`` (per foot, its stance intervals [s])
 and ``foot_positions`` (per foot, its position [m, world] in each stance phase after the
-first). Swing feet get their clearance constraints from the task's ``swing_height_m``.
+first) or, from :func:`crawl_offsets`, ``foot_offsets`` (the same relative to where the foot
+starts, so the schedule needs no robot model). Swing feet get their clearance constraints from the task's ``swing_height_m``.
 
 Crawl gait: one foot in swing at a time, in a fixed order (default LH, LF, RH, RF, the statically
 stable sequence of a forward crawl), so that at least three feet are on the ground at every
@@ -21,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from .errors import TaskError
+from ..errors import TaskError
 
 #: Default crawl order: a hind foot, then the front foot on the same side, then the other side.
 CRAWL_ORDER = ("LH_FOOT", "LF_FOOT", "RH_FOOT", "RF_FOOT")
@@ -138,6 +139,21 @@ def crawl_gait(
     for foot in names:
         stance[foot].append((phase_start[foot], duration))
     return Gait(stance, positions, tuple(steps), duration)
+
+
+def crawl_offsets(
+    feet: Sequence[str],
+    displacement_xy: Sequence[float] = (0.0, 0.0),
+    **options: float | int | Sequence[str],
+) -> Gait:
+    """A straight crawl (no turn) of ``feet`` by ``displacement_xy`` [m], with each step given
+    as the foot's displacement from its initial position: the :class:`Gait`'s
+    ``foot_positions`` (and its steps' ``start``/``end``) are offsets, for
+    :attr:`roloma.task.Task.foot_offsets`. Without a turn they do not depend on where the feet
+    stand (the crawl of feet all at the origin); ``options`` are :func:`crawl_gait`'s
+    keyword arguments but ``center_xy``."""
+    origin = {f: np.zeros(3) for f in feet}
+    return crawl_gait(origin, displacement_xy, 0.0, center_xy=(0.0, 0.0), **options)  # type: ignore[arg-type]
 
 
 def insert_step(
