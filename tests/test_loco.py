@@ -14,7 +14,7 @@ from roloma.task import preset_task
 from roloma.suf import analyze_trajectory
 from roloma.suf.friction import friction_rows
 
-RATE_HZ = 10.0  # keeps each solve to seconds; 50 Hz figures are in the issue note
+RATE_HZ = 10.0  # keeps each solve to seconds; 50 Hz figures: the README's benchmark table
 
 
 

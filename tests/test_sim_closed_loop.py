@@ -1,4 +1,4 @@
-"""Closed-loop playback and push tests in MuJoCo (issue 9, parts 2-4).
+"""Closed-loop playback and push tests in MuJoCo.
 
 Independent sources: the plan (tracking errors), the SUF's SOCP (``rho``) and its directional
 LPs (static capacities), against the simulated robot under the tracking controller. The

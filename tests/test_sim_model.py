@@ -1,4 +1,4 @@
-"""The MuJoCo model written from Pinocchio agrees with Pinocchio (issue 9, part 1).
+"""The MuJoCo model written from Pinocchio agrees with Pinocchio.
 
 Independent source: Pinocchio's model, kinematics (``oMi``, ``oMf``), ``rnea`` and ``crba``;
 the MuJoCo side is compiled from the generated MJCF and evaluated by MuJoCo.

@@ -1,5 +1,4 @@
-"""The SUF's own response to a push (decision rule), push recordings, and playback verdicts
-(issue 9).
+"""The SUF's own response to a push (decision rule), push recordings, and playback verdicts.
 
 Independent sources: the SUF's SOCP (``rho``) and its directional LPs against the simulated
 robot; the recorded run against the unrecorded one. Hand-made static knots

@@ -1,4 +1,4 @@
-"""The wheel plans in closed loop (issue 9): the baseline (Problem 1) and robust (Problem 3,
+"""The wheel plans in closed loop: the baseline (Problem 1) and robust (Problem 3,
 with the acceleration cost for tracking) plans of the 4 s wheel turn at 25 Hz are tracked by the paper's controller, and with the
 SUF's decision-rule response a push at 0.9 rho never fails.
 

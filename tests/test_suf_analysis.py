@@ -102,7 +102,7 @@ def test_names_are_checked(robot, traj):
 
 
 def test_400_knot_timing(robot):
-    """4 s at 100 Hz: 400 SOCPs. Prints the timing (see the issue note for numbers)."""
+    """4 s at 100 Hz: 400 SOCPs. Prints the timing (measured figures: docs/perf-notes.md)."""
     traj = static_trajectory(robot, n_knots=401)
     result = analyze_trajectory(robot, traj)
     t = result.timings_s
