@@ -12,7 +12,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from roloma.loco import foot_experiment  # noqa: E402
+from roloma.planning import foot_experiment  # noqa: E402
 from roloma.task import preset_task  # noqa: E402
 from roloma.robot import load_robot  # noqa: E402
 from roloma.viz.plots import plot_support  # noqa: E402

@@ -7,9 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from roloma.nlp.problem import SolverOptions
 from roloma.nlp.scenario import resolve
-from roloma.planner import plan
+from roloma.planning import PlanOptions, plan
 from roloma.task import preset_task
 from roloma.suf import analyze_trajectory
 from roloma.suf.friction import friction_rows
@@ -21,19 +20,19 @@ RATE_HZ = 10.0  # keeps each solve to seconds; 50 Hz figures: the README's bench
 
 @pytest.fixture(scope="module")
 def bucket_plan(robot, sym):
-    return plan(preset_task("bucket", rate_hz=RATE_HZ), robot, options=SolverOptions(progress=False), sym=sym)
+    return plan(preset_task("bucket", rate_hz=RATE_HZ), robot, options=PlanOptions(), sym=sym)
 
 
 @pytest.fixture(scope="module")
 def gate_plan(robot, sym):
-    return plan(preset_task("gate_ramp", rate_hz=RATE_HZ), robot, options=SolverOptions(progress=False), sym=sym)
+    return plan(preset_task("gate_ramp", rate_hz=RATE_HZ), robot, options=PlanOptions(), sym=sym)
 
 
 def test_bucket_solves_and_walks_backward(bucket_plan, robot) -> None:
     result = bucket_plan
     assert result.success, result.failure_reason()
     assert result.certificate.passed, result.certificate.format()
-    traj, sc = result.trajectory, result.problem.meta["scenario"]
+    traj, sc = result.trajectory, result.problem.scenario
     assert sc.schedule.sum(axis=1).min() == 3  # it steps, one foot at a time
     # every foot ends where the gait put it, the base moved backward, the handle 0.5 m
     task = sc.task
@@ -47,7 +46,7 @@ def test_bucket_solves_and_walks_backward(bucket_plan, robot) -> None:
 
 
 def test_bucket_swing_feet_stay_above_the_ground(bucket_plan, robot) -> None:
-    traj, sc = bucket_plan.trajectory, bucket_plan.problem.meta["scenario"]
+    traj, sc = bucket_plan.trajectory, bucket_plan.problem.scenario
     heights = np.array([robot.foot_positions(q)[:, 2] for q in traj.q])  # Pinocchio FK [m]
     swing = ~sc.schedule
     assert np.all(heights[swing] >= -1e-6)
@@ -61,7 +60,7 @@ def test_bucket_swing_feet_stay_above_the_ground(bucket_plan, robot) -> None:
 def test_gate_on_ramp_feet_on_the_plane_forces_in_its_pyramid(gate_plan, robot) -> None:
     result = gate_plan
     assert result.success, result.failure_reason()
-    traj, sc = result.trajectory, result.problem.meta["scenario"]
+    traj, sc = result.trajectory, result.problem.scenario
     n = sc.task.ground_normal
     assert np.degrees(np.arccos(n[2])) == pytest.approx(12.0)
     # the initial configuration already stands on the plane (n . p = 0), and so does every
@@ -89,10 +88,10 @@ def test_flat_ground_initial_configuration_is_unchanged(robot) -> None:
 @pytest.mark.slow
 def test_problem3_beats_the_baseline_while_stepping(bucket_plan, robot, sym) -> None:
     task = preset_task("bucket", rate_hz=RATE_HZ)
-    robust = plan(task, robot, problem=3, options=SolverOptions(progress=False), sym=sym, baseline=bucket_plan)
+    robust = plan(task, robot, PlanOptions(problem=3), sym=sym, baseline=bucket_plan)
     assert robust.success, robust.failure_reason()
     rho_b = analyze_trajectory(robot, bucket_plan.trajectory).frames[robot.hand].rho
     rho_p = analyze_trajectory(robot, robust.trajectory).frames[robot.hand].rho
     assert rho_p.mean() > 1.05 * rho_b.mean()
-    four = robust.problem.meta["scenario"].interval_stance.all(axis=1)
+    four = robust.problem.scenario.interval_stance.all(axis=1)
     assert rho_p[~four].mean() < rho_p[four].mean()  # the SUF dips while a foot is up (Fig. 9)

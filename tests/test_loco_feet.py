@@ -8,11 +8,10 @@ import numpy as np
 import pytest
 
 from roloma.errors import RolomaError
-from roloma.loco import foot_experiment, leg_joints, plan_with_feet
+from roloma.planning import PlanOptions, foot_experiment, plan
+from roloma.planning.feet import leg_joints
 from roloma.nlp.blocks import FOOT_XY
-from roloma.nlp.problem import SolverOptions
 from roloma.nlp.problem1 import build_problem1, trajectory_layout
-from roloma.planner import plan
 from roloma.task import preset_task
 
 BOX_M = 0.15
@@ -36,7 +35,7 @@ def test_free_feet_move_within_their_box_and_certify(robot, sym) -> None:
     task = preset_task("reach", rate_hz=10, foot_box_m=BOX_M)
     p = build_problem1(task, robot, sym=sym)
     assert p.layout.global_indices(FOOT_XY).size == 2 * len(robot.feet)  # one stance phase per foot
-    result = plan(task, robot, 1, SolverOptions(progress=False), sym)  # routed to plan_with_feet
+    result = plan(task, robot, PlanOptions(), sym=sym)
     assert result.success, result.failure_reason()
     assert result.certificate.violations["contact"] <= 1e-6 and result.certificate.violations["feet/box"] <= 1e-6  # IPOPT relaxes bounds by ~1e-8
     xy = result.trajectory.extras[FOOT_XY]
@@ -51,12 +50,12 @@ def test_free_feet_move_within_their_box_and_certify(robot, sym) -> None:
 def test_free_feet_reject_the_floor_objective(robot, sym) -> None:
     task = preset_task("reach", rate_hz=10, foot_box_m=BOX_M)
     with pytest.raises(RolomaError, match="foot_box_m"):
-        plan(task, robot, 3, SolverOptions(progress=False), sym, suf_objective="min")
+        plan(task, robot, PlanOptions(problem=3, suf_objective="min"), sym=sym)
 
 
 def test_nominal_version_moves_only_the_arm(robot, sym) -> None:
     task = preset_task("reach", rate_hz=10, objective="feasibility")
-    result = plan_with_feet(task, robot, 1, SolverOptions(progress=False), sym, fix_legs=True)
+    result = plan(task, robot, PlanOptions(fix_legs=True), sym=sym)
     assert result.success, result.failure_reason()
     legs = leg_joints(robot)
     assert legs.size == 12
@@ -66,6 +65,6 @@ def test_nominal_version_moves_only_the_arm(robot, sym) -> None:
 
 @pytest.mark.slow
 def test_foot_experiment_proposed_is_most_robust(robot, sym) -> None:
-    ex = foot_experiment(preset_task("reach", rate_hz=10), robot, box_m=BOX_M, options=SolverOptions(progress=False), sym=sym)
+    ex = foot_experiment(preset_task("reach", rate_hz=10), robot, box_m=BOX_M, options=PlanOptions(), sym=sym)
     assert ex.nominal.success and ex.baseline.success and ex.proposed.success
     assert ex.rho["proposed"].mean() > 1.15 * max(ex.rho["nominal"].mean(), ex.rho["baseline"].mean())

@@ -7,9 +7,10 @@ import numpy as np
 import pytest
 
 from roloma.certificate import certify
-from roloma.nlp.problem import SolverOptions
 from roloma.nlp.problem1 import build_problem1
-from roloma.planner import certify_solution, plan
+from roloma.planning import PlanOptions, plan
+from roloma.planning.result import certify_solution
+from roloma.solve import SolverOptions
 from roloma.task import preset_task
 
 RATE_HZ = 10.0  # keeps the suite fast; 50 Hz and 100 Hz run in the benchmark
@@ -30,10 +31,10 @@ def test_sizes_follow_the_layout(small_problem, robot) -> None:
     assert p.layout.size == N * (robot.nq + robot.nv + robot.n_joints + 3 * nf) + robot.nq + robot.nv
     sizes = p.sizes()
     # integration + full inverse dynamics per interval, stance feet per knot, hand per knot
-    stance_knots = int(p.meta["scenario"].schedule.sum())
+    stance_knots = int(p.scenario.schedule.sum())
     expected_eq = N * (robot.nq + robot.nv) + 3 * stance_knots + 3 * (N + 1)
     assert sizes.nonlinear_equalities == expected_eq
-    stance_intervals = int(p.meta["scenario"].interval_stance.sum())
+    stance_intervals = int(p.scenario.interval_stance.sum())
     assert sizes.linear_inequalities == 5 * stance_intervals
     names = {name for b in p.blocks for name, _ in b.named_rows()}
     assert {"integration", "dynamics/base", "dynamics/joints", "contact/LF_FOOT", "friction/RH_FOOT", "hand/position"} <= names
@@ -87,7 +88,7 @@ def test_compiled_blocks_equal_the_virtual_machine(small_problem) -> None:
 
 @pytest.mark.parametrize("name", ["wheel", "lever", "hind_foot_lift", "pick_up"])
 def test_presets_solve_and_pass_the_certificate(name, robot, sym) -> None:
-    result = plan(preset_task(name, rate_hz=RATE_HZ), robot, options=SolverOptions(), sym=sym)
+    result = plan(preset_task(name, rate_hz=RATE_HZ), robot, options=PlanOptions(), sym=sym)
     assert result.solution.success, result.failure_reason()
     cert = result.certificate
     assert cert.passed, cert.format()
@@ -97,7 +98,7 @@ def test_presets_solve_and_pass_the_certificate(name, robot, sym) -> None:
     # the trajectory starts and ends at rest, with the stance feet where the task put them
     assert np.abs(traj.v[0]).max() == 0 and np.abs(traj.v[-1]).max() == 0
     if name == "hind_foot_lift":
-        sc = result.problem.meta["scenario"]
+        sc = result.problem.scenario
         c = max(sc.clearances, key=lambda c: c.height_m)
         foot_z = robot.foot_positions(traj.q[c.knot])[c.foot, 2]
         assert foot_z >= c.height_m - 1e-6  # the foot really lifts (Pinocchio FK)
@@ -110,7 +111,7 @@ def test_presets_solve_and_pass_the_certificate(name, robot, sym) -> None:
 def test_certificate_catches_a_broken_trajectory(robot, sym) -> None:
     result = plan(preset_task("hind_foot_lift", duration_s=1.0, lift_start_s=0.3, lift_end_s=0.7, rate_hz=10), robot, sym=sym)
     assert result.success
-    sc = result.problem.meta["scenario"]
+    sc = result.problem.scenario
     vals, _ = certify_solution(result.problem, result.solution.x)
     lam = vals["lam"].reshape(-1, len(robot.feet), 3)
     tau = vals["tau"].copy()
@@ -128,7 +129,7 @@ def test_certificate_catches_a_broken_trajectory(robot, sym) -> None:
 
 def test_unreachable_hand_target_is_a_reported_failure(robot, sym) -> None:
     task = preset_task("wheel", center=(2.5, 0.0, 0.7), rate_hz=5, duration_s=1.0)
-    result = plan(task, robot, options=SolverOptions(max_iter=60), sym=sym)
+    result = plan(task, robot, options=PlanOptions(solver=SolverOptions(max_iter=60)), sym=sym)
     assert not result.success
     assert not result.trajectory.success
     reason = result.failure_reason()

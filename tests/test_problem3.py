@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from roloma.planner import plan
+from roloma.planning import PlanOptions, plan
 from roloma.task import preset_task
 from roloma.suf import analyze_trajectory
 from roloma.symbolic import SymbolicDynamics
@@ -17,8 +17,8 @@ from roloma.symbolic import SymbolicDynamics
 def plans(robot):
     sym = SymbolicDynamics(robot)
     task = preset_task("wheel", duration_s=1.0, sweep_deg=90.0, rate_hz=10)
-    baseline = plan(task, robot, problem=1, sym=sym)
-    robust = plan(task, robot, problem=3, sym=sym, baseline=baseline)
+    baseline = plan(task, robot, PlanOptions(problem=1), sym=sym)
+    robust = plan(task, robot, PlanOptions(problem=3), sym=sym, baseline=baseline)
     return baseline, robust
 
 
@@ -61,8 +61,8 @@ def test_floor_objective_lifts_every_knot_above_the_baseline(robot) -> None:
     and the floor objective with its acceleration cost does not chase that peak: 48.8 N.)"""
     sym = SymbolicDynamics(robot)
     task = preset_task("hind_foot_lift", duration_s=1.2, lift_start_s=0.4, lift_end_s=0.8, rate_hz=10)
-    baseline = plan(task, robot, problem=1, sym=sym)
-    robust = plan(task, robot, problem=3, sym=sym, baseline=baseline, suf_objective="min")
+    baseline = plan(task, robot, PlanOptions(problem=1), sym=sym)
+    robust = plan(task, robot, PlanOptions(problem=3, suf_objective="min"), sym=sym, baseline=baseline)
     assert robust.success, robust.failure_reason()
     rho_b = analyze_trajectory(robot, baseline.trajectory).frames[robot.hand].rho
     rho_p = analyze_trajectory(robot, robust.trajectory).frames[robot.hand].rho
@@ -81,7 +81,7 @@ def test_smoothness_cost_value_and_gradient(robot, sym) -> None:
     task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10, objective="feasibility")
     p = build_problem1(task, robot, sym=sym)
     weight = 0.3
-    blocks.add_smoothness_cost(p, p.meta["scenario"], weight)
+    blocks.add_smoothness_cost(p, p.scenario, weight)
     asm = p.assembled()
     rng = np.random.default_rng(3)
     x = p.x0 + 1e-2 * rng.normal(size=p.x0.size)

@@ -17,7 +17,7 @@ import roloma
 HOMES = {
     "load_robot": "roloma.robot", "Robot": "roloma.robot",
     "Task": "roloma.task", "preset_task": "roloma.task", "load_task": "roloma.task",
-    "PlanOptions": "roloma.plan", "plan": "roloma.plan", "PlanResult": "roloma.plan",
+    "PlanOptions": "roloma.planning", "plan": "roloma.planning", "PlanResult": "roloma.planning",
     "analyze_trajectory": "roloma.suf", "SufAnalysis": "roloma.suf",
     "Trajectory": "roloma.trajectory", "load_trajectory": "roloma.trajectory",
     "save_trajectory": "roloma.trajectory", "RolomaError": "roloma.errors",
@@ -70,16 +70,15 @@ def test_version_matches_the_distribution() -> None:
     assert roloma.__version__ == __version__ == metadata.version("roloma")
 
 
-def test_plan_is_the_function_whoever_imported_the_package_first() -> None:
-    """``roloma.plan`` names the function even when ``roloma.plan`` (the package) was
-    imported before the attribute was first read (Python then sets the submodule on its
-    parent)."""
+def test_plan_is_the_function_after_the_planning_package_was_imported() -> None:
+    """``roloma.plan`` is the function of the package ``roloma.planning`` (named apart so that
+    importing the package never shadows the function)."""
     got = _python(
-        "import json, roloma, roloma.plan as _p, sys\n"
-        "print(json.dumps({'callable': callable(roloma.plan), 'is_module': "
-        "roloma.plan is sys.modules['roloma.plan'], 'same': roloma.plan is sys.modules['roloma.plan'].plan}))"
+        "import json, roloma, roloma.planning.pipeline as _p, sys\n"
+        "print(json.dumps({'callable': callable(roloma.plan), "
+        "'same': roloma.plan is sys.modules['roloma.planning.pipeline'].plan}))"
     )
-    assert got == {"callable": True, "is_module": False, "same": True}
+    assert got == {"callable": True, "same": True}
 
 
 def test_import_is_cheap_and_changes_no_environment_variable() -> None:

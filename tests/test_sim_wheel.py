@@ -14,7 +14,7 @@ import pytest
 pytest.importorskip("mujoco")
 
 from roloma.nlp.problem3 import TRACKING_SMOOTHNESS  # noqa: E402
-from roloma.planner import plan  # noqa: E402
+from roloma.planning import PlanOptions, plan  # noqa: E402
 from roloma.task import preset_task  # noqa: E402
 from roloma.sim.experiment import predicted_suf, push_directions, static_capacities  # noqa: E402
 from roloma.sim.playback import play_trajectory  # noqa: E402
@@ -27,8 +27,8 @@ HAND_TRACKING_M = 0.015
 @pytest.fixture(scope="module")
 def wheel_plans(robot, sym):
     task = preset_task("wheel", rate_hz=25)
-    baseline = plan(task, robot, problem=1, sym=sym)
-    robust = plan(task, robot, problem=3, sym=sym, baseline=baseline, smoothness=TRACKING_SMOOTHNESS)
+    baseline = plan(task, robot, PlanOptions(problem=1), sym=sym)
+    robust = plan(task, robot, PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS), sym=sym, baseline=baseline)
     assert baseline.success, baseline.failure_reason()
     assert robust.success, robust.failure_reason()
     return {"baseline": baseline.trajectory, "robust": robust.trajectory}

@@ -25,16 +25,14 @@ counts itself, see :func:`roloma.__main__.main`).
 
 from __future__ import annotations
 
-import sys
 from importlib import import_module
-from types import ModuleType
 from typing import TYPE_CHECKING, Any
 
 from ._version import __version__
 
 if TYPE_CHECKING:  # for type checkers and IDEs; at run time ``__getattr__`` loads them
     from .errors import RolomaError
-    from .plan import PlanOptions, PlanResult, plan
+    from .planning import PlanOptions, PlanResult, plan
     from .robot import Robot, load_robot
     from .suf import SufAnalysis, analyze_trajectory
     from .task import Task, load_task, preset_task
@@ -44,7 +42,7 @@ if TYPE_CHECKING:  # for type checkers and IDEs; at run time ``__getattr__`` loa
 _EXPORTS: dict[str, str] = {
     "load_robot": ".robot", "Robot": ".robot",
     "Task": ".task", "preset_task": ".task", "load_task": ".task",
-    "PlanOptions": ".plan", "plan": ".plan", "PlanResult": ".plan",
+    "PlanOptions": ".planning", "plan": ".planning", "PlanResult": ".planning",
     "analyze_trajectory": ".suf", "SufAnalysis": ".suf",
     "Trajectory": ".trajectory", "load_trajectory": ".trajectory", "save_trajectory": ".trajectory",
     "RolomaError": ".errors",
@@ -69,23 +67,3 @@ def __getattr__(name: str) -> Any:
 
 def __dir__() -> list[str]:
     return sorted(set(globals()) | set(_EXPORTS))
-
-
-class _Package(ModuleType):
-    """The package module, whose public names win over its submodules of the same name.
-
-    ``roloma.plan`` is the function and ``roloma/plan/`` the package that defines it. When a
-    submodule is first imported, Python sets it as an attribute of its parent
-    (``roloma.plan = <module roloma.plan>``); whoever imported ``roloma.plan.pipeline`` first
-    would then decide what ``roloma.plan`` means. This class drops that one assignment, so
-    ``roloma.plan`` is always the function; the package stays reachable as
-    ``from roloma.plan import ...`` and in ``sys.modules``.
-    """
-
-    def __setattr__(self, name: str, value: Any) -> None:
-        if isinstance(value, ModuleType) and name in _EXPORTS and value.__name__ == f"{__name__}.{name}":
-            return
-        super().__setattr__(name, value)
-
-
-sys.modules[__name__].__class__ = _Package

@@ -63,3 +63,8 @@ class MissingExtra(RolomaError):
             f"the optional module {module!r} is not installed; install it with "
             f"`pip install 'roloma[{extra}]'`"
         )
+
+
+class ProblemError(RolomaError):
+    """An NLP was built or addressed inconsistently (a block added twice, an unknown variable
+    component, indices out of order, an unknown objective)."""

@@ -56,15 +56,15 @@ def _cold_start(task, robot, options, sym) -> dict[str, Any]:  # noqa: ANN001
     import tempfile
 
     from .. import codegen
-    from ..planner import plan
+    from ..planning import PlanOptions, plan
 
     os.environ[codegen.CACHE_ENV] = tempfile.mkdtemp(prefix="roloma-bench-cache-")
     runs0 = codegen.compile_count
     t0 = time.perf_counter()
-    r1 = plan(task, robot, problem=1, options=options, sym=sym)
+    r1 = plan(task, robot, replace(options, problem=1), sym=sym)
     t1 = time.perf_counter()
     runs1 = codegen.compile_count
-    r3 = plan(task, robot, problem=3, options=options, sym=sym, baseline=r1) if r1.success else None
+    r3 = plan(task, robot, replace(options, problem=3), sym=sym, baseline=r1) if r1.success else None
     t3 = time.perf_counter()
     return {"rate_hz": task.rate_hz, "p1_s": t1 - t0, "p1_compiles": runs1 - runs0,
             "p1_solve_s": r1.solution.solve_time_s, "p1_success": bool(r1.success),
@@ -79,16 +79,16 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
     """Run the benchmark; returns a JSON-serializable dict (see :func:`format_nlp`)."""
     from tqdm import tqdm
 
-    from ..nlp.problem import SolverOptions
-    from ..planner import plan
+    from ..solve import SolverOptions
+    from ..planning import PlanOptions, plan
     from ..robot import load_robot
     from ..suf import analyze_trajectory, suf_single_nlp
     from ..symbolic import SymbolicDynamics
 
     robot = load_robot()
     sym = SymbolicDynamics(robot)
-    ours = SolverOptions(max_iter=max_iter)
-    lbfgs = SolverOptions(max_iter=max(max_iter, 3000), hessian="limited-memory")
+    ours = PlanOptions(solver=SolverOptions(max_iter=max_iter))
+    lbfgs = PlanOptions(solver=SolverOptions(max_iter=max(max_iter, 3000), hessian="limited-memory"))
     out: dict[str, Any] = {"robot": robot.name, "instances": instances(n_instances, seed), "seed": seed,
                            "rates": {}, "scaling": {}}
     out["cold"] = _cold_start(_wheel(rates[0], out["instances"][0]), robot, ours, sym)
@@ -102,7 +102,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
         iters: dict[str, list[int]] = {"p1": [], "p3": [], "p1_paper": [], "p3_paper": []}
         for inst in out["instances"]:
             task = _wheel(rate, inst)
-            r1 = plan(task, robot, problem=1, options=ours, sym=sym)
+            r1 = plan(task, robot, replace(ours, problem=1), sym=sym)
             sizes["p1"] = r1.solution.sizes.as_dict() if r1.solution.sizes else {}
             (rec["p1"] if r1.success else []).append(r1.solution.solve_time_s)
             fails["p1"] += 0 if r1.success else 1
@@ -113,7 +113,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                 rec["p2"].append(time.perf_counter() - t0)
                 out["p2_threads"] = analysis.threads
                 fails["p2"] += int(np.sum(~np.isfinite(analysis.frames[robot.hand].rho)) > 0)
-                r3 = plan(task, robot, problem=3, options=ours, sym=sym, baseline=r1)
+                r3 = plan(task, robot, replace(ours, problem=3), sym=sym, baseline=r1)
                 sizes["p3"] = r3.solution.sizes.as_dict() if r3.solution.sizes else {}
                 (rec["p3"] if r3.success else []).append(r3.solution.solve_time_s)
                 fails["p3"] += 0 if r3.success else 1
@@ -130,7 +130,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                                    "nonlinear_inequalities": raw.get("inequalities"),
                                    "jacobian_nonzeros": raw.get("jacobian_nonzeros")}
                     if paper_p3:
-                        r3p = plan(task, robot, problem=3, options=lbfgs, sym=sym, baseline=r1)
+                        r3p = plan(task, robot, replace(lbfgs, problem=3), sym=sym, baseline=r1)
                         (rec["p3_paper"] if r3p.success else []).append(r3p.solution.solve_time_s)
                         fails["p3_paper"] += 0 if r3p.success else 1
                         iters["p3_paper"].append(r3p.solution.iterations)
@@ -138,7 +138,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                 fails["p2"] += 1
                 fails["p3"] += 1
             if paper:
-                r1p = plan(task, robot, problem=1, options=lbfgs, sym=sym)
+                r1p = plan(task, robot, replace(lbfgs, problem=1), sym=sym)
                 (rec["p1_paper"] if r1p.success else []).append(r1p.solution.solve_time_s)
                 fails["p1_paper"] += 0 if r1p.success else 1
                 iters["p1_paper"].append(r1p.solution.iterations)
@@ -148,7 +148,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
     bar.close()
     for rate in tqdm(scaling_rates, desc="bench: scaling", unit="rate"):
         task = _wheel(rate, out["instances"][0])
-        r1 = plan(task, robot, problem=1, options=ours, sym=sym)
+        r1 = plan(task, robot, replace(ours, problem=1), sym=sym)
         entry = {"knots": task.n_knots, "p1_s": r1.solution.solve_time_s if r1.success else None,
                  "p1_iterations": r1.solution.iterations}
         if r1.success:
@@ -171,7 +171,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
 def format_nlp(res: dict[str, Any]) -> str:
     """Tables: ours vs the paper's Table I and vs the paper-faithful configuration; sizes vs
     Table II; scaling; memory."""
-    from ..compare import paper_tables
+    from ..planning import paper_tables
 
     paper = paper_tables()
     t1, t2 = paper["table1_seconds_valve_task"], paper["table2_sizes_4s_100Hz_401_knots"]

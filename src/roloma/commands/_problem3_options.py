@@ -1,14 +1,37 @@
-"""Command-line options of Problem 3 shared by ``roloma plan`` and ``roloma compare``."""
+"""Command-line options of planning shared by ``roloma plan``, ``roloma compare`` and
+``roloma demo``, and the one place that turns them into :class:`~roloma.planning.PlanOptions`."""
 
 from __future__ import annotations
 
 import argparse
+from typing import Any
 
 
 def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--suf-objective`` (sum or min of the SUF) and ``--smoothness W`` (acceleration cost)."""
+    """``--suf-objective`` (sum or min of the SUF), ``--smoothness W`` (acceleration cost),
+    ``--max-iter``, ``--max-time`` and ``--no-compile``."""
     parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
                         help="Problem 3: maximize the sum of the SUF over the knots (the paper's) or its minimum")
     parser.add_argument("--smoothness", type=float, default=None, metavar="W",
                         help="Problem 3: weight of an acceleration cost (default 0, the paper's objective; "
                              "0.01 for plans a joint-PD tracker must follow, see roloma simulate)")
+    parser.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP (default 500)")
+    parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
+                        help="solver wall-time limit per NLP [s] (default 600)")
+    parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
+
+
+def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overrides: Any):  # noqa: ANN201
+    """The :class:`~roloma.planning.PlanOptions` of parsed arguments (validated here, before any
+    solve)."""
+    from ..nlp.problem3 import SMOOTHNESS
+    from ..planning import PlanOptions
+    from ..solve import SolverOptions
+
+    solver = SolverOptions(max_iter=args.max_iter, max_wall_time_s=args.max_time, compiled=not args.no_compile,
+                           progress=progress)
+    smoothness = SMOOTHNESS if args.smoothness is None else args.smoothness
+    values: dict[str, Any] = {"problem": problem, "suf_objective": args.suf_objective, "smoothness": smoothness,
+                              "solver": solver}
+    values.update(overrides)
+    return PlanOptions(**values)

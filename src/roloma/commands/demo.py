@@ -22,12 +22,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..checks import check_symbolic_dynamics
-    from ..nlp.problem import SolverOptions
     from ..nlp.problem3 import TRACKING_SMOOTHNESS
-    from ..planner import plan
-    from ..task import preset_task
+    from ..planning import PlanOptions, PlanResult, compare
     from ..robot import load_robot
-    from ..suf import analyze_trajectory
+    from ..solve import SolverOptions
+    from ..task import preset_task
     from ..trajectory import save_trajectory
 
     robot = load_robot()
@@ -38,33 +37,29 @@ def run(args: argparse.Namespace) -> int:
         return 1
     task = preset_task("wheel", rate_hz=args.rate)
     print(f"\nplanning the wheel task ({task.duration_s} s at {task.rate_hz} Hz, NLP Problem 1, baseline cost)")
-    baseline = plan(task, robot, problem=1, options=SolverOptions(progress=True))
-    print(baseline.summary())
-    if not baseline.success:
-        print(f"roloma demo: planning FAILED: {baseline.failure_reason()}")
-        return 1
-    print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 and 2, "
-          "with the acceleration cost that keeps it trackable by a joint-PD controller)")
-    robust = plan(task, robot, problem=3, options=SolverOptions(progress=True), baseline=baseline,
-                  smoothness=TRACKING_SMOOTHNESS)
-    print(robust.summary())
+
+    def on_plan(name: str, result: PlanResult) -> None:
+        print(result.summary())
+        if name == "baseline" and result.success:
+            print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 "
+                  "and 2, with the acceleration cost that keeps it trackable by a joint-PD controller)")
+
+    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, solver=SolverOptions(progress=True))
+    comparison = compare(task, robot, options, exact=False, leg_faults=True, on_plan=on_plan)
     paths = []
-    rho = {}
-    for name, res in (("baseline", baseline), ("robust", robust)):
+    for name, res in (("baseline", comparison.baseline), ("robust", comparison.proposed)):
         if not res.success:
             print(f"roloma demo: {name} planning FAILED: {res.failure_reason()}")
             continue
-        analysis = analyze_trajectory(robot, res.trajectory, leg_faults=True)
+        analysis = comparison.analyses["baseline" if name == "baseline" else "proposed"]
         print(f"\nSUF of the {name} trajectory (rho: the paper's bound, NLP Problem 2):")
         print(analysis.format_table())
-        res.trajectory.extras.update(analysis.to_extras())
-        rho[name] = analysis.frames[robot.hand].rho
         paths.append(save_trajectory(res.trajectory, args.out / f"wheel_{name}.h5"))
         print(f"wrote {paths[-1]}")
-    if len(rho) == 2:
-        gain = 100.0 * (rho["robust"].mean() / rho["baseline"].mean() - 1.0)
-        print(f"\nmean SUF: baseline {rho['baseline'].mean():.1f} N, robust {rho['robust'].mean():.1f} N "
-              f"({gain:+.1f} %; the paper reports +24 % on its robot)")
+    if len(paths) == 2:
+        rho = comparison.rho
+        print(f"\nmean SUF: baseline {rho['baseline'].mean():.1f} N, robust {rho['proposed'].mean():.1f} N "
+              f"({comparison.mean_increase_percent:+.1f} %; the paper reports +24 % on its robot)")
     status = _report(paths, args.out / "report", robot)
     return status if len(paths) == 2 else 1
 

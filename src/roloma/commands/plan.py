@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._problem3_options import add_problem3_arguments
+from ._problem3_options import add_problem3_arguments, plan_options
 
 NAME = "plan"
 HELP = "plan a task (preset name or TOML file) with NLP Problem 1 or 3 and write its trajectory file"
@@ -18,8 +18,6 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
     add_problem3_arguments(parser)
     parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
-    parser.add_argument("--max-iter", type=int, default=500, help="IPOPT iteration limit")
-    parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
     parser.add_argument("--keep-failed", action="store_true", help="on failure, write the result to <out>.failed.h5")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--optimize-feet", type=float, nargs="?", const=0.15, default=None, metavar="BOX_M",
@@ -30,8 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
-    from ..nlp.problem import SolverOptions
-    from ..planner import plan
+    from ..planning import plan
     from ..task import load_task
     from ..trajectory import save_trajectory
 
@@ -40,11 +37,11 @@ def run(args: argparse.Namespace) -> int:
         task = task.with_rate(args.rate)
     if args.objective is not None:
         task = replace(task, objective=args.objective)
-    options = SolverOptions(max_iter=args.max_iter, compiled=not args.no_compile, progress=not args.quiet)
+    options = plan_options(args, args.problem, progress=not args.quiet)
     if args.optimize_feet is not None:
         task = replace(task, foot_box_m=args.optimize_feet).validate()
-    result = plan(task, problem=args.problem, options=options, suf_objective=args.suf_objective,
-                  smoothness=args.smoothness)
+    options.check_task(task)
+    result = plan(task, options=options)
     print(result.summary())
     out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:

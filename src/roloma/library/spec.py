@@ -9,6 +9,11 @@ A spec is a TOML file::
     max_iter = 500              # optional IPOPT iteration limit
     objective = "baseline"      # optional (Problem 1's objective)
 
+    [plan]                      # optional: any option of roloma.planning.PlanOptions but problem
+    smoothness = 0.01           # (suf_objective, smoothness, regularization, cone_form, ...)
+    [plan.solver]               # and of roloma.solve.SolverOptions but max_iter
+    max_wall_time_s = 300.0
+
     [params]                    # fixed preset parameters
     duration_s = 2.0
 
@@ -52,6 +57,8 @@ from pathlib import Path
 from typing import Any
 
 from .errors import SpecError
+from .sampling import (GridSampling, Instance, RandomSampling, _canonical, _json, _number, canonical_float,
+                       uniform)
 
 #: Version of the spec's canonical form (part of its hash).
 SPEC_FORMAT = 1
@@ -64,104 +71,7 @@ MAX_INSTANCES = 1_000_000
 
 #: Preset keywords the spec sets itself (from ``rate_hz``, ``objective`` and the base axes).
 _RESERVED = ("base_xy", "base_yaw_deg", "rate_hz", "objective")
-_TOP_KEYS = ("name", "preset", "problem", "rate_hz", "objective", "max_iter", "params", "grid", "random")
-
-
-def canonical_float(value: float) -> float:
-    """``value`` rounded to 12 significant digits, with -0.0 made 0.0."""
-    return float(f"{float(value):.12g}") + 0.0
-
-
-def _canonical(value: Any) -> Any:
-    if isinstance(value, bool) or value is None or isinstance(value, str):
-        return value
-    if isinstance(value, (int, float)):
-        return canonical_float(value) if isinstance(value, float) else int(value)
-    if isinstance(value, Mapping):
-        return {str(k): _canonical(v) for k, v in sorted(value.items())}
-    if isinstance(value, Sequence):
-        return [_canonical(v) for v in value]
-    if hasattr(value, "tolist"):  # numpy arrays and scalars
-        return _canonical(value.tolist())
-    raise SpecError("params", f"value {value!r} of type {type(value).__name__} cannot be stored")
-
-
-def _json(data: Any) -> str:
-    return json.dumps(data, sort_keys=True, separators=(",", ":"))
-
-
-def _number(value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise SpecError(where, f"must be a number, got {value!r}")
-    if not math.isfinite(float(value)):
-        raise SpecError(where, f"must be finite, got {value}")
-    return canonical_float(value)
-
-
-@dataclass(frozen=True)
-class Instance:
-    """One instance of a spec: a base pose and the values of the varying preset parameters.
-
-    Attributes:
-        ordinal: Position in the spec's instance list (grid order or sample index).
-        instance_id: Deterministic id (see the module docstring).
-        base_x_m, base_y_m: Base position relative to the task object [m].
-        base_yaw_deg: Base yaw relative to the task object [deg].
-        params: The varying preset parameters, ``(name, value)`` sorted by name.
-    """
-
-    ordinal: int
-    instance_id: str
-    base_x_m: float
-    base_y_m: float
-    base_yaw_deg: float
-    params: tuple[tuple[str, float], ...] = ()
-
-    @property
-    def params_dict(self) -> dict[str, float]:
-        return dict(self.params)
-
-
-@dataclass(frozen=True)
-class GridSampling:
-    """Every combination of the axes' values; axes in canonical order (base axes, then
-    parameters by name), the last axis varying fastest."""
-
-    axes: tuple[tuple[str, tuple[float, ...]], ...]
-
-    def points(self) -> list[dict[str, float]]:
-        names = [name for name, _ in self.axes]
-        return [dict(zip(names, combo, strict=True)) for combo in itertools.product(*(vals for _, vals in self.axes))]
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"grid": {name: list(vals) for name, vals in self.axes}}
-
-
-@dataclass(frozen=True)
-class RandomSampling:
-    """``n`` points uniform in ``bounds`` (``(axis, (low, high))``), drawn from ``seed``."""
-
-    n: int
-    seed: int
-    bounds: tuple[tuple[str, tuple[float, float]], ...]
-
-    def points(self) -> list[dict[str, float]]:
-        out = []
-        for i in range(self.n):
-            point = {}
-            for name, (low, high) in self.bounds:
-                point[name] = canonical_float(low + (high - low) * uniform(self.seed, i, name))
-            out.append(point)
-        return out
-
-    def as_dict(self) -> dict[str, Any]:
-        return {"random": {"n": self.n, "seed": self.seed, "bounds": {k: list(v) for k, v in self.bounds}}}
-
-
-def uniform(seed: int, index: int, axis: str) -> float:
-    """A number in [0, 1) from SHA-256 of ``(seed, index, axis)`` (platform independent)."""
-    digest = hashlib.sha256(f"roloma-library/{seed}/{index}/{axis}".encode()).digest()
-    return int.from_bytes(digest[:8], "big") / 2.0**64
+_TOP_KEYS = ("name", "preset", "problem", "rate_hz", "objective", "max_iter", "plan", "params", "grid", "random")
 
 
 @dataclass(frozen=True)
@@ -177,6 +87,8 @@ class BatchSpec:
         params: Fixed preset parameters (canonical values).
         objective: Problem 1's objective, or None for the preset's.
         max_iter: IPOPT iteration limit.
+        plan: The ``[plan]`` table: further :class:`~roloma.planning.PlanOptions` (canonical
+            values; hashed only when not empty, so older libraries keep their ids).
     """
 
     name: str
@@ -187,6 +99,20 @@ class BatchSpec:
     params: Mapping[str, Any] = field(default_factory=dict)
     objective: str | None = None
     max_iter: int = 500
+    plan: Mapping[str, Any] = field(default_factory=dict)
+
+    def plan_options(self, progress: bool = False):  # noqa: ANN201 - roloma.planning.PlanOptions
+        """The :class:`~roloma.planning.PlanOptions` of every instance (raises
+        :class:`SpecError` naming the field for a bad option)."""
+        from ..errors import RolomaError
+        from ..planning import PlanOptions
+
+        values = {k: v for k, v in self.plan.items() if k != "solver"}
+        solver = {**dict(self.plan.get("solver", {})), "max_iter": self.max_iter, "progress": progress}
+        try:
+            return PlanOptions.from_dict({**values, "problem": self.problem, "solver": solver}, where="[plan]")
+        except RolomaError as exc:
+            raise SpecError("plan", str(exc)) from None
 
     def as_dict(self) -> dict[str, Any]:
         """The canonical form (everything but the name), as hashed and stored in the index."""
@@ -195,6 +121,8 @@ class BatchSpec:
             "rate_hz": self.rate_hz, "objective": self.objective, "max_iter": self.max_iter,
             "params": _canonical(dict(self.params)),
         }
+        if self.plan:
+            out["plan"] = _canonical(dict(self.plan))
         out.update(self.sampling.as_dict())
         return out
 
@@ -245,6 +173,8 @@ class BatchSpec:
             kwargs["base_xy"] = list(kwargs["base_xy"])
         key = {"preset": self.preset, "problem": self.problem, "rate_hz": self.rate_hz,
                "objective": self.objective, "params": _canonical(kwargs)}
+        if self.plan:
+            key["plan"] = _canonical(dict(self.plan))
         return f"{self.preset}-{hashlib.sha256(_json(key).encode()).hexdigest()[:16]}"
 
     def task(self, inst: Instance):  # noqa: ANN201 - roloma.task.Task
@@ -324,6 +254,9 @@ def spec_from_dict(data: Mapping[str, Any], name: str = "library") -> BatchSpec:
     max_iter = data.get("max_iter", 500)
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise SpecError("max_iter", f"must be a positive integer, got {max_iter!r}")
+    plan = data.get("plan", {})
+    if not isinstance(plan, Mapping) or "problem" in plan or "max_iter" in dict(plan.get("solver", {})):
+        raise SpecError("plan", "must be a table of plan options; problem and max_iter are top-level fields")
     objective = data.get("objective")
     if objective is not None and "objective" not in params_sig:
         raise SpecError("objective", f"preset {preset!r} has no objective parameter")
@@ -376,8 +309,9 @@ def spec_from_dict(data: Mapping[str, Any], name: str = "library") -> BatchSpec:
     spec = BatchSpec(
         name=str(data.get("name", name)), preset=preset, problem=int(problem), rate_hz=rate_hz,
         sampling=sampling, params=_canonical(fixed), objective=None if objective is None else str(objective),
-        max_iter=max_iter,
+        max_iter=max_iter, plan=_canonical(dict(plan)),
     )
+    spec.plan_options()  # bad options fail here, before anything is planned
     spec.task(spec.instances()[0])  # bad parameter values fail here, not on the workers
     return spec
 

@@ -9,7 +9,7 @@ Each process keeps one loaded robot and its :class:`~roloma.symbolic.SymbolicDyn
 robot name (:func:`cached_model`), so a worker builds them once, not once per instance.
 
 The planning step is a parameter (``planner``, see :class:`Planner`): the default,
-:func:`plan_and_analyse`, calls :func:`roloma.planner.plan` and
+:func:`plan_and_analyse`, calls :func:`roloma.planning.plan` and
 :func:`roloma.suf.analyze_trajectory`; tests inject fast fakes
 (:mod:`roloma.library.testing`).
 """
@@ -131,19 +131,18 @@ def _worst_group(certificate: Any) -> str | None:
 
 
 def plan_and_analyse(task: Task, job: InstanceJob) -> PlannedInstance:
-    """The default planner: :func:`roloma.planner.plan` with the spec's problem, then the SUF
-    at the hand along the trajectory (per-knot SOCPs), stored in the trajectory's extras."""
-    from ..nlp.problem import SolverOptions
-    from ..planner import plan
+    """The default planner: :func:`roloma.planning.plan` with the spec's options
+    (:meth:`~roloma.library.spec.BatchSpec.plan_options`), then the SUF at the hand along the
+    trajectory (per-knot SOCPs), stored in the trajectory's extras."""
+    from ..planning import plan
     from ..suf import analyze_trajectory
 
     robot, sym = cached_model(task.robot)
-    options = SolverOptions(max_iter=job.spec.max_iter, progress=False)
-    result = plan(task, robot, problem=job.spec.problem, options=options, sym=sym)
+    result = plan(task, robot, job.spec.plan_options(), sym=sym)
     sol, cert = result.solution, result.certificate
     out = PlannedInstance(
         success=result.success, failure_reason=None if result.success else result.failure_reason(),
-        solver_status=sol.status, iterations=int(sol.iterations), solve_time_s=float(sol.solve_time_s),
+        solver_status=sol.solver_status, iterations=int(sol.iterations), solve_time_s=float(sol.solve_time_s),
         build_time_s=float(sol.build_time_s), certificate_passed=bool(cert.passed),
         certificate_worst=_worst_group(cert),
     )

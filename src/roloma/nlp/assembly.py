@@ -20,6 +20,8 @@ import numpy as np
 import scipy.sparse as sps
 from numpy.typing import NDArray
 
+from ..errors import ProblemError
+
 SX = ca.SX
 
 
@@ -81,7 +83,7 @@ def make_block(
         index = index[:, None]
     K = index.shape[1]
     if np.any(np.diff(index, axis=0) <= 0):
-        raise ValueError(f"block {name}: variable indices must increase within each instance")
+        raise ProblemError(f"block {name}: variable indices must increase within each instance")
     n_p = int(fun.size1_in(1)) if fun.n_in() > 1 else 0
     params = np.zeros((n_p, K)) if params is None else np.asarray(params, dtype=float).reshape(n_p, K)
     nr = int(fun.size1_out(0))

@@ -75,7 +75,9 @@ def transcription(
         lbx=np.full(layout.size, -np.inf),
         ubx=np.full(layout.size, np.inf),
         x0=layout.pack(values),
-        meta={"scenario": sc, "sym": sym, "guess_hand_error_m": hand_error(sc, guess)},
+        scenario=sc,
+        sym=sym,
+        guess_hand_error_m=hand_error(sc, guess),
     )
     if task.foot_box_m > 0:
         nominal = nominal_foot_xy(sc)
@@ -100,7 +102,7 @@ def build_problem1(
     t0 = time.perf_counter()
     p = transcription("problem1", task, robot, sym or SymbolicDynamics(robot), guess)
     if task.objective == "baseline":
-        blocks.add_baseline_cost(p, p.meta["scenario"])
+        blocks.add_baseline_cost(p, p.scenario)
     p.x0 = np.clip(p.x0, p.lbx, p.ubx)
     p.build_time_s = time.perf_counter() - t0
     return p

@@ -27,8 +27,11 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ProblemError
+
 from ..robot import Robot
-from ..suf import suf_constraints
+from ..suf import NamedConstraint, suf_constraints
+from ..suf.block import pyramid_parameter
 from ..symbolic import SymbolicDynamics
 from ..task import Task
 from . import blocks
@@ -36,32 +39,11 @@ from .assembly import CostBlock, make_block
 from .guess import Guess
 from .problem import Problem
 from .problem1 import transcription
+from .scaling import (  # noqa: F401 - the defaults are read from here too
+    CONE_EPS, FLOOR_SUM_SHARE, GAIN_REGULARIZATION, REGULARIZATION, SMOOTHNESS, TRACKING_SMOOTHNESS, Scaling,
+)
 
 SX = ca.SX
-
-#: Smoothing of the cones in the default ``"smooth"`` form ``sqrt(|u|^2 + eps^2) <= t``, as a
-#: fraction of the row's scale (robot weight or torque limit): eps = 1e-4 m g (0.035 N for the
-#: default robot). It only shrinks the cones (conservative), so the optimizer's rho stays
-#: certified by the exact SOCP, which is at most ~eps larger.
-CONE_EPS = 1e-4
-
-#: Weight of Problem 1's baseline cost (~0.3 per interval) in Problem 3's objective, whose
-#: SUF term is ~1.2 per interval: the SUF dominates 80 to 1.
-REGULARIZATION = 5e-2
-
-#: Default weight of the acceleration cost (:func:`~roloma.nlp.blocks.add_smoothness_cost`):
-#: off, the paper's objective. See :data:`TRACKING_SMOOTHNESS`.
-SMOOTHNESS = 0.0
-
-#: The weight for plans to be executed by a joint-PD tracker. Measured on the 25 Hz wheel
-#: (joints scaled by 1 rad/s^2): 0 -> base lurch of 0.52 m/s, playback lifts a hind foot
-#: 27 mm, rho 58.7 / 64.1 N (min / mean); 1e-3 -> 0.07 m/s, lift 12 mm; 1e-2 -> 0.08 m/s,
-#: slip 4.7 / lift 5.6 mm, rho 60.9 / 64.2 N; 1e-1 -> IPOPT did not converge; with the
-#: default joint scale 5 rad/s^2 and 1e-2: 82 iterations, rho 61.0 / 64.4 N, tracked. Not the
-#: default: hind_foot_lift's Problem 3 at 50 Hz does not converge with it (500 iterations),
-#: and the 10 Hz floor objective needed 143 iterations.
-TRACKING_SMOOTHNESS = 1e-2
-
 
 @dataclass(frozen=True)
 class WarmStart:
@@ -76,26 +58,34 @@ class WarmStart:
 
 
 def _suf_block_function(robot: Robot, sym: SymbolicDynamics, frame: str, stance: tuple[bool, ...],
-                        normals: NDArray[np.float64], mu: float, cone_form: str) -> tuple[ca.Function, tuple]:
-    """One interval's SUF rows as an SX function of ``z = [q, tau, lam, rho, Kb]``."""
+                        normals: NDArray[np.float64], mu: float, cone_form: str
+                        ) -> tuple[ca.Function, tuple, NDArray[np.float64]]:
+    """One interval's SUF rows as an SX function of ``z = [q, tau, lam, rho, Kb]`` and of the
+    parameter ``p``, the stance feet's friction pyramids (ground normals and ``mu``,
+    :func:`~roloma.suf.block.pyramid_parameter`); returns the function, ``(row names, lb, ub)``
+    and the value of ``p``."""
     nf = len(robot.feet)
+    scaling = Scaling.of(robot)
     q, tau, lam = SX.sym("q", robot.nq), SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * nf)
     rho, kb = SX.sym("rho"), SX.sym("Kb", 3 * nf * 3)
     Js_T = sym.stacked_jacobians(robot.feet)(q).T
     Je_T = sym.point_jacobian(frame)(q).T
+    pyramids, pars, values = [], [], []
+    for i in range(nf):
+        rows_i, par_i, val_i = pyramid_parameter(normals[i], mu) if stance[i] else (None, SX(0, 1), np.zeros(0))
+        pyramids.append(rows_i), pars.append(par_i), values.append(val_i)
     groups = suf_constraints(Js_T, Je_T, tau, lam, ca.reshape(kb, 3 * nf, 3), rho, stance, normals, mu,
-                             robot.tau_max, robot.feet)
+                             robot.tau_max, robot.feet, robot.joint_names, pyramids)
     by_name = {g.name: g for g in groups}
     keep = [g for g in groups if g.name != "suf/rho" and not g.name.endswith("/margin")]
-    mg = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
     rows, names, off = [], [], 0
     for g in keep:
-        scale = _row_scale(g.name, mg, robot.tau_max)
+        scale = _row_scale(g, scaling)
         if g.name == "suf/base" or cone_form == "squared":
             expr = g.expr / (scale**2 if g.name != "suf/base" else scale)
         else:  # t - sqrt(|u|^2 + eps^2) >= 0, with |u|^2 = t^2 - (t^2 - |u|^2)
             t = by_name[g.name + "/margin"].expr
-            eps = CONE_EPS * scale
+            eps = scaling.cone_eps * scale
             expr = (t - ca.sqrt(t * t - g.expr + eps * eps)) / scale
         rows.append(expr)
         names.append((g.name, slice(off, off + g.size)))
@@ -103,34 +93,39 @@ def _suf_block_function(robot: Robot, sym: SymbolicDynamics, frame: str, stance:
     lb = np.concatenate([g.lb for g in keep])
     ub = np.concatenate([g.ub for g in keep])
     z = ca.vertcat(q, tau, lam, rho, kb)
-    return ca.Function("suf_" + "".join("1" if s else "0" for s in stance), [z, SX.sym("p", 0)], [ca.vertcat(*rows)]), (tuple(names), lb, ub)
+    fun = ca.Function("suf_" + "".join("1" if s else "0" for s in stance), [z, ca.vertcat(*pars)], [ca.vertcat(*rows)])
+    return fun, (tuple(names), lb, ub), np.concatenate(values)
 
 
-def _row_scale(name: str, mg: float, tau_max: NDArray[np.float64]) -> float | ca.DM:
+def _row_scale(group: NamedConstraint, scaling: Scaling) -> float | ca.DM:
     """Scale of a SUF group's rows [N or N m], so that rows are O(1): the robot's weight for
-    the base rows and the friction cones, ``tau_max_j`` for the torque cones. Positive scales
-    leave the feasible set unchanged."""
-    if name in ("suf/base",) or name.startswith("suf/friction/"):
-        return mg
-    if name == "suf/torque":
-        return ca.DM(np.repeat(tau_max, 2))
-    raise ValueError(f"no scale for SUF group {name!r}")
+    the base rows, each cone's scale (:meth:`~roloma.suf.cones.SufCone.scale`: the weight for
+    friction, ``tau_max_j`` for torque) for the cone groups. Positive scales leave the feasible
+    set unchanged."""
+    if group.name == "suf/base":
+        return scaling.weight_N
+    if not group.cones:
+        raise ProblemError(f"no scale for SUF group {group.name!r}")
+    scales = [c.scale(scaling.weight_N, scaling.tau_max) for c in group.cones]
+    return scales[0] if len(set(scales)) == 1 else ca.DM(scales)
 
 
 def add_suf(p: Problem, sym: SymbolicDynamics, frame: str, cone_form: str = "smooth") -> None:
     """SUF blocks at every interval, one block per distinct stance pattern; ``rho >= 0`` and
     the swing feet's gain rows fixed to zero by bounds."""
-    sc = p.meta["scenario"]
+    sc = p.scenario
     robot, L = sc.robot, p.layout
     nf = len(robot.feet)
     patterns: dict[tuple[bool, ...], list[int]] = {}
     for k in range(L.n_stages):
         patterns.setdefault(tuple(bool(s) for s in sc.interval_stance[k]), []).append(k)
     for stance, knots in patterns.items():
-        fun, (names, lb, ub) = _suf_block_function(robot, sym, frame, stance, sc.normals, sc.task.friction_coefficient, cone_form)
+        fun, (names, lb, ub), par = _suf_block_function(robot, sym, frame, stance, sc.normals,
+                                                        sc.task.friction_coefficient, cone_form)
         index = np.vstack([np.array([L.indices(n, k) for k in knots]).T for n in ("q", "tau", "lam", "rho", "Kb")])
         label = "suf" if len(patterns) == 1 else "suf/" + "".join("1" if s else "0" for s in stance)
-        p.add(make_block(label, fun, index, lb=lb, ub=ub, row_names=names, knots=knots))
+        params = np.tile(par[:, None], (1, len(knots)))
+        p.add(make_block(label, fun, index, params, lb=lb, ub=ub, row_names=names, knots=knots))
         for k in knots:
             kb = L.indices("Kb", k).reshape(3, 3 * nf).T  # (3 nf, 3), column-major like ca.reshape
             for i in range(nf):
@@ -140,40 +135,34 @@ def add_suf(p: Problem, sym: SymbolicDynamics, frame: str, cone_form: str = "smo
         p.bound(L.indices("rho", k), 0.0, np.inf)
 
 
-#: Weight of the gains' regularization ``|Kb / (m g)|^2``: the gains of cones that are not
-#: active do not change the SUF, and without a little curvature their directions are flat.
-GAIN_REGULARIZATION = 1e-4
-
-
-#: Scale of the SUF in the objective [N]. IPOPT's tolerances are absolute: with the mean SUF
-#: over the robot's weight (gradients ~1e-4 per knot) it crept for hundreds of iterations;
-#: one term ``-rho_k / RHO_SCALE`` per knot (gradient 0.02) converges in ~100 (wheel, 5 Hz).
-RHO_SCALE = 50.0
-
-
 def add_suf_objective(p: Problem) -> None:
-    """``sum_k (-rho_k / RHO_SCALE + GAIN_REGULARIZATION |Kb_k / (m g)|^2)`` (dimensionless)."""
-    sc = p.meta["scenario"]
+    """``sum_k (-rho_k / rho_scale + w_K |Kb_k / (m g)|^2)`` (dimensionless) with the scale and
+    the gain weight of :class:`~roloma.nlp.scaling.Scaling` (``rho_scale_N``,
+    ``gain_regularization``), both parameters of the compiled function."""
+    sc = p.scenario
     robot, L = sc.robot, p.layout
-    weight = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
+    scaling = Scaling.of(robot)
     rho, kb = SX.sym("rho"), SX.sym("Kb", L.component_size("Kb"))
-    val = -rho / RHO_SCALE + GAIN_REGULARIZATION * ca.sumsqr(kb) / weight**2
-    fun = ca.Function("suf_cost", [ca.vertcat(rho, kb), SX.sym("p", 0)], [val])
+    w = SX.sym("w", 2)  # rho scale [N], gain weight
+    val = -rho / w[0] + w[1] * ca.sumsqr(kb) / scaling.weight_N**2
+    fun = ca.Function("suf_cost", [ca.vertcat(rho, kb), w], [val])
     index = np.vstack([np.array([L.indices(n, k) for k in range(L.n_stages)]).T for n in ("rho", "Kb")])
-    p.add_cost(CostBlock("suf", fun, index, np.zeros((0, L.n_stages))))
+    params = np.tile([[scaling.rho_scale_N], [scaling.gain_regularization]], (1, L.n_stages))
+    p.add_cost(CostBlock("suf", fun, index, params))
 
 
 OBJECTIVES = ("sum", "min")
 
-#: Share of the sum of rho in the ``"min"`` objective (the floor carries the rest).
-FLOOR_SUM_SHARE = 0.1
-
+#: Forms of the SUF cones (see :func:`build_problem3`).
+CONE_FORMS = ("smooth", "squared")
 
 def add_floor_objective(p: Problem, floor0: float) -> None:
-    """``max N floor + FLOOR_SUM_SHARE sum_k rho_k`` with ``rho_k >= floor`` (``suf/floor``):
+    """``max N floor + s sum_k rho_k`` (``s``: ``Scaling.floor_sum_share``, a parameter of the
+    compiled cost like the scale and the gain weight of :func:`add_suf_objective`) with
+    ``rho_k >= floor`` (``suf/floor``):
     the floor is a per-interval copy ``rho_floor_k``, equal along the trajectory
     (``suf/floor/equal``), so every block stays a function of neighbouring knots."""
-    sc = p.meta["scenario"]
+    sc = p.scenario
     L = p.layout
     N = L.n_stages
     rho, f, f1 = SX.sym("rho"), SX.sym("floor"), SX.sym("floor_next")
@@ -184,12 +173,14 @@ def add_floor_objective(p: Problem, floor0: float) -> None:
         eq = ca.Function("suf_floor_equal", [ca.vertcat(f, f1), SX.sym("p", 0)], [f1 - f])
         idx = np.array([[L.indices("rho_floor", k)[0], L.indices("rho_floor", k + 1)[0]] for k in range(N - 1)]).T
         p.add(make_block("suf/floor/equal", eq, idx, linear=True, knots=range(N - 1)))
-    weight = sc.robot.mass_kg * float(np.linalg.norm(sc.robot.model.gravity.linear))
+    scaling = Scaling.of(sc.robot)
     kb = SX.sym("Kb", L.component_size("Kb"))
-    val = -(FLOOR_SUM_SHARE * rho + f) / RHO_SCALE + GAIN_REGULARIZATION * ca.sumsqr(kb) / weight**2
-    fun = ca.Function("suf_floor_cost", [ca.vertcat(rho, kb, f), SX.sym("p", 0)], [val])
+    w = SX.sym("w", 3)  # rho scale [N], gain weight, share of the sum
+    val = -(w[2] * rho + f) / w[0] + w[1] * ca.sumsqr(kb) / scaling.weight_N**2
+    fun = ca.Function("suf_floor_cost", [ca.vertcat(rho, kb, f), w], [val])
     index = np.vstack([np.array([L.indices(n, k) for k in range(N)]).T for n in ("rho", "Kb", "rho_floor")])
-    p.add_cost(CostBlock("suf_floor", fun, index, np.zeros((0, N))))
+    params = np.tile([[scaling.rho_scale_N], [scaling.gain_regularization], [scaling.floor_sum_share]], (1, N))
+    p.add_cost(CostBlock("suf_floor", fun, index, params))
     for k in range(N):
         p.x0[L.indices("rho_floor", k)] = max(float(floor0), 0.0)
         p.bound(L.indices("rho_floor", k), 0.0, np.inf)
@@ -227,11 +218,13 @@ def build_problem3(
     robot.frame_id(frame)
     nf = len(robot.feet)
     if objective not in OBJECTIVES:
-        raise ValueError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+        raise ProblemError(f"objective must be one of {OBJECTIVES}, got {objective!r}")
+    if cone_form not in CONE_FORMS:
+        raise ProblemError(f"cone_form must be one of {CONE_FORMS}, got {cone_form!r}")
     extra = (("rho", 1), ("Kb", 9 * nf)) + ((("rho_floor", 1),) if objective == "min" else ())
     p = transcription("problem3", task, robot, sym, warm.guess, extra=extra)
-    sc = p.meta["scenario"]
-    p.meta["suf_frame"] = frame
+    sc = p.scenario
+    p.suf_frame = frame
     add_suf(p, sym, frame, cone_form)
     if objective == "min":
         add_floor_objective(p, np.nanmin(warm.rho))

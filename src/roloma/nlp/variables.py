@@ -17,6 +17,8 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from ..errors import ProblemError
+
 
 @dataclass(frozen=True)
 class VariableLayout:
@@ -56,7 +58,7 @@ class VariableLayout:
             if n == name:
                 return off, size
             off += size
-        raise KeyError(f"no component {name!r}; components: {[n for n, _ in parts]}")
+        raise ProblemError(f"no component {name!r}; components: {[n for n, _ in parts]}")
 
     def component_size(self, name: str) -> int:
         return self._offset(name, self.stage)[1]

@@ -1,0 +1,12 @@
+"""Planning: options, the pipeline (build -> solve -> certify -> SUF check) and the paper's
+experiments built on it."""
+
+from .experiments import Comparison, FootExperiment, compare, foot_experiment, paper_tables
+from .options import PROBLEMS, PlanOptions, PlanOptionsError
+from .pipeline import plan, warm_start
+from .result import SUF_MATCH_RTOL, PlanResult, finish, verdict
+
+__all__ = [
+    "PROBLEMS", "Comparison", "FootExperiment", "PlanOptions", "PlanOptionsError", "PlanResult", "SUF_MATCH_RTOL",
+    "compare", "finish", "foot_experiment", "paper_tables", "plan", "verdict", "warm_start",
+]

@@ -1,0 +1,114 @@
+"""Planning options: one frozen, validated object built at the boundary (CLI, batch spec, demo,
+benchmark, Python call) and passed whole to :func:`roloma.planning.plan`."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field, fields, replace
+from typing import Any
+
+from ..errors import RolomaError
+from ..nlp.problem3 import CONE_FORMS, OBJECTIVES, REGULARIZATION, SMOOTHNESS
+from ..solve import SolverOptions
+from ..task import Task
+
+#: The NLPs that plan a trajectory: Problem 1 (feasible, minimum effort) and Problem 3
+#: (maximum SUF, warm-started from Problems 1 and 2).
+PROBLEMS = (1, 3)
+
+
+class PlanOptionsError(RolomaError):
+    """A planning option is invalid; the message names the option."""
+
+    def __init__(self, option: str, problem: str) -> None:
+        self.option = option
+        super().__init__(f"plan option {option!r}: {problem}")
+
+
+@dataclass(frozen=True)
+class PlanOptions:
+    """How to plan a task.
+
+    Attributes:
+        problem: 1 (NLP Problem 1) or 3 (NLP Problem 3: maximize the SUF).
+        suf_objective: Problem 3's objective: ``"sum"`` (the paper's ``max sum_k rho_k``) or
+            ``"min"`` (the smallest SUF over the trajectory, plus a small share of the sum).
+        smoothness: Weight of Problem 3's acceleration cost (dimensionless; 0: off, the paper's
+            objective; :data:`roloma.nlp.problem3.TRACKING_SMOOTHNESS` for plans a joint-PD
+            tracker must follow).
+        regularization: Weight of Problem 1's baseline cost inside Problem 3's objective.
+        cone_form: Problem 3's SUF cones, ``"smooth"`` or ``"squared"``
+            (:func:`roloma.nlp.problem3.build_problem3`).
+        suf_frame: Where Problem 3 maximizes the SUF (None: the robot's hand).
+        fix_legs: The leg joints stay at their angles of the initial configuration (only the
+            arm moves; the paper's *nominal* version of the foot-location experiment).
+        solver: The NLP solver's settings.
+    """
+
+    problem: int = 1
+    suf_objective: str = "sum"
+    smoothness: float = SMOOTHNESS
+    regularization: float = REGULARIZATION
+    cone_form: str = "smooth"
+    suf_frame: str | None = None
+    fix_legs: bool = False
+    solver: SolverOptions = field(default_factory=SolverOptions)
+
+    def __post_init__(self) -> None:
+        if self.problem not in PROBLEMS:
+            raise PlanOptionsError("problem", f"must be one of {PROBLEMS}, got {self.problem!r}")
+        if self.suf_objective not in OBJECTIVES:
+            raise PlanOptionsError("suf_objective", f"must be one of {OBJECTIVES}, got {self.suf_objective!r}")
+        if self.cone_form not in CONE_FORMS:
+            raise PlanOptionsError("cone_form", f"must be one of {CONE_FORMS}, got {self.cone_form!r}")
+        for name in ("smoothness", "regularization"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and value >= 0 and value < float("inf")):
+                raise PlanOptionsError(name, f"must be a finite number >= 0, got {value!r}")
+        if self.fix_legs and self.problem != 1:
+            raise PlanOptionsError("fix_legs", "applies to Problem 1 only (the nominal version of the foot experiment)")
+        if not isinstance(self.solver, SolverOptions):
+            raise PlanOptionsError("solver", f"must be a SolverOptions, got {type(self.solver).__name__}")
+
+    def check_task(self, task: Task) -> None:
+        """Raise :class:`PlanOptionsError` if these options do not apply to ``task`` (checked
+        before any solve)."""
+        if task.foot_box_m > 0 and self.problem == 3 and self.suf_objective != "sum":
+            raise PlanOptionsError("suf_objective", f"{self.suf_objective!r} is not available with free foot "
+                                   f"locations (foot_box_m > 0); use 'sum'")
+
+    def baseline(self) -> PlanOptions:
+        """The options of the Problem 1 plan that warm-starts Problem 3."""
+        return replace(self, problem=1)
+
+    def as_dict(self) -> dict[str, Any]:
+        """Plain values (for files and batch specs); :meth:`from_dict` inverts it."""
+        out = asdict(self)
+        out["solver"] = {k: v for k, v in out["solver"].items() if k != "extra"}
+        return out
+
+    @classmethod
+    def from_dict(cls, values: dict[str, Any], where: str = "plan options") -> PlanOptions:
+        """Options from plain values (unknown names are an error that lists the valid ones);
+        ``solver`` is a table of :class:`~roloma.solve.SolverOptions` fields."""
+        valid = {f.name for f in fields(cls)}
+        unknown = sorted(set(values) - valid)
+        if unknown:
+            raise PlanOptionsError(unknown[0], f"unknown in {where}; valid options are: {', '.join(sorted(valid))}")
+        values = dict(values)
+        solver = values.pop("solver", {})
+        if isinstance(solver, dict):
+            svalid = {f.name for f in fields(SolverOptions)} - {"extra"}
+            bad = sorted(set(solver) - svalid)
+            if bad:
+                raise PlanOptionsError(f"solver.{bad[0]}", f"unknown in {where}; valid solver options are: "
+                                       f"{', '.join(sorted(svalid))}")
+            if "compile_flags" in solver:
+                solver = {**solver, "compile_flags": tuple(solver["compile_flags"])}
+            try:
+                solver = SolverOptions(**solver)
+            except TypeError as exc:
+                raise PlanOptionsError("solver", str(exc)) from None
+        try:
+            return cls(solver=solver, **values)
+        except TypeError as exc:
+            raise PlanOptionsError("plan options", str(exc)) from None

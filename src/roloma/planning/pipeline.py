@@ -1,0 +1,129 @@
+"""The planning pipeline: task -> problem -> solver -> :func:`~roloma.planning.result.finish`.
+
+:func:`plan` is the one entry point. Problem 1 is built and solved; Problem 3 first needs a
+certified Problem 1 plan (``baseline``, solved here if not given) and its per-knot SUF
+(Problem 2) as the warm start. A task with ``foot_box_m > 0`` has the foot locations as
+decision variables; the same path plans it and certifies it against the locations chosen.
+Solver failures are results (``success`` False, ``failure_reason()``), never exceptions.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import replace
+
+import numpy as np
+
+from ..nlp.blocks import FOOT_XY
+from ..nlp.guess import Guess
+from ..nlp.problem import Problem
+from ..nlp.problem1 import build_problem1
+from ..nlp.problem3 import WarmStart, build_problem3
+from ..robot import Robot, load_robot
+from ..solve import Solution, not_run, solve
+from ..suf import analyze_trajectory
+from ..symbolic import SymbolicDynamics
+from ..task import Task
+from ..trajectory import Trajectory
+from .feet import fix_leg_joints
+from .options import PlanOptions
+from .result import PlanResult, finish
+
+#: A hand target the initial guess's inverse kinematics misses by more than this [m] is
+#: reported as unreachable without running the solver.
+UNREACHABLE_M = 0.02
+
+
+def solve_or_report(problem: Problem, options: PlanOptions) -> Solution:
+    """Solve ``problem``, or report an unreachable hand target without running the solver."""
+    miss = problem.guess_hand_error_m
+    if miss > UNREACHABLE_M:
+        return not_run(problem, "Unreachable_Hand_Target",
+                       f"hand/position: inverse kinematics misses a target by {miss:.3f} m")
+    return solve(problem, options.solver)
+
+
+def warm_start(robot: Robot, traj: Trajectory, frame: str) -> WarmStart:
+    """Problem 3's start: the trajectory plus its per-interval SUF and gains (SOCPs)."""
+    analysis = analyze_trajectory(robot, traj, frames=[frame])
+    fs = analysis.frames[frame]
+    guess = Guess(q=traj.q, v=traj.v, tau=traj.tau, lam=traj.contact_forces)
+    return WarmStart(guess=guess, rho=fs.rho, Kb_lambda=fs.Kb_lambda)
+
+
+def _problem1(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics) -> PlanResult:
+    t0 = time.perf_counter()
+    prob = build_problem1(task, robot, sym=sym)
+    if options.fix_legs:
+        fix_leg_joints(prob)
+    prob.build_time_s = time.perf_counter() - t0
+    return finish(prob, solve_or_report(prob, options), 1)
+
+
+def _warm_start_failed(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics,
+                       baseline: PlanResult) -> PlanResult:
+    """A failed Problem 3 result for a baseline that failed: Problem 3 built from the baseline's
+    trajectory, not solved; the baseline is left as it is."""
+    warm = WarmStart(guess=Guess(q=baseline.trajectory.q, v=baseline.trajectory.v, tau=baseline.trajectory.tau,
+                                 lam=baseline.trajectory.contact_forces),
+                     rho=np.zeros(baseline.trajectory.t.shape[0] - 1),
+                     Kb_lambda=np.zeros((baseline.trajectory.t.shape[0] - 1, 3 * len(robot.feet), 3)))
+    prob = _build_problem3(task, robot, options, sym, warm, baseline)
+    solution = not_run(prob, "Warm_Start_Failed",
+                       f"the Problem 1 warm start failed: {baseline.failure_reason()}")
+    return finish(prob, solution, 3, baseline=baseline)
+
+
+def _build_problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics, warm: WarmStart,
+                    baseline: PlanResult) -> Problem:
+    prob = build_problem3(task, robot, warm, sym=sym, frame=options.suf_frame or robot.hand,
+                          regularization=options.regularization, cone_form=options.cone_form,
+                          objective=options.suf_objective, smoothness=options.smoothness)
+    if prob.layout.has_global(FOOT_XY):  # start at the baseline's chosen foot locations
+        ig = prob.layout.global_indices(FOOT_XY)
+        prob.x0[ig] = baseline.solution.x[baseline.problem.layout.global_indices(FOOT_XY)]
+    return prob
+
+
+def _problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics,
+              baseline: PlanResult | None) -> PlanResult:
+    if baseline is None:
+        baseline = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
+    if not baseline.success:
+        return _warm_start_failed(task, robot, options, sym, baseline)
+    t0 = time.perf_counter()  # after the baseline: build time is the warm start and the build
+    warm = warm_start(robot, baseline.trajectory, options.suf_frame or robot.hand)
+    prob = _build_problem3(task, robot, options, sym, warm, baseline)
+    prob.build_time_s = time.perf_counter() - t0
+    return finish(prob, solve_or_report(prob, options), 3, baseline=baseline)
+
+
+def plan(
+    task: Task,
+    robot: Robot | None = None,
+    options: PlanOptions | None = None,
+    *,
+    sym: SymbolicDynamics | None = None,
+    baseline: PlanResult | None = None,
+) -> PlanResult:
+    """Plan ``task`` as ``options`` say (default: Problem 1 with IPOPT's defaults).
+
+    Args:
+        robot: The robot (default: the one the task names).
+        sym: Its symbolic dynamics, to share between plans (built here if None).
+        baseline: For Problem 3, a certified Problem 1 plan of the same task to start from
+            (solved here with the baseline cost if None).
+
+    Raises :class:`~roloma.planning.options.PlanOptionsError` for options that do not apply to the
+    task, before any solve; never raises on solver failure: ``result.success`` is False and
+    ``result.failure_reason()`` says why.
+    """
+    options = options or PlanOptions()
+    options.check_task(task)
+    robot = robot or load_robot(task.robot)
+    if options.suf_frame is not None:
+        robot.frame_id(options.suf_frame)  # an unknown frame lists the valid ones
+    sym = sym or SymbolicDynamics(robot)
+    if options.problem == 1:
+        return _problem1(task, robot, options, sym)
+    return _problem3(task, robot, options, sym, baseline)
