@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._problem3_options import add_problem3_arguments
+from ._problem3_options import add_problem3_arguments, plan_options
 
 NAME = "compare"
 HELP = "plan a task with the baseline cost and with Problem 3, and compare their SUF"
@@ -20,14 +20,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from ..compare import compare
+    from ..planning import compare
     from ..task import load_task
     from ..trajectory import save_trajectory
 
     task = load_task(args.task)
     if args.rate is not None:
         task = task.with_rate(args.rate)
-    result = compare(task, exact=not args.no_exact, suf_objective=args.suf_objective, smoothness=args.smoothness)
+    options = plan_options(args, 3, progress=False)
+    options.check_task(task)
+    result = compare(task, options=options, exact=not args.no_exact)
     print(result.format_table())
     ok = True
     for name, res in (("baseline", result.baseline), ("proposed", result.proposed)):
