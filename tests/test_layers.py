@@ -31,20 +31,18 @@ ROOT = "roloma"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("roloma.errors", "roloma._version"),                                       # 0 errors, version
     ("roloma.mrp", "roloma.layout", "roloma.codegen", "roloma.robots"),         # 1 basics, registry
-    ("roloma.task", "roloma.presets", "roloma.gait"),                           # 2 task descriptions
+    ("roloma.task",),                                                           # 2 task descriptions
     ("roloma.robot", "roloma.symbolic", "roloma.checks"),                       # 3 the model
     ("roloma.trajectory",),                                                     # 4 trajectory files
     ("roloma.suf",),                                                            # 5 the SUF
     ("roloma.nlp", "roloma.certificate", "roloma.solve"),                       # 6 transcription, solve
-    ("roloma.plan", "roloma.planner", "roloma.robust", "roloma.loco", "roloma.compare"),  # 7 planning
+    ("roloma.planning",),                                                       # 7 planning pipeline
     ("roloma.sim", "roloma.viz", "roloma.library", "roloma.benchmarks"),        # 8 consumers
     ("roloma.commands", "roloma.__main__", "roloma"),                           # 9 CLI, public API
 )
-# ``roloma.presets``/``roloma.gait`` (-> ``roloma.task``) and ``roloma.planner``/``robust``/
-# ``loco``/``compare`` (-> ``roloma.plan``) are the modules being moved; their names stay
-# listed only while the files exist.
+
 LAYER_NAMES = ("errors", "basics", "task", "model", "trajectory", "suf", "transcription",
-               "plan", "consumers", "cli")
+               "planning", "consumers", "cli")
 
 
 def _module_files() -> dict[str, Path]:
@@ -280,7 +278,7 @@ def test_root_package_is_lazy() -> None:
         ("roloma.suf.analysis", "robot", 2, "roloma.robot"),
         ("roloma.suf", "analysis", 1, "roloma.suf.analysis"),
         ("roloma.library.store", None, 2, "roloma"),
-        ("roloma.planner", "nlp.problem", 1, "roloma.nlp.problem"),
+        ("roloma.trajectory", "robot", 1, "roloma.robot"),
     ],
 )
 def test_relative_imports_resolve(importer: str, module: str | None, level: int, expected: str) -> None:

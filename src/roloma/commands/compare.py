@@ -44,7 +44,7 @@ def run(args: argparse.Namespace) -> int:
     return 0 if ok else 1
 
 
-def _plot(result, path: Path) -> None:  # noqa: ANN001 - roloma.plan.Comparison
+def _plot(result, path: Path) -> None:  # noqa: ANN001 - roloma.planning.Comparison
     """The SUF of both plans (:func:`roloma.viz.plots.save_comparison_plot`), if matplotlib is there."""
     from ..errors import MissingExtra
     from ..viz.plots import save_comparison_plot

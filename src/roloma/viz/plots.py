@@ -2,7 +2,7 @@
 
 * :func:`plot_suf`: SUF over time, several trajectories on one axis (the paper's Figs. 5c,
   7, 9: baseline vs proposed); :func:`plot_comparison` for the result of
-  :func:`roloma.plan.compare`, and :func:`save_comparison_plot` to write it as a PNG;
+  :func:`roloma.planning.compare`, and :func:`save_comparison_plot` to write it as a PNG;
 * :func:`plot_leg_faults`: SUF with each leg faulted (Fig. 6b: solid nominal, one dashed
   curve per foot);
 * :func:`plot_support`: top view of the feet, support polygons and the projected centre of
@@ -31,7 +31,7 @@ from . import series
 from .errors import VizError, require_matplotlib
 
 if TYPE_CHECKING:
-    from ..plan import Comparison
+    from ..planning import Comparison
 
 #: Colours of the feet, in file order (matplotlib's tab10).
 FOOT_COLOURS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown")
@@ -220,7 +220,7 @@ COMPARISON_DPI = 120
 
 def plot_comparison(ax: Any, comparison: Comparison) -> Any:
     """SUF [N] over time [s] of the baseline and the proposed plan of a comparison
-    (:func:`roloma.plan.compare`) on one axis, the paper's Fig. 5c."""
+    (:func:`roloma.planning.compare`) on one axis, the paper's Fig. 5c."""
     trajectories = [comparison.baseline.trajectory, comparison.proposed.trajectory]
     return plot_suf(ax, trajectories, labels=list(COMPARISON_LABELS))
 
