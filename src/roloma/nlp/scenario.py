@@ -146,7 +146,8 @@ def resolve(task: Task, robot: Robot) -> Scenario:
     clearances: list[SwingClearance] = []
     for i, foot in enumerate(robot.feet):
         # later stance phases: given positions, or offsets from where the foot starts
-        extra = list(task.foot_positions.get(foot, ())) or [feet0[i] + np.asarray(d) for d in task.foot_offsets.get(foot, ())]
+        extra = list(task.foot_positions.get(foot, ()))
+        extra = extra or [feet0[i] + np.asarray(d) for d in task.foot_offsets.get(foot, ())]
         phase = -1
         current = feet0[i]
         swing_start = None

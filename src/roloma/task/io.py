@@ -8,8 +8,8 @@ placeholders as TOML's ``nan``). Hand-written files may instead start from a pre
 
 Layout (top-level keys before tables, as TOML requires)::
 
-    name, robot, duration_s, rate_hz, friction_coefficient, objective, swing_height_m,
-    fix_initial_configuration, foot_box_m, preset (files only)
+    name, robot, objective, fix_initial_configuration, duration_s, rate_hz,
+    friction_coefficient, swing_height_m, foot_box_m, preset (files only)
     [ground] normal          [base] position, yaw_deg
     [stance] <foot> = [[t0, t1], ...]
     [foot_positions] / [foot_offsets] <foot> = [[x, y, z], ...]

@@ -310,7 +310,7 @@ def reach(
 ) -> Task:
     """Reach ``target`` [m, world] with the hand by ``reach_s`` and hold it there (the paper's
     foot location experiment, Section VI). ``foot_box_m > 0`` makes the feet's xy decision
-    variables within that box [m] (plan with :func:`roloma.loco.plan_with_feet`)."""
+    variables within that box [m] (:func:`roloma.planning.plan` then plans the foot locations)."""
     if not 0.0 < reach_s < duration_s:
         raise TaskError("reach_s", f"needs 0 < reach_s < duration_s, got {reach_s}, {duration_s}")
     seg = HandSegment(kind="waypoints", t_start=0.0, t_end=reach_s,
