@@ -61,6 +61,7 @@ def _tamper(path, edit):
         (lambda f: (f.__delitem__("tau"), f.create_dataset("tau", data=np.zeros((4, 5)))), "'tau' has shape (4, 5)"),
         (lambda f: f["q_mrp"].__setitem__((2, 7), np.nan), "'q' contains NaN"),
         (lambda f: f.attrs.__setitem__("robot", "robot_that_does_not_exist"), "unknown robot"),
+        (lambda f: f.attrs.__setitem__("robot", ""), "attribute 'robot' is empty"),
         (lambda f: (f.__delitem__("foot_frames"),
                     f.create_dataset("foot_frames", data=["LF_FOOT", "LH_FOOT", "RF_FOOT", "TOE"],
                                      dtype=h5py.string_dtype())), "unknown frame 'TOE'"),
@@ -68,7 +69,7 @@ def _tamper(path, edit):
                     f.create_dataset("joint_names", data=[f"j{i}" for i in range(18)], dtype=h5py.string_dtype())),
          "joint_names do not match"),
     ],
-    ids=["missing", "shape", "nan", "robot", "foot", "joints"],
+    ids=["missing", "shape", "nan", "robot", "no-robot", "foot", "joints"],
 )
 def test_bad_files_give_clear_errors(traj_file, edit, message, capsys):
     _tamper(traj_file, edit)
