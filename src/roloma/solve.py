@@ -167,6 +167,10 @@ class Solution:
         return sorted(self.violations.items(), key=lambda kv: -kv[1])[:n]
 
     def failure_reason(self) -> str:
+        """Why the solve failed, in one line: the status, the solver's word and, for a solve
+        that ran, the worst-violated constraint groups by name."""
+        if self.status is SolveStatus.NOT_RUN:  # the start point's violations would be noise
+            return f"{self.solver_status} (solver not run): {self.reason}"
         worst = ", ".join(f"{name} ({val:.2e})" for name, val in self.worst_violations(3) if val > 0)
         head = f"{self.status.value} ({self.reason or self.solver_status})"
         return head + (f"; worst-violated groups: {worst}" if worst else "")
