@@ -124,3 +124,20 @@ def test_cli_limits_threads_before_numeric_libraries_load(user_value: str | None
     assert {"numpy", "pinocchio", "casadi"} <= set(got["seen"])  # `roloma robot` loads all three
     expected = user_value or "1"  # a value the user set is kept
     assert all(values == {v: expected for v in THREAD_VARS} for values in got["seen"].values()), got
+
+
+def test_readme_python_section_uses_only_the_public_api() -> None:
+    """The README's Python example imports ``roloma`` only and uses names of ``__all__``."""
+    import ast
+    import re
+    from pathlib import Path
+
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Python", 1)[1]
+    code = re.search(r"```python\n(.*?)```", section, re.S).group(1)
+    tree = ast.parse(code)
+    imports = [n for n in ast.walk(tree) if isinstance(n, ast.Import | ast.ImportFrom)]
+    assert [ast.unparse(n) for n in imports] == ["import roloma"]
+    used = {n.attr for n in ast.walk(tree)
+            if isinstance(n, ast.Attribute) and isinstance(n.value, ast.Name) and n.value.id == "roloma"}
+    assert used and used <= set(roloma.__all__), used - set(roloma.__all__)
