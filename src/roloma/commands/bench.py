@@ -1,4 +1,5 @@
-"""``roloma bench``: benchmarks, one section each (``--blocks``, ...); all sections by default.
+"""``roloma bench``: benchmarks, one section each (``--blocks``, ``--nlp``, ``--convergence``);
+the default sections (all but ``--convergence``) when no flag is given.
 
 A section is a :class:`Section` in :data:`SECTIONS`: its flag, a ``run(args) -> dict`` that
 returns a JSON-serializable result and a ``format(result) -> str``. To add one (e.g. the
@@ -28,6 +29,8 @@ class Section:
     help: str
     run: Callable[[argparse.Namespace], dict[str, Any]]
     format: Callable[[dict[str, Any]], str]
+    #: Runs when no section flag is given (the long matrices run only when asked for).
+    default: bool = True
 
 
 def _run_blocks(args: argparse.Namespace) -> dict[str, Any]:
@@ -64,6 +67,23 @@ def _format_nlp(result: dict[str, Any]) -> str:
     return format_nlp(result)
 
 
+def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
+    from ..benchmarks.convergence import RATES_HZ, SMOOTHNESS, run_convergence
+
+    return run_convergence(
+        tasks=tuple(args.tasks) if args.tasks else None,
+        rates=tuple(args.matrix_rates) if args.matrix_rates else RATES_HZ,
+        smoothness=tuple(args.smoothness) if args.smoothness else SMOOTHNESS,
+        extra=not args.no_extra, max_iter=args.max_iter, max_wall_time_s=args.max_time,
+    )
+
+
+def _format_convergence(result: dict[str, Any]) -> str:
+    from ..benchmarks.convergence import format_convergence
+
+    return format_convergence(result)
+
+
 SECTIONS: tuple[Section, ...] = (
     Section(
         name="blocks",
@@ -76,6 +96,14 @@ SECTIONS: tuple[Section, ...] = (
         help="wheel task: Problems 1, 2, 3 beside the paper's Tables I and II and a paper-faithful configuration",
         run=_run_nlp,
         format=_format_nlp,
+    ),
+    Section(
+        name="convergence",
+        help="Problem 3 on every task preset x 10/25/50 Hz x acceleration cost off/0.01, plus the B1 + Z1 "
+             "wheel: converged-and-certified, iterations, time (long; not part of the default run)",
+        run=_run_convergence,
+        format=_format_convergence,
+        default=False,
     ),
 )
 
@@ -95,6 +123,15 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     nlp.add_argument("--no-paper", action="store_true", help="skip the paper-faithful configuration")
     nlp.add_argument("--paper-p3", action="store_true", help="also Problem 3 with L-BFGS (slow)")
     nlp.add_argument("--quick", action="store_true", help="one instance at 25 Hz (a smoke run)")
+    conv = parser.add_argument_group("convergence")
+    conv.add_argument("--tasks", nargs="+", default=None, metavar="PRESET", help="a subset of the matrix's tasks")
+    conv.add_argument("--matrix-rates", type=float, nargs="+", default=None, metavar="HZ",
+                      help="knot rates of the matrix (default 10 25 50)")
+    conv.add_argument("--smoothness", type=float, nargs="+", default=None, metavar="W",
+                      help="acceleration-cost weights of the matrix (default 0 0.01)")
+    conv.add_argument("--no-extra", action="store_true", help="leave out the B1 + Z1 wheel cell")
+    conv.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP")
+    conv.add_argument("--max-time", type=float, default=600.0, metavar="S", help="solver wall-time limit per NLP [s]")
     blocks = parser.add_argument_group("blocks")
     blocks.add_argument("--batch", type=int, default=100, help="evaluations per Function.map call")
     blocks.add_argument(
@@ -111,7 +148,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def selected_sections(args: argparse.Namespace) -> list[Section]:
     """The sections whose flags are given, or all of them if none is."""
     chosen = [s for s in SECTIONS if getattr(args, s.name, False)]
-    return chosen or list(SECTIONS)
+    return chosen or [s for s in SECTIONS if s.default]
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,0 +1,114 @@
+"""The Problem 3 convergence matrix: every task preset x knot rate x acceleration cost, plus
+the B1 + Z1 wheel, each planned as a user would (Problem 1 baseline, then Problem 3) and
+counted as a success only if the solver converged **and** the certificate passed.
+
+``roloma bench --convergence`` prints one line per cell (converged-and-certified, Problem 3
+iterations, Problem 3 solve time, Problem 1 and build times) and the count; ``--json`` keeps
+the cells.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, replace
+from typing import Any
+
+#: The matrix's tasks: the presets (``reach`` with free feet, ``foot_box_m`` [m]).
+TASKS: tuple[tuple[str, dict[str, Any]], ...] = (
+    ("wheel", {}), ("lever", {}), ("hind_foot_lift", {}), ("pick_up", {}), ("bucket", {}),
+    ("gate_ramp", {}), ("reach", {"foot_box_m": 0.15}),
+)
+
+#: Knot rates [Hz] and acceleration-cost weights of the matrix.
+RATES_HZ = (10.0, 25.0, 50.0)
+SMOOTHNESS = (0.0, 0.01)
+
+#: The extra cell on the second robot: (robot, preset, rate [Hz], smoothness).
+EXTRA_CELLS = (("b1_z1", "wheel", 25.0, 0.01),)
+
+
+@dataclass(frozen=True)
+class Cell:
+    """One planning run of the matrix."""
+
+    robot: str
+    task: str
+    rate_hz: float
+    smoothness: float
+    params: tuple[tuple[str, Any], ...] = ()
+
+    @property
+    def label(self) -> str:
+        extra = "".join(f", {k}={v}" for k, v in self.params)
+        return f"{self.robot}/{self.task}{extra} @ {self.rate_hz:g} Hz, smoothness {self.smoothness:g}"
+
+
+def cells(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
+          smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True) -> list[Cell]:
+    """The matrix's cells (``tasks``: a subset of the task names, None for all)."""
+    out = [Cell("anymal_kinova", name, r, s, tuple(sorted(params.items())))
+           for name, params in TASKS if tasks is None or name in tasks
+           for r in rates for s in smoothness]
+    if extra:
+        out += [Cell(robot, name, r, s) for robot, name, r, s in EXTRA_CELLS if tasks is None or name in tasks]
+    return out
+
+
+def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
+    """Plan one cell: Problem 1 (baseline cost), then Problem 3 from it."""
+    from ..planning import PlanOptions, plan
+    from ..robot import load_robot
+    from ..symbolic import SymbolicDynamics
+    from ..task import preset_task
+
+    if cell.robot not in robots:
+        robot = load_robot(cell.robot)
+        robots[cell.robot] = (robot, SymbolicDynamics(robot))
+    robot, sym = robots[cell.robot]
+    task = replace(preset_task(cell.task, rate_hz=cell.rate_hz, **dict(cell.params)), robot=cell.robot)
+    options = PlanOptions(problem=3, smoothness=cell.smoothness, solver=solver)
+    t0 = time.perf_counter()
+    base = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
+    result = plan(task, robot, options, sym=sym, baseline=base)
+    s = result.solution
+    return {
+        "cell": cell.label, "robot": cell.robot, "task": cell.task, "rate_hz": cell.rate_hz,
+        "smoothness": cell.smoothness, "success": bool(result.success),
+        "p1_success": bool(base.success), "p1_iterations": base.solution.iterations,
+        "p1_solve_s": base.solution.solve_time_s,
+        "status": s.status.value, "solver_status": s.solver_status, "iterations": s.iterations,
+        "solve_s": s.solve_time_s, "build_s": s.build_time_s, "wall_s": time.perf_counter() - t0,
+        "reason": "" if result.success else result.failure_reason(),
+    }
+
+
+def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
+                    smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
+                    max_iter: int = 500, max_wall_time_s: float = 600.0) -> dict[str, Any]:
+    """Run the matrix; returns a JSON-serializable dict (see :func:`format_convergence`)."""
+    from tqdm import tqdm
+
+    from ..solve import SolverOptions
+
+    solver = SolverOptions(max_iter=max_iter, max_wall_time_s=max_wall_time_s)
+    todo = cells(tasks, rates, smoothness, extra)
+    robots: dict[str, Any] = {}
+    rows = []
+    for cell in tqdm(todo, desc="bench: convergence matrix", unit="cell"):
+        rows.append(run_cell(cell, solver, robots))
+    return {"solver": {"max_iter": max_iter, "max_wall_time_s": max_wall_time_s}, "cells": rows,
+            "certified": sum(r["success"] for r in rows), "total": len(rows)}
+
+
+def format_convergence(res: dict[str, Any]) -> str:
+    """One line per cell and the count."""
+    lines = [f"Problem 3 convergence matrix (per NLP: at most {res['solver']['max_iter']} iterations, "
+             f"{res['solver']['max_wall_time_s']:g} s); ok = converged and certified",
+             f"  {'cell':<58} {'ok':>4} {'P3 it':>6} {'P3 [s]':>8} {'P1 it':>6} {'P1 [s]':>7}  status"]
+    for r in res["cells"]:
+        lines.append(f"  {r['cell']:<58} {'yes' if r['success'] else 'NO':>4} {r['iterations']:>6} "
+                     f"{r['solve_s']:>8.1f} {r['p1_iterations']:>6} {r['p1_solve_s']:>7.1f}  "
+                     f"{r['solver_status']}")
+    share = 100.0 * res["certified"] / max(res["total"], 1)
+    lines.append(f"  certified: {res['certified']} of {res['total']} cells ({share:.0f} %)")
+    return "\n".join(lines)
