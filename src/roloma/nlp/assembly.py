@@ -6,8 +6,17 @@ symbolically and once, its Jacobian and the Hessian of ``mu^T r`` (upper triangl
 them for all K knots in one ``map`` call, and scatter the nonzeros into the global sparse
 matrices with precomputed index maps (duplicates summed by a constant 0/1 matrix). IPOPT gets
 these as custom ``jac_g``/``hess_lag``/``grad_f`` functions, so the per-knot derivatives are
-the compact symbolic ones, not AD through a large graph; the per-knot functions can be
-compiled to C (:mod:`roloma.codegen`).
+the compact symbolic ones, not AD through a large graph; the constraint blocks' derivative
+functions can be compiled to C (:mod:`roloma.codegen`).
+
+What is compiled holds no task data: time step, hand force, targets, ground normals and
+friction coefficient are a block's ``params``, so another task or another ``mu`` reuses the
+compiled code. Cost blocks are never compiled: they are quadratic in a few variables (their
+derivatives cost nothing next to the dynamics), so their weights and scales stay constants of
+their SX functions and another weight compiles nothing. (Constants, not parameters: CasADi folds
+a constant weight into its derivative's constants, ``0.05 * 2 / tau_max_j`` becomes one number;
+as a parameter it rounds differently in the last bit, and Problem 3's solution moves with such
+bits.)
 """
 
 from __future__ import annotations
@@ -95,7 +104,8 @@ def make_block(
 
 @dataclass
 class CostBlock:
-    """``sum_k fun(x[index[:, k]], params[:, k])`` (scalar ``fun``)."""
+    """``sum_k fun(x[index[:, k]], params[:, k])`` (scalar ``fun``), evaluated by CasADi's
+    virtual machine, never compiled (see the module docstring)."""
 
     name: str
     fun: ca.Function
@@ -210,13 +220,13 @@ def assemble(
         pp = SX.sym("p", c.fun.size1_in(1))
         val = c.fun(z, pp)
         gz = ca.gradient(val, z)
-        gfun = compile_fn(ca.Function(f"{c.name}_grad", [z, pp], [gz]))
+        gfun = ca.Function(f"{c.name}_grad", [z, pp], [gz])
         grad_vals.append(ca.vec(gfun.map(K)(Z, P)))
         grad_keys.append(c.index.flatten(order="F"))
         H = ca.triu(ca.hessian(val, z)[0])
         if H.nnz():
             hr_, hc_ = H.sparsity().get_triplet()
-            hfun = compile_fn(ca.Function(f"{c.name}_hess", [z, pp], [H.nz[:]]))
+            hfun = ca.Function(f"{c.name}_hess", [z, pp], [H.nz[:]])
             hess_vals.append(lam_f * ca.vec(hfun.map(K)(Z, P)))
             hr, hc = c.index[np.array(hr_), :], c.index[np.array(hc_), :]
             hess_keys.append((hc * nx + hr).flatten(order="F"))

@@ -11,9 +11,11 @@ import casadi as ca
 import numpy as np
 
 from ..symbolic import SymbolicDynamics
+from ..suf.block import pyramid_parameter
+from ..suf.friction import tangent_basis
 from .assembly import CostBlock, make_block
-from ..suf.friction import friction_rows, tangent_basis
 from .problem import Problem
+from .scaling import ACCELERATION_SCALE, SPEED_WEIGHT, Scaling  # noqa: F401 - defaults, read from here too
 from .scenario import Scenario
 
 SX = ca.SX
@@ -59,7 +61,8 @@ def add_dynamics(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
 
 def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
     """``contact/<foot>``: stance feet at their stance positions; ``friction/<foot>``: stance
-    forces in the inner pyramid (linear); swing forces fixed to zero by bounds;
+    forces in the inner pyramid (linear; the pyramid rows, i.e. the ground normal and ``mu``,
+    are parameters of the block); swing forces fixed to zero by bounds;
     ``clearance/<foot>``: swing feet above the ground at every swing knot, by the task's
     swing height at mid-swing, below a ceiling (:class:`~roloma.nlp.scenario.SwingClearance`).
     With a :data:`FOOT_XY` component in the layout, the stance targets are those variables
@@ -80,11 +83,12 @@ def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
             fun = ca.Function(f"contact_{i}", [q, target], [pos - target])
             p.add(make_block(f"contact/{foot}", fun, _cols(p, "q", knots), sc.foot_targets[knots, i].T, knots=knots))
         f = SX.sym("f", 3)
-        A = friction_rows(sc.normals[i], mu)
+        A, par, values = pyramid_parameter(sc.normals[i], mu)
         iv = np.flatnonzero(sc.interval_stance[:, i])
         rows = slice(3 * i, 3 * i + 3)
-        ffun = ca.Function(f"friction_{i}", [f, SX.sym("p", 0)], [ca.mtimes(SX(A), f)])
-        p.add(make_block(f"friction/{foot}", ffun, _cols(p, "lam", iv, rows), lb=-np.inf, ub=0.0, linear=True, knots=iv))
+        ffun = ca.Function(f"friction_{i}", [f, par], [ca.mtimes(A, f)])
+        params = np.tile(values[:, None], (1, len(iv)))
+        p.add(make_block(f"friction/{foot}", ffun, _cols(p, "lam", iv, rows), params, lb=-np.inf, ub=0.0, linear=True, knots=iv))
         for k in np.flatnonzero(~sc.interval_stance[:, i]):
             p.fix(p.layout.indices("lam", int(k))[rows], 0.0)
         cl = [c for c in sc.clearances if c.foot == i]
@@ -133,9 +137,10 @@ def add_hand(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
 
 def add_bounds(p: Problem, sc: Scenario) -> None:
     """Joint position, speed and torque limits from the URDF; ``v_1 = v_M = 0``; the base MRP
-    within [-1, 1] (rotations up to pi, far from the MRP singularity at 2 pi)."""
+    within [-1, 1] (rotations up to pi, far from the MRP singularity at 2 pi); the base velocity
+    within :attr:`~roloma.nlp.scaling.Scaling.base_speed_max` (numerical safety only)."""
     robot, lay, L = sc.robot, sc.robot.layout, p.layout
-    base_v = np.array([5.0, 5.0, 5.0, 10.0, 10.0, 10.0])  # [m/s, rad/s]: numerical safety only
+    base_v = Scaling.of(robot).base_speed_max  # [m/s, rad/s]
     for k in range(L.n_stages + 1):
         iq, iv = L.indices("q", k), L.indices("v", k)
         p.bound(iq[lay.joints], robot.q_lower, robot.q_upper)
@@ -150,23 +155,12 @@ def add_bounds(p: Problem, sc: Scenario) -> None:
         p.fix(L.indices("q", 0), sc.q_init)
 
 
-#: Weight of the joint-speed regularization in the baseline cost: without it, motions that cost
-#: no torque (a wrist spinning about a free hand roll) wander to their speed limits.
-SPEED_WEIGHT = 1e-2
-
-
-#: Reference accelerations of the smoothness cost: base linear [m/s^2], base angular
-#: [rad/s^2], joints [rad/s^2]; ``inf`` leaves that part out. Joints at 1 rad/s^2 made the
-#: cost of a leg swing (up to 180 rad/s^2 in the 50 Hz hind_foot_lift plan) dominate Problem 3;
-#: the base alone does not keep the robust wheel trackable (a front foot slipped 21 mm in
-#: playback); 5 rad/s^2 keeps it trackable (hand 7.3 mm, slip 5.3 mm, lift 5.6 mm).
-ACCELERATION_SCALE = (1.0, 1.0, 5.0)
-
-
 def add_smoothness_cost(p: Problem, sc: Scenario, weight: float) -> None:
     """``weight`` times the sum over intervals of ``|a_k / a_scale|^2`` with the generalized
     acceleration ``a_k = (v_{k+1} - v_k) / dt`` and ``a_scale`` from
-    :data:`ACCELERATION_SCALE` (dimensionless).
+    :attr:`~roloma.nlp.scaling.Scaling.acceleration_scale` (default :data:`ACCELERATION_SCALE`;
+    dimensionless). A cost block, so never compiled (:class:`~roloma.nlp.assembly.CostBlock`):
+    another weight or time step compiles nothing.
 
     Problem 1's baseline cost does not see the floating base; without this term Problem 3 may
     lurch the base (0.5 m/s sideways within 0.2 s in the 25 Hz wheel plan) to reach a pose with
@@ -176,11 +170,7 @@ def add_smoothness_cost(p: Problem, sc: Scenario, weight: float) -> None:
     robot, L = sc.robot, p.layout
     N = L.n_stages
     dt = sc.task.dt_s
-    lin, ang, jnt = ACCELERATION_SCALE
-    lay = robot.layout
-    inv = np.full(robot.nv, 1.0 / jnt)
-    inv[lay.base_linear] = 1.0 / lin
-    inv[lay.base_angular] = 1.0 / ang
+    inv = Scaling.of(robot).acceleration_inverse(robot)
     dofs = np.flatnonzero(inv > 0)
     v0, v1 = SX.sym("v0", len(dofs)), SX.sym("v1", len(dofs))
     val = weight * ca.sumsqr((v1 - v0) * SX(inv[dofs] / dt))
@@ -191,18 +181,21 @@ def add_smoothness_cost(p: Problem, sc: Scenario, weight: float) -> None:
 
 def add_baseline_cost(p: Problem, sc: Scenario, weight: float = 1.0) -> None:
     """``weight`` times the sum over intervals of ``|tau / tau_max|^2 + |lambda / (m g)|^2 +
-    w |qdot / qdot_max|^2`` (dimensionless; ``w =`` :data:`SPEED_WEIGHT`).
+    w |qdot / qdot_max|^2`` (dimensionless; ``w =`` :attr:`~roloma.nlp.scaling.Scaling.speed_weight`,
+    default :data:`SPEED_WEIGHT`; scales from :class:`~roloma.nlp.scaling.Scaling`). A cost
+    block, so never compiled: another ``weight`` compiles nothing.
 
     A sum, not a mean: IPOPT's tolerances are absolute, and the mean's gradients shrink with
     the number of knots (the lever at 10 Hz took 179 iterations with the mean, 30 with the sum).
     """
     robot, L = sc.robot, p.layout
     N = L.n_stages
-    mg = robot.mass_kg * float(np.linalg.norm(robot.model.gravity.linear))
+    scaling = Scaling.of(robot)
     v = SX.sym("v", robot.nv)
     tau, lam = SX.sym("tau", robot.n_joints), SX.sym("lam", 3 * len(robot.feet))
-    speed = ca.sumsqr(v[robot.layout.joints] / SX(robot.v_max))
-    val = weight * (ca.sumsqr(tau / SX(robot.tau_max)) + ca.sumsqr(lam) / mg**2 + SPEED_WEIGHT * speed)
+    speed = ca.sumsqr(v[robot.layout.joints] / SX(scaling.v_max))
+    val = weight * (ca.sumsqr(tau / SX(scaling.tau_max)) + ca.sumsqr(lam) / scaling.weight_N**2
+                    + scaling.speed_weight * speed)
     fun = ca.Function("baseline_cost", [ca.vertcat(v, tau, lam), SX.sym("p", 0)], [val])
     index = np.vstack([_cols(p, "v", range(N)), _cols(p, "tau", range(N)), _cols(p, "lam", range(N))])
     p.add_cost(CostBlock("baseline", fun, index, np.zeros((0, N))))

@@ -138,17 +138,15 @@ def add_suf(p: Problem, sym: SymbolicDynamics, frame: str, cone_form: str = "smo
 def add_suf_objective(p: Problem) -> None:
     """``sum_k (-rho_k / rho_scale + w_K |Kb_k / (m g)|^2)`` (dimensionless) with the scale and
     the gain weight of :class:`~roloma.nlp.scaling.Scaling` (``rho_scale_N``,
-    ``gain_regularization``), both parameters of the compiled function."""
+    ``gain_regularization``)."""
     sc = p.scenario
     robot, L = sc.robot, p.layout
     scaling = Scaling.of(robot)
     rho, kb = SX.sym("rho"), SX.sym("Kb", L.component_size("Kb"))
-    w = SX.sym("w", 2)  # rho scale [N], gain weight
-    val = -rho / w[0] + w[1] * ca.sumsqr(kb) / scaling.weight_N**2
-    fun = ca.Function("suf_cost", [ca.vertcat(rho, kb), w], [val])
+    val = -rho / scaling.rho_scale_N + scaling.gain_regularization * ca.sumsqr(kb) / scaling.weight_N**2
+    fun = ca.Function("suf_cost", [ca.vertcat(rho, kb), SX.sym("p", 0)], [val])
     index = np.vstack([np.array([L.indices(n, k) for k in range(L.n_stages)]).T for n in ("rho", "Kb")])
-    params = np.tile([[scaling.rho_scale_N], [scaling.gain_regularization]], (1, L.n_stages))
-    p.add_cost(CostBlock("suf", fun, index, params))
+    p.add_cost(CostBlock("suf", fun, index, np.zeros((0, L.n_stages))))
 
 
 OBJECTIVES = ("sum", "min")
@@ -157,9 +155,8 @@ OBJECTIVES = ("sum", "min")
 CONE_FORMS = ("smooth", "squared")
 
 def add_floor_objective(p: Problem, floor0: float) -> None:
-    """``max N floor + s sum_k rho_k`` (``s``: ``Scaling.floor_sum_share``, a parameter of the
-    compiled cost like the scale and the gain weight of :func:`add_suf_objective`) with
-    ``rho_k >= floor`` (``suf/floor``):
+    """``max N floor + s sum_k rho_k`` (``s``: ``Scaling.floor_sum_share``; scale and gain weight
+    as in :func:`add_suf_objective`) with ``rho_k >= floor`` (``suf/floor``):
     the floor is a per-interval copy ``rho_floor_k``, equal along the trajectory
     (``suf/floor/equal``), so every block stays a function of neighbouring knots."""
     sc = p.scenario
@@ -175,12 +172,11 @@ def add_floor_objective(p: Problem, floor0: float) -> None:
         p.add(make_block("suf/floor/equal", eq, idx, linear=True, knots=range(N - 1)))
     scaling = Scaling.of(sc.robot)
     kb = SX.sym("Kb", L.component_size("Kb"))
-    w = SX.sym("w", 3)  # rho scale [N], gain weight, share of the sum
-    val = -(w[2] * rho + f) / w[0] + w[1] * ca.sumsqr(kb) / scaling.weight_N**2
-    fun = ca.Function("suf_floor_cost", [ca.vertcat(rho, kb, f), w], [val])
+    val = (-(scaling.floor_sum_share * rho + f) / scaling.rho_scale_N
+           + scaling.gain_regularization * ca.sumsqr(kb) / scaling.weight_N**2)
+    fun = ca.Function("suf_floor_cost", [ca.vertcat(rho, kb, f), SX.sym("p", 0)], [val])
     index = np.vstack([np.array([L.indices(n, k) for k in range(N)]).T for n in ("rho", "Kb", "rho_floor")])
-    params = np.tile([[scaling.rho_scale_N], [scaling.gain_regularization], [scaling.floor_sum_share]], (1, N))
-    p.add_cost(CostBlock("suf_floor", fun, index, params))
+    p.add_cost(CostBlock("suf_floor", fun, index, np.zeros((0, N))))
     for k in range(N):
         p.x0[L.indices("rho_floor", k)] = max(float(floor0), 0.0)
         p.bound(L.indices("rho_floor", k), 0.0, np.inf)

@@ -31,8 +31,13 @@ name                           rows       expression
 
 with ``Kb_tau = -(J_s,joints^T Kb + rho J_e,joints^T)`` and the pyramid rows ``a`` of
 :func:`roloma.suf.friction.friction_rows` (all five, as in the paper: 20 friction and 36
-torque cones for four feet and 18 joints). Rows of ``Kb`` that belong to swing feet are
-ignored (treated as zero), so callers may pass zeros or unused symbols there.
+torque cones for four feet and 18 joints). The rows are rendered from the cone list of
+:func:`roloma.suf.cones.suf_cones` (each group's ``cones`` names its rows). Rows of ``Kb``
+that belong to swing feet are ignored (treated as zero), so callers may pass zeros or unused
+symbols there.
+
+The pyramid rows may be symbols (:func:`pyramid_parameter`), so that a compiled function
+takes the ground normal and the friction coefficient as a parameter.
 """
 
 from __future__ import annotations
@@ -44,19 +49,23 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from .cones import FRICTION, SufCone, cone_groups, suf_cones
 from .errors import SufError
-from .friction import FRICTION_ROW_NAMES, friction_rows
+from .friction import friction_rows, pyramid_mask
 from .kinematics import BASE_ROWS
 
 
 @dataclass(frozen=True)
 class NamedConstraint:
-    """``lb <= expr <= ub`` with a name, ``expr`` a CasADi column (SX, MX or DM)."""
+    """``lb <= expr <= ub`` with a name, ``expr`` a CasADi column (SX, MX or DM); ``cones``
+    names the rows of a cone group and its margin group (:mod:`roloma.suf.cones`), one cone
+    per row."""
 
     name: str
     expr: ca.SX | ca.MX | ca.DM
     lb: NDArray[np.float64]
     ub: NDArray[np.float64]
+    cones: tuple[SufCone, ...] = ()
 
     @property
     def size(self) -> int:
@@ -79,6 +88,24 @@ def _mat(x: object) -> ca.SX | ca.MX | ca.DM:
     return ca.sparsify(ca.DM(np.asarray(x, dtype=float)))
 
 
+def pyramid_parameter(normal: NDArray[np.float64], mu: float) -> tuple[ca.SX, ca.SX, NDArray[np.float64]]:
+    """The friction pyramid of one foot as a parameter of a compiled function.
+
+    Returns:
+        ``(rows, par, values)``: the (5, 3) symbolic rows on the pattern of
+        :func:`~roloma.suf.friction.pyramid_mask` (it depends on which components of the
+        normal are zero, not on ``mu``; for the flat ground it is the pattern of the numbers,
+        so derivatives keep their sparsity), the column of its nonzero symbols (the function's
+        parameter) and their values from :func:`~roloma.suf.friction.friction_rows`
+        (CasADi's column-major nonzero order).
+    """
+    rows_i, cols_i = np.nonzero(pyramid_mask(normal))
+    sp = ca.Sparsity.triplet(5, 3, rows_i.tolist(), cols_i.tolist())
+    par = ca.SX.sym("pyramid", sp.nnz())
+    values = np.array(ca.project(ca.DM(friction_rows(normal, mu)), sp).nonzeros(), dtype=float)
+    return ca.SX(sp, par), par, values
+
+
 def suf_constraints(
     Js_T: object,
     Je_T: object,
@@ -91,6 +118,8 @@ def suf_constraints(
     mu: float,
     tau_max: NDArray[np.float64],
     feet: Sequence[str] | None = None,
+    joints: Sequence[str] | None = None,
+    pyramids: Sequence[object] | None = None,
 ) -> list[NamedConstraint]:
     """The SUF constraints of one knot (see the module docstring for the groups).
 
@@ -105,6 +134,10 @@ def suf_constraints(
         normals: (n_feet, 3) ground normals; mu: friction coefficient.
         tau_max: (n_j,) torque limits [N m] (lower limits ``-tau_max``).
         feet: Foot names for the group names (default ``foot0``, ``foot1``, ...).
+        joints: Joint names for the cone names (default ``joint0``, ...).
+        pyramids: (n_feet,) (5, 3) pyramid rows per foot, numeric or CasADi (default
+            :func:`~roloma.suf.friction.friction_rows` of ``normals`` and ``mu``; then
+            ``normals`` and ``mu`` are not used; swing feet's entries are not read).
 
     Each argument may be numeric or a CasADi expression.
     """
@@ -113,7 +146,10 @@ def suf_constraints(
     feet = list(feet) if feet is not None else [f"foot{i}" for i in range(nf)]
     tau_max = np.asarray(tau_max, dtype=float).reshape(-1)
     nj = tau_max.size
-    normals = np.asarray(normals, dtype=float).reshape(nf, 3)
+    joints = list(joints) if joints is not None else [f"joint{j}" for j in range(nj)]
+    if pyramids is None:
+        normals = np.asarray(normals, dtype=float).reshape(nf, 3)
+        pyramids = [ca.DM(friction_rows(normals[i], mu)) if stance[i] else None for i in range(nf)]
     Js_T, Je_T, Kb = _mat(Js_T), _mat(Je_T), _mat(Kb)
     tau, lam = _col(tau), _col(lam)
     if Js_T.shape != (6 + nj, 3 * nf) or Je_T.shape != (6 + nj, 3) or Kb.shape != (3 * nf, 3):
@@ -134,22 +170,20 @@ def suf_constraints(
         NamedConstraint("suf/rho", _col(rho), np.zeros(1), np.full(1, np.inf)),
         NamedConstraint("suf/base", ca.vec(base), np.zeros(18), np.zeros(18)),
     ]
-    for i in range(nf):
-        if not stance[i]:
-            continue
-        rows = ca.DM(friction_rows(normals[i], mu))  # (5, 3)
-        t = -ca.mtimes(rows, lam[3 * i : 3 * i + 3])  # (5,) margins [N]
-        u = ca.mtimes(rows, Kb[3 * i : 3 * i + 3, :])  # (5, 3)
-        sq = t * t - ca.sum2(u * u)
-        n_rows = len(FRICTION_ROW_NAMES)
-        out.append(NamedConstraint(f"suf/friction/{feet[i]}", sq, np.zeros(n_rows), np.full(n_rows, np.inf)))
-        out.append(NamedConstraint(f"suf/friction/{feet[i]}/margin", t, np.zeros(n_rows), np.full(n_rows, np.inf)))
     tmax = ca.DM(tau_max)
-    t_upper, t_lower = tmax - tau, tmax + tau
+    torque_t = (tmax - tau, tmax + tau)  # margins [N m] of the upper and lower limits
     u2 = ca.sum2(kb_tau * kb_tau)  # (n_j,)
-    # Interleave upper/lower per joint.
-    sq = ca.vec(ca.horzcat(t_upper * t_upper - u2, t_lower * t_lower - u2).T)
-    margin = ca.vec(ca.horzcat(t_upper, t_lower).T)
-    out.append(NamedConstraint("suf/torque", sq, np.zeros(2 * nj), np.full(2 * nj, np.inf)))
-    out.append(NamedConstraint("suf/torque/margin", margin, np.zeros(2 * nj), np.full(2 * nj, np.inf)))
+    for group, cones in cone_groups(suf_cones(feet, joints, stance)):
+        if cones[0].kind == FRICTION:
+            i = cones[0].index
+            rows = _mat(pyramids[i])[[c.row_index for c in cones], :]  # (n, 3)
+            t = -ca.mtimes(rows, lam[3 * i : 3 * i + 3])  # (n,) margins [N]
+            u = ca.mtimes(rows, Kb[3 * i : 3 * i + 3, :])  # (n, 3)
+            sq = t * t - ca.sum2(u * u)
+        else:
+            t = ca.vertcat(*[torque_t[c.row_index][c.index] for c in cones])
+            sq = ca.vertcat(*[m * m - u2[c.index] for c, m in zip(cones, ca.vertsplit(t))])
+        n = len(cones)
+        out.append(NamedConstraint(group, sq, np.zeros(n), np.full(n, np.inf), cones))
+        out.append(NamedConstraint(f"{group}/margin", t, np.zeros(n), np.full(n, np.inf), cones))
     return out

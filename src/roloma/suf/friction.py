@@ -44,6 +44,19 @@ def tangent_basis(normal: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.fl
     return t, np.cross(n, t)
 
 
+def pyramid_mask(normal: ArrayLike) -> NDArray[np.bool_]:
+    """(5, 3) bool: where the rows of :func:`friction_rows` can be nonzero, for any ``mu``.
+
+    A row ``+-t - mu/sqrt(2) n`` involves the components of ``t`` and of ``n``; ``-n`` those of
+    ``n``. For the flat ground (``n = z``) the pattern is that of the numbers (10 of 15), so a
+    function with the rows as a parameter has the same sparsity as one with the numbers.
+    """
+    n = np.asarray(normal, dtype=float).reshape(3)
+    t, b = tangent_basis(n)
+    nz_t, nz_b, nz_n = t != 0.0, b != 0.0, n != 0.0
+    return np.array([nz_t | nz_n, nz_t | nz_n, nz_b | nz_n, nz_b | nz_n, nz_n])
+
+
 def friction_rows(normal: ArrayLike, mu: float) -> NDArray[np.float64]:
     """The five rows ``a`` (shape (5, 3)) with ``a @ lambda <= 0`` for a force in the pyramid."""
     if not np.isfinite(mu) or mu <= 0:
