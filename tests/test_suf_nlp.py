@@ -7,7 +7,8 @@ import casadi as ca
 import numpy as np
 import pytest
 
-from roloma.suf import FRICTION_ROW_NAMES, analyze_trajectory, build_suf_nlp, knot_data, suf_at_knot, suf_constraints, suf_single_nlp
+from roloma.nlp.problem2 import build_suf_nlp, suf_single_nlp
+from roloma.suf import FRICTION_ROW_NAMES, analyze_trajectory, knot_data, suf_at_knot, suf_constraints
 from roloma.suf.testing import random_knots_trajectory, random_static_knot
 
 

@@ -82,7 +82,8 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
     from ..solve import SolverOptions
     from ..planning import PlanOptions, plan
     from ..robot import load_robot
-    from ..suf import analyze_trajectory, suf_single_nlp
+    from ..nlp.problem2 import suf_single_nlp
+    from ..suf import analyze_trajectory
     from ..symbolic import SymbolicDynamics
 
     robot = load_robot()

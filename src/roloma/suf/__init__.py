@@ -11,26 +11,28 @@ Public API::
 
     analyze_trajectory(robot, traj, frames=None, leg_faults=False, exact=False) -> SufAnalysis
     suf_at_knot(robot, q, tau, lam, stance=None, frame=None, ...) -> KnotSuf
-    suf_single_nlp(robot, traj, frame=None) -> SufNlpResult      # the paper's single NLP
     suf_constraints(Js_T, Je_T, tau, lam, Kb, rho, stance, normals, mu, tau_max, feet)
         -> list[NamedConstraint]                                   # block for NLPs 2 and 3
     RejectablePolytope.from_knot(...), exact_suf(poly, tol_N) -> ExactSuf
+    suf_cones(feet, joints, stance) -> tuple[SufCone, ...]          # the one list of cones
 
-Modules: :mod:`.friction` (pyramid rows), :mod:`.kinematics` (Pinocchio Jacobians, knot
-data), :mod:`.socp` (per-knot Clarabel SOCP), :mod:`.polytope` and :mod:`.exact` (LPs and
-the exact value), :mod:`.block` and :mod:`.nlp` (CasADi form), :mod:`.analysis` and
-:mod:`.results` (trajectories, files), :mod:`.testing` (hand-made static knots).
+Modules: :mod:`.friction` (pyramid rows), :mod:`.cones` (the named cone list every form
+renders), :mod:`.kinematics` (Pinocchio Jacobians, knot data), :mod:`.socp` (per-knot
+Clarabel SOCP), :mod:`.polytope` and :mod:`.exact` (LPs and the exact value), :mod:`.block`
+(CasADi form), :mod:`.analysis` and :mod:`.results` (trajectories, files), :mod:`.testing`
+(hand-made static knots). The paper's single NLP over all knots, which takes the solver's
+options, is :mod:`roloma.nlp.problem2` (the transcription layer).
 """
 
 from __future__ import annotations
 
 from .analysis import analyze_trajectory, check_trajectory, suf_at_knot
 from .block import NamedConstraint, suf_constraints
+from .cones import SufCone, suf_cones
 from .errors import SufError, TrajectoryRobotMismatch
 from .exact import ExactSuf, exact_suf
 from .friction import FRICTION_ROW_NAMES, friction_rows, tangent_basis
 from .kinematics import JacobianEvaluator, KnotData, knot_data
-from .nlp import SufNlpResult, build_suf_nlp, solve_suf_nlp, suf_single_nlp
 from .polytope import LiftedPolytope, RejectablePolytope
 from .results import FrameSuf, SufAnalysis
 from .socp import KnotSuf, SocpSettings, SufSocp, SufSolver
@@ -38,8 +40,7 @@ from .socp import KnotSuf, SocpSettings, SufSocp, SufSolver
 __all__ = [
     "FRICTION_ROW_NAMES", "ExactSuf", "FrameSuf", "JacobianEvaluator", "KnotData", "KnotSuf",
     "LiftedPolytope", "NamedConstraint", "RejectablePolytope", "SocpSettings", "SufAnalysis",
-    "SufError", "SufNlpResult", "SufSocp", "SufSolver", "TrajectoryRobotMismatch",
-    "analyze_trajectory", "build_suf_nlp", "check_trajectory", "exact_suf", "friction_rows",
-    "knot_data", "solve_suf_nlp", "suf_at_knot", "suf_constraints", "suf_single_nlp",
-    "tangent_basis",
+    "SufCone", "SufError", "SufSocp", "SufSolver", "TrajectoryRobotMismatch", "analyze_trajectory",
+    "check_trajectory", "exact_suf", "friction_rows", "knot_data", "suf_at_knot", "suf_cones",
+    "suf_constraints", "tangent_basis",
 ]

@@ -3,7 +3,7 @@
 :func:`suf_constraints` writes the constraints of NLP Problem 2 for one knot as functions of
 CasADi expressions, so that the same block serves
 
-* NLP Problem 2 (:mod:`roloma.suf.nlp`): constant (numeric) Jacobians, torques and forces,
+* NLP Problem 2 (:mod:`roloma.nlp.problem2`): constant (numeric) Jacobians, torques and forces,
   decision variables ``rho`` and ``Kb_lambda`` only;
 * NLP Problem 3: symbolic Jacobians ``J(q)`` and decision variables ``tau``, ``lambda``
   as well (pass SX/MX expressions for any argument).
@@ -147,6 +147,9 @@ def suf_constraints(
     tau_max = np.asarray(tau_max, dtype=float).reshape(-1)
     nj = tau_max.size
     joints = list(joints) if joints is not None else [f"joint{j}" for j in range(nj)]
+    if len(feet) != nf or len(joints) != nj:
+        raise SufError(f"suf_constraints: {len(feet)} foot names for {nf} feet, {len(joints)} joint names "
+                       f"for {nj} joints")
     if pyramids is None:
         normals = np.asarray(normals, dtype=float).reshape(nf, 3)
         pyramids = [ca.DM(friction_rows(normals[i], mu)) if stance[i] else None for i in range(nf)]

@@ -23,7 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.optimize import linprog
 
-from .friction import FRICTION_ROW_NAMES
+from .cones import friction_cone_name, torque_cone_name
 from .kinematics import BASE_ROWS, KnotData
 
 N_FORCE = 3
@@ -96,8 +96,8 @@ class RejectablePolytope(LiftedPolytope):
     """The rejectable forces of one knot (``y = dlam`` of the feet with free gains).
 
     Attributes:
-        row_names: Name of each inequality row (``friction/<foot>/<row>``,
-            ``torque/<joint>/upper|lower``).
+        row_names: Name of each inequality row, the name of its cone in the list of
+            :mod:`roloma.suf.cones` (``friction/<foot>/<row>``, ``torque/<joint>/upper|lower``).
     """
 
     row_names: tuple[str, ...] = ()
@@ -118,11 +118,11 @@ class RejectablePolytope(LiftedPolytope):
                 row = np.zeros(N_FORCE + len(cols))
                 row[N_FORCE + 3 * slot : N_FORCE + 3 * slot + 3] = a
                 rows.append(row), rhs.append(fr_margin[f, r])
-                names.append(f"friction/{feet[f]}/{FRICTION_ROW_NAMES[r]}")
+                names.append(friction_cone_name(feet[f], r))
         dtau = -np.hstack([je_t[6:], js_t[6:]])  # dtau = dtau_dy @ y
         for j in range(len(knot.tau)):
-            rows.append(dtau[j]), rhs.append(knot.tau_max[j] - knot.tau[j]), names.append(f"torque/{joints[j]}/upper")
-            rows.append(-dtau[j]), rhs.append(knot.tau_max[j] + knot.tau[j]), names.append(f"torque/{joints[j]}/lower")
+            rows.append(dtau[j]), rhs.append(knot.tau_max[j] - knot.tau[j]), names.append(torque_cone_name(joints[j], 0))
+            rows.append(-dtau[j]), rhs.append(knot.tau_max[j] + knot.tau[j]), names.append(torque_cone_name(joints[j], 1))
         rhs = np.array(rhs)
         rhs = np.where((rhs < 0) & (rhs > -margin_tol), 0.0, rhs)
         return cls(A_eq=a_eq, A_ub=np.array(rows), b_ub=rhs, row_names=tuple(names))

@@ -7,8 +7,8 @@ gain is free, 3 columns: the components of the hand force). Constraints (``docs/
 * ``rho >= 0``;
 * ``friction/<foot>/<row>``: ``a^T lambda + || a^T Kb_i ||_2 <= 0`` for the pyramid rows
   of every stance foot (:mod:`roloma.suf.friction`); the ``-n`` row is implied by the
-  ``+t``/``-t`` pair (see :data:`CONE_ROWS`) and gets no cone, but is still checked on the
-  knot's own forces;
+  ``+t``/``-t`` pair (:data:`roloma.suf.cones.IMPLIED_ROWS`) and gets no cone, but is still
+  checked on the knot's own forces;
 * ``torque/<joint>/<side>``: ``|| e_j^T Kb_tau ||_2 <= tau_max_j - |tau_j|`` with
   ``Kb_tau = -(J_s,joints^T Kb_lambda + rho J_e,joints^T)``.
 
@@ -19,6 +19,10 @@ the limit that margin belongs to (``upper`` if ``tau_j >= 0``). A joint whose ``
 involves no gain (an arm joint: the feet do not depend on it) gives the linear row
 ``rho ||J_e,j|| <= tau_max_j - |tau_j|``; a joint involving neither gains nor the SUF frame
 gives a constant condition, checked before solving, like the friction rows of a faulted leg.
+
+The cones, their order and their names come from the one cone list of :mod:`roloma.suf.cones`
+(the list the NLP block renders too): its friction cones of the feet with free gains, minus
+the implied ones, and its torque cones, the two of a joint merged.
 
 The conic data (scipy CSC) is built once per pattern (which feet have free gains, which are
 in stance) from the structural sparsity of the Jacobians; between knots only ``A.data`` and
@@ -35,15 +39,12 @@ import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
 
+from .cones import FRICTION, TORQUE, SufCone, suf_cones
 from .errors import SufError
 from .friction import FRICTION_ROW_NAMES
 from .kinematics import BASE_ROWS, JacobianPattern, KnotData
 
 N_ROWS = len(FRICTION_ROW_NAMES)
-#: Pyramid rows that get a cone: the robust ``-n`` row is implied by the robust ``+t``/``-t``
-#: pair (their sum is ``-2 mu/sqrt(2) n`` and the norms obey the triangle inequality), so it
-#: is left out (exactly the same feasible set, 4 cones fewer per knot).
-CONE_ROWS = tuple(r for r, name in enumerate(FRICTION_ROW_NAMES) if name != "-n")
 N_BASE = BASE_ROWS.stop - BASE_ROWS.start
 
 
@@ -158,6 +159,11 @@ class SufSocp:
         self.soc_joints, self.linear_joints = np.array(soc, int), np.array(lin, int)
         self.constant_joints = np.array(sorted(set(range(nj)) - set(soc) - set(lin)), int)
         self.constant_friction = [f for f in range(nf) if stance[f] and not free_gain[f]]
+        cones = suf_cones(self.feet, self.joints, stance)
+        self._by_key = {(c.kind, c.index, c.row_index): c for c in cones}
+        #: Friction cones with a cone in this program (free gains, not implied), in row order.
+        self.friction_cones: tuple[SufCone, ...] = tuple(
+            c for c in cones if c.kind == FRICTION and free_gain[c.index] and not c.implied)
         self._build()
         self._solver: clarabel.DefaultSolver | None = None
 
@@ -203,15 +209,14 @@ class SufSocp:
             put(row, 0, off["norm"] + j, 1.0)
             row += 1
         self.friction_t_rows = []
-        for slot, f in enumerate(self.free_feet):
-            if not self.stance[f]:
-                continue
-            for r in CONE_ROWS:  # (margin, a^T Kb_f) in SOC
-                self.friction_t_rows.append((f, r, row))
-                for c in range(3):
-                    for k in range(3):
-                        put(row + 1 + c, self.kb_index(slot, k, c), off["fr"] + (f * N_ROWS + r) * 3 + k, -1.0)
-                row += 4
+        slot_of = {f: slot for slot, f in enumerate(self.free_feet)}
+        for cone in self.friction_cones:  # (margin, a^T Kb_f) in SOC
+            f, r, slot = cone.index, cone.row_index, slot_of[cone.index]
+            self.friction_t_rows.append((f, r, row))
+            for c in range(3):
+                for k in range(3):
+                    put(row + 1 + c, self.kb_index(slot, k, c), off["fr"] + (f * N_ROWS + r) * 3 + k, -1.0)
+            row += 4
         self.torque_t_rows = []
         for j in self.soc_joints:  # (margin, Kb_tau[j]) in SOC, Kb_tau = -(Js_T Kb + rho Je_T)
             self.torque_t_rows.append((j, row))
@@ -241,16 +246,14 @@ class SufSocp:
         self._fr_t = np.array([r for _, _, r in self.friction_t_rows], int)
         self._fr_fr = np.array([(f, r) for f, r, _ in self.friction_t_rows], int).reshape(-1, 2)
         self._tq_t = np.array([r for _, r in self.torque_t_rows], int)
-        # Cone names: torque cones carry the side of the smaller margin, chosen per knot.
-        fr_names = [f"friction/{self.feet[f]}/{FRICTION_ROW_NAMES[r]}" for f, r, _ in self.friction_t_rows]
-        tq_joints = [*self.linear_joints, *self.soc_joints]
+        # Cone names (the list's): a joint's merged torque cone carries the name of its upper or
+        # lower cone, the side of the smaller margin, chosen per knot.
+        fr_names = [c.name for c in self.friction_cones]
         n_lin_t = len(self.linear_joints)
-        self._names_upper = np.array(
-            [f"torque/{self.joints[j]}/upper" for j in tq_joints[:n_lin_t]] + fr_names
-            + [f"torque/{self.joints[j]}/upper" for j in tq_joints[n_lin_t:]], dtype=object)
-        self._names_lower = np.array(
-            [f"torque/{self.joints[j]}/lower" for j in tq_joints[:n_lin_t]] + fr_names
-            + [f"torque/{self.joints[j]}/lower" for j in tq_joints[n_lin_t:]], dtype=object)
+        upper, lower = ([self._by_key[TORQUE, int(j), side].name for j in self.linear_joints] for side in (0, 1))
+        upper_soc, lower_soc = ([self._by_key[TORQUE, int(j), side].name for j in self.soc_joints] for side in (0, 1))
+        self._names_upper = np.array(upper + fr_names + upper_soc, dtype=object)
+        self._names_lower = np.array(lower + fr_names + lower_soc, dtype=object)
         # Joint of each cone (friction cones: any index; their two names are equal).
         self._cone_joint = np.array(
             list(self.linear_joints) + [0] * len(fr_names) + list(self.soc_joints), dtype=int)
@@ -289,12 +292,12 @@ class SufSocp:
     def _check_margins(self, tq: NDArray, fr: NDArray, tau: NDArray) -> str:
         tol = self.settings.margin_tol
         bad = [
-            f"torque/{self.joints[j]}/{'upper' if tau[j] >= 0 else 'lower'} violated by {-tq[j]:.3g} N m"
+            f"{self._by_key[TORQUE, int(j), 0 if tau[j] >= 0 else 1].name} violated by {-tq[j]:.3g} N m"
             for j in np.flatnonzero(tq < -tol)
         ]
         for f in np.flatnonzero(self.stance):
             bad += [
-                f"friction/{self.feet[f]}/{FRICTION_ROW_NAMES[r]} violated by {-fr[f, r]:.3g} N"
+                f"{self._by_key[FRICTION, int(f), int(r)].name} violated by {-fr[f, r]:.3g} N"
                 for r in np.flatnonzero(fr[f] < -tol)
             ]
         return "; ".join(bad)

@@ -13,23 +13,47 @@ numbers (structural nonzeros of the Jacobians, torques, forces) as parameters, m
 the knots of that pattern; derivatives are generated for ``F`` once, not for a graph of
 all knots. This is the paper-faithful configuration; the per-knot SOCPs of
 :mod:`roloma.suf.socp` solve the same problem exactly and much faster.
+
+IPOPT's options are a :class:`roloma.solve.SolverOptions` (the names of Problems 1 and 3);
+:func:`problem2_solver` gives this problem's defaults. (The module is part of the transcription
+layer, not of :mod:`roloma.suf`, because it builds an NLP and takes the solver's options.)
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
 from ..robot import Robot
+from ..solve import SolverOptions
+from ..suf.analysis import check_trajectory
+from ..suf.block import suf_constraints
+from ..suf.kinematics import JacobianEvaluator, JacobianPattern, KnotData, trajectory_friction
+from ..suf.socp import SocpSettings, SufSocp
 from ..trajectory import Trajectory
-from .analysis import check_trajectory
-from .block import suf_constraints
-from .kinematics import JacobianEvaluator, JacobianPattern, KnotData, trajectory_friction
-from .socp import SocpSettings, SufSocp
+
+#: IPOPT's tolerance for NLP Problem 2: rho to ~1e-9 (the SOCPs reach 1e-8).
+PROBLEM2_TOL = 1e-9
+#: Iteration limit: room for the 400-knot problem of the paper.
+PROBLEM2_MAX_ITER = 3000
+
+
+def problem2_solver(hessian: str = "exact") -> SolverOptions:
+    """IPOPT's settings for NLP Problem 2: :data:`PROBLEM2_TOL`, :data:`PROBLEM2_MAX_ITER`, and
+    otherwise IPOPT's own defaults, which this problem was measured with (not the settings tuned
+    for Problems 1 and 3): MUMPS's automatic ordering (7), no time limit,
+    ``constr_viol_tol`` 1e-4 and ``acceptable_constr_viol_tol`` 1e-2, and the barrier update
+    IPOPT picks for the Hessian (``monotone`` with the exact one, ``adaptive`` with L-BFGS).
+    Not compiled: the functions are built from the numbers of one trajectory."""
+    return SolverOptions(
+        tol=PROBLEM2_TOL, constr_viol_tol=1e-4, max_iter=PROBLEM2_MAX_ITER, hessian=hessian,
+        mumps_pivot_order=7, mu_strategy="monotone" if hessian == "exact" else "adaptive",
+        max_wall_time_s=1e20, compiled=False, extra={"acceptable_constr_viol_tol": 1e-2},
+    )
 
 
 @dataclass
@@ -80,7 +104,7 @@ def knot_template(pattern: JacobianPattern, frame: str, stance: tuple[bool, ...]
         at += int(stance[i])
     x = ca.vertcat(rho, ca.vec(kb_s.T))
     block = suf_constraints(js_t, je_t, tau, lam, ca.vertcat(*rows), rho, stance, normals, mu, tau_max,
-                            pattern.feet)
+                            pattern.feet, pattern.joint_names)
     kept = [c for c in block if c.name != "suf/rho" and ca.depends_on(c.expr, x)]
     groups, at = [], 0
     for c in kept:
@@ -229,19 +253,24 @@ def _violates(knot: KnotData, tol: float) -> bool:
     return bool(knot.torque_margin().min() < -tol or (fr.size and fr.min() < -tol))
 
 
-def solve_suf_nlp(problem: SufNlp, hessian: str = "exact", ipopt_options: dict | None = None,
-                  expand: bool = False) -> SufNlpResult:
+def solve_suf_nlp(problem: SufNlp, hessian: str | None = None, ipopt_options: dict | None = None,
+                  expand: bool = False, options: SolverOptions | None = None) -> SufNlpResult:
     """Solve with IPOPT.
 
     Args:
-        hessian: ``"exact"`` or ``"limited-memory"`` (the paper's L-BFGS).
-        ipopt_options: Extra ``nlpsol`` options (``{"ipopt.tol": 1e-6}``).
+        hessian: ``"exact"`` or ``"limited-memory"`` (the paper's L-BFGS); None: that of
+            ``options`` (``"exact"`` without them).
+        ipopt_options: Extra ``nlpsol`` options, applied last (``{"ipopt.tol": 1e-6}``).
         expand: Expand the mapped MX graph to one SX graph: slower to build (~4 s for 400
             knots vs ~1 s), faster derivatives (solve ~4 s vs ~7 s, measured).
+        options: IPOPT's settings (default :func:`problem2_solver` of ``hessian``).
     """
     t0 = time.perf_counter()
-    opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-9,
-            "ipopt.max_iter": 3000, "ipopt.hessian_approximation": hessian, "expand": expand}
+    options = options or problem2_solver(hessian or "exact")
+    if hessian is not None and hessian != options.hessian:
+        options = replace(options, hessian=hessian)
+    opts = {f"ipopt.{key}": value for key, value in options.ipopt().items()}
+    opts.update({"print_time": False, "expand": expand})
     opts.update(ipopt_options or {})
     solver = ca.nlpsol("suf_nlp2", "ipopt", {"x": problem.x, "f": problem.f, "g": problem.g}, opts)
     build = problem.build_time_s + time.perf_counter() - t0
@@ -266,10 +295,11 @@ def solve_suf_nlp(problem: SufNlp, hessian: str = "exact", ipopt_options: dict |
                         solve_time, build, sizes, dict(problem.dropped))
 
 
-def suf_single_nlp(robot: Robot, traj: Trajectory, frame: str | None = None, hessian: str = "exact",
-                   ipopt_options: dict | None = None, expand: bool = False) -> SufNlpResult:
+def suf_single_nlp(robot: Robot, traj: Trajectory, frame: str | None = None, hessian: str | None = None,
+                   ipopt_options: dict | None = None, expand: bool = False,
+                   options: SolverOptions | None = None) -> SufNlpResult:
     """Build and solve NLP Problem 2 as one NLP (the paper's configuration; see module doc).
 
     The result's ``solve_time_s`` is the IPOPT call, ``build_time_s`` the rest (Jacobians,
     functions, ``nlpsol``)."""
-    return solve_suf_nlp(build_suf_nlp(robot, traj, frame), hessian, ipopt_options, expand)
+    return solve_suf_nlp(build_suf_nlp(robot, traj, frame), hessian, ipopt_options, expand, options)
