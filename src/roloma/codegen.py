@@ -5,7 +5,10 @@ compiles it with the machine's C compiler into a shared library and loads it bac
 ``casadi.external``. The library is stored under a name keyed by the SHA-256 of everything
 that determines it -- the generated C source, the compiler flags, the compiler, the CasADi
 version and the machine architecture -- so an unchanged function is compiled once per machine
-and later runs only load it.
+and later runs only load it. The transcription keeps task data out of the source (time step,
+hand force, targets, ground normals and friction coefficient are parameters of the compiled
+functions, and the cost functions with their weights are not compiled:
+:mod:`roloma.nlp.assembly`), so a new task or another ``mu`` or weight compiles nothing.
 
 Cache folder: ``$ROLOMA_CACHE`` if set, else ``~/.cache/roloma``. Each library is compiled
 to a temporary name in that folder and renamed into place (``os.replace`` is atomic on one

@@ -3,10 +3,12 @@
 :class:`Scaling` holds the robot-relative scales that make rows and costs O(1) (the weight
 ``m g``, the torque and speed limits, the SUF scale, the acceleration scales) and the fixed
 weights of the internal cost terms. The scales are numbers of the robot, so they may be part of
-the generated C code like the robot's inertias; the weights a user can change (the baseline
-cost's weight, the smoothness weight) and the task's friction coefficient and ground normals
-are *parameters* of the compiled functions (the blocks' ``params``), so changing them compiles
-nothing.
+the generated C code like the robot's inertias. What a task or a user changes is not: the
+friction coefficient and the ground normals (the friction pyramids) are *parameters* of the
+compiled constraint functions (the blocks' ``params``, like the time step and the hand force),
+and the cost weights (the baseline cost's, the smoothness weight) are constants of cost
+functions, which are never compiled (:mod:`roloma.nlp.assembly` says why). Changing any of
+them compiles nothing.
 
 The module constants below are the defaults that :meth:`Scaling.of` reads; their comments say
 where each value comes from.

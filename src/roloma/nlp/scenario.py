@@ -21,6 +21,10 @@ from ..task import HandTarget, Task
 #: whose motion costs almost no torque).
 SWING_CEILING_M = 0.30
 
+#: A task whose swing height comes near the ceiling raises it: the ceiling is at least this
+#: multiple of the swing height, so the foot can pass over the mid-swing height.
+SWING_CEILING_PER_HEIGHT = 2.0
+
 
 @dataclass(frozen=True)
 class SwingClearance:
@@ -173,10 +177,12 @@ def resolve(task: Task, robot: Robot) -> Scenario:
 def _swing_conditions(foot: int, first: int, landing: int, height_m: float,
                       plane_point: NDArray[np.float64]) -> list[SwingClearance]:
     """Every swing knot in ``[first, landing)`` above the ground, the middle one by
-    ``height_m``, all below :data:`SWING_CEILING_M`."""
+    ``height_m``, all below :data:`SWING_CEILING_M` (or :data:`SWING_CEILING_PER_HEIGHT` times
+    ``height_m`` if higher)."""
     middle = (first + landing) // 2
+    ceiling_m = max(SWING_CEILING_M, SWING_CEILING_PER_HEIGHT * height_m)
     return [
-        SwingClearance(foot, k, height_m if k == middle else 0.0, plane_point, max(SWING_CEILING_M, 2.0 * height_m))
+        SwingClearance(foot, k, height_m if k == middle else 0.0, plane_point, ceiling_m)
         for k in range(first, landing)
     ]
 
