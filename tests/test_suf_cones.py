@@ -70,3 +70,24 @@ def test_the_socp_and_the_lp_name_their_cones_from_the_list(robot) -> None:
     poly = RejectablePolytope.from_knot(knot_data(robot, q, tau, lam, np.ones(4, bool)), robot.feet, robot.joint_names)
     assert list(poly.row_names) == [c.name for c in listed]  # the LP keeps every row
     assert FRICTION_ROW_NAMES[-1] in IMPLIED_ROWS
+
+
+def test_pyramid_parameter_holds_the_rows_for_any_normal() -> None:
+    """The symbolic pyramid on :func:`pyramid_mask`'s pattern, filled with its parameter
+    values, is :func:`friction_rows` exactly: no nonzero falls outside the pattern, and the
+    pattern does not depend on mu."""
+    from roloma.suf.block import pyramid_parameter
+    from roloma.suf.friction import pyramid_mask
+
+    rng = np.random.default_rng(6)
+    normals = [np.array([0.0, 0.0, 1.0]), np.array([0.0, 0.6, 0.8]), np.array([1.0, 0.0, 0.0])]
+    normals += [n / np.linalg.norm(n) for n in rng.normal(size=(5, 3))]
+    for n in normals:
+        patterns = set()
+        for mu in (0.2, 0.7, 1.3):
+            rows, par, values = pyramid_parameter(n, mu)
+            filled = np.array(ca.evalf(ca.substitute(ca.densify(rows), par, ca.DM(values))))
+            assert np.array_equal(filled, friction_rows(n, mu))
+            patterns.add(tuple(map(tuple, rows.sparsity().get_triplet())))
+        assert len(patterns) == 1
+        assert int(rows.nnz()) == int(pyramid_mask(n).sum())
