@@ -149,7 +149,7 @@ def test_a_bucket_trajectory_renders_its_task_object(robot) -> None:
 
 #: Modules of layers above the task layer (and the libraries only they need).
 ABOVE_TASK = ("roloma.robot", "roloma.symbolic", "roloma.checks", "roloma.nlp", "roloma.suf",
-              "roloma.trajectory", "roloma.certificate", "roloma.solve", "roloma.plan", "roloma.planner",
+              "roloma.trajectory", "roloma.certificate", "roloma.solve", "roloma.planning",
               "roloma.sim", "roloma.viz", "roloma.library", "roloma.commands", "pinocchio")
 
 
