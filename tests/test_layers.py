@@ -37,7 +37,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("roloma.suf",),                                                            # 5 the SUF
     ("roloma.nlp", "roloma.certificate", "roloma.solve"),                       # 6 transcription, solve
     ("roloma.planning",),                                                       # 7 planning pipeline
-    ("roloma.sim", "roloma.viz", "roloma.library", "roloma.benchmarks"),        # 8 consumers
+    ("roloma.sim", "roloma.viz", "roloma.library", "roloma.benchmarks",
+     "roloma.exports"),                                                         # 8 consumers
     ("roloma.commands", "roloma.__main__", "roloma"),                           # 9 CLI, public API
 )
 
