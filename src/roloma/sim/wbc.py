@@ -1,0 +1,335 @@
+"""A whole-body inverse-dynamics QP controller (the standard of the field, as in TSID or OCS2).
+
+At every control tick, with the measured state ``(q, v)`` (Pinocchio convention: base twist in
+the base frame) it solves one dense QP in ``x = [a (nv), tau (n_j), lambda (3 n_feet)]``
+(generalized accelerations [m/s^2, rad/s^2], joint torques [N m], world-frame foot forces [N]):
+
+* equalities (named ``dynamics`` and ``contact/<foot>``):
+  ``M a + h = S^T tau + J_c^T lambda + J_e^T f_hat`` (``f_hat`` the estimated hand force, world
+  frame [N]; it makes the contact forces re-distribute), and per stance foot
+  ``J_i a + Jdot_i v = -kd v_i - kp (p_i - p_i,ref)`` (Baumgarte: the foot point held where it
+  touched down); per swing foot ``lambda_i = 0``;
+* inequalities (``friction/<foot>``, ``torque``): the planner's inner friction pyramid
+  (:func:`roloma.suf.friction.friction_rows` about each ground normal, ``mu`` of the
+  trajectory) and ``|tau| <= tau_max``;
+* costs (weighted least squares): the planned accelerations plus PD feedback on the base pose,
+  the joints (the swing feet follow through their joints) and the hand point, the planned
+  contact forces and (a small weight) the planned torques.
+
+Solved with proxsuite's dense solver, warm-started from the previous tick. The foot forces act
+at the bottom of the foot spheres (the MuJoCo contact point, ``contact_offset_m`` below the
+foot frame point along the normal), the contact accelerations are those of the foot frame
+points.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+import pinocchio as pin
+from numpy.typing import NDArray
+
+from ..mrp import mrp_to_matrix
+from ..robot import Robot
+from .errors import SimError
+
+#: QP solvers :class:`WholeBodyQp` can use.
+QP_SOLVERS = ("proxsuite", "clarabel")
+#: Primal/dual tolerance of the QP (absolute) [in the units of the rows].
+QP_TOLERANCE = 1e-6
+
+
+@dataclass(frozen=True)
+class WbcGains:
+    """Task-space PD gains: desired acceleration ``a_ref + kp e + kd e_dot``.
+
+    Attributes:
+        hand_kp, hand_kd: Hand point [1/s^2], [1/s].
+        base_kp, base_kd: Base position and orientation [1/s^2], [1/s].
+        joint_kp, joint_kd: Joint positions [1/s^2], [1/s].
+        contact_kp, contact_kd: Baumgarte stabilization of the stance feet [1/s^2], [1/s].
+    """
+
+    hand_kp: float = 400.0
+    hand_kd: float = 40.0
+    base_kp: float = 200.0
+    base_kd: float = 28.0
+    joint_kp: float = 200.0
+    joint_kd: float = 28.0
+    contact_kp: float = 100.0
+    contact_kd: float = 20.0
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not (np.isfinite(value) and value >= 0):
+                raise SimError(f"WBC gain {name} must be finite and >= 0, got {value}")
+
+
+@dataclass(frozen=True)
+class WbcWeights:
+    """Cost weights (each term is ``w |residual|^2``).
+
+    Attributes:
+        hand: Hand point acceleration [1/(m/s^2)^2].
+        base: Base acceleration (linear and angular).
+        joints: Joint accelerations.
+        forces: Planned contact forces [1/N^2] (small: the forces give way to the motion).
+        torques: Planned torques [1/(N m)^2].
+        regularization: Added to every diagonal entry (strict convexity).
+    """
+
+    hand: float = 10.0
+    base: float = 1.0
+    joints: float = 0.1
+    forces: float = 1e-4
+    torques: float = 1e-6
+    regularization: float = 1e-9
+
+    def __post_init__(self) -> None:
+        for name, value in self.__dict__.items():
+            if not (np.isfinite(value) and value >= 0):
+                raise SimError(f"WBC weight {name} must be finite and >= 0, got {value}")
+
+
+@dataclass(frozen=True)
+class WbcSettings:
+    """The WBC's gains, weights, solver and contact model.
+
+    Attributes:
+        gains: Task PD gains.
+        weights: Cost weights.
+        solver: ``"proxsuite"`` (warm-started dense) or ``"clarabel"`` (interior point, for
+            comparison).
+        contact_offset_m: Distance of the contact point below the foot frame point, along the
+            ground normal [m] (the foot sphere's radius in MuJoCo).
+        friction_coefficient: Friction coefficient of the pyramids (default: the plan's).
+    """
+
+    gains: WbcGains = field(default_factory=WbcGains)
+    weights: WbcWeights = field(default_factory=WbcWeights)
+    solver: str = "proxsuite"
+    contact_offset_m: float = 0.02
+    friction_coefficient: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.solver not in QP_SOLVERS:
+            raise SimError(f"solver must be one of {QP_SOLVERS}, got {self.solver!r}")
+        if not (np.isfinite(self.contact_offset_m) and self.contact_offset_m >= 0):
+            raise SimError(f"contact_offset_m must be >= 0, got {self.contact_offset_m}")
+
+
+@dataclass
+class WholeBodyReference:
+    """The plan at one instant, and the hand force to compensate.
+
+    Attributes:
+        q: roloma configuration (MRP base), (nq,).
+        v: Velocity (Pinocchio convention), (nv,).
+        a: Acceleration, (nv,).
+        tau: Joint torques [N m], (n_j,).
+        forces: World-frame foot forces [N], (n_feet, 3).
+        stance: Stance flags, (n_feet,).
+        hand_force_N: Estimated external force at the hand (world) [N], (3,).
+    """
+
+    q: NDArray[np.float64]
+    v: NDArray[np.float64]
+    a: NDArray[np.float64]
+    tau: NDArray[np.float64]
+    forces: NDArray[np.float64]
+    stance: NDArray[np.bool_]
+    hand_force_N: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+
+
+def skew(x: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The cross-product matrix ``[x]`` with ``[x] y = x cross y``."""
+    return np.array([[0.0, -x[2], x[1]], [x[2], 0.0, -x[0]], [-x[1], x[0], 0.0]])
+
+
+class WholeBodyQp:
+    """The QP of one control tick (see the module docstring); sizes fixed at construction.
+
+    Args:
+        robot: The robot model.
+        normals: (n_feet, 3) unit ground normals.
+        mu: Friction coefficient of the pyramids.
+        settings: Gains, weights, solver.
+    """
+
+    def __init__(self, robot: Robot, normals: NDArray[np.float64], mu: float,
+                 settings: WbcSettings | None = None) -> None:
+        from ..suf.friction import friction_rows
+
+        self.robot, self.settings = robot, settings or WbcSettings()
+        self.model, self.data = robot.model, robot.model.createData()
+        self.drift_data = robot.model.createData()
+        lay = robot.layout
+        self.nv, self.nj, self.nf = lay.nv, robot.n_joints, len(robot.feet)
+        self.n = self.nv + self.nj + 3 * self.nf
+        self.n_eq = self.nv + 3 * self.nf
+        self.n_in = 5 * self.nf + self.nj
+        self.normals = np.asarray(normals, dtype=float).reshape(self.nf, 3)
+        self.foot_ids = [robot.frame_id(f) for f in robot.feet]
+        self.hand_id = robot.frame_id(robot.hand)
+        self.tau_max = np.asarray(robot.tau_max, dtype=float)
+        self.offsets = -self.settings.contact_offset_m * self.normals  # contact point - foot point
+        # constant parts: friction pyramid and torque rows
+        self.C = np.zeros((self.n_in, self.n))
+        for i, n in enumerate(self.normals):
+            self.C[5 * i:5 * i + 5, self._lam(i)] = friction_rows(n, mu)
+        self.C[5 * self.nf:, self.nv:self.nv + self.nj] = np.eye(self.nj)
+        self.l = np.concatenate([np.full(5 * self.nf, -1e20), -self.tau_max])
+        self.u = np.concatenate([np.zeros(5 * self.nf), self.tau_max])
+        self._qp = None
+        self.last_x: NDArray[np.float64] | None = None
+        self.solve_time_s = 0.0
+        self.iterations = 0
+
+    def _lam(self, i: int) -> slice:
+        start = self.nv + self.nj + 3 * i
+        return slice(start, start + 3)
+
+    def contact_jacobian(self, i: int) -> NDArray[np.float64]:
+        """(3, nv) world-aligned Jacobian of foot ``i``'s contact point (after :meth:`build`)."""
+        j = pin.getFrameJacobian(self.model, self.data, self.foot_ids[i], pin.LOCAL_WORLD_ALIGNED)
+        return j[:3] - skew(self.offsets[i]) @ j[3:]
+
+    def build(self, q: NDArray[np.float64], v: NDArray[np.float64], ref: WholeBodyReference,
+              anchors: NDArray[np.float64]) -> tuple[NDArray[np.float64], ...]:
+        """``(H, g, A, b, C, l, u)`` of the QP at state ``(q, v)`` with reference ``ref`` and
+        stance-foot anchors (n_feet, 3) [m] (world positions the Baumgarte term pulls back to)."""
+        model, data, lay = self.model, self.data, self.robot.layout
+        st, gk, w = self.settings, self.settings.gains, self.settings.weights
+        nv, nj = self.nv, self.nj
+        q_pin = lay.q_to_pinocchio(q)
+        pin.computeAllTerms(model, data, q_pin, v)
+        pin.updateFramePlacements(model, data)
+        dd = self.drift_data
+        pin.forwardKinematics(model, dd, q_pin, v, np.zeros(nv))
+        m = np.triu(data.M) + np.triu(data.M, 1).T
+        a_mat = np.zeros((self.n_eq, self.n))
+        b = np.zeros(self.n_eq)
+        a_mat[:nv, :nv] = m
+        a_mat[6:nv, nv:nv + nj] = -np.eye(nj)
+        j_hand = pin.getFrameJacobian(model, data, self.hand_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+        b[:nv] = -data.nle + j_hand.T @ np.asarray(ref.hand_force_N, dtype=float)
+        for i, fid in enumerate(self.foot_ids):
+            rows = slice(nv + 3 * i, nv + 3 * i + 3)
+            a_mat[:nv, self._lam(i)] = -self.contact_jacobian(i).T
+            if ref.stance[i]:
+                j_foot = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
+                drift = pin.getFrameClassicalAcceleration(model, dd, fid, pin.LOCAL_WORLD_ALIGNED).linear
+                vel = j_foot @ v
+                a_mat[rows, :nv] = j_foot
+                b[rows] = -drift - gk.contact_kd * vel - gk.contact_kp * (data.oMf[fid].translation - anchors[i])
+            else:
+                a_mat[rows, self._lam(i)] = np.eye(3)
+        # costs
+        h = np.zeros((self.n, self.n))
+        g = np.zeros(self.n)
+        a_des = self._joint_space_targets(q, v, ref)
+        diag = np.concatenate([np.full(6, w.base), np.full(nj, w.joints)])
+        h[:nv, :nv] += np.diag(diag)
+        g[:nv] -= diag * a_des
+        # hand point
+        hand_ref = self._hand_target(ref)
+        p_hand, v_hand = data.oMf[self.hand_id].translation, j_hand @ v
+        drift_h = pin.getFrameClassicalAcceleration(model, dd, self.hand_id, pin.LOCAL_WORLD_ALIGNED).linear
+        acc_h = hand_ref[2] + gk.hand_kp * (hand_ref[0] - p_hand) + gk.hand_kd * (hand_ref[1] - v_hand)
+        h[:nv, :nv] += w.hand * j_hand.T @ j_hand
+        g[:nv] -= w.hand * j_hand.T @ (acc_h - drift_h)
+        # forces and torques
+        lam = slice(nv + nj, self.n)
+        forces = np.where(np.asarray(ref.stance)[:, None], ref.forces, 0.0).ravel()
+        h[lam, lam] += w.forces * np.eye(3 * self.nf)
+        g[lam] -= w.forces * forces
+        tq = slice(nv, nv + nj)
+        h[tq, tq] += w.torques * np.eye(nj)
+        g[tq] -= w.torques * np.asarray(ref.tau, dtype=float)
+        h += w.regularization * np.eye(self.n)
+        return h, g, a_mat, b, self.C, self.l, self.u
+
+    def _joint_space_targets(self, q: NDArray[np.float64], v: NDArray[np.float64],
+                             ref: WholeBodyReference) -> NDArray[np.float64]:
+        """Desired ``a`` (nv,): plan acceleration plus PD on the base pose (base frame) and joints."""
+        lay, gk = self.robot.layout, self.settings.gains
+        rot = mrp_to_matrix(q[lay.base_mrp])
+        rot_ref = mrp_to_matrix(ref.q[lay.base_mrp])
+        e = np.zeros(self.nv)
+        e[0:3] = rot.T @ (ref.q[lay.base_position] - q[lay.base_position])
+        e[3:6] = pin.log3(rot.T @ rot_ref)
+        e[6:] = ref.q[lay.joints] - q[lay.joints]
+        kp = np.concatenate([np.full(6, gk.base_kp), np.full(self.nj, gk.joint_kp)])
+        kd = np.concatenate([np.full(6, gk.base_kd), np.full(self.nj, gk.joint_kd)])
+        return np.asarray(ref.a, dtype=float) + kp * e + kd * (np.asarray(ref.v, dtype=float) - v)
+
+    def _hand_target(self, ref: WholeBodyReference) -> tuple[NDArray[np.float64], ...]:
+        """Planned hand point position, velocity, acceleration (world) at the reference."""
+        model, data = self.model, self.ref_data
+        pin.forwardKinematics(model, data, self.robot.layout.q_to_pinocchio(ref.q), ref.v, ref.a)
+        pin.updateFramePlacements(model, data)
+        frame = pin.LOCAL_WORLD_ALIGNED
+        return (data.oMf[self.hand_id].translation.copy(),
+                pin.getFrameVelocity(model, data, self.hand_id, frame).linear,
+                pin.getFrameClassicalAcceleration(model, data, self.hand_id, frame).linear)
+
+    @property
+    def ref_data(self) -> pin.Data:
+        if not hasattr(self, "_ref_data"):
+            self._ref_data = self.model.createData()
+        return self._ref_data
+
+    def solve(self, q: NDArray[np.float64], v: NDArray[np.float64], ref: WholeBodyReference,
+              anchors: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Solve the tick's QP; returns ``x`` (the previous solution if the solver failed)."""
+        problem = self.build(q, v, ref, anchors)
+        t0 = time.perf_counter()
+        x = self._solve_proxsuite(*problem) if self.settings.solver == "proxsuite" else self._solve_clarabel(*problem)
+        self.solve_time_s = time.perf_counter() - t0
+        if x is None or not np.all(np.isfinite(x)):
+            if self.last_x is None:
+                raise SimError("the WBC QP failed at its first tick")
+            return self.last_x
+        self.last_x = x
+        return x
+
+    def _solve_proxsuite(self, h, g, a, b, c, l, u) -> NDArray[np.float64] | None:  # noqa: ANN001
+        import proxsuite
+
+        if self._qp is None:
+            qp = proxsuite.proxqp.dense.QP(self.n, self.n_eq, self.n_in)
+            qp.settings.eps_abs = QP_TOLERANCE
+            qp.settings.eps_rel = 0.0
+            qp.settings.verbose = False
+            qp.init(h, g, a, b, c, l, u)
+            qp.solve()
+            # warm start only once there is a previous result (before, proxsuite 0.8 crashes)
+            qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
+            self._qp = qp
+        else:
+            self._qp.update(h, g, a, b, c, l, u)
+            self._qp.solve()
+        res = self._qp.results
+        self.iterations = int(res.info.iter)
+        if res.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+            return None
+        return np.array(res.x)
+
+    def _solve_clarabel(self, h, g, a, b, c, l, u) -> NDArray[np.float64] | None:  # noqa: ANN001
+        import clarabel
+        from scipy import sparse
+
+        finite = np.isfinite(l) & (l > -1e19)
+        rows = np.vstack([a, c, -c[finite]])
+        rhs = np.concatenate([b, u, -l[finite]])
+        cones = [clarabel.ZeroConeT(self.n_eq), clarabel.NonnegativeConeT(rows.shape[0] - self.n_eq)]
+        opts = clarabel.DefaultSettings()
+        opts.verbose = False
+        sol = clarabel.DefaultSolver(sparse.csc_matrix(np.triu(h)), g, sparse.csc_matrix(rows), rhs, cones,
+                                     opts).solve()
+        self.iterations = int(sol.iterations)
+        if str(sol.status) not in ("Solved", "AlmostSolved"):
+            return None
+        return np.array(sol.x)
