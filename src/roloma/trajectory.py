@@ -166,8 +166,34 @@ def urdf_sha256(path: str | os.PathLike) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+#: Permissions of a new file before the umask is applied (as ``open(..., "w")`` does).
+NEW_FILE_MODE = 0o666
+
+
+def _current_umask() -> int:
+    """The process's umask (read by setting it and setting it back)."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def fsync_path(path: str | os.PathLike) -> None:
+    """Flush a file's (or a folder's) data and metadata to disk."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder)."""
+    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder).
+
+    The temporary file is synced to disk before the rename and the folder after it, so a
+    crash leaves the old file or the complete new one; it is removed if ``write`` raises (or
+    on Ctrl-C). The file gets ``0o666`` less the umask (as a plain ``open`` would), not the
+    private mode of :func:`tempfile.mkstemp`.
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -175,7 +201,13 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     tmp_path = Path(tmp)
     try:
         write(tmp_path)
+        os.chmod(tmp_path, NEW_FILE_MODE & ~_current_umask())
+        fsync_path(tmp_path)
         os.replace(tmp_path, path)
+        try:
+            fsync_path(path.parent)
+        except OSError:  # a folder that cannot be opened for syncing (some file systems)
+            pass
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
@@ -251,8 +283,173 @@ def json_default(obj: Any) -> Any:
     raise TypeError(f"not JSON serializable: {type(obj).__name__}")
 
 
+#: Values the ``problem`` attribute may take (0: hand-made, not planned).
+PROBLEM_NUMBERS = (0, 1, 2, 3)
+
+
+def _dataset(f: Any, name: str) -> Any:
+    import h5py
+
+    obj = f.get(name)
+    if obj is None:
+        raise TrajectoryFileError(f"dataset '{name}' is missing")
+    if not isinstance(obj, h5py.Dataset):
+        raise TrajectoryFileError(f"'{name}' is a {type(obj).__name__.lower()}, expected a dataset")
+    return obj
+
+
+def _numbers(f: Any, name: str) -> NDArray[np.float64]:
+    """Dataset ``name`` as float64 (real numbers only; shapes are checked by ``validate``)."""
+    obj = _dataset(f, name)
+    if obj.dtype.kind not in "fiu":
+        raise TrajectoryFileError(f"'{name}' has dtype {obj.dtype}, expected real numbers")
+    return np.array(obj[()], dtype=float)
+
+
+def _flags(f: Any, name: str) -> NDArray[np.bool_]:
+    """Dataset ``name`` as booleans (stored as HDF5 booleans, or integers 0 and 1)."""
+    obj = _dataset(f, name)
+    data = np.asarray(obj[()])
+    if data.dtype.kind == "b":
+        return data.astype(bool)
+    if data.dtype.kind in "iu" and np.all((data == 0) | (data == 1)):
+        return data.astype(bool)
+    raise TrajectoryFileError(f"'{name}' must be booleans (or 0/1), got dtype {data.dtype}")
+
+
+def _strings(f: Any, name: str, ndim: int) -> Any:
+    """String dataset ``name`` of ``ndim`` dimensions (0: one string, 1: a tuple of them)."""
+    import h5py
+
+    obj = _dataset(f, name)
+    if h5py.check_string_dtype(obj.dtype) is None:
+        raise TrajectoryFileError(f"'{name}' has dtype {obj.dtype}, expected strings")
+    if obj.ndim != ndim:
+        raise TrajectoryFileError(f"'{name}' has {obj.ndim} dimension(s), expected {ndim}")
+    try:
+        data = obj.asstr()[()]
+    except UnicodeDecodeError:
+        raise TrajectoryFileError(f"'{name}' is not valid UTF-8 text") from None
+    return str(data) if ndim == 0 else tuple(str(v) for v in data)
+
+
+def _attr(f: Any, name: str, default: Any) -> Any:
+    value = f.attrs.get(name, default)
+    return value.item() if isinstance(value, np.generic) else value
+
+
+def _attr_text(f: Any, name: str) -> str:
+    value = _attr(f, name, "")
+    if isinstance(value, bytes):
+        try:
+            value = value.decode()
+        except UnicodeDecodeError:
+            raise TrajectoryFileError(f"attribute '{name}' is not valid UTF-8 text") from None
+    if not isinstance(value, str):
+        raise TrajectoryFileError(f"attribute '{name}' must be text, got {type(value).__name__} {value!r}")
+    return value
+
+
+def _attr_number(f: Any, name: str, default: float) -> float:
+    value = _attr(f, name, default)
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise TrajectoryFileError(f"attribute '{name}' must be a number, got {type(value).__name__} {value!r}")
+    return float(value)
+
+
+def _attr_int(f: Any, name: str, default: int, valid: tuple[int, ...]) -> int:
+    value = _attr(f, name, default)
+    if isinstance(value, float) and value.is_integer():
+        value = int(value)
+    if isinstance(value, bool) or not isinstance(value, int) or value not in valid:
+        raise TrajectoryFileError(f"attribute '{name}' must be one of {list(valid)}, got {value!r}")
+    return value
+
+
+def _attr_bool(f: Any, name: str) -> bool:
+    value = _attr(f, name, False)
+    if not isinstance(value, (bool, int)) or value not in (0, 1):
+        raise TrajectoryFileError(f"attribute '{name}' must be a boolean, got {value!r}")
+    return bool(value)
+
+
+def _attr_json(f: Any, name: str) -> dict[str, Any]:
+    text = _attr_text(f, name) or "{}"
+    try:
+        value = json.loads(text)
+    except ValueError:  # json.JSONDecodeError, and the recursion limit's RecursionError is not
+        raise TrajectoryFileError(f"attribute '{name}' is not valid JSON") from None
+    except RecursionError:
+        raise TrajectoryFileError(f"attribute '{name}' is nested too deeply") from None
+    if not isinstance(value, dict):
+        raise TrajectoryFileError(f"attribute '{name}' must be a JSON object, got {type(value).__name__}")
+    return value
+
+
+def _extras(f: Any) -> dict[str, NDArray]:
+    """Every dataset the schema does not own (analysis groups), by path."""
+    import h5py
+
+    extras: dict[str, NDArray] = {}
+
+    def collect(name: str, obj: Any) -> None:
+        if isinstance(obj, h5py.Dataset) and name.split("/")[0] not in _OWNED:
+            if h5py.check_string_dtype(obj.dtype) is not None:
+                try:
+                    text = obj.asstr()[()]
+                except UnicodeDecodeError:
+                    raise TrajectoryFileError(f"'{name}' is not valid UTF-8 text") from None
+                extras[name] = text if isinstance(text, str) else np.array(text, dtype=object)
+            else:
+                extras[name] = obj[()]
+
+    f.visititems(collect)
+    return extras
+
+
+def _read(f: Any) -> Trajectory:
+    """The trajectory in the open file ``f``; errors name the field (not the file)."""
+    if f.attrs.get("schema") != SCHEMA:
+        raise TrajectoryFileError("not a roloma trajectory (attribute 'schema' missing)")
+    version = _attr_int(f, "schema_version", -1, tuple(range(-1, SCHEMA_VERSION + 1)))
+    if version > SCHEMA_VERSION:
+        raise TrajectoryFileError(f"schema_version {version}; this roloma reads up to {SCHEMA_VERSION}")
+    traj = Trajectory(
+        t=_numbers(f, "t"),
+        q=_numbers(f, "q_mrp"),
+        v=_numbers(f, "v"),
+        tau=_numbers(f, "tau"),
+        contact_forces=_numbers(f, "contact_forces"),
+        contact_schedule=_flags(f, "contact_schedule"),
+        contact_normals=_numbers(f, "contact_normals"),
+        hand_force=_numbers(f, "hand_force"),
+        foot_frames=_strings(f, "foot_frames", 1),
+        hand_frame=_strings(f, "hand_frame", 0),
+        joint_names=_strings(f, "joint_names", 1),
+        robot=_attr_text(f, "robot"),
+        urdf_sha256=_attr_text(f, "urdf_sha256"),
+        friction_coefficient=_attr_number(f, "friction_coefficient", float("nan")),
+        task_text=_attr_text(f, "task"),
+        problem=_attr_int(f, "problem", 0, PROBLEM_NUMBERS),
+        solver=_attr_json(f, "solver"),
+        certificate=_attr_json(f, "certificate"),
+        success=_attr_bool(f, "success"),
+        extras=_extras(f),
+    )
+    if not np.isfinite(traj.friction_coefficient) or traj.friction_coefficient <= 0:
+        raise TrajectoryFileError("attribute 'friction_coefficient' must be positive and finite")
+    traj.validate()
+    return traj
+
+
 def load_trajectory(path: str | os.PathLike) -> Trajectory:
-    """Read and validate a trajectory file; errors name the missing or malformed field."""
+    """Read and validate a trajectory file.
+
+    Raises:
+        TrajectoryFileError: One line naming the file and the missing or malformed field
+            (wrong type or dtype, a group where a dataset belongs, a wrong shape, non-finite
+            numbers, an attribute that is not what the schema says).
+    """
     import h5py
 
     path = Path(path)
@@ -262,61 +459,13 @@ def load_trajectory(path: str | os.PathLike) -> Trajectory:
         f = h5py.File(path, "r")
     except OSError as exc:
         raise TrajectoryFileError(f"{path} is not a readable HDF5 file: {exc}") from exc
-    with f:
-        if f.attrs.get("schema") != SCHEMA:
-            raise TrajectoryFileError(f"{path} is not a roloma trajectory (attribute 'schema' missing)")
-        version = int(f.attrs.get("schema_version", -1))
-        if version > SCHEMA_VERSION:
-            raise TrajectoryFileError(
-                f"{path} has schema_version {version}; this roloma reads up to {SCHEMA_VERSION}"
-            )
-        for name in _OWNED:
-            if name in ("q",):
-                continue
-            if name not in f:
-                raise TrajectoryFileError(f"{path}: dataset '{name}' is missing")
-
-        def strings(name: str) -> tuple[str, ...]:
-            return tuple(s.decode() if isinstance(s, bytes) else str(s) for s in f[name][()])
-
-        hand = f["hand_frame"][()]
-        extras: dict[str, NDArray] = {}
-
-        def collect(name: str, obj: Any) -> None:
-            if isinstance(obj, h5py.Dataset) and name.split("/")[0] not in _OWNED:
-                if h5py.check_string_dtype(obj.dtype) is not None:
-                    text = obj.asstr()[()]
-                    extras[name] = text if isinstance(text, str) else np.array(text, dtype=object)
-                else:
-                    extras[name] = obj[()]
-
-        f.visititems(collect)
-        traj = Trajectory(
-            t=np.array(f["t"][()], dtype=float),
-            q=np.array(f["q_mrp"][()], dtype=float),
-            v=np.array(f["v"][()], dtype=float),
-            tau=np.array(f["tau"][()], dtype=float),
-            contact_forces=np.array(f["contact_forces"][()], dtype=float),
-            contact_schedule=np.array(f["contact_schedule"][()], dtype=bool),
-            contact_normals=np.array(f["contact_normals"][()], dtype=float),
-            hand_force=np.array(f["hand_force"][()], dtype=float),
-            foot_frames=strings("foot_frames"),
-            hand_frame=hand.decode() if isinstance(hand, bytes) else str(hand),
-            joint_names=strings("joint_names"),
-            robot=str(f.attrs.get("robot", "")),
-            urdf_sha256=str(f.attrs.get("urdf_sha256", "")),
-            friction_coefficient=float(f.attrs.get("friction_coefficient", np.nan)),
-            task_text=str(f.attrs.get("task", "")),
-            problem=int(f.attrs.get("problem", 0)),
-            solver=json.loads(f.attrs.get("solver", "{}")),
-            certificate=json.loads(f.attrs.get("certificate", "{}")),
-            success=bool(f.attrs.get("success", False)),
-            extras=extras,
-        )
-    if not np.isfinite(traj.friction_coefficient) or traj.friction_coefficient <= 0:
-        raise TrajectoryFileError(f"{path}: attribute 'friction_coefficient' must be positive")
-    traj.validate()
-    return traj
+    try:
+        with f:
+            return _read(f)
+    except TrajectoryFileError as exc:
+        raise TrajectoryFileError(f"{path}: {exc}") from None
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as exc:  # h5py on damaged data
+        raise TrajectoryFileError(f"{path}: unreadable data ({type(exc).__name__}: {exc})") from None
 
 
 def load_trajectory_robot(

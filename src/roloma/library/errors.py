@@ -32,3 +32,12 @@ class NoMatch(LibraryError):
 
 class QueryError(LibraryError, ValueError):
     """A query's arguments are invalid (non-finite pose, bad ``k`` or weight)."""
+
+
+class IndexDamaged(LibraryError):
+    """The library's SQLite index cannot be read; ``roloma library check DIR`` rebuilds it."""
+
+    def __init__(self, directory: object, cause: Exception) -> None:
+        self.directory = directory
+        super().__init__(f"the index of {directory} is damaged ({type(cause).__name__}: {cause}); "
+                         f"run `roloma library check {directory}` to rebuild it from the trajectory files")

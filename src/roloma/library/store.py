@@ -6,17 +6,25 @@ Layout::
     <dir>/trajectories/<id>.h5       one file per planned instance (schema: roloma.trajectory)
     <dir>/.lock                      flock-ed by the one process that writes (the batch client)
 
-Table ``meta`` (``key``, ``value`` text): ``format`` (1), ``spec_sha256``, ``spec_json`` (the
+Table ``meta`` (``key``, ``value`` text): ``format`` (2), ``spec_sha256``, ``spec_json`` (the
 spec's canonical form), ``spec_name``, ``created_at`` (UTC, ISO 8601), ``roloma_version``.
+The spec's canonical form is also written to ``<dir>/spec.json``, so that a damaged index can
+be rebuilt from the files (:mod:`.integrity`, ``roloma library check``).
 
 Table ``instances``, one row per instance that finished (primary key ``instance_id``): the
 fields of :class:`IndexRow`. Timing and provenance columns (:data:`TIMING_COLUMNS`) differ
 between runs; every other column is a function of the spec and the instance.
 
 Write order (:meth:`LibraryStore.commit`): the trajectory file is written to a temporary
-file, renamed into place and synced, then the row is committed in one transaction. A crash
-or Ctrl-C at any point leaves either no row (the instance is planned again on resume and its
-file overwritten) or a row whose file is complete.
+file, renamed into place and synced, then the row is committed in one transaction, with the
+file's SHA-256 and size. A crash or Ctrl-C at any point leaves either no row (the instance is
+planned again on resume and its file overwritten) or a row whose file is complete.
+
+Files are not trusted over the index: :meth:`LibraryStore.file_status` compares a planned
+row's file with its recorded size and SHA-256, a resumed batch plans rows whose file is
+missing or damaged again, queries skip them and ``library info`` counts them. Format 1
+libraries (no checksum columns) stay readable: their columns read as NULL (the file is then
+only checked to exist) until a batch or ``library check`` migrates them to format 2.
 """
 
 from __future__ import annotations
@@ -26,25 +34,33 @@ import json
 import os
 import sqlite3
 from collections.abc import Iterator
-from dataclasses import astuple, dataclass, fields
+from dataclasses import astuple, dataclass, fields, replace
 from pathlib import Path
 from typing import Any
 
-from .errors import LibraryBusy, LibraryError, SpecMismatch
+from .errors import LibraryError, SpecMismatch
+from .files import (FILE_MISSING, FILE_OK, FILE_UNVERIFIED, INDEX_NAME, _lock, _unlock, file_digest, file_state,
+                    sqlite_errors, write_spec_copy)
 from .spec import BatchSpec, Instance
 
-INDEX_NAME = "index.sqlite"
 TRAJECTORY_DIR = "trajectories"
 LOCK_NAME = ".lock"
 
-#: Version of the store's layout; a newer store is refused.
-STORE_FORMAT = 1
+#: Version of the store's layout; a newer store is refused. Format 2 added the columns
+#: ``file_sha256`` and ``file_size`` (:data:`ADDED_COLUMNS`).
+STORE_FORMAT = 2
+
+#: Columns added after format 1, with their SQL types (read as NULL from older indexes).
+ADDED_COLUMNS = {"file_sha256": "TEXT", "file_size": "INTEGER"}
+
 
 #: Row statuses: ``planned`` (solver converged and the certificate passed) or ``failed``.
 STATUSES = ("planned", "failed")
 
-#: Columns that depend on the run (times, which worker), not on the instance.
-TIMING_COLUMNS = ("solve_time_s", "build_time_s", "wall_time_s", "worker", "finished_at")
+#: Columns that depend on the run (times, which worker, the file's bytes, which hold the
+#: solver's times), not on the instance.
+TIMING_COLUMNS = ("solve_time_s", "build_time_s", "wall_time_s", "worker", "finished_at", "file_sha256",
+                  "file_size")
 
 
 @dataclass(frozen=True)
@@ -68,6 +84,8 @@ class IndexRow:
         wall_time_s: Worker time for the whole instance (plan, certify, SUF) [s].
         worker: ``host:pid`` of the process that planned it.
         finished_at: Unix time [s] when the worker finished.
+        file_sha256, file_size: SHA-256 (hex) and size [bytes] of the trajectory file, set
+            by :meth:`LibraryStore.commit` (None in format 1 libraries).
     """
 
     instance_id: str
@@ -91,6 +109,8 @@ class IndexRow:
     wall_time_s: float | None = None
     worker: str | None = None
     finished_at: float | None = None
+    file_sha256: str | None = None
+    file_size: int | None = None
 
     @property
     def params(self) -> dict[str, float]:
@@ -148,11 +168,19 @@ class LibraryStore:
         self.directory = directory
         self._conn = conn
         self._lock_fd = lock_fd
-        self.meta: dict[str, str] = dict(conn.execute("SELECT key, value FROM meta").fetchall())
-        fmt = int(self.meta.get("format", STORE_FORMAT))
-        if fmt > STORE_FORMAT:
+        try:
+            with sqlite_errors(directory):
+                self.meta: dict[str, str] = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+                present = {r[1] for r in conn.execute("PRAGMA table_info(instances)")}
+        except BaseException:
             self.close()
-            raise LibraryError(f"{directory} has store format {fmt}; this roloma reads up to {STORE_FORMAT}")
+            raise
+        fmt = self.meta.get("format", str(STORE_FORMAT))
+        if not fmt.isdigit() or int(fmt) > STORE_FORMAT:
+            self.close()
+            raise LibraryError(f"{directory} has store format {fmt!r}; this roloma reads up to {STORE_FORMAT}")
+        # a format 1 index lacks the added columns: select NULL in their place
+        self._select = ", ".join(c if c in present or c not in ADDED_COLUMNS else f"NULL AS {c}" for c in COLUMNS)
 
     # ------------------------------------------------------------------ opening
     @classmethod
@@ -177,20 +205,9 @@ class LibraryStore:
         lock_fd = _lock(directory / LOCK_NAME)
         try:
             conn = sqlite3.connect(directory / INDEX_NAME, timeout=30.0)
-            with conn:
-                conn.executescript(_SCHEMA)
-            meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
-            if not meta:
-                from .._version import __version__
-
-                with conn:
-                    conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", [
-                        ("format", str(STORE_FORMAT)), ("spec_sha256", spec.sha256),
-                        ("spec_json", json.dumps(spec.as_dict(), sort_keys=True)), ("spec_name", spec.name),
-                        ("created_at", _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")),
-                        ("roloma_version", __version__),
-                    ])
-            elif meta.get("spec_sha256") != spec.sha256:
+            with sqlite_errors(directory):
+                meta = _create_or_migrate(conn, spec)
+            if meta.get("spec_sha256") != spec.sha256:
                 conn.close()
                 raise SpecMismatch(
                     f"{directory} holds the library of another spec ({meta.get('spec_name', '?')!r}, spec "
@@ -200,6 +217,7 @@ class LibraryStore:
                 )
             for tmp in (directory / TRAJECTORY_DIR).glob(".*.tmp"):  # a killed writer's leftovers
                 tmp.unlink()
+            write_spec_copy(directory, meta)
             return cls(directory, conn, lock_fd)
         except BaseException:
             _unlock(lock_fd)
@@ -228,15 +246,17 @@ class LibraryStore:
 
     def rows(self) -> dict[str, IndexRow]:
         """Every row by instance id, in spec order."""
-        cur = self._conn.execute(f"SELECT {', '.join(COLUMNS)} FROM instances ORDER BY ordinal")
-        return {r[0]: _row_from_sql(r) for r in cur}
+        with sqlite_errors(self.directory):
+            cur = self._conn.execute(f"SELECT {self._select} FROM instances ORDER BY ordinal")
+            return {r[0]: _row_from_sql(r) for r in cur}
 
     def iter_rows(self) -> Iterator[IndexRow]:
         yield from self.rows().values()
 
     def row(self, instance_id: str) -> IndexRow | None:
-        r = self._conn.execute(f"SELECT {', '.join(COLUMNS)} FROM instances WHERE instance_id = ?",
-                               (instance_id,)).fetchone()
+        with sqlite_errors(self.directory):
+            r = self._conn.execute(f"SELECT {self._select} FROM instances WHERE instance_id = ?",
+                                   (instance_id,)).fetchone()
         return None if r is None else _row_from_sql(r)
 
     def certified(self, columns: tuple[str, ...]) -> list[tuple]:
@@ -244,25 +264,37 @@ class LibraryStore:
         for c in columns:
             if c not in COLUMNS:
                 raise LibraryError(f"unknown index column {c!r}; columns are: {', '.join(COLUMNS)}")
-        return self._conn.execute(
-            f"SELECT {', '.join(columns)} FROM instances WHERE status = 'planned' AND certificate_passed = 1 "
-            "ORDER BY ordinal"
-        ).fetchall()
+        select = dict(zip(COLUMNS, self._select.split(", "), strict=True))
+        with sqlite_errors(self.directory):
+            return self._conn.execute(
+                f"SELECT {', '.join(select[c] for c in columns)} FROM instances "
+                "WHERE status = 'planned' AND certificate_passed = 1 ORDER BY ordinal"
+            ).fetchall()
 
     def counts(self) -> dict[str, int]:
         """Rows per status."""
         out = dict.fromkeys(STATUSES, 0)
-        out.update(dict(self._conn.execute("SELECT status, COUNT(*) FROM instances GROUP BY status").fetchall()))
+        with sqlite_errors(self.directory):
+            out.update(dict(self._conn.execute("SELECT status, COUNT(*) FROM instances GROUP BY status").fetchall()))
         return out
 
     def trajectory_path(self, instance_id: str) -> Path:
         return self.directory / TRAJECTORY_DIR / f"{instance_id}.h5"
 
+    def file_status(self, row: IndexRow) -> str:
+        """A planned row's file against the index: :data:`FILE_OK` (size and SHA-256 as
+        recorded), :data:`FILE_UNVERIFIED` (present; a format 1 row records no checksum),
+        :data:`FILE_MISSING` or :data:`FILE_DAMAGED` (truncated, changed, unreadable)."""
+        if row.file is None:
+            return FILE_MISSING
+        return file_state(self.directory / row.file, row.file_sha256, row.file_size)
+
     def is_recorded(self, row: IndexRow | None) -> bool:
-        """A row that counts as done: failed, or planned with its file present."""
+        """A row that counts as done: failed, or planned with its file intact
+        (:meth:`file_status` ``ok`` or ``unverified``)."""
         if row is None:
             return False
-        return row.status == "failed" or (row.file is not None and (self.directory / row.file).is_file())
+        return row.status == "failed" or self.file_status(row) in (FILE_OK, FILE_UNVERIFIED)
 
     # ------------------------------------------------------------------ writing
     def commit(self, row: IndexRow, trajectory: Any = None) -> None:
@@ -278,9 +310,9 @@ class LibraryStore:
                 raise LibraryError(f"planned row {row.instance_id} needs a trajectory and a file name")
             from ..trajectory import save_trajectory
 
-            path = save_trajectory(trajectory, self.directory / row.file)
-            _fsync(path)
-            _fsync(path.parent)
+            path = save_trajectory(trajectory, self.directory / row.file)  # synced before and after the rename
+            digest, size = file_digest(path)
+            row = replace(row, file_sha256=digest, file_size=size)
         self.insert_rows([row])
 
     def insert_rows(self, rows: list[IndexRow]) -> None:
@@ -290,9 +322,48 @@ class LibraryStore:
         if self._lock_fd is None:
             raise LibraryError(f"{self.directory} was opened read-only")
         placeholders = ", ".join("?" for _ in COLUMNS)
-        with self._conn:
+        with sqlite_errors(self.directory), self._conn:
             self._conn.executemany(f"INSERT OR REPLACE INTO instances ({', '.join(COLUMNS)}) VALUES ({placeholders})",
                                    [astuple(r) for r in rows])
+
+    def delete_rows(self, instance_ids: list[str]) -> None:
+        """Remove the rows of ``instance_ids`` (their instances are planned again on resume)."""
+        if self._lock_fd is None:
+            raise LibraryError(f"{self.directory} was opened read-only")
+        with sqlite_errors(self.directory), self._conn:
+            self._conn.executemany("DELETE FROM instances WHERE instance_id = ?", [(i,) for i in instance_ids])
+
+
+def _create_or_migrate(conn: sqlite3.Connection, spec: BatchSpec) -> dict[str, str]:
+    """Create the tables (a new folder) or add the columns of later formats (an older index);
+    returns the meta table."""
+    with conn:
+        conn.executescript(_SCHEMA)
+    meta = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+    if not meta:
+        from .._version import __version__
+
+        meta = {"format": str(STORE_FORMAT), "spec_sha256": spec.sha256,
+                "spec_json": json.dumps(spec.as_dict(), sort_keys=True), "spec_name": spec.name,
+                "created_at": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
+                "roloma_version": __version__}
+        with conn:
+            conn.executemany("INSERT INTO meta (key, value) VALUES (?, ?)", list(meta.items()))
+        return meta
+    if meta.get("spec_sha256") == spec.sha256 and meta.get("format") != str(STORE_FORMAT):
+        migrate(conn)
+        meta["format"] = str(STORE_FORMAT)
+    return meta
+
+
+def migrate(conn: sqlite3.Connection) -> None:
+    """Bring an older index to :data:`STORE_FORMAT` (adds :data:`ADDED_COLUMNS`)."""
+    present = {r[1] for r in conn.execute("PRAGMA table_info(instances)")}
+    with conn:
+        for name, sql_type in ADDED_COLUMNS.items():
+            if name not in present:
+                conn.execute(f"ALTER TABLE instances ADD COLUMN {name} {sql_type}")
+        conn.execute("INSERT OR REPLACE INTO meta (key, value) VALUES ('format', ?)", (str(STORE_FORMAT),))
 
 
 def is_recorded(directory: str | os.PathLike, spec_sha256: str, instance_id: str, failed_counts: bool = True) -> bool:
@@ -304,41 +375,13 @@ def is_recorded(directory: str | os.PathLike, spec_sha256: str, instance_id: str
         return False
     try:
         store = LibraryStore(Path(directory), sqlite3.connect(_readonly_uri(index), uri=True, timeout=5.0))
-    except sqlite3.Error:  # locked or being created: plan it; the client dedupes by primary key
+    except (sqlite3.Error, LibraryError):  # locked, being created or damaged: plan it; the client dedupes
         return False
     with store:
-        row = store.row(instance_id)
+        try:
+            row = store.row(instance_id)
+        except LibraryError:
+            return False
         if row is not None and row.status == "failed" and not failed_counts:
             return False
         return store.spec_sha256 == spec_sha256 and store.is_recorded(row)
-
-
-def _fsync(path: Path) -> None:
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def _lock(path: Path) -> int:
-    """Take an exclusive, non-blocking lock on ``path`` (released when the process dies)."""
-    fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        import fcntl
-    except ModuleNotFoundError:  # not POSIX: no lock (one writer is then the user's job)
-        return fd
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except BlockingIOError:
-        holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
-        os.close(fd)
-        raise LibraryBusy(f"{path.parent} is being written by another process (pid {holder}); "
-                          f"wait for it to finish or stop it") from None
-    os.ftruncate(fd, 0)
-    os.write(fd, str(os.getpid()).encode())
-    return fd
-
-
-def _unlock(fd: int) -> None:
-    os.close(fd)  # closing the descriptor releases the flock
