@@ -81,7 +81,7 @@ BASE = 'name = "t"\nduration_s = 2.0\nrate_hz = 10\n'
         (BASE + '[[hand.segments]]\nkind = "line"\nt_start = 0.0\nt_end = 1.0\nstart = [0, 0, nan]\nend = [1, 0, 0]\n', "hand.segments[0].start"),
         (BASE + '[[hand.segments]]\nkind = "spiral"\nt_start = 0.0\nt_end = 1.0\n', "hand.segments[0].kind"),
         (BASE + '[[hand.segments]]\nkind = "arc"\nt_start = 0.0\nt_end = 1.0\nstart = [0, 0, 1]\n', "hand.segments[0].center"),
-        (BASE + "[stance]\nLF_FOOT = [[1.0, 0.5]]\n", "stance.LF_FOOT"),
+        (BASE + "[stance]\nLF_FOOT = [[1.0, 0.5]]\n", "stance.LF_FOOT[0]"),
     ],
 )
 def test_bad_task_files_name_the_field(tmp_path: Path, text: str, field: str) -> None:

@@ -19,7 +19,6 @@ Layout (top-level keys before tables, as TOML requires)::
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping
 from dataclasses import replace
@@ -30,14 +29,9 @@ import numpy as np
 
 from ..errors import TaskError
 from .presets import PRESETS, preset_task
-from .spec import ORIENTATION_MODES, SEGMENT_KINDS, HandSegment, Task, _number, _unit, _vector
-
-#: Fields of a task file, and of the text :func:`task_to_text` writes.
-KNOWN_FIELDS = frozenset({
-    "name", "robot", "duration_s", "rate_hz", "friction_coefficient", "ground", "stance",
-    "foot_positions", "foot_offsets", "hand", "base", "objective", "swing_height_m",
-    "fix_initial_configuration", "preset", "params", "foot_box_m",
-})
+from . import schema
+from .spec import (KIND_FIELDS, KIND_REQUIRED, OBJECTIVES, ORIENTATION_FIELDS, ORIENTATION_MODES,
+                   ORIENTATION_REQUIRED, SEGMENT_KINDS, HandSegment, Task)
 
 #: NumPy scalar reprs (``np.float64(0.85)``, ``np.True_``) found in task texts written by early
 #: versions, which recorded preset parameters with ``repr``; unwrapped before parsing.
@@ -70,12 +64,13 @@ def _key(name: str) -> str:
 def _segment_lines(seg: HandSegment, where: str) -> list[str]:
     lines = ["[[hand.segments]]", f"kind = {_toml_value(seg.kind, where)}",
              f"t_start = {_toml_value(seg.t_start, where)}", f"t_end = {_toml_value(seg.t_end, where)}"]
-    if seg.kind == "arc" or seg.sweep_deg:
+    if seg.kind == "arc":
         lines.append(f"sweep_deg = {_toml_value(seg.sweep_deg, where)}")
     lines.append(f"orientation = {_toml_value(seg.orientation, where)}")
+    used = KIND_FIELDS.get(seg.kind, ()) + ORIENTATION_FIELDS.get(seg.orientation, ())  # what the reader accepts
     for key in ("position", "start", "end", "center", "axis", "positions", "times", "rotation",
                 "hand_axis", "direction"):
-        value = getattr(seg, key)
+        value = getattr(seg, key) if key in used else None
         if value is not None:
             lines.append(f"{key} = {_toml_value(value, f'{where}.{key}')}")
     return lines
@@ -109,123 +104,115 @@ def task_to_text(task: Task) -> str:
 
 
 # ---------------------------------------------------------------------- reader
-def _steps(data: Any, table: str) -> dict[str, list[np.ndarray]]:
-    return {foot: [_vector(p, f"{table}.{foot}") for p in pts] for foot, pts in dict(data).items()}
+#: ``[[hand.segments]]``: one definition per key (which kinds and modes use it: :data:`KIND_FIELDS`,
+#: :data:`ORIENTATION_FIELDS`).
+SEGMENT_FIELDS: dict[str, schema.Field] = {
+    "kind": schema.Field(schema.choice(SEGMENT_KINDS), "hold, line, arc or waypoints"),
+    "t_start": schema.Field(schema.nonnegative, "start of the segment [s]"),
+    "t_end": schema.Field(schema.nonnegative, "end of the segment [s]"),
+    "position": schema.Field(schema.vector3, "hold: the hand's position [m, world]"),
+    "start": schema.Field(schema.vector3, "line, arc: start point [m, world]"),
+    "end": schema.Field(schema.vector3, "line: end point [m, world]"),
+    "center": schema.Field(schema.vector3, "arc: center [m, world]"),
+    "axis": schema.Field(schema.unit, "arc: rotation axis (unit, world; right-hand rule)"),
+    "sweep_deg": schema.Field(schema.number, "arc: swept angle [deg]"),
+    "positions": schema.Field(schema.list_of(schema.vector3_placeholder, min_length=2),
+                              "waypoints: points [m, world]; NaN: the hand's initial position"),
+    "times": schema.Field(schema.list_of(schema.number, min_length=2), "waypoints: times [s], one per point"),
+    "orientation": schema.Field(schema.choice(ORIENTATION_MODES), "free, fixed, follow or axis"),
+    "rotation": schema.Field(schema.rotation, "fixed, follow: the hand's rotation matrix (world)"),
+    "hand_axis": schema.Field(schema.unit, "axis: unit vector in the hand frame (default [1, 0, 0])"),
+    "direction": schema.Field(schema.unit, "axis: unit vector in the world the hand axis keeps to"),
+}
+GROUND_FIELDS = {"normal": schema.Field(schema.upward_unit, "unit normal of the ground plane (world, z > 0)")}
+BASE_FIELDS = {
+    "position": schema.Field(schema.vector3_placeholder, "initial base position [m, world]; NaN: nominal"),
+    "yaw_deg": schema.Field(schema.number, "initial base yaw about world z [deg]"),
+}
+HAND_FIELDS = {
+    "force": schema.Field(schema.vector3, "constant force the environment applies at the hand [N, world]"),
+    "segments": schema.Field(schema.list_of(schema.mapping), "the hand's path ([[hand.segments]])"),
+}
+#: The top level of a task file: one definition per key.
+TASK_FIELDS: dict[str, schema.Field] = {
+    "name": schema.Field(schema.text, "display name (default output files are named after it)"),
+    "robot": schema.Field(schema.text, "registry name of the robot"),
+    "objective": schema.Field(schema.choice(OBJECTIVES), "baseline or feasibility"),
+    "fix_initial_configuration": schema.Field(schema.boolean, "pin q_1 to the initial configuration"),
+    "duration_s": schema.Field(schema.positive, "horizon [s]"),
+    "rate_hz": schema.Field(schema.positive, "knots per second [Hz]"),
+    "friction_coefficient": schema.Field(schema.positive, "mu of the ground"),
+    "swing_height_m": schema.Field(schema.nonnegative, "minimum swing foot height at mid-swing [m]"),
+    "foot_box_m": schema.Field(schema.nonnegative, "foot location box half-width [m] (0: feet as given)"),
+    "preset": schema.Field(schema.text, "start from this preset (files only)"),
+    "params": schema.Field(schema.mapping, "the preset's parameters"),
+    "ground": schema.Field(schema.sub_table(GROUND_FIELDS), "[ground]"),
+    "base": schema.Field(schema.sub_table(BASE_FIELDS), "[base]"),
+    "stance": schema.Field(schema.foot_map(schema.list_of(schema.interval)), "per foot, stance intervals [s]"),
+    "foot_positions": schema.Field(schema.foot_map(schema.list_of(schema.vector3)),
+                                   "per foot, positions of its later stance phases [m, world]"),
+    "foot_offsets": schema.Field(schema.foot_map(schema.list_of(schema.vector3)),
+                                 "per foot, displacements of its later stance phases [m, world]"),
+    "hand": schema.Field(schema.sub_table(HAND_FIELDS), "[hand]"),
+}
+
+#: Fields of a task file, and of the text :func:`task_to_text` writes.
+KNOWN_FIELDS = frozenset(TASK_FIELDS)
 
 
 def task_from_dict(data: Mapping[str, Any]) -> Task:
     """Build a task from a parsed TOML/YAML mapping; a ``preset`` key starts from a preset
-    (called with ``params``), other fields override it."""
-    data = dict(data)
-    for key in data:
-        if key not in KNOWN_FIELDS:
-            raise TaskError(key, f"unknown field; known fields are: {', '.join(sorted(KNOWN_FIELDS))}")
+    (called with ``params``), other fields override it. Every key, type and range is checked
+    (:mod:`.schema`); errors are :class:`TaskError` naming the field."""
+    d = schema.read_table(data, "", TASK_FIELDS)
     kwargs: dict[str, Any] = {}
-    if "preset" in data:
-        base = preset_task(str(data["preset"]), **dict(data.get("params", {})))
+    if "preset" in d:
+        base = preset_task(d["preset"], **d.get("params", {}))
     else:
-        if "name" not in data:
+        if "name" not in d:
             raise TaskError("name", "is required (or give a 'preset')")
-        base = Task(name=str(data["name"]))
-        if "params" in data:
-            kwargs["params"] = dict(data["params"])
-    for key in ("duration_s", "rate_hz", "friction_coefficient"):
-        if key in data:
-            kwargs[key] = _number(data[key], key, positive=True)
-    for key in ("swing_height_m", "foot_box_m"):
-        if key in data:
-            kwargs[key] = _number(data[key], key, nonnegative=True)
-    for key in ("name", "robot", "objective"):
-        if key in data:
-            kwargs[key] = str(data[key])
-    if "fix_initial_configuration" in data:
-        kwargs["fix_initial_configuration"] = bool(data["fix_initial_configuration"])
-    if "ground" in data:
-        kwargs["ground_normal"] = _unit(data["ground"].get("normal", [0, 0, 1]), "ground.normal")
-    if "stance" in data:
-        stance = {}
-        for foot, intervals in dict(data["stance"]).items():
-            try:
-                stance[foot] = [(float(a), float(b)) for a, b in intervals]
-            except (TypeError, ValueError):
-                raise TaskError(f"stance.{foot}", "must be a list of [t0, t1] pairs") from None
-            for a, b in stance[foot]:
-                if not (math.isfinite(a) and math.isfinite(b)) or b < a:
-                    raise TaskError(f"stance.{foot}", f"interval [{a}, {b}] is not increasing/finite")
-        kwargs["stance"] = stance
-    for table in ("foot_positions", "foot_offsets"):
-        if table in data:
-            kwargs[table] = _steps(data[table], table)
-    if "base" in data:
-        base_d = dict(data["base"])
-        if "position" in base_d:  # nan: the robot's nominal value
-            kwargs["base_position"] = _vector(base_d["position"], "base.position", allow_nan=True)
-        if "yaw_deg" in base_d:
-            kwargs["base_yaw_deg"] = _number(base_d["yaw_deg"], "base.yaw_deg")
-    if "hand" in data:
-        hand = dict(data["hand"])
-        if "force" in hand:
-            kwargs["hand_force"] = _vector(hand["force"], "hand.force")
-        if "segments" in hand:
-            kwargs["hand_segments"] = tuple(
-                _segment_from_dict(s, f"hand.segments[{i}]") for i, s in enumerate(hand["segments"])
-            )
+        base = Task(name=d["name"])
+        if "params" in d:
+            kwargs["params"] = d["params"]
+    for key in ("name", "robot", "objective", "fix_initial_configuration", "duration_s", "rate_hz",
+                "friction_coefficient", "swing_height_m", "foot_box_m", "stance", "foot_positions", "foot_offsets"):
+        if key in d:
+            kwargs[key] = d[key]
+    if "ground" in d and "normal" in d["ground"]:
+        kwargs["ground_normal"] = d["ground"]["normal"]
+    renamed = {("base", "position"): "base_position", ("base", "yaw_deg"): "base_yaw_deg", ("hand", "force"): "hand_force"}
+    for (table, key), name in renamed.items():
+        if key in d.get(table, {}):
+            kwargs[name] = d[table][key]
+    if "segments" in d.get("hand", {}):
+        kwargs["hand_segments"] = tuple(
+            _segment_from_dict(s, f"hand.segments[{i}]") for i, s in enumerate(d["hand"]["segments"])
+        )
     return replace(base, **kwargs).validate()
 
 
-def _rotation(value: Any, where: str) -> np.ndarray:
-    rot = np.asarray(value, dtype=float)
-    if rot.shape != (3, 3) or not np.allclose(rot @ rot.T, np.eye(3), atol=1e-6):
-        raise TaskError(where, "must be a 3x3 rotation matrix")
-    return rot
-
-
-def _segment_from_dict(d: Mapping[str, Any], where: str) -> HandSegment:
-    d = dict(d)
-    kind = d.get("kind")
-    if kind not in SEGMENT_KINDS:
-        raise TaskError(f"{where}.kind", f"must be one of {SEGMENT_KINDS}, got {kind!r}")
+def _segment_from_dict(raw: Mapping[str, Any], where: str) -> HandSegment:
+    """One ``[[hand.segments]]`` table: known keys only, each used by the segment's kind or
+    orientation, the required ones present."""
+    if "kind" not in raw:
+        raise TaskError(f"{where}.kind", f"is required (one of {', '.join(SEGMENT_KINDS)})")
+    d = schema.read_table(raw, where, SEGMENT_FIELDS, table="[[hand.segments]]")
+    kind, mode = d["kind"], d.get("orientation", "free")
     if "t_start" not in d or "t_end" not in d:
         raise TaskError(where, "needs t_start and t_end")
-    kw: dict[str, Any] = dict(
-        kind=kind,
-        t_start=_number(d["t_start"], f"{where}.t_start", nonnegative=True),
-        t_end=_number(d["t_end"], f"{where}.t_end", nonnegative=True),
-    )
-    need = {"line": ("start", "end"), "arc": ("start", "center", "axis", "sweep_deg"), "waypoints": ("positions", "times")}
-    for key in need.get(kind, ()):
+    used = {"kind", "t_start", "t_end", "orientation", *KIND_FIELDS[kind], *ORIENTATION_FIELDS[mode]}
+    for key in d:
+        if key not in used:
+            raise TaskError(f"{where}.{key}", f"has no effect on a '{kind}' segment with orientation '{mode}' "
+                            f"(its keys: {', '.join(sorted(used))})")
+    for key in KIND_REQUIRED[kind] + ORIENTATION_REQUIRED[mode]:
         if key not in d:
-            raise TaskError(f"{where}.{key}", f"is required for a '{kind}' segment")
-    for key in ("position", "start", "end", "center"):
-        if key in d:
-            kw[key] = _vector(d[key], f"{where}.{key}")
-    if "axis" in d:
-        kw["axis"] = _unit(d["axis"], f"{where}.axis")
-    if "sweep_deg" in d:
-        kw["sweep_deg"] = _number(d["sweep_deg"], f"{where}.sweep_deg")
+            raise TaskError(f"{where}.{key}", f"is required for a '{kind}' segment with orientation '{mode}'")
+    kw = {k: v for k, v in d.items() if k not in ("positions", "times")}
     if kind == "waypoints":  # nan components: the hand's initial position
-        pts = np.array([_vector(p, f"{where}.positions", allow_nan=True) for p in d["positions"]])
-        times = np.array([_number(t, f"{where}.times") for t in d["times"]])
-        if len(pts) != len(times) or len(pts) < 2 or np.any(np.diff(times) <= 0):
-            raise TaskError(f"{where}.times", "needs >= 2 increasing times, one per position")
-        kw["positions"], kw["times"] = pts, times
-    mode = d.get("orientation", "free")
-    if mode not in ORIENTATION_MODES:
-        raise TaskError(f"{where}.orientation", f"must be one of {ORIENTATION_MODES}, got {mode!r}")
-    kw["orientation"] = mode
-    if "rotation" in d:
-        kw["rotation"] = _rotation(d["rotation"], f"{where}.rotation")
-    if mode in ("fixed", "follow"):
-        if "rotation" not in d:
-            raise TaskError(f"{where}.rotation", f"is required for orientation '{mode}'")
-        if mode == "follow" and kind != "arc":
-            raise TaskError(f"{where}.orientation", "'follow' needs an 'arc' segment")
-    if mode == "axis" or "hand_axis" in d:
-        kw["hand_axis"] = _unit(d.get("hand_axis", [1, 0, 0]), f"{where}.hand_axis")
-    if mode == "axis" and "direction" not in d:
-        raise TaskError(f"{where}.direction", "is required for orientation 'axis'")
-    if "direction" in d:
-        kw["direction"] = _unit(d["direction"], f"{where}.direction")
+        kw["positions"], kw["times"] = np.array(d["positions"]), np.array(d["times"])
+    if mode == "axis" and "hand_axis" not in d:
+        kw["hand_axis"] = schema.unit([1.0, 0.0, 0.0], f"{where}.hand_axis")
     return HandSegment(**kw)
 
 
@@ -237,7 +224,7 @@ def _toml_loads(text: str, source: str) -> dict[str, Any]:
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
-        raise TaskError("file", f"{source} is not valid TOML: {exc}") from None
+        raise TaskError("file", f"{source} is not valid TOML: {' '.join(str(exc).split())}") from None
 
 
 def task_from_text(text: str, source: str = "the task text") -> Task:
@@ -245,6 +232,22 @@ def task_from_text(text: str, source: str = "the task text") -> Task:
     task text of an older trajectory file); raises :class:`TaskError` naming the field."""
     clean = _LEGACY_NUMPY_SCALAR.sub(lambda m: m.group(1) if m.group(1) is not None else m.group(2).lower(), text)
     return task_from_dict(_toml_loads(clean, source))
+
+
+def _read_text(path: Path) -> str:
+    """The text of a task file: UTF-8 without NUL bytes (a binary file is an error, not a
+    traceback)."""
+    try:
+        raw = path.read_bytes()
+    except OSError as exc:
+        raise TaskError("file", f"cannot read {path}: {exc.strerror or exc}") from None
+    if b"\0" in raw:
+        raise TaskError("file", f"{path.name} is a binary file (it contains NUL bytes), not a task text")
+    try:
+        return raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise TaskError("file", f"{path.name} is not UTF-8 text (byte 0x{raw[exc.start]:02x} at offset "
+                        f"{exc.start})") from None
 
 
 def load_task(path: str | Path) -> Task:
@@ -255,15 +258,28 @@ def load_task(path: str | Path) -> Task:
     p = Path(path_s)
     if not p.is_file():
         raise TaskError("file", f"task file not found: {p}")
-    text = p.read_text()
+    text = _read_text(p)
     if p.suffix == ".toml":
-        return task_from_text(text, p.name)
+        return _robot_file_beside(task_from_text(text, p.name), p)
     try:
         import yaml
     except ModuleNotFoundError:
         raise TaskError("file", "reading YAML needs PyYAML (`pip install pyyaml`); use TOML") from None
-    data = yaml.safe_load(text)
+    try:
+        data = yaml.safe_load(text)  # safe: a !!python tag is an error, never a call
+    except yaml.YAMLError as exc:
+        raise TaskError("file", f"{p.name} is not valid YAML (or uses a tag other than YAML's own): "
+                        f"{' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
         raise TaskError("file", f"{p.name} must contain a table of fields")
-    return task_from_dict(data)
+    return _robot_file_beside(task_from_dict(data), p)
+
+
+def _robot_file_beside(task: Task, path: Path) -> Task:
+    """``task`` with a relative robot file (``robot = "my_robot.toml"``) taken relative to the
+    task file's folder ``path.parent``."""
+    robot = Path(task.robot)
+    if task.robot.endswith(".toml") and not robot.is_absolute():
+        return replace(task, robot=str((path.parent / robot).resolve()))
+    return task
 

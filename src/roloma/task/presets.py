@@ -10,13 +10,16 @@ fills in.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import inspect
+from collections.abc import Callable, Mapping
+from typing import Any
 
 import numpy as np
 
 from ..errors import TaskError
+from . import schema
 from .gait import CRAWL_ORDER, crawl_offsets
-from .spec import HandSegment, Task
+from .spec import OBJECTIVES, HandSegment, Task
 
 
 def wheel(
@@ -187,14 +190,60 @@ PRESETS: dict[str, Callable[..., Task]] = {
 }
 
 
-def preset_task(name: str, **params) -> Task:
+#: The hand orientation modes of the arc presets (``fixed`` would need a rotation they do not take).
+ARC_ORIENTATIONS = ("free", "follow", "axis")
+
+#: The checks of preset parameters, by name: one definition per parameter across the presets.
+#: A parameter not listed is checked by the type of its default (number, vector of its length,
+#: string, boolean).
+PARAMETER_CHECKS: dict[str, schema.Reader] = {
+    **dict.fromkeys(("radius_m", "length_m", "duration_s", "rate_hz", "pull_m", "step_length_m", "swing_s",
+                     "reach_s", "lift_end_s"), schema.positive),
+    **dict.fromkeys(("walk_back_m", "shift_s", "start_s", "end_s", "swing_height_m", "foot_box_m", "rope_force_n",
+                     "lift_start_s"), schema.nonnegative),
+    "orientation": schema.choice(ARC_ORIENTATIONS),
+    "objective": schema.choice(OBJECTIVES),
+    "robot": schema.text,
+    "foot": schema.text,
+}
+
+
+def preset_parameters(name: str) -> dict[str, Any]:
+    """The parameters of preset ``name`` and their defaults."""
+    return {p.name: p.default for p in inspect.signature(PRESETS[name]).parameters.values()}
+
+
+def check_preset_params(name: str, params: Mapping[str, Any], where: str = "params") -> dict[str, Any]:
+    """``params`` of preset ``name`` checked (names, types, ranges) and ready to pass to it; a
+    misspelt name lists the valid ones with the close matches."""
+    defaults = preset_parameters(name)
+    out: dict[str, Any] = {}
+    for key, value in schema.mapping(params, where).items():
+        if key not in defaults:
+            raise schema.unknown_name(f"{where}.{key}", key, defaults, "parameter", f"preset {name!r}")
+        out[key] = _check_parameter(value, f"{where}.{key}", PARAMETER_CHECKS.get(key), defaults[key])
+    return out
+
+
+def _check_parameter(value: Any, where: str, check: schema.Reader | None, default: Any) -> Any:
+    if check is not None:
+        check(value, where)
+        return value
+    if isinstance(default, bool):
+        return schema.boolean(value, where)
+    if isinstance(default, tuple):
+        return tuple(float(x) for x in schema.vector(value, where, size=len(default)))
+    if isinstance(default, str):
+        return schema.text(value, where)
+    schema.number(value, where)
+    return value
+
+
+def preset_task(name: str, **params: Any) -> Task:
     """A preset by name; unknown names list the known ones; bad parameters name the field."""
-    if name not in PRESETS:
-        raise TaskError("preset", f"unknown preset {name!r}; known presets: {', '.join(sorted(PRESETS))}")
-    try:
-        return PRESETS[name](**params)
-    except TypeError as exc:
-        raise TaskError(f"params", f"preset {name!r}: {exc}") from None
+    if not isinstance(name, str) or name not in PRESETS:
+        raise schema.unknown_name("preset", name, PRESETS, "preset", "the presets")
+    return PRESETS[name](**check_preset_params(name, params))
 
 
 # ------------------------------------------------------------------ loco-manipulation

@@ -35,54 +35,39 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FrameNotFound, TaskError
+from . import schema
+from .schema import UNIT_NORM_TOL  # noqa: F401 - re-exported
 
 OBJECTIVES = ("baseline", "feasibility")
 SEGMENT_KINDS = ("hold", "line", "arc", "waypoints")
 ORIENTATION_MODES = ("free", "fixed", "follow", "axis")
 
-
-#: Vectors whose norm is this close to 1 are taken as unit vectors as they are (so that a unit
-#: vector written out and read back is bit-for-bit the same).
-UNIT_NORM_TOL = 4.0 * np.finfo(float).eps
-
-
-def _vector(value: Any, name: str, size: int = 3, allow_nan: bool = False) -> NDArray[np.float64]:
-    """``value`` as a float vector of ``size`` finite components (NaN too with ``allow_nan``:
-    a placeholder the robot fills in)."""
-    try:
-        arr = np.asarray(value, dtype=float).reshape(-1)
-    except (TypeError, ValueError):
-        raise TaskError(name, f"must be a list of {size} numbers, got {value!r}") from None
-    if arr.shape != (size,):
-        raise TaskError(name, f"must have {size} components, got {arr.size}")
-    bad = ~np.isfinite(arr) & ~(np.isnan(arr) if allow_nan else False)
-    if np.any(bad):
-        raise TaskError(name, f"must be finite, got {arr.tolist()}")
-    return arr
+#: The :class:`HandSegment` fields each kind of segment uses, and those it needs (a ``hold``
+#: without ``position`` stays where the previous segment ended).
+KIND_FIELDS: dict[str, tuple[str, ...]] = {
+    "hold": ("position",), "line": ("start", "end"), "arc": ("start", "center", "axis", "sweep_deg"),
+    "waypoints": ("positions", "times"),
+}
+KIND_REQUIRED: dict[str, tuple[str, ...]] = {**KIND_FIELDS, "hold": ()}
+#: The fields each orientation mode uses, and those it needs (``hand_axis`` defaults to the
+#: hand's x axis).
+ORIENTATION_FIELDS: dict[str, tuple[str, ...]] = {
+    "free": (), "fixed": ("rotation",), "follow": ("rotation",), "axis": ("hand_axis", "direction"),
+}
+ORIENTATION_REQUIRED: dict[str, tuple[str, ...]] = {**ORIENTATION_FIELDS, "axis": ("direction",)}
 
 
-def _unit(value: Any, name: str) -> NDArray[np.float64]:
-    """``value`` scaled to unit length (kept as it is if already unit to :data:`UNIT_NORM_TOL`)."""
-    arr = _vector(value, name)
-    norm = float(np.linalg.norm(arr))
-    if norm < 1e-9:
-        raise TaskError(name, "must be a non-zero vector")
-    if abs(norm - 1.0) <= UNIT_NORM_TOL:
-        return arr
-    return arr / norm
+#: A stance interval or waypoint time may lie this far [s] outside its horizon or segment
+#: (rounding of times written as decimals).
+TIME_TOL_S = 1e-9
 
 
 def _number(value: Any, name: str, positive: bool = False, nonnegative: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TaskError(name, f"must be a number, got {value!r}")
-    x = float(value)
-    if not math.isfinite(x):
-        raise TaskError(name, f"must be finite, got {x}")
-    if positive and x <= 0:
-        raise TaskError(name, f"must be positive, got {x}")
-    if nonnegative and x < 0:
-        raise TaskError(name, f"must be non-negative, got {x}")
-    return x
+    return schema.number(value, name, positive=positive, nonnegative=nonnegative)
+
+
+_vector = schema.vector
+_unit = schema.unit
 
 
 def min_jerk(s: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -268,12 +253,24 @@ class Task:
 
     def validate(self, feet: Sequence[str] | None = None) -> Task:
         """Check values that do not need the robot; with ``feet``, also the schedule."""
+        schema.text(self.name, "name")
+        schema.text(self.robot, "robot")
+        schema.boolean(self.fix_initial_configuration, "fix_initial_configuration")
         _number(self.duration_s, "duration_s", positive=True)
         _number(self.rate_hz, "rate_hz", positive=True)
         if self.n_knots < 3:
             raise TaskError("rate_hz", f"gives {self.n_knots} knots over {self.duration_s} s; need >= 3")
         _number(self.friction_coefficient, "friction_coefficient", positive=True)
         _number(self.foot_box_m, "foot_box_m", nonnegative=True)
+        _number(self.swing_height_m, "swing_height_m", nonnegative=True)
+        _number(self.base_yaw_deg, "base.yaw_deg")
+        schema.upward_unit(self.ground_normal, "ground.normal")
+        _vector(self.hand_force, "hand.force")
+        if self.base_position is not None:
+            _vector(self.base_position, "base.position", allow_nan=True)
+        self._check_stance()
+        for i, seg in enumerate(self.hand_segments):
+            _check_segment(seg, f"hand.segments[{i}]")
         if self.foot_box_m > 0 and not np.allclose(self.ground_normal, [0.0, 0.0, 1.0]):
             raise TaskError("foot_box_m", "foot location optimization needs flat ground (ground.normal = [0, 0, 1])")
         if self.objective not in OBJECTIVES:
@@ -308,6 +305,46 @@ class Task:
                         f"(positions are for the phases after the first)",
                     )
         return self
+
+
+    def _check_stance(self) -> None:
+        """Stance intervals lie inside the horizon, and each listed foot stands at some knot."""
+        for foot, intervals in self.stance.items():
+            where = f"stance.{foot}"
+            for t0, t1 in intervals:
+                _number(t0, where), _number(t1, where)
+                if t1 < t0:
+                    raise TaskError(where, f"interval [{t0}, {t1}] is not increasing")
+                if t0 < -TIME_TOL_S or t1 > self.duration_s + TIME_TOL_S:
+                    raise TaskError(where, f"interval [{t0}, {t1}] s is outside the horizon [0, {self.duration_s}] s")
+            if not self.stance_schedule([foot]).any():
+                raise TaskError(where, "the foot is never in stance (no knot lies in its intervals); every foot "
+                                "must be on the ground at some knot")
+
+
+def _check_segment(seg: HandSegment, where: str) -> None:
+    """The segment's kind and orientation are known, the fields they need are given, and
+    waypoint times are increasing and inside the segment."""
+    schema.choice(SEGMENT_KINDS)(seg.kind, f"{where}.kind")
+    schema.choice(ORIENTATION_MODES)(seg.orientation, f"{where}.orientation")
+    _number(seg.t_start, f"{where}.t_start", nonnegative=True)
+    _number(seg.t_end, f"{where}.t_end", nonnegative=True)
+    _number(seg.sweep_deg, f"{where}.sweep_deg")
+    needed = [k for k in KIND_REQUIRED[seg.kind] + ORIENTATION_REQUIRED[seg.orientation] if k != "sweep_deg"]
+    for key in needed:
+        if getattr(seg, key) is None:
+            raise TaskError(f"{where}.{key}", f"is required for a '{seg.kind}' segment with orientation "
+                            f"'{seg.orientation}'")
+    if seg.orientation == "follow" and seg.kind != "arc":
+        raise TaskError(f"{where}.orientation", "'follow' needs an 'arc' segment")
+    if seg.kind == "waypoints":
+        times = np.asarray(seg.times, dtype=float)
+        if times.ndim != 1 or len(times) < 2 or np.shape(seg.positions) != (len(times), 3) \
+                or not np.all(np.isfinite(times)) or np.any(np.diff(times) <= 0):
+            raise TaskError(f"{where}.times", "needs >= 2 increasing times, one per position")
+        if times[0] < seg.t_start - TIME_TOL_S or times[-1] > seg.t_end + TIME_TOL_S:
+            raise TaskError(f"{where}.times", f"[{times[0]}, ..., {times[-1]}] s are outside the segment "
+                            f"[{seg.t_start}, {seg.t_end}] s")
 
 
 def _retimed(seg: HandSegment, t_start: float, t_end: float) -> HandSegment:
