@@ -1,4 +1,4 @@
-"""CasADi kinematics and dynamics vs Pinocchio, on many random states, for both robots.
+"""CasADi kinematics and dynamics vs Pinocchio, on many random states, for the registry robots.
 
 Every comparison is a helper ``_*_error(case, model)`` that evaluates the CasADi functions
 (built once per robot from ``robot.model``) and Pinocchio on ``model``. The main tests pass
@@ -17,7 +17,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
-from roloma.robot import Robot
+from roloma.robot import Robot, load_robot
 from roloma.symbolic import SymbolicDynamics
 
 N_STATES = 30
@@ -27,6 +27,7 @@ TOL = 1e-9
 EXTRA_FRAMES = {
     "anymal_kinova": ("LF_KFE", "j2s6s200_link_3", "base", "imu_link"),
     "b1_z1": ("FL_calf_joint", "link03", "trunk", "gripperMover"),
+    "go2": ("FL_calf_joint", "RR_thigh", "FL_calf_rotor", "RL_foot_joint"),  # hand: the base
 }
 
 
@@ -78,9 +79,9 @@ def _full_jacobian(fun: ca.Function) -> ca.Function:
     return ca.Function(f"{fun.name()}_jac", ins, [ca.densify(ca.jacobian(out, x))])
 
 
-@pytest.fixture(scope="module", params=["anymal_kinova", "b1_z1"])
+@pytest.fixture(scope="module", params=["anymal_kinova", "b1_z1", "go2"])
 def case(request: pytest.FixtureRequest, robots: dict[str, Robot]) -> Case:
-    robot = robots[request.param]
+    robot = robots[request.param] if request.param in robots else load_robot(request.param)
     sym = SymbolicDynamics(robot)
     force_frames = (*robot.feet, robot.hand)
     frames = (*force_frames, *EXTRA_FRAMES[robot.name])
@@ -298,7 +299,7 @@ def _flipped_axis(model: pin.Model, joint_name: str) -> pin.Model:
 
 
 #: A knee joint of each robot (revolute about a coordinate axis) to break in the copies.
-KNEE = {"anymal_kinova": "LF_KFE", "b1_z1": "FL_calf_joint"}
+KNEE = {"anymal_kinova": "LF_KFE", "b1_z1": "FL_calf_joint", "go2": "FL_calf_joint"}
 
 
 @pytest.fixture(scope="module")

@@ -68,3 +68,13 @@ class MissingExtra(RolomaError):
 class ProblemError(RolomaError):
     """An NLP was built or addressed inconsistently (a block added twice, an unknown variable
     component, indices out of order, an unknown objective)."""
+
+
+class RobotFileError(RolomaError):
+    """A robot file is invalid; the message names the file and the field."""
+
+    def __init__(self, source: str, field: str, problem: str) -> None:
+        self.source = source
+        self.field = field
+        self.problem = problem
+        super().__init__(f"robot file {source}: {field!r} {problem}")

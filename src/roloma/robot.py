@@ -10,6 +10,7 @@ Conventions (stated once for the package, see :mod:`roloma.layout`):
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -19,7 +20,7 @@ from numpy.typing import NDArray
 
 from .errors import FrameNotFound, JointNotFound, RolomaError, UnsupportedJoint
 from .layout import ConfigLayout
-from .robots import DEFAULT_ROBOT, describe, example_robot_data_dir
+from .robots import DEFAULT_ROBOT, RobotDescription, robot_description
 
 #: Pinocchio joint models the symbolic dynamics can represent (besides the free-flyer root).
 SUPPORTED_JOINTS = (
@@ -36,18 +37,21 @@ SUPPORTED_JOINTS = (
 
 @dataclass
 class Robot:
-    """A legged robot with point feet and one hand.
+    """A legged robot with point feet and one hand (the base link for a robot without an arm).
 
     Attributes:
         name: Registry name or the URDF's stem.
-        model: Pinocchio model with a free-flyer root joint.
+        model: Pinocchio model with a free-flyer root joint (locked joints removed).
         feet: Foot frame names (point contacts), in a fixed order.
-        hand: Hand frame name.
+        hand: Hand frame name: the first end effector, or the base link if there is none.
         urdf_path: The URDF file the model came from.
         q_nominal: Nominal standing configuration in roloma's layout (MRP base), feet on z = 0.
         q_lower, q_upper: Joint position limits [rad or m], shape (n_j,).
         v_max: Joint speed limits [rad/s or m/s], shape (n_j,).
         tau_max: Joint torque limits [N m or N], shape (n_j,); lower limits are ``-tau_max``.
+        end_effectors: The frames that manipulate (the hand first); empty without an arm.
+        locked_joints: Joints of the URDF removed from the model, with their values [rad or m].
+        source: How to load the robot again (:func:`load_robot`): registry name or robot file.
     """
 
     name: str
@@ -61,6 +65,9 @@ class Robot:
     v_max: NDArray[np.float64] = field(repr=False)
     tau_max: NDArray[np.float64] = field(repr=False)
     layout: ConfigLayout = field(repr=False)
+    end_effectors: tuple[str, ...] = ()
+    locked_joints: tuple[tuple[str, float], ...] = ()
+    source: str = ""
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -68,32 +75,36 @@ class Robot:
         cls,
         urdf_path: str | Path,
         feet: tuple[str, ...] | list[str],
-        hand: str,
+        hand: str | None = None,
         srdf_path: str | Path | None = None,
         nominal_state: str | None = None,
         name: str | None = None,
+        *,
+        end_effectors: tuple[str, ...] | list[str] = (),
+        nominal_joints: Mapping[str, float] | None = None,
+        locked_joints: Mapping[str, float] | None = None,
+        source: str | None = None,
     ) -> Robot:
         """Build a robot from any URDF with a floating base.
 
         Args:
             urdf_path: URDF file; a free-flyer root joint is added.
             feet: Names of the foot frames (point contacts).
-            hand: Name of the hand frame.
+            hand: Name of the hand frame (default: the first of ``end_effectors``, else the
+                base link: a robot without an arm, whose SUF is the body's).
             srdf_path: Optional SRDF with the nominal ``group_state``.
             nominal_state: Name of that group state (required with ``srdf_path``).
             name: Display name (default: the URDF's stem).
+            end_effectors: Frames that manipulate (``hand`` is put first if not among them).
+            nominal_joints: Joint values [rad or m] of the nominal pose, over the SRDF state's.
+            locked_joints: Joints to remove from the model, fixed at these values [rad or m]
+                (grippers, fingers, a head); their frames stay, on the parent body.
+            source: What :func:`load_robot` takes to build this robot again (default: the name).
         """
         urdf_path = Path(urdf_path)
         if not urdf_path.is_file():
             raise RolomaError(f"URDF file not found: {urdf_path}")
         model = pin.buildModelFromUrdf(str(urdf_path), pin.JointModelFreeFlyer())
-        _check_joints(model)
-        frames = [f.name for f in model.frames]
-        for frame in (*feet, hand):
-            if frame not in frames:
-                raise FrameNotFound(frame, frames)
-        if len(set(feet)) != len(feet) or not feet:
-            raise RolomaError(f"feet must be distinct frame names, got {list(feet)}")
         q_pin = pin.neutral(model)
         if srdf_path is not None:
             if nominal_state is None:
@@ -105,6 +116,21 @@ class Robot:
                     f"{', '.join(sorted(entry.key() for entry in model.referenceConfigurations))}"
                 )
             q_pin = np.array(model.referenceConfigurations[nominal_state], dtype=float)
+        for joint, value in {**(nominal_joints or {}), **(locked_joints or {})}.items():
+            q_pin[_scalar_joint_q_index(model, joint)] = value
+        if locked_joints:
+            model, q_pin = _reduced(model, q_pin, tuple(locked_joints))
+        _check_joints(model)
+        frames = [f.name for f in model.frames]
+        end_effectors = tuple(end_effectors)
+        if hand is not None and hand not in end_effectors:
+            end_effectors = (hand, *end_effectors)
+        hand = end_effectors[0] if end_effectors else _base_frame(model)
+        for frame in (*feet, *end_effectors):
+            if frame not in frames:
+                raise FrameNotFound(frame, frames)
+        if len(set(feet)) != len(feet) or not feet:
+            raise RolomaError(f"feet must be distinct frame names, got {list(feet)}")
         layout = ConfigLayout(n_joints=model.nv - 6)
         # Limits of the actuated joints in model order (all joints after the root are 1-DoF).
         q_lower = np.array(model.lowerPositionLimit[7:], dtype=float)
@@ -123,9 +149,27 @@ class Robot:
             v_max=v_max,
             tau_max=tau_max,
             layout=layout,
+            end_effectors=end_effectors,
+            locked_joints=tuple((j, float(x)) for j, x in (locked_joints or {}).items()),
+            source=source or name or urdf_path.stem,
         )
         robot.q_nominal = robot._feet_on_ground(robot.q_nominal)
         return robot
+
+    @classmethod
+    def from_description(cls, desc: RobotDescription) -> Robot:
+        """The robot a registry entry or robot file describes (:mod:`roloma.robots`)."""
+        return cls.from_urdf(
+            desc.urdf,
+            feet=desc.feet,
+            srdf_path=desc.srdf,
+            nominal_state=desc.nominal_state,
+            name=desc.name,
+            end_effectors=desc.end_effectors,
+            nominal_joints=dict(desc.nominal_joints),
+            locked_joints=dict(desc.locked_joints),
+            source=desc.source or desc.name,
+        )
 
     # ------------------------------------------------------------------ naming
     @property
@@ -202,7 +246,7 @@ class Robot:
             f"nq = {self.nq} (MRP base), mass = {self.mass_kg:.3f} kg",
             f"  URDF: {self.urdf_path.name}",
             f"  feet: {', '.join(self.feet)}",
-            f"  hand: {self.hand}",
+            f"  hand: {self.hand}" + ("" if self.end_effectors else " (no arm: the base link)"),
             f"  {'joint':<20} {'q_min [rad]':>12} {'q_max [rad]':>12} {'|v| max [rad/s]':>16} "
             f"{'|tau| max [N m]':>16} {'q_nominal':>10}",
         ]
@@ -212,6 +256,8 @@ class Robot:
                 f"  {name:<20} {self.q_lower[i]:>12.3f} {self.q_upper[i]:>12.3f} "
                 f"{self.v_max[i]:>16.3f} {self.tau_max[i]:>16.1f} {qj[i]:>10.3f}"
             )
+        for joint, value in self.locked_joints:
+            lines.append(f"  locked: {joint} = {value:.3f}")
         base = self.q_nominal[self.layout.base_position]
         lines.append(f"  nominal base position [m]: {np.array2string(base, precision=4)}")
         return "\n".join(lines)
@@ -229,15 +275,53 @@ def _check_joints(model: pin.Model) -> None:
             )
 
 
-def load_robot(name: str = DEFAULT_ROBOT) -> Robot:
-    """Load a robot of the registry (:data:`roloma.robots.ROBOTS`) by name."""
-    desc = describe(name)
-    root = example_robot_data_dir()
-    return Robot.from_urdf(
-        root / desc.urdf,
-        feet=desc.feet,
-        hand=desc.hand,
-        srdf_path=root / desc.srdf if desc.srdf else None,
-        nominal_state=desc.nominal_state,
-        name=desc.name,
-    )
+def _scalar_joint_q_index(model: pin.Model, joint: str) -> int:
+    """Index in Pinocchio's ``q`` of the 1-DoF joint ``joint``; an unknown name lists the
+    joints of the model."""
+    names = [model.names[j] for j in range(2, model.njoints)]
+    if joint not in names:
+        raise JointNotFound(joint, names)
+    jmodel = model.joints[model.getJointId(joint)]
+    if jmodel.nq != 1:
+        raise UnsupportedJoint(f"joint {joint!r} has {jmodel.nq} position coordinates; only 1-DoF joints take a value")
+    return int(jmodel.idx_q)
+
+
+def _reduced(model: pin.Model, q_pin: NDArray[np.float64], locked: tuple[str, ...]) -> tuple[pin.Model, NDArray[np.float64]]:
+    """``model`` without the ``locked`` joints (fixed at their values in ``q_pin``) and the
+    configuration of the others."""
+    keep = [model.names[j] for j in range(1, model.njoints) if model.names[j] not in locked]
+    reduced = pin.buildReducedModel(model, [model.getJointId(j) for j in locked], q_pin)
+    q_out = pin.neutral(reduced)
+    for name in keep:
+        src, dst = model.joints[model.getJointId(name)], reduced.joints[reduced.getJointId(name)]
+        q_out[dst.idx_q:dst.idx_q + dst.nq] = q_pin[src.idx_q:src.idx_q + src.nq]
+    return reduced, q_out
+
+
+def _base_frame(model: pin.Model) -> str:
+    """The body frame of the free-flyer (the URDF's root link)."""
+    for frame in model.frames:
+        if frame.parentJoint == 1 and frame.type == pin.FrameType.BODY:
+            return frame.name
+    raise RolomaError("the model has no body on its free-flyer joint")
+
+
+def load_robot(name: str | Path = DEFAULT_ROBOT) -> Robot:
+    """Load a robot by registry name (:data:`roloma.robots.ROBOTS`) or from a robot file
+    (a path ending with ``.toml``; format: :mod:`roloma.robots`)."""
+    return Robot.from_description(robot_description(name))
+
+
+def registry_table() -> str:
+    """The registry's robots as a Markdown table: mass [kg], joints, contacts, hand, summary."""
+    from .robots import ROBOTS
+
+    lines = ["| robot | mass [kg] | joints | contacts | hand (SUF frame) | description |",
+             "|---|---|---|---|---|---|"]
+    for name in sorted(ROBOTS):
+        robot = load_robot(name)
+        hand = f"`{robot.hand}`" + ("" if robot.end_effectors else " (base link: no arm)")
+        lines.append(f"| `{name}` | {robot.mass_kg:.1f} | {robot.n_joints} | {len(robot.feet)} points | "
+                     f"{hand} | {ROBOTS[name].summary} |")
+    return "\n".join(lines)

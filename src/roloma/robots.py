@@ -1,70 +1,94 @@
-"""Registry of the robots roloma knows by name, with their files located in installed packages.
+"""The robots roloma knows by name, and the robot file that describes any robot without code.
 
-The URDFs come from the ``example-robot-data`` wheel, whose Python loader is not shipped in
-the wheel: the files are found through the installed distribution's file list.
+A robot file is TOML (the registry's own robots are such files, shipped in
+``roloma/robot_files/``)::
+
+    name = "go1"                                    # display name (default: the file's stem)
+    summary = "Unitree Go1"                         # one line for listings
+    urdf = "package://go1_description/urdf/go1.urdf"
+    srdf = "package://go1_description/srdf/go1.srdf"   # optional: the nominal group_state
+    nominal_state = "standing"                      # required with srdf
+    feet = ["FL_foot", "RL_foot", "FR_foot", "RR_foot"]  # point-contact frames, in order
+    end_effectors = ["gripper"]                     # the first is the hand; [] (default): the
+                                                    # base link, for robots without an arm
+    [nominal]          # joint angles [rad or m] of the nominal pose (over the SRDF state, or
+    FL_calf_joint = -1.5                          # over the neutral pose without an SRDF)
+    [locked_joints]    # joints removed from the model, fixed at these values [rad or m]
+    finger_joint = 0.0
+
+Paths are absolute, relative to the robot file's folder, or ``package://NAME/...``: NAME is a
+package folder inside the installed ``example-robot-data`` (``package://example-robot-data/...``
+is that distribution's own folder, as its URDFs write their mesh paths). The URDFs come from the
+``example-robot-data`` wheel, whose Python loader is not shipped in the wheel: the files are
+found through the installed distribution's file list. Frame and joint names are checked against
+the model when the robot is built (:meth:`roloma.robot.Robot.from_description`).
 """
 
 from __future__ import annotations
 
+import functools
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
-from importlib import metadata
+from importlib import metadata, resources
 from pathlib import Path
+from typing import Any
 
-from .errors import RobotNotFound, RolomaError
+from .errors import RobotFileError, RobotNotFound, RolomaError
+
+#: The keys of a robot file, in the order the docs list them.
+ROBOT_FILE_KEYS = ("name", "summary", "urdf", "srdf", "nominal_state", "feet", "end_effectors", "nominal",
+                   "locked_joints")
+
+#: URI scheme of paths inside installed packages.
+PACKAGE_SCHEME = "package://"
+
+#: The distribution the registry's URDFs come from.
+ROBOT_DATA_DISTRIBUTION = "example-robot-data"
 
 
 @dataclass(frozen=True)
 class RobotDescription:
-    """Where a robot's files are and which of its frames play which role.
+    """Where a robot's files are and which of its frames and joints play which role.
 
     Attributes:
-        name: Registry name.
-        urdf: Path of the URDF relative to example-robot-data's ``robots`` folder.
-        srdf: Path of the SRDF (for the nominal state) relative to the same folder, or None.
+        name: Registry or display name.
+        urdf: The URDF file (absolute path).
+        srdf: The SRDF file with the nominal ``group_state`` (absolute path), or None.
         feet: Frame names of the point feet, in a fixed order (left front, left hind,
             right front, right hind for quadrupeds).
-        hand: Frame name of the hand (the end effector that manipulates).
+        end_effectors: Frames that manipulate; the first is the hand (the frame of a task's
+            hand targets and the default SUF frame). Empty: the hand is the base link.
         nominal_state: Name of the SRDF ``group_state`` used as the nominal standing pose.
+        nominal_joints: (joint, value [rad or m]) pairs set in the nominal pose over the SRDF's.
+        locked_joints: (joint, value [rad or m]) pairs removed from the model at that value.
         summary: One line for listings.
+        source: How to load the robot again: its registry name, or the robot file's absolute
+            path (what a trajectory file records).
     """
 
     name: str
-    urdf: str
-    srdf: str | None
+    urdf: Path
+    srdf: Path | None
     feet: tuple[str, ...]
-    hand: str
-    nominal_state: str
-    summary: str
+    end_effectors: tuple[str, ...] = ()
+    nominal_state: str | None = None
+    nominal_joints: tuple[tuple[str, float], ...] = ()
+    locked_joints: tuple[tuple[str, float], ...] = ()
+    summary: str = ""
+    source: str = ""
+
+    @property
+    def hand(self) -> str | None:
+        """The hand frame, or None for the base link (a robot without an arm)."""
+        return self.end_effectors[0] if self.end_effectors else None
 
 
-ROBOTS: dict[str, RobotDescription] = {
-    "anymal_kinova": RobotDescription(
-        name="anymal_kinova",
-        urdf="anymal_b_simple_description/robots/anymal-kinova.urdf",
-        srdf="anymal_b_simple_description/srdf/anymal-kinova.srdf",
-        feet=("LF_FOOT", "LH_FOOT", "RF_FOOT", "RH_FOOT"),
-        hand="j2s6s200_end_effector",
-        nominal_state="standing_with_arm_up",
-        summary="ANYmal B with a Kinova JACO2 (j2s6s200) arm: the robot of the RoLoMa paper",
-    ),
-    "b1_z1": RobotDescription(
-        name="b1_z1",
-        urdf="b1_description/urdf/b1-z1.urdf",
-        srdf="b1_description/srdf/b1-z1.srdf",
-        feet=("FL_foot", "RL_foot", "FR_foot", "RR_foot"),
-        hand="gripperStator",
-        nominal_state="standing_with_arm_up",
-        summary="Unitree B1 with a Unitree Z1 arm",
-    ),
-}
-
-DEFAULT_ROBOT = "anymal_kinova"
-
-
+@functools.lru_cache(maxsize=1)
 def example_robot_data_dir() -> Path:
     """The ``robots`` folder of the installed ``example-robot-data`` distribution."""
     try:
-        dist = metadata.distribution("example-robot-data")
+        dist = metadata.distribution(ROBOT_DATA_DISTRIBUTION)
     except metadata.PackageNotFoundError as exc:
         raise RolomaError(
             "the package 'example-robot-data' is not installed; `pip install example-robot-data`"
@@ -77,11 +101,130 @@ def example_robot_data_dir() -> Path:
     raise RolomaError("the installed 'example-robot-data' has no robots folder")
 
 
+def resolve_robot_path(text: str, base_dir: Path, field: str, source: str) -> Path:
+    """The file ``text`` names (absolute, relative to ``base_dir`` or ``package://``); raises
+    :class:`RobotFileError` naming ``field`` if it does not exist."""
+    if text.startswith(PACKAGE_SCHEME):
+        package, _, rest = text[len(PACKAGE_SCHEME):].partition("/")
+        robots = example_robot_data_dir()
+        path = (robots.parent if package == ROBOT_DATA_DISTRIBUTION else robots / package) / rest
+    else:
+        path = Path(text).expanduser()
+        path = path if path.is_absolute() else base_dir / path
+    if not path.is_file():
+        where = f" (packages are folders of {example_robot_data_dir()})" if text.startswith(PACKAGE_SCHEME) else ""
+        raise RobotFileError(source, field, f"file not found: {path}{where}")
+    return path.resolve()
+
+
+def _names(value: Any, field: str, source: str) -> tuple[str, ...]:
+    if not isinstance(value, list) or not all(isinstance(v, str) and v for v in value):
+        raise RobotFileError(source, field, f"must be a list of frame names, got {value!r}")
+    if len(set(value)) != len(value):
+        raise RobotFileError(source, field, f"has repeated names: {value}")
+    return tuple(value)
+
+
+def _joint_values(value: Any, field: str, source: str) -> tuple[tuple[str, float], ...]:
+    if not isinstance(value, Mapping):
+        raise RobotFileError(source, field, f"must be a table of joint = value, got {value!r}")
+    out = []
+    for joint, x in value.items():
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise RobotFileError(source, f"{field}.{joint}", f"must be a finite number, got {x!r}")
+        out.append((str(joint), float(x)))
+    return tuple(out)
+
+
+def description_from_dict(data: Mapping[str, Any], base_dir: Path, source: str, default_name: str) -> RobotDescription:
+    """The description a parsed robot file gives (paths relative to ``base_dir``); every error
+    names the file and the field."""
+    unknown = sorted(set(data) - set(ROBOT_FILE_KEYS))
+    if unknown:
+        raise RobotFileError(source, unknown[0], f"unknown key; known keys are: {', '.join(ROBOT_FILE_KEYS)}")
+    for key in ("urdf", "feet"):
+        if key not in data:
+            raise RobotFileError(source, key, "is required")
+    for key in ("name", "summary", "urdf", "srdf", "nominal_state"):
+        if key in data and not isinstance(data[key], str):
+            raise RobotFileError(source, key, f"must be a string, got {data[key]!r}")
+    feet = _names(data["feet"], "feet", source)
+    if not feet:
+        raise RobotFileError(source, "feet", "needs at least one contact frame")
+    srdf = resolve_robot_path(data["srdf"], base_dir, "srdf", source) if "srdf" in data else None
+    if srdf is not None and "nominal_state" not in data:
+        raise RobotFileError(source, "nominal_state", "is required with an srdf (the name of its group_state)")
+    if srdf is None and "nominal_state" in data:
+        raise RobotFileError(source, "nominal_state", "needs an srdf that defines it")
+    return RobotDescription(
+        name=data.get("name", default_name),
+        urdf=resolve_robot_path(data["urdf"], base_dir, "urdf", source),
+        srdf=srdf,
+        feet=feet,
+        end_effectors=_names(data.get("end_effectors", []), "end_effectors", source),
+        nominal_state=data.get("nominal_state"),
+        nominal_joints=_joint_values(data.get("nominal", {}), "nominal", source),
+        locked_joints=_joint_values(data.get("locked_joints", {}), "locked_joints", source),
+        summary=data.get("summary", ""),
+        source=source,
+    )
+
+
+def _toml_loads(text: str, source: str) -> dict[str, Any]:
+    try:
+        import tomllib
+    except ModuleNotFoundError:  # Python 3.10
+        import tomli as tomllib
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise RobotFileError(source, "file", f"is not valid TOML: {exc}") from None
+
+
+def read_robot_file(path: str | Path) -> RobotDescription:
+    """The description in robot file ``path`` (see the module docstring for the format)."""
+    path = Path(path).expanduser().resolve()
+    if not path.is_file():
+        raise RobotFileError(str(path), "file", "not found")
+    return description_from_dict(_toml_loads(path.read_text(), str(path)), path.parent, str(path), path.stem)
+
+
+def _registry() -> dict[str, RobotDescription]:
+    """The robot files shipped in ``roloma/robot_files``, by name (their source is the name)."""
+    out: dict[str, RobotDescription] = {}
+    folder = resources.files("roloma") / "robot_files"
+    for entry in sorted(folder.iterdir(), key=lambda e: e.name):
+        if entry.name.endswith(".toml"):
+            stem = entry.name[: -len(".toml")]
+            data = _toml_loads(entry.read_text(), entry.name)
+            desc = description_from_dict(data, Path(str(folder)), stem, stem)
+            if desc.name != stem:
+                raise RolomaError(f"registry file {entry.name} names the robot {desc.name!r}, not {stem!r}")
+            out[stem] = desc
+    return out
+
+
+ROBOTS: dict[str, RobotDescription] = _registry()
+
+DEFAULT_ROBOT = "anymal_kinova"
+
+
 def describe(name: str) -> RobotDescription:
     """The registry entry of ``name``; an unknown name lists the known ones."""
     try:
         return ROBOTS[name]
     except KeyError:
         raise RobotNotFound(
-            f"unknown robot {name!r}; known robots are: {', '.join(sorted(ROBOTS))}"
+            f"unknown robot {name!r}; known robots are: {', '.join(sorted(ROBOTS))} "
+            "(or give a robot file, NAME.toml)"
         ) from None
+
+
+def is_robot_file(spec: str | Path) -> bool:
+    """Whether ``spec`` names a robot file (ends with ``.toml``) rather than a registry name."""
+    return str(spec).endswith(".toml")
+
+
+def robot_description(spec: str | Path) -> RobotDescription:
+    """The description of a registry name or of a robot file (a path ending with ``.toml``)."""
+    return read_robot_file(spec) if is_robot_file(spec) else describe(str(spec))

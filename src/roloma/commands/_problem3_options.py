@@ -35,3 +35,21 @@ def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overr
                               "solver": solver}
     values.update(overrides)
     return PlanOptions(**values)
+
+
+def add_robot_argument(parser: argparse.ArgumentParser) -> None:
+    """``--robot NAME|FILE``: the robot, instead of the one the task names."""
+    parser.add_argument("--robot", default=None, metavar="NAME|FILE",
+                        help="registry name (anymal_kinova, b1_z1, go2, ...; `roloma robot --list`) or robot "
+                             "file (.toml, see the README's 'Your robot') (default: the task's robot)")
+
+
+def task_and_robot(task: Any, spec: str | None):  # noqa: ANN201 - (Task, Robot)
+    """``task`` and the robot ``spec`` names (default: the task's own), the task naming that
+    robot as :func:`~roloma.robot.load_robot` takes it (so its file records the robot)."""
+    from dataclasses import replace
+
+    from ..robot import load_robot
+
+    robot = load_robot(spec or task.robot)
+    return replace(task, robot=robot.source), robot

@@ -33,6 +33,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="threads in one process (default: up to 2, by the number of knots)")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE",
                         help="write a copy with the results here instead of updating TRAJ.h5")
+    parser.add_argument("--robot", default=None, metavar="NAME|FILE",
+                        help="registry name or robot file (.toml) (default: the robot the file records)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -43,7 +45,9 @@ def run(args: argparse.Namespace) -> int:
     traj = load_trajectory(args.trajectory)
     if args.exact_tol <= 0:
         raise TrajectoryFileError(f"--exact-tol must be positive, got {args.exact_tol}")
-    robot = load_trajectory_robot(traj, args.trajectory)
+    from ..robot import load_robot
+
+    robot = load_robot(args.robot) if args.robot else load_trajectory_robot(traj, args.trajectory)
     for warning in check_trajectory(robot, traj):
         print(f"roloma analyze: warning: {warning}", file=sys.stderr)
     analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,

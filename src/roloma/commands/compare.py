@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._problem3_options import add_problem3_arguments, plan_options
+from ._problem3_options import add_problem3_arguments, add_robot_argument, plan_options, task_and_robot
 
 NAME = "compare"
 HELP = "plan a task with the baseline cost and with Problem 3, and compare their SUF"
@@ -16,6 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz]")
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact worst-case force")
+    add_robot_argument(parser)
     add_problem3_arguments(parser)
 
 
@@ -29,7 +30,8 @@ def run(args: argparse.Namespace) -> int:
         task = task.with_rate(args.rate)
     options = plan_options(args, 3, progress=False)
     options.check_task(task)
-    result = compare(task, options=options, exact=not args.no_exact)
+    task, robot = task_and_robot(task, args.robot)
+    result = compare(task, robot, options=options, exact=not args.no_exact)
     print(result.format_table())
     ok = True
     for name, res in (("baseline", result.baseline), ("proposed", result.proposed)):

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ._problem3_options import add_problem3_arguments, plan_options
+from ._problem3_options import add_problem3_arguments, add_robot_argument, plan_options, task_and_robot
 
 NAME = "plan"
 HELP = "plan a task (preset name or TOML file) with NLP Problem 1 or 3 and write its trajectory file"
@@ -16,6 +16,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz] (default: the task's)")
     parser.add_argument("--problem", type=int, choices=(1, 3), default=1, help="1: baseline/feasibility, 3: maximize the SUF")
     parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
+    add_robot_argument(parser)
     add_problem3_arguments(parser)
     parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
     parser.add_argument("--keep-failed", action="store_true", help="on failure, write the result to <out>.failed.h5")
@@ -41,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
     if args.optimize_feet is not None:
         task = replace(task, foot_box_m=args.optimize_feet).validate()
     options.check_task(task)
-    result = plan(task, options=options)
+    task, robot = task_and_robot(task, args.robot)
+    result = plan(task, robot, options=options)
     print(result.summary())
     out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:

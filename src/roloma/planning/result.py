@@ -154,7 +154,7 @@ def _trajectory(problem: Problem, solution: Solution, vals: dict[str, NDArray[np
         foot_frames=robot.feet,
         hand_frame=robot.hand,
         joint_names=robot.joint_names,
-        robot=robot.name,
+        robot=robot.source,
         urdf_sha256=urdf_sha256(robot.urdf_path),
         friction_coefficient=sc.task.friction_coefficient,
         task_text=task_to_text(sc.task),
