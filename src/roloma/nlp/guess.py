@@ -11,6 +11,7 @@ import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..suf.friction import tangent_basis
+from ..task import HandTarget
 from .scenario import Scenario
 
 
@@ -24,7 +25,9 @@ class Guess:
     lam: NDArray[np.float64]
 
 
-def _ik_step_rows(sc: Scenario, data: pin.Data, k: int) -> tuple[list, list]:
+def _ik_step_rows(sc: Scenario, data: pin.Data, k: int, target: HandTarget | None) -> tuple[list, list]:
+    """Rows and residuals of knot ``k``'s IK step: stance feet on their targets, the hand on
+    ``target`` (None: no hand target at this knot)."""
     robot = sc.robot
     model = robot.model
     rows, res = [], []
@@ -34,7 +37,6 @@ def _ik_step_rows(sc: Scenario, data: pin.Data, k: int) -> tuple[list, list]:
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             rows.append(J[:3])
             res.append(data.oMf[fid].translation - sc.foot_targets[k, i])
-    target = next((t for t in sc.hand_targets if t.knot == k), None)
     if target is not None:
         hid = robot.frame_id(robot.hand)
         J = pin.getFrameJacobian(model, data, hid, pin.LOCAL_WORLD_ALIGNED)
@@ -61,12 +63,17 @@ def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) ->
     lay = robot.layout
     q_pin = lay.q_to_pinocchio(sc.q_init)
     out = np.zeros((sc.n_knots, lay.nq))
+    # knot -> hand target, built once: O(M) over the path (the first target of a knot, as a
+    # search of the list would find)
+    targets: dict[int, HandTarget] = {}
+    for t in sc.hand_targets:
+        targets.setdefault(t.knot, t)
     for k in range(sc.n_knots):
         q_ref = q_pin.copy()
         for _ in range(iterations):
             pin.computeJointJacobians(model, data, q_pin)
             pin.framesForwardKinematics(model, data, q_pin)
-            rows, res = _ik_step_rows(sc, data, k)
+            rows, res = _ik_step_rows(sc, data, k, targets.get(k))
             if not rows:
                 break
             J = np.vstack(rows)
