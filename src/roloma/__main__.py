@@ -49,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
         prog="roloma",
         description="Robust whole-body loco-manipulation planning for legged robots.",
     )
+    from ._version import __version__
+
+    parser.add_argument("--version", action="version", version=f"roloma {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)

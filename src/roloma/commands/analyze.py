@@ -14,11 +14,18 @@ import argparse
 import sys
 from pathlib import Path
 
+from ._output import Printer, add_json_argument, add_quiet_argument
+
 NAME = "analyze"
 HELP = "compute the smallest unrejectable force (SUF) along a saved trajectory"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    from ..suf.cones import glossary_text
+
+    parser.formatter_class = argparse.RawDescriptionHelpFormatter
+    parser.epilog = ("writes suf/<frame>/rho [N], status, limiting and K_lambda into TRAJ.h5 (or --out).\n\n"
+                     "limiting constraint (the cone that bounds the SUF at a knot):\n" + glossary_text())
     parser.add_argument("trajectory", type=Path, metavar="TRAJ.h5", help="trajectory file")
     parser.add_argument("--frame", action="append", default=None, metavar="NAME",
                         help="frame at which to compute the SUF (repeatable; default: the hand)")
@@ -35,6 +42,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write a copy with the results here instead of updating TRAJ.h5")
     parser.add_argument("--robot", default=None, metavar="NAME|FILE",
                         help="registry name or robot file (.toml) (default: the robot the file records)")
+    add_quiet_argument(parser)
+    add_json_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -50,11 +59,16 @@ def run(args: argparse.Namespace) -> int:
     robot = load_robot(args.robot) if args.robot else load_trajectory_robot(traj, args.trajectory)
     for warning in check_trajectory(robot, traj):
         print(f"roloma analyze: warning: {warning}", file=sys.stderr)
+    printer = Printer(args)
+    printer.stage(f"analyze: SUF at {traj.n_knots - 1} knots x {len(args.frame or [traj.hand_frame])} frame(s)"
+                  f"{' with leg faults' if args.leg_faults else ''}{' and the exact worst case' if args.exact else ''}")
     analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,
                                   exact=args.exact, processes=args.processes, exact_tol_N=args.exact_tol,
                                   threads=args.threads)
     traj.extras.update(analysis.to_extras())
     out = save_trajectory(traj, args.out or args.trajectory)
-    print(analysis.format_table())
-    print(f"wrote {', '.join(sorted({k.rsplit('/', 1)[0] for k in analysis.to_extras()}))} to {out}")
+    printer.say(analysis.format_table())
+    groups = ", ".join(sorted({k.rsplit("/", 1)[0] for k in analysis.to_extras()}))
+    printer.wrote("trajectory", out, f"wrote {groups} to {out}")
+    printer.emit(analysis.summary())
     return 0

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._output import add_quiet_argument
+
 NAME = "demo"
 HELP = "run the main job on the default robot (ANYmal B + Kinova) and the wheel task"
 
@@ -18,6 +20,7 @@ HELP = "run the main job on the default robot (ANYmal B + Kinova) and the wheel 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
     parser.add_argument("--rate", type=float, default=25.0, help="knots per second [Hz] of the demo plan")
+    add_quiet_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,7 +47,7 @@ def run(args: argparse.Namespace) -> int:
             print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 "
                   "and 2, with the acceleration cost that keeps it trackable by a joint-PD controller)")
 
-    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, solver=SolverOptions(progress=True))
+    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, solver=SolverOptions(progress=not args.quiet))
     comparison = compare(task, robot, options, exact=False, leg_faults=True, on_plan=on_plan)
     paths = []
     for name, res in (("baseline", comparison.baseline), ("robust", comparison.proposed)):

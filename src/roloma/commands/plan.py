@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from ._output import Printer, add_json_argument, add_quiet_argument
 from ._problem3_options import add_problem3_arguments, add_robot_argument, plan_options, task_and_robot
 
 NAME = "plan"
@@ -20,7 +21,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     add_problem3_arguments(parser)
     parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
     parser.add_argument("--keep-failed", action="store_true", help="on failure, write the result to <out>.failed.h5")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_argument(parser)
+    add_json_argument(parser)
     parser.add_argument("--optimize-feet", type=float, nargs="?", const=0.15, default=None, metavar="BOX_M",
                         help="make each stance foot's xy a decision variable within +- BOX_M [m] "
                              "(default 0.15; flat ground only; paper Section VI)")
@@ -38,21 +40,32 @@ def run(args: argparse.Namespace) -> int:
         task = task.with_rate(args.rate)
     if args.objective is not None:
         task = replace(task, objective=args.objective)
-    options = plan_options(args, args.problem, progress=not args.quiet)
+    printer = Printer(args)
+    options = plan_options(args, args.problem, progress=printer.progress)
     if args.optimize_feet is not None:
         task = replace(task, foot_box_m=args.optimize_feet).validate()
     options.check_task(task)
     task, robot = task_and_robot(task, args.robot)
     result = plan(task, robot, options=options)
-    print(result.summary())
+    printer.say(result.summary())
     out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:
-        save_trajectory(result.trajectory, out)
-        print(f"wrote {out}")
+        printer.wrote("trajectory", save_trajectory(result.trajectory, out))
+        printer.emit(_summary(result))
         return 0
-    print(f"roloma plan: FAILED: {result.failure_reason()}")
+    if not printer.json:
+        print(f"roloma plan: FAILED: {result.failure_reason()}")
     if args.keep_failed:
         failed = out.with_suffix(".failed.h5")
-        save_trajectory(result.trajectory, failed)
-        print(f"wrote the failed result (success = false) to {failed}")
+        printer.wrote("failed_trajectory", save_trajectory(result.trajectory, failed),
+                   f"wrote the failed result (success = false) to {failed}")
+    printer.emit(_summary(result))
     return 1
+
+
+def _summary(result) -> dict:  # noqa: ANN001 - roloma.planning.PlanResult
+    """``--json``: the plan's summary, and for Problem 3 its Problem 1 baseline's."""
+    summary = result.as_summary()
+    if result.baseline is not None:
+        summary["baseline"] = result.baseline.as_summary()
+    return summary

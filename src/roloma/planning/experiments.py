@@ -42,27 +42,61 @@ class Comparison:
 
     @property
     def mean_increase_percent(self) -> float:
-        return float(100.0 * (np.nanmean(self.rho["proposed"]) / np.nanmean(self.rho["baseline"]) - 1.0))
+        """Mean SUF of the proposed plan over the baseline's, in percent; NaN unless both plans
+        succeeded and have a finite SUF."""
+        base, prop = (_finite(self.rho[name]) for name in COMPARED)
+        if base.size == 0 or prop.size == 0 or base.mean() == 0:
+            return float("nan")
+        return float(100.0 * (prop.mean() / base.mean() - 1.0))
 
     def format_table(self) -> str:
+        """One row per plan (status, iterations, solve time, certificate, SUF min/mean/max [N],
+        exact min/mean [N], the paper's value); a plan that failed is one line
+        ``no <name> plan: <reason>``, with no SUF figures."""
         paper = paper_tables()["suf_newton"].get(self.task.name, {})
         lines = [f"task {self.task.name} at {self.task.rate_hz:g} Hz: baseline (Problem 1) vs proposed (Problem 3)",
                  f"  {'':<10} {'status':<22} {'iter':>5} {'solve [s]':>9} {'cert':>5}  "
                  f"{'rho min/mean/max [N]':>24}  {'exact min/mean [N]':>19}  paper rho [N]"]
-        for name, res in (("baseline", self.baseline), ("proposed", self.proposed)):
-            r, e = self.rho[name], self.exact[name]
+        for name, res in zip(COMPARED, (self.baseline, self.proposed)):
+            r, e = _finite(self.rho[name]), self.exact[name]
+            if not res.success or r.size == 0:
+                lines.append(f"  no {name} plan: {res.failure_reason() if not res.success else 'no SUF computed'}")
+                continue
             pr = paper.get(name)
             lines.append(
                 f"  {name:<10} {res.solution.solver_status[:22]:<22} {res.solution.iterations:>5} "
                 f"{res.solution.solve_time_s:>9.2f} {'pass' if res.certificate.passed else 'FAIL':>5}  "
-                f"{np.nanmin(r):>7.1f} {np.nanmean(r):>7.1f} {np.nanmax(r):>7.1f}  "
+                f"{r.min():>7.1f} {r.mean():>7.1f} {r.max():>7.1f}  "
                 f"{_min_mean(e)}  {pr if pr else '-'}"
             )
-        below = int(np.sum(self.rho["proposed"] < self.rho["baseline"] - 1e-6))
-        paper_inc = paper.get("mean_increase_percent")
-        lines.append(f"  mean SUF increase: {self.mean_increase_percent:+.1f} % (paper: "
-                     f"{f'+{paper_inc} %' if paper_inc else '-'}); knots where proposed < baseline: {below}")
+        increase = self.mean_increase_percent
+        if np.isfinite(increase):
+            below = int(np.sum(self.rho["proposed"] < self.rho["baseline"] - 1e-6))
+            paper_inc = paper.get("mean_increase_percent")
+            lines.append(f"  mean SUF increase: {increase:+.1f} % (paper: "
+                         f"{f'+{paper_inc} %' if paper_inc else '-'}); knots where proposed < baseline: {below}")
         return "\n".join(lines)
+
+    def as_summary(self) -> dict:
+        """A JSON-ready summary (``roloma compare --json``): each plan's summary
+        (:meth:`PlanResult.as_summary`) with its SUF and exact statistics [N], and the mean SUF
+        increase [%] (None unless both plans succeeded)."""
+        from ..suf.results import suf_stats
+
+        plans = {}
+        for name, res in zip(COMPARED, (self.baseline, self.proposed)):
+            plans[name] = res.as_summary()
+            plans[name]["suf"] = suf_stats(self.rho[name])
+            plans[name]["exact"] = suf_stats(self.exact[name])
+        increase = self.mean_increase_percent
+        return {"task": self.task.name, "rate_hz": self.task.rate_hz, "plans": plans,
+                "mean_increase_percent": increase if np.isfinite(increase) else None}
+
+
+def _finite(values: np.ndarray) -> np.ndarray:
+    """The finite entries of ``values`` (a flat float array; empty if none)."""
+    arr = np.asarray(values, dtype=float).ravel()
+    return arr[np.isfinite(arr)]
 
 
 def _min_mean(values: np.ndarray) -> str:

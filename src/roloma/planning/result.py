@@ -72,6 +72,26 @@ class PlanResult:
         lines.append(self.certificate.format())
         return "\n".join(lines)
 
+    def as_summary(self) -> dict[str, Any]:
+        """A JSON-ready summary (``roloma plan --json``): task, problem, verdict and reason, the
+        solver's record (status, iterations, times [s], objective, sizes), the certificate
+        (largest violation per group with units and tolerances) and, if stored, the SUF's
+        min/mean/max [N] at the hand."""
+        from ..suf.results import suf_stats
+
+        rho = self.trajectory.extras.get(f"suf/{self.trajectory.hand_frame}/rho")
+        return {
+            "task": self.problem.scenario.task.name,
+            "problem": self.problem.name,
+            "success": self.success,
+            "reason": None if self.success else self.failure_reason(),
+            "n_knots": self.trajectory.n_knots,
+            "duration_s": float(self.trajectory.t[-1] - self.trajectory.t[0]),
+            "solver": _solver_record(self.solution),
+            "certificate": self.certificate.as_dict(),
+            "suf": None if rho is None else suf_stats(rho),
+        }
+
     def failure_reason(self) -> str:
         if not self.solution.success:
             return self.solution.failure_reason()
@@ -87,8 +107,12 @@ def verdict(solution: Solution, certificate: Certificate) -> bool:
 
 def chosen_foot_targets(problem: Problem, x: NDArray[np.float64]) -> NDArray[np.float64]:
     """Stance targets (M, n_feet, 3) [m] at the solver's foot locations (z = 0), NaN in swing."""
-    sc = problem.scenario
-    xy = x[problem.layout.global_indices(FOOT_XY)].reshape(-1, 2)
+    return stance_targets(problem.scenario, x[problem.layout.global_indices(FOOT_XY)].reshape(-1, 2))
+
+
+def stance_targets(sc: Scenario, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Stance targets (M, n_feet, 3) [m] at the foot locations ``xy`` (one row per stance
+    phase, in :meth:`~roloma.nlp.scenario.Scenario.stance_phases` order; z = 0), NaN in swing."""
     phases = sc.stance_phases()
     out = np.full(sc.foot_targets.shape, np.nan)
     stance = phases >= 0

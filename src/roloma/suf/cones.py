@@ -131,3 +131,31 @@ def torque_cone_name(joint: str, side: int) -> str:
 def friction_cone_name(foot: str, row: int) -> str:
     """Name of the friction cone of ``foot`` on pyramid row ``row``."""
     return SufCone(FRICTION, foot, FRICTION_ROW_NAMES[row], 0, row).name
+
+
+#: What each limiting-constraint name means (``roloma analyze`` tables, ``suf/<frame>/limiting``
+#: in trajectory files): pattern -> meaning. ``t`` and ``b`` are the ground tangents of
+#: :func:`roloma.suf.friction.tangent_basis` (world x and y on flat ground), ``n`` the normal.
+LIMITING_GLOSSARY: tuple[tuple[str, str], ...] = (
+    ("friction/<foot>/+t", "the foot's ground force along +t reaches mu/sqrt(2) times its normal "
+                           "force (the edge of the friction pyramid): the foot would slip"),
+    ("friction/<foot>/-t", "the same along -t"),
+    ("friction/<foot>/+b", "the same along +b (b = n x t)"),
+    ("friction/<foot>/-b", "the same along -b"),
+    ("friction/<foot>/-n", "the foot's normal force reaches zero: the foot would lift off (implied "
+                           "by +t and -t, so never reported as limiting)"),
+    ("torque/<joint>/upper", "the joint's torque reaches its upper limit +tau_max"),
+    ("torque/<joint>/lower", "the joint's torque reaches its lower limit -tau_max"),
+)
+
+
+def glossary_text(indent: str = "  ", line_width: int = 92) -> str:
+    """:data:`LIMITING_GLOSSARY` as aligned plain-text lines, wrapped at ``line_width``."""
+    import textwrap
+
+    width = max(len(name) for name, _ in LIMITING_GLOSSARY)
+    hang = " " * (len(indent) + width + 2)
+    return "\n".join(
+        textwrap.fill(meaning, line_width, initial_indent=f"{indent}{name:<{width}}  ", subsequent_indent=hang)
+        for name, meaning in LIMITING_GLOSSARY
+    )

@@ -66,6 +66,17 @@ class FrameSuf:
         return self.Kb_lambda / rho[:, None, None]
 
 
+def suf_stats(values: NDArray[np.float64]) -> dict[str, float | int | None]:
+    """``min_N``, ``mean_N``, ``max_N`` of the finite values and ``min_knot`` (the index of the
+    minimum); None for each if no value is finite (a failed or skipped analysis)."""
+    arr = np.asarray(values, dtype=float)
+    ok = np.isfinite(arr)
+    if not ok.any():
+        return {"min_N": None, "mean_N": None, "max_N": None, "min_knot": None}
+    return {"min_N": float(arr[ok].min()), "mean_N": float(arr[ok].mean()), "max_N": float(arr[ok].max()),
+            "min_knot": int(np.flatnonzero(ok)[np.argmin(arr[ok])])}
+
+
 @dataclass
 class SufAnalysis:
     """The SUF analysis of a trajectory.
@@ -119,6 +130,30 @@ class SufAnalysis:
         for foot, rho in self.leg_faults.items():
             out[f"suf/leg_fault/{foot}/rho"] = rho
         return out
+
+    def summary(self) -> dict:
+        """A JSON-ready summary: per frame the SUF's min/mean/max [N], the knot of the minimum
+        and its limiting constraint, the failed knots, the exact bracket's statistics; the
+        leg faults' mean SUF drop [N]; timings [s] (``roloma analyze --json``)."""
+        frames = {}
+        for name, fs in self.frames.items():
+            stats = suf_stats(fs.rho)
+            knot = stats["min_knot"]
+            frames[name] = {
+                "rho": stats,
+                "limiting_at_min": None if knot is None else str(fs.limiting[knot]),
+                "failed_knots": [int(k) for k in fs.failed],
+                "exact": None if fs.exact is None else suf_stats(fs.exact),
+            }
+        return {
+            "n_intervals": self.n_intervals,
+            "frames": frames,
+            "leg_fault_frame": self.leg_fault_frame,
+            "leg_fault_mean_drop_N": dict(self.leg_importance()),
+            "timings_s": dict(self.timings_s),
+            "processes": self.processes,
+            "threads": self.threads,
+        }
 
     def format_table(self) -> str:
         """Min/mean/max SUF per frame, the knot and constraint that limit it, and timings."""
