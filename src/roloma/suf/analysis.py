@@ -59,8 +59,8 @@ def check_trajectory(robot: Robot, traj: Trajectory) -> list[str]:
     if len(set(traj.foot_frames)) != len(traj.foot_frames):
         raise TrajectoryRobotMismatch(f"foot_frames has duplicates: {list(traj.foot_frames)}")
     warnings = []
-    if traj.robot and traj.robot != robot.name:
-        warnings.append(f"trajectory was planned for robot {traj.robot!r}, analysed with {robot.name!r}")
+    if traj.robot and traj.robot not in (robot.source, robot.name):  # a registry name or a robot file
+        warnings.append(f"trajectory was planned for robot {traj.robot!r}, analysed with {robot.source!r}")
     if traj.urdf_sha256:
         from ..trajectory import urdf_sha256
 
