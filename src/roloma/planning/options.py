@@ -10,6 +10,10 @@ from ..errors import RolomaError
 from ..nlp.problem3 import CONE_FORMS, OBJECTIVES, REGULARIZATION, SMOOTHNESS
 from ..solve import SolverOptions
 from ..task import Task
+from .size import DEFAULT_MAX_KNOTS
+
+#: The fewest knots a task has (:meth:`roloma.task.Task.validate`).
+MIN_KNOTS = 3
 
 #: The NLPs that plan a trajectory: Problem 1 (feasible, minimum effort) and Problem 3
 #: (maximum SUF, warm-started from Problems 1 and 2).
@@ -42,6 +46,9 @@ class PlanOptions:
         fix_legs: The leg joints stay at their angles of the initial configuration (only the
             arm moves; the paper's *nominal* version of the foot-location experiment).
         solver: The NLP solver's settings.
+        max_knots: The largest task :func:`~roloma.planning.plan` builds (knots); a larger one
+            is refused before anything is built, with its estimated size
+            (:mod:`roloma.planning.size`).
     """
 
     problem: int = 1
@@ -52,8 +59,11 @@ class PlanOptions:
     suf_frame: str | None = None
     fix_legs: bool = False
     solver: SolverOptions = field(default_factory=SolverOptions)
+    max_knots: int = DEFAULT_MAX_KNOTS
 
     def __post_init__(self) -> None:
+        if isinstance(self.max_knots, bool) or not isinstance(self.max_knots, int) or self.max_knots < MIN_KNOTS:
+            raise PlanOptionsError("max_knots", f"must be an integer >= {MIN_KNOTS}, got {self.max_knots!r}")
         if self.problem not in PROBLEMS:
             raise PlanOptionsError("problem", f"must be one of {PROBLEMS}, got {self.problem!r}")
         if self.suf_objective not in OBJECTIVES:

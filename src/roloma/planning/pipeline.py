@@ -28,6 +28,7 @@ from ..trajectory import Trajectory
 from .feet import fix_leg_joints
 from .options import PlanOptions
 from .result import PlanResult, finish
+from .size import check_size
 
 #: A hand target the initial guess's inverse kinematics misses by more than this [m] is
 #: reported as unreachable without running the solver.
@@ -115,11 +116,13 @@ def plan(
             (solved here with the baseline cost if None).
 
     Raises :class:`~roloma.planning.options.PlanOptionsError` for options that do not apply to the
-    task, before any solve; never raises on solver failure: ``result.success`` is False and
+    task and :class:`~roloma.planning.size.PlanTooLarge` for a task above ``options.max_knots``,
+    both before anything is built; never raises on solver failure: ``result.success`` is False and
     ``result.failure_reason()`` says why.
     """
     options = options or PlanOptions()
     options.check_task(task)
+    check_size(task, options.problem, options.max_knots)  # before anything is built
     robot = robot or load_robot(task.robot)
     if options.suf_frame is not None:
         robot.frame_id(options.suf_frame)  # an unknown frame lists the valid ones
