@@ -23,8 +23,11 @@ def traj_file(robot, tmp_path):
 
 def test_analyze_writes_results(robot, traj_file, tmp_path, capsys):
     out = tmp_path / "copy.h5"
+    # LF carries force while in swing at knot 1 (a hand-made file): refused unless trusted
+    assert main(["analyze", str(traj_file)]) == 2
+    assert "swing force" in capsys.readouterr().err
     code = main(["analyze", str(traj_file), "--frame", robot.hand, "--frame", "base", "--leg-faults",
-                 "--exact", "--out", str(out)])
+                 "--exact", "--out", str(out), "--trust-file"])
     assert code == 0
     table = capsys.readouterr().out
     assert "min [N]" in table and "friction/" in table and "ms per SOCP" in table
@@ -44,7 +47,7 @@ def test_analyze_writes_results(robot, traj_file, tmp_path, capsys):
     for foot in robot.feet:
         assert traj.extras[f"suf/leg_fault/{foot}/rho"].shape == (4,)
     # Analysing the written file again (in place) keeps and rewrites the string datasets.
-    assert main(["analyze", str(out)]) == 0
+    assert main(["analyze", str(out), "--trust-file"]) == 0
     again = load_trajectory(out)
     assert f"suf/base/limiting" in again.extras and f"{hand}/exact" in again.extras
 
@@ -79,6 +82,6 @@ def test_bad_files_give_clear_errors(traj_file, edit, message, capsys):
 
 
 def test_unknown_frame_lists_valid_ones(traj_file, capsys):
-    assert main(["analyze", str(traj_file), "--frame", "elbow"]) == 2
+    assert main(["analyze", str(traj_file), "--frame", "elbow", "--trust-file"]) == 2
     err = capsys.readouterr().err
     assert "unknown frame 'elbow'" in err and "LF_FOOT" in err

@@ -1,12 +1,12 @@
 """``roloma analyze``: the SUF of a saved trajectory, written back into the file.
 
-Writes, for each ``--frame`` (default: the file's hand frame), ``suf/<frame>/rho`` (the
-paper's SUF, the linear-decision-rule bound of NLP Problem 2 [N]), ``status``, ``limiting``
-and ``K_lambda``; with ``--exact`` also ``suf/<frame>/exact`` (the exact worst-case force,
-certified lower bound [N]) and ``exact_upper``: about 100x slower than ``rho`` (~30 LPs per
-knot), hence opt-in; with ``--leg-faults`` ``suf/leg_fault/<foot>/rho``. The layout is in
-:mod:`roloma.suf.results`.
-"""
+The file's data are re-checked first (:func:`roloma.planning.recheck.checked_trajectory`): data
+that fail the certificate are refused unless ``--trust-file``. Writes, for each ``--frame``
+(default: the file's hand frame), ``suf/<frame>/rho`` (the paper's SUF, the linear-decision-
+rule bound of NLP Problem 2 [N]), ``status``, ``limiting`` and ``K_lambda``; with ``--exact``
+also ``suf/<frame>/exact`` (the exact worst-case force, certified lower bound [N]) and
+``exact_upper``: about 100x slower than ``rho`` (~30 LPs per knot), hence opt-in; with ``--leg-
+faults`` ``suf/leg_fault/<foot>/rho``. The layout is in :mod:`roloma.suf.results`. """
 
 from __future__ import annotations
 
@@ -42,22 +42,25 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="write a copy with the results here instead of updating TRAJ.h5")
     parser.add_argument("--robot", default=None, metavar="NAME|FILE",
                         help="registry name or robot file (.toml) (default: the robot the file records)")
+    parser.add_argument("--trust-file", action="store_true",
+                        help="use the file even if the certificate re-computed on its data fails (warns)")
     add_quiet_argument(parser)
     add_json_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
     from ..errors import TrajectoryFileError
-    from ..suf import analyze_trajectory, check_trajectory
-    from ..trajectory import load_trajectory, load_trajectory_robot, save_trajectory
+    from ..planning.recheck import checked_trajectory
+    from ..robot import load_robot
+    from ..suf import analyze_trajectory
+    from ..trajectory import save_trajectory
 
-    traj = load_trajectory(args.trajectory)
     if args.exact_tol <= 0:
         raise TrajectoryFileError(f"--exact-tol must be positive, got {args.exact_tol}")
-    from ..robot import load_robot
-
-    robot = load_robot(args.robot) if args.robot else load_trajectory_robot(traj, args.trajectory)
-    for warning in check_trajectory(robot, traj):
+    checked = checked_trajectory(args.trajectory, trust=args.trust_file,
+                                 robot=load_robot(args.robot) if args.robot else None)
+    traj, robot = checked.trajectory, checked.robot
+    for warning in checked.warnings:
         print(f"roloma analyze: warning: {warning}", file=sys.stderr)
     printer = Printer(args)
     printer.stage(f"analyze: SUF at {traj.n_knots - 1} knots x {len(args.frame or [traj.hand_frame])} frame(s)"

@@ -1,10 +1,11 @@
 """``roloma report TRAJ.h5 [TRAJ2.h5 ...] --out DIR``: a folder to look at or send.
 
-Writes ``DIR/index.html`` with each trajectory's 3D animation (a self-contained meshcat
-page alongside, in an iframe), its plots (PNG) and a table of its numbers; see
-:mod:`roloma.viz.report`. Trajectory files are only read (a missing SUF is computed in
-memory). ``--live`` then serves the first trajectory in a live meshcat viewer until Enter.
-"""
+Writes ``DIR/index.html`` with each trajectory's 3D animation (a self-contained meshcat page
+alongside, in an iframe), its plots (PNG) and a table of its numbers; see
+:mod:`roloma.viz.report`. Trajectory files are only read (a missing SUF is computed in memory).
+Each file's data are re-checked first (:func:`roloma.planning.recheck.checked_trajectory`) and
+refused unless ``--trust-file``. ``--live`` then serves the first trajectory in a live meshcat
+viewer until Enter. """
 
 from __future__ import annotations
 
@@ -23,11 +24,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--live", action="store_true",
                         help="afterwards, open the first trajectory in a live meshcat viewer (until Enter)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--trust-file", action="store_true",
+                        help="use the file even if the certificate re-computed on its data fails (warns)")
 
 
 def run(args: argparse.Namespace) -> int:
+    import sys
+
+    from ..planning.recheck import checked_trajectory
     from ..viz import AnimationStyle, live_view, write_report
 
+    robots: dict = {}
+    for path in args.trajectories:  # refuse data that fail the certificate before writing anything
+        for warning in checked_trajectory(path, trust=args.trust_file, robots=robots).warnings:
+            print(f"roloma report: warning: {warning}", file=sys.stderr)
     style = AnimationStyle(meshes=args.meshes)
     index = write_report(args.trajectories, args.out, style=style, progress=False if args.quiet else None)
     print(f"wrote {index}")

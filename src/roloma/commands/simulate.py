@@ -12,9 +12,9 @@ computed). Results go to ``DIR/<stem>_sim.json`` and, with ``--push``, the plot
 animation ``DIR/<stem>_push.html``. With several trajectories and ``--push``, a table compares
 predicted and empirical SUF across them (``DIR/simulate_comparison.json``).
 
-The exit status is 1 if a playback failed (a stance foot slipped or lifted beyond its
-threshold, or the base fell), so scripts can tell.
-"""
+Each file's data are re-checked first (:func:`roloma.planning.recheck.checked_trajectory`) and
+refused (exit status 2) unless ``--trust-file``. The exit status is 1 if a playback failed (a
+stance foot slipped or lifted beyond its threshold, or the base fell), so scripts can tell. """
 
 from __future__ import annotations
 
@@ -55,6 +55,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--animate", action="store_true",
                         help="with --push: write the worst direction's push as a 3D animation (HTML)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+    parser.add_argument("--trust-file", action="store_true",
+                        help="use the file even if the certificate re-computed on its data fails (warns)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -97,16 +99,18 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
 
     import numpy as np
 
+    from ..planning.recheck import checked_trajectory
     from ..sim.controller import DEFAULT_GAINS, PdGains
-    from ..suf import check_trajectory
-    from ..trajectory import load_trajectory, load_trajectory_robot
+    from ..sim.errors import SimError
 
-    traj = load_trajectory(path)
-    robot = load_trajectory_robot(traj, path)
-    for warning in check_trajectory(robot, traj):
+    checked = checked_trajectory(path, trust=args.trust_file)
+    traj, robot = checked.trajectory, checked.robot
+    for warning in checked.warnings:
         print(f"roloma simulate: warning: {warning}", file=sys.stderr)
-    if not traj.success:
-        print(f"roloma simulate: warning: {path.name} says success = false", file=sys.stderr)
+    n_intervals = traj.n_knots - 1
+    if args.knot is not None and not 0 <= args.knot < n_intervals:
+        raise SimError(f"--knot {args.knot} is out of range: {path.name} has knots 0 to {n_intervals - 1} "
+                       f"that can be held ({traj.n_knots} knots, {n_intervals} intervals)")
 
     defaults = DEFAULT_GAINS[args.feedback]
     kp = args.kp or (defaults["leg"][0], defaults["arm"][0])
