@@ -5,7 +5,8 @@ alongside, in an iframe), its plots (PNG) and a table of its numbers; see
 :mod:`roloma.viz.report`. Trajectory files are only read (a missing SUF is computed in memory).
 Each file's data are re-checked first (:func:`roloma.planning.recheck.checked_trajectory`) and
 refused unless ``--trust-file``. ``--live`` then serves the first trajectory in a live meshcat
-viewer until Enter. """
+viewer until Enter.
+"""
 
 from __future__ import annotations
 
