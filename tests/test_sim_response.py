@@ -118,7 +118,9 @@ def test_playback_verdict_and_exit_status(robot, standing, tmp_path):
     ok_path = save_trajectory(traj, tmp_path / "standing.h5")
     bad_path = save_trajectory(limp, tmp_path / "limp.h5")
     assert main(["simulate", str(ok_path), "--out", str(tmp_path / "o")]) == 0
-    assert main(["simulate", str(ok_path), str(bad_path), "--out", str(tmp_path / "o")]) == 1
+    # the limp plan's torques fail the certificate: refused (2) unless trusted, then it fails playback (1)
+    assert main(["simulate", str(ok_path), str(bad_path), "--out", str(tmp_path / "o")]) == 2
+    assert main(["simulate", str(ok_path), str(bad_path), "--out", str(tmp_path / "o"), "--trust-file"]) == 1
     assert main(["simulate", str(ok_path), "--animate", "--out", str(tmp_path / "o")]) == 2  # needs --push
     assert main(["simulate", str(ok_path), str(ok_path), "--out", str(tmp_path / "o")]) == 2  # same output names
     with pytest.raises(SimError, match="tolerance"):
