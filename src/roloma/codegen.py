@@ -26,7 +26,7 @@ import shutil
 import subprocess
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import casadi as ca
@@ -111,6 +111,7 @@ def compile_function(
     *,
     cache_dir: Path | None = None,
     flags: Sequence[str] = ("-O2",),
+    on_compile: Callable[[str, Path], None] | None = None,
 ) -> ca.Function:
     """``fun`` as compiled C code, from the cache or compiled now.
 
@@ -121,6 +122,8 @@ def compile_function(
             the fastest code but compiles large Jacobians slowly (tens of seconds for the
             full inverse-dynamics Jacobian of the default robot); ``-O1`` is about ten times
             quicker to compile.
+        on_compile: Called as ``on_compile(name, cache_folder)`` just before the compiler
+            runs (a cache miss only), for progress messages.
 
     Returns:
         A ``casadi.external`` function with the same name, inputs and outputs as ``fun``.
@@ -137,6 +140,8 @@ def compile_function(
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / _library_name(fun, source, flags, compiler_path)
     if not target.is_file():
+        if on_compile is not None:
+            on_compile(fun.name(), folder)
         stem = target.stem
         fd_c, c_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".c", dir=folder)
         fd_so, so_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".so.tmp", dir=folder)

@@ -12,6 +12,7 @@ warm start) is a :class:`Solution` too, made by :func:`not_run`.
 from __future__ import annotations
 
 import enum
+import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any
@@ -185,12 +186,26 @@ def not_run(problem: Problem, solver_status: str, reason: str) -> Solution:
     )
 
 
-class _Progress(ca.Callback):
-    """IPOPT iteration callback driving a tqdm bar (iterations, primal infeasibility)."""
+#: Without a terminal, the progress is a plain line every this many iterations ...
+PLAIN_PROGRESS_ITERATIONS = 25
+#: ... or after this many seconds since the last line, whichever comes first [s].
+PLAIN_PROGRESS_S = 10.0
 
-    def __init__(self, nx: int, ng: int, bar: Any) -> None:
+
+class _Progress(ca.Callback):
+    """IPOPT iteration callback: iteration / limit, objective and primal infeasibility (the
+    largest violation of the constraint bounds at the iterate, unscaled), on a tqdm bar on a
+    terminal, else as a plain line on stderr every :data:`PLAIN_PROGRESS_ITERATIONS`
+    iterations or :data:`PLAIN_PROGRESS_S` seconds. It only reads the iterate."""
+
+    def __init__(self, nx: int, lbg: NDArray[np.float64], ubg: NDArray[np.float64], max_iter: int,
+                 label: str, bar: Any = None) -> None:
         ca.Callback.__init__(self)
-        self.nx, self.ng, self.bar = nx, ng, bar
+        self.nx, self.ng = nx, int(lbg.shape[0])
+        self.lbg, self.ubg = np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float)
+        self.max_iter, self.label, self.bar = max_iter, label, bar
+        self.iteration = -1  # IPOPT calls back at iteration 0 (the start point) too
+        self.last_line_s = time.perf_counter()
         self.construct("roloma_progress", {})
 
     def get_n_in(self) -> int:
@@ -216,9 +231,44 @@ class _Progress(ca.Callback):
         return ca.Sparsity(0, 0)
 
     def eval(self, arg: list) -> list:
-        self.bar.update(1)
-        self.bar.set_postfix(f=f"{float(arg[ca.nlpsol_out().index('f')]):.4g}")
+        names = ca.nlpsol_out()
+        objective = float(arg[names.index("f")])
+        g = np.asarray(arg[names.index("g")], dtype=float).ravel()
+        infeasibility = float(np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0))
+        self.iteration += 1
+        figures = f"objective {objective:.6g}, infeasibility {infeasibility:.1e}"
+        if self.bar is not None:
+            self.bar.update(self.iteration - self.bar.n)
+            self.bar.set_postfix_str(figures)
+        elif self.iteration > 0:
+            now = time.perf_counter()
+            if self.iteration % PLAIN_PROGRESS_ITERATIONS == 0 or now - self.last_line_s >= PLAIN_PROGRESS_S:
+                self.last_line_s = now
+                print(f"{self.label}: iteration {self.iteration}/{self.max_iter}, {figures}",
+                      file=sys.stderr, flush=True)
         return [0]
+
+
+class _CompileProgress:
+    """Progress lines (stderr) of the one-time compile of a problem's functions to C: a line
+    when the first cache miss starts, one per function, the total at the end."""
+
+    def __init__(self, label: str) -> None:
+        self.label, self.count, self.start_s = label, 0, 0.0
+
+    def __call__(self, name: str, folder: Any) -> None:
+        if self.count == 0:
+            self.start_s = time.perf_counter()
+            print(f"{self.label}: compiling its derivative functions to C, once per machine; cached in {folder}",
+                  file=sys.stderr, flush=True)
+        self.count += 1
+        print(f"  compiling {name} ({self.count}, {time.perf_counter() - self.start_s:.0f} s so far)",
+              file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        if self.count:
+            print(f"{self.label}: compiled {self.count} functions in {time.perf_counter() - self.start_s:.1f} s; "
+                  "later runs load them", file=sys.stderr, flush=True)
 
 
 def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=None) -> Solution:  # noqa: ANN001
@@ -229,13 +279,16 @@ def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=Non
     """
     options = options or SolverOptions()
     t0 = time.perf_counter()
+    compiles = _CompileProgress(problem.name) if options.progress else None
     if compile_fn is None and options.compiled:
         from .codegen import compile_function
 
         def compile_fn(fun: ca.Function) -> ca.Function:
-            return compile_function(fun, flags=options.compile_flags)
+            return compile_function(fun, flags=options.compile_flags, on_compile=compiles)
 
     asm = problem.assembled(compile_fn)
+    if compiles is not None:
+        compiles.done()
     nlp = {"x": problem.x, "f": asm.f, "g": asm.g}
     opts: dict[str, Any] = {
         "ipopt": options.ipopt(),
@@ -246,15 +299,19 @@ def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=Non
     if options.hessian == "exact":
         opts["hess_lag"] = asm.hess_lag
     bar = None
+    lbg, ubg = problem.lbg(), problem.ubg()
     if options.progress:
-        from tqdm import tqdm
+        label = f"{problem.name}: IPOPT"
+        if sys.stderr.isatty():
+            from tqdm import tqdm
 
-        bar = tqdm(desc=f"{problem.name}: IPOPT", unit="it", leave=False, mininterval=0.5, disable=None)
-        opts["iteration_callback"] = _Progress(problem.layout.size, int(asm.g.shape[0]), bar)
+            bar = tqdm(desc=label, total=options.max_iter, unit="it", leave=False, mininterval=0.5)
+        opts["iteration_callback"] = _Progress(problem.layout.size, np.asarray(lbg).ravel(), np.asarray(ubg).ravel(),
+                                               options.max_iter, label, bar)
     solver = ca.nlpsol(problem.name, "ipopt", nlp, opts)
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = solver(x0=problem.x0, lbx=problem.lbx, ubx=problem.ubx, lbg=problem.lbg(), ubg=problem.ubg())
+    res = solver(x0=problem.x0, lbx=problem.lbx, ubx=problem.ubx, lbg=lbg, ubg=ubg)
     solve_s = time.perf_counter() - t0
     if bar is not None:
         bar.close()

@@ -9,6 +9,7 @@ Solver failures are results (``success`` False, ``failure_reason()``), never exc
 
 from __future__ import annotations
 
+import sys
 import time
 from dataclasses import replace
 
@@ -42,6 +43,12 @@ def solve_or_report(problem: Problem, options: PlanOptions) -> Solution:
         return not_run(problem, "Unreachable_Hand_Target",
                        f"hand/position: inverse kinematics misses a target by {miss:.3f} m")
     return solve(problem, options.solver)
+
+
+def _announce(options: PlanOptions, text: str) -> None:
+    """A stage line on stderr when the solver shows progress (``SolverOptions.progress``)."""
+    if options.solver.progress:
+        print(text, file=sys.stderr, flush=True)
 
 
 def warm_start(robot: Robot, traj: Trajectory, frame: str) -> WarmStart:
@@ -89,9 +96,12 @@ def _build_problem3(task: Task, robot: Robot, options: PlanOptions, sym: Symboli
 def _problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics,
               baseline: PlanResult | None) -> PlanResult:
     if baseline is None:
+        _announce(options, "problem3: stage 1/3, Problem 1 with the baseline cost (Problem 3 starts from its plan)")
         baseline = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
     if not baseline.success:
         return _warm_start_failed(task, robot, options, sym, baseline)
+    _announce(options, "problem3: stage 2/3, the per-knot SUF of that plan (Problem 2 SOCPs, the warm start); "
+                       "stage 3/3, Problem 3")
     t0 = time.perf_counter()  # after the baseline: build time is the warm start and the build
     warm = warm_start(robot, baseline.trajectory, options.suf_frame or robot.hand)
     prob = _build_problem3(task, robot, options, sym, warm, baseline)

@@ -1,0 +1,57 @@
+"""Progress output: IPOPT's plain progress lines off a terminal (iteration / limit, objective,
+infeasibility) leave the plan bit-for-bit unchanged; Problem 3 announces its Problem 1 stage;
+the compile hook runs on a cache miss only."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import casadi as ca
+import numpy as np
+
+from roloma import codegen, solve as solve_module
+from roloma.planning import PlanOptions, plan
+from roloma.solve import SolverOptions
+from roloma.task import preset_task
+
+LINE = re.compile(r"problem1: IPOPT: iteration (\d+)/(\d+), objective (\S+), infeasibility (\S+)")
+
+
+def test_plain_progress_lines_leave_the_plan_unchanged(robot, capsys, monkeypatch) -> None:
+    monkeypatch.setattr(solve_module, "PLAIN_PROGRESS_ITERATIONS", 4)
+    task = preset_task("wheel", rate_hz=5.0)
+    quiet = plan(task, robot, PlanOptions(solver=SolverOptions(progress=False)))
+    capsys.readouterr()
+    loud = plan(task, robot, PlanOptions(solver=SolverOptions(progress=True, max_iter=400)))
+    err = capsys.readouterr().err  # pytest's capture is not a terminal: plain lines
+    assert loud.success and quiet.success
+    assert loud.solution.iterations == quiet.solution.iterations
+    assert np.array_equal(loud.solution.x, quiet.solution.x)
+    lines = [LINE.search(line) for line in err.splitlines() if LINE.search(line)]
+    its = [int(m.group(1)) for m in lines]
+    assert its and its == list(range(4, quiet.solution.iterations + 1, 4))
+    assert all(int(m.group(2)) == 400 for m in lines)
+    assert all(np.isfinite(float(m.group(3))) and float(m.group(4)) >= 0 for m in lines)
+
+
+def test_problem3_announces_its_problem1_stage(robot, capsys) -> None:
+    task = preset_task("wheel", rate_hz=5.0, duration_s=1.0, sweep_deg=90.0)
+    result = plan(task, robot, PlanOptions(problem=3, solver=SolverOptions(progress=True)))
+    err = capsys.readouterr().err
+    assert result.baseline is not None
+    assert "stage 1/3, Problem 1" in err and "stage 3/3, Problem 3" in err
+    assert err.index("stage 1/3") < err.index("stage 3/3")
+
+
+def test_compile_hook_runs_on_a_cache_miss_only(tmp_path: Path) -> None:
+    x = ca.SX.sym("x", 2)
+    fun = ca.Function("roloma_test_progress", [x], [ca.sin(x) * 3.0])
+    calls: list[tuple[str, Path]] = []
+    hook = lambda name, folder: calls.append((name, folder))  # noqa: E731
+    first = codegen.compile_function(fun, cache_dir=tmp_path, flags=("-O0",), on_compile=hook)
+    again = codegen.compile_function(fun, cache_dir=tmp_path, flags=("-O0",), on_compile=hook)
+    assert calls == [("roloma_test_progress", tmp_path)]
+    value = np.array([0.3, -1.2])
+    assert np.allclose(np.array(first(value)).ravel(), 3.0 * np.sin(value))
+    assert np.allclose(np.array(again(value)).ravel(), 3.0 * np.sin(value))
