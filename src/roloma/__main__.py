@@ -12,6 +12,8 @@ import importlib
 import os
 import pkgutil
 import sys
+import traceback
+import warnings
 from collections.abc import Sequence
 
 from . import commands
@@ -20,6 +22,13 @@ from .errors import RolomaError
 # IPOPT's sparse solver (MUMPS) and its BLAS run on small dense blocks: threads only spin and
 # contend for the cores (measured: wall time halved on the hind-foot-lift task).
 SINGLE_THREADED_LIBRARIES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
+
+#: Exit statuses: a plan or a simulation failed (a result the command reports), bad input (a
+#: :class:`RolomaError`, or a path that cannot be read or written), a bug (any other exception),
+#: interrupted (Ctrl-C, as a shell reports SIGINT).
+EXIT_FAILED, EXIT_BAD_INPUT, EXIT_BUG, EXIT_INTERRUPTED = 1, 2, 3, 130
+#: Longest error line, and longest echo of the command's input in it [characters].
+MESSAGE_LIMIT, INPUT_LIMIT = 2000, 200
 
 
 def limit_library_threads() -> None:
@@ -52,24 +61,75 @@ def build_parser() -> argparse.ArgumentParser:
     from ._version import __version__
 
     parser.add_argument("--version", action="version", version=f"roloma {__version__}")
+    parser.add_argument("--debug", action="store_true", help="on an error, also print the Python traceback")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for mod in _command_modules():
         p = sub.add_parser(mod.NAME, help=mod.HELP, description=mod.HELP)
         mod.add_arguments(p)
-        p.set_defaults(_run=mod.run)
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="on an error, also print the Python traceback")
+        inputs = [a.dest for a in p._actions if not a.option_strings and a.dest != argparse.SUPPRESS]
+        p.set_defaults(_run=mod.run, _inputs=inputs)
     return parser
 
 
+def _one_line(text: str, limit: int = MESSAGE_LIMIT) -> str:
+    line = " ".join(str(text).split())
+    return line if len(line) <= limit else line[: limit - 3] + "..."
+
+
+def _inputs(args: argparse.Namespace) -> str:
+    """The command's positional arguments (its input), for the error line."""
+    values = []
+    for dest in getattr(args, "_inputs", ()):
+        value = getattr(args, dest, None)
+        if value is not None:
+            values += [str(v) for v in value] if isinstance(value, list) else [str(value)]
+    return _one_line(" ".join(values), INPUT_LIMIT)
+
+
+def _report(args: argparse.Namespace, kind: str, exc: BaseException) -> None:
+    """The last line of defence: one line naming the command, the error and the input; the
+    traceback first with ``--debug``."""
+    if args.debug:
+        traceback.print_exception(type(exc), exc, exc.__traceback__)
+    inputs = _inputs(args)
+    where = f" [input: {inputs}]" if inputs else ""
+    hint = "" if args.debug or kind == "error" else "; please report it (--debug shows the traceback)"
+    print(f"roloma {args.command}: {kind}: {_one_line(exc) or type(exc).__name__}{where}{hint}", file=sys.stderr)
+
+
+def _show_warning(command: str):  # noqa: ANN202 - a warnings.showwarning
+    def show(message, category, filename, lineno, file=None, line=None) -> None:  # noqa: ANN001
+        print(f"roloma {command}: warning: {_one_line(message)}", file=sys.stderr)
+    return show
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run ``roloma <command> ...``; returns the exit code (2 on a :class:`RolomaError`)."""
+    """Run ``roloma <command> ...``; returns the exit code: 0, :data:`EXIT_FAILED` (a plan or a
+    simulation failed; the command says so), :data:`EXIT_BAD_INPUT` (a :class:`RolomaError` or a
+    path that cannot be read or written) or :data:`EXIT_BUG` (any other exception: a bug). An
+    error is one line on stderr naming the command and its input; ``--debug`` adds the
+    traceback."""
     limit_library_threads()
     parser = build_parser()
     args = parser.parse_args(argv)
-    try:
-        return int(args._run(args) or 0)
-    except RolomaError as exc:
-        print(f"roloma {args.command}: error: {exc}", file=sys.stderr)
-        return 2
+    with warnings.catch_warnings():
+        warnings.showwarning = _show_warning(args.command)
+        try:
+            return int(args._run(args) or 0)
+        except RolomaError as exc:
+            _report(args, "error", exc)
+            return EXIT_BAD_INPUT
+        except OSError as exc:  # a file that cannot be read or written
+            _report(args, "error", exc)
+            return EXIT_BAD_INPUT
+        except KeyboardInterrupt:
+            print(f"roloma {args.command}: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, not a traceback
+            _report(args, f"internal error ({type(exc).__name__})", exc)
+            return EXIT_BUG
 
 
 if __name__ == "__main__":

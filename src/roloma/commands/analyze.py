@@ -54,9 +54,11 @@ def run(args: argparse.Namespace) -> int:
     from ..robot import load_robot
     from ..suf import analyze_trajectory
     from ..trajectory import save_trajectory
+    from ._writable import output_file
 
     if args.exact_tol <= 0:
         raise TrajectoryFileError(f"--exact-tol must be positive, got {args.exact_tol}")
+    output_file(args.out or args.trajectory)  # writable before any work
     checked = checked_trajectory(args.trajectory, trust=args.trust_file,
                                  robot=load_robot(args.robot) if args.robot else None)
     traj, robot = checked.trajectory, checked.robot

@@ -27,6 +27,7 @@ def run(args: argparse.Namespace) -> int:
     from ..planning import compare
     from ..task import load_task
     from ..trajectory import save_trajectory
+    from ._writable import output_folder, safe_name
 
     task = load_task(args.task)
     if args.rate is not None:
@@ -34,6 +35,7 @@ def run(args: argparse.Namespace) -> int:
     printer = Printer(args)
     options = plan_options(args, 3, progress=printer.progress)
     options.check_task(task)
+    out_dir, stem = output_folder(args.out), safe_name(task.name)  # before any work
     task, robot = task_and_robot(task, args.robot)
     printer.stage(f"compare {task.name}: 1/3 planning the baseline (Problem 1)")
 
@@ -52,12 +54,12 @@ def run(args: argparse.Namespace) -> int:
     ok = True
     for name, res in (("baseline", result.baseline), ("proposed", result.proposed)):
         if res.success:
-            printer.wrote(name, save_trajectory(res.trajectory, args.out / f"{task.name}_{name}.h5"))
+            printer.wrote(name, save_trajectory(res.trajectory, out_dir / f"{stem}_{name}.h5"))
         else:
             ok = False
             printer.say(f"{name}: FAILED, not written")
     if ok:
-        _plot(result, args.out / f"{task.name}_suf.png", printer)
+        _plot(result, out_dir / f"{stem}_suf.png", printer)
     printer.emit(result.as_summary())
     return 0 if ok else 1
 

@@ -32,6 +32,9 @@ def run(args: argparse.Namespace) -> int:
     from ..task import preset_task
     from ..trajectory import save_trajectory
 
+    from ._writable import output_folder
+
+    output_folder(args.out), output_folder(args.out / "report")  # writable before any work
     robot = load_robot()
     print(robot.summary())
     report = check_symbolic_dynamics(robot, samples=20)

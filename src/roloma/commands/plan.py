@@ -34,6 +34,7 @@ def run(args: argparse.Namespace) -> int:
     from ..planning import plan
     from ..task import load_task
     from ..trajectory import save_trajectory
+    from ._writable import output_file, safe_name
 
     task = load_task(args.task)
     if args.rate is not None:
@@ -45,10 +46,10 @@ def run(args: argparse.Namespace) -> int:
     if args.optimize_feet is not None:
         task = replace(task, foot_box_m=args.optimize_feet).validate()
     options.check_task(task)
+    out = output_file(args.out or Path("out") / f"{safe_name(task.name)}_p{args.problem}.h5")  # before any work
     task, robot = task_and_robot(task, args.robot)
     result = plan(task, robot, options=options)
     printer.say(result.summary())
-    out = args.out or Path("out") / f"{task.name}_p{args.problem}.h5"
     if result.success:
         printer.wrote("trajectory", save_trajectory(result.trajectory, out))
         printer.emit(_summary(result))

@@ -35,6 +35,9 @@ def run(args: argparse.Namespace) -> int:
     from ..planning.recheck import checked_trajectory
     from ..viz import AnimationStyle, live_view, write_report
 
+    from ._writable import output_folder
+
+    output_folder(args.out)  # writable before any work
     robots: dict = {}
     for path in args.trajectories:  # refuse data that fail the certificate before writing anything
         for warning in checked_trajectory(path, trust=args.trust_file, robots=robots).warnings:

@@ -72,6 +72,9 @@ def run(args: argparse.Namespace) -> int:
     stems = [p.stem for p in args.trajectories]
     if len(set(stems)) != len(stems):
         raise SimError(f"trajectory file names must differ (outputs are named after them): {stems}")
+    from ._writable import output_folder
+
+    output_folder(args.out)  # writable before any work
     results, failed_playbacks = [], []
     for path in args.trajectories:
         playback_ok, result = _simulate_one(args, path)
