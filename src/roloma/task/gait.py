@@ -26,6 +26,9 @@ from ..errors import TaskError
 
 #: Default crawl order: a hind foot, then the front foot on the same side, then the other side.
 CRAWL_ORDER = ("LH_FOOT", "LF_FOOT", "RH_FOOT", "RF_FOOT")
+#: Most cycles of one crawl (each foot steps once per cycle): far beyond any plannable horizon,
+#: a bound that keeps a tiny step length from building an endless gait.
+MAX_CYCLES = 1000
 
 
 @dataclass(frozen=True)
@@ -117,7 +120,11 @@ def crawl_gait(
         return np.array([xy[0], xy[1], p0[foot][2]])
 
     travel = max(float(np.linalg.norm(placed(f, 1.0) - p0[f])) for f in names)
-    n_cycles = max(int(min_cycles), math.ceil(travel / step_length_m - 1e-9))
+    cycles = travel / step_length_m - 1e-9
+    if not cycles <= MAX_CYCLES:
+        raise TaskError("gait.step_length_m", f"a travel of {travel:.3g} m in steps of {step_length_m:.3g} m needs "
+                        f"{cycles:.3g} cycles; at most {MAX_CYCLES}")
+    n_cycles = max(int(min_cycles), math.ceil(cycles))
     stance: dict[str, list[tuple[float, float]]] = {f: [] for f in names}
     positions: dict[str, list[NDArray[np.float64]]] = {f: [] for f in names}
     current = dict(p0)

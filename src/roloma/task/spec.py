@@ -60,6 +60,11 @@ ORIENTATION_REQUIRED: dict[str, tuple[str, ...]] = {**ORIENTATION_FIELDS, "axis"
 #: A stance interval or waypoint time may lie this far [s] outside its horizon or segment
 #: (rounding of times written as decimals).
 TIME_TOL_S = 1e-9
+#: A knot this close [s] to a stance interval is inside it (closed intervals).
+STANCE_TOL_S = 1e-9
+#: No task has more knots than this: a bound that keeps checking a task cheap; the plans'
+#: own, much smaller limit is :attr:`roloma.planning.PlanOptions.max_knots`.
+MAX_KNOTS = 1e9
 
 
 def _number(value: Any, name: str, positive: bool = False, nonnegative: bool = False) -> float:
@@ -199,6 +204,12 @@ class Task:
     params: Mapping[str, Any] = field(default_factory=dict)
 
     # ------------------------------------------------------------------ derived
+    def __repr__(self) -> str:
+        """One line: name, robot, horizon, knots, hand segments, objective (the arrays left out)."""
+        kinds = ", ".join(seg.kind for seg in self.hand_segments) or "none"
+        return (f"Task({self.name!r}, robot={self.robot!r}, {self.duration_s:g} s at {self.rate_hz:g} Hz "
+                f"({self.n_knots} knots), hand: {kinds}, objective={self.objective!r})")
+
     @property
     def n_knots(self) -> int:
         return int(round(self.duration_s * self.rate_hz)) + 1
@@ -212,14 +223,27 @@ class Task:
         return np.linspace(0.0, self.duration_s, self.n_knots)
 
     def with_rate(self, rate_hz: float) -> Task:
-        return replace(self, rate_hz=_number(rate_hz, "rate_hz", positive=True))
+        """This task at another rate [Hz] (validated)."""
+        return replace(self, rate_hz=_number(rate_hz, "rate_hz", positive=True)).validate()
+
+    def _has_knot_in(self, t0: float, t1: float) -> bool:
+        """Whether a knot time lies in ``[t0, t1]`` as :meth:`stance_schedule` decides it, in
+        O(1) (no array of the knots: a task is checked before its size is)."""
+        last = self.n_knots - 1
+        step = self.duration_s / last  # np.linspace's knot k is k * step, the last one duration_s
+        first = max(0, math.ceil((t0 - STANCE_TOL_S) / step) - 1)
+        for k in range(first, min(first + 3, last + 1)):
+            tk = self.duration_s if k == last else k * step
+            if t0 - STANCE_TOL_S <= tk <= t1 + STANCE_TOL_S:
+                return True
+        return False
 
     def stance_schedule(self, feet: Sequence[str]) -> NDArray[np.bool_]:
         """Stance flags (M, n_feet): a foot is in stance at knot k if ``t_k`` lies in one of
         its intervals (closed)."""
         t = self.times
         out = np.ones((len(t), len(feet)), dtype=bool)
-        eps = 1e-9
+        eps = STANCE_TOL_S
         for i, foot in enumerate(feet):
             if foot in self.stance:
                 flags = np.zeros(len(t), dtype=bool)
@@ -258,6 +282,9 @@ class Task:
         schema.boolean(self.fix_initial_configuration, "fix_initial_configuration")
         _number(self.duration_s, "duration_s", positive=True)
         _number(self.rate_hz, "rate_hz", positive=True)
+        if not self.duration_s * self.rate_hz <= MAX_KNOTS:
+            raise TaskError("rate_hz", f"gives {self.duration_s * self.rate_hz:.3g} knots over {self.duration_s} s; "
+                            f"a task has at most {MAX_KNOTS:.0e} (and plans far fewer)")
         if self.n_knots < 3:
             raise TaskError("rate_hz", f"gives {self.n_knots} knots over {self.duration_s} s; need >= 3")
         _number(self.friction_coefficient, "friction_coefficient", positive=True)
@@ -317,7 +344,7 @@ class Task:
                     raise TaskError(where, f"interval [{t0}, {t1}] is not increasing")
                 if t0 < -TIME_TOL_S or t1 > self.duration_s + TIME_TOL_S:
                     raise TaskError(where, f"interval [{t0}, {t1}] s is outside the horizon [0, {self.duration_s}] s")
-            if not self.stance_schedule([foot]).any():
+            if not any(self._has_knot_in(t0, t1) for t0, t1 in intervals):
                 raise TaskError(where, "the foot is never in stance (no knot lies in its intervals); every foot "
                                 "must be on the ground at some knot")
 
