@@ -40,7 +40,7 @@ def _brute_force(rows, x, y, yaw_deg, w):
 
 
 def test_nearest_matches_brute_force_with_yaw_wrap(synthetic) -> None:
-    lib = BehaviourLibrary.load(synthetic)
+    lib = BehaviourLibrary.load(synthetic, verify_files=False)
     with LibraryStore.open(synthetic) as store:
         rows = list(store.iter_rows())
     assert len(rows) == N_ENTRIES and len(lib) == N_ENTRIES - N_ENTRIES // 10
@@ -61,7 +61,7 @@ def test_nearest_matches_brute_force_with_yaw_wrap(synthetic) -> None:
 
 
 def test_k_nearest_are_sorted_and_failed_rows_never_returned(synthetic) -> None:
-    lib = BehaviourLibrary.load(synthetic)
+    lib = BehaviourLibrary.load(synthetic, verify_files=False)
     with LibraryStore.open(synthetic) as store:
         failed = {r.instance_id for r in store.iter_rows() if r.status == "failed"}
     matches = lib.nearest(0.05, -0.02, 30.0, k=25)
@@ -73,7 +73,7 @@ def test_k_nearest_are_sorted_and_failed_rows_never_returned(synthetic) -> None:
 
 
 def test_filters(synthetic) -> None:
-    lib = BehaviourLibrary.load(synthetic)
+    lib = BehaviourLibrary.load(synthetic, verify_files=False)
     strong = lib.nearest(0.25, 0.25, 170.0, min_suf_N=30.0, k=5)
     assert all(m.suf_min_N >= 30.0 for m in strong)
     with pytest.raises(NoMatch, match="smallest SUF >= 1000"):
@@ -101,7 +101,7 @@ def test_parameter_filter_on_a_library_that_varies_the_radius(tmp_path) -> None:
 def test_query_time_on_1000_entries(tmp_path) -> None:
     synthetic_library(tmp_path, n=1000, seed=5, failed_every=0)
     t0 = time.perf_counter()
-    lib = BehaviourLibrary.load(tmp_path)
+    lib = BehaviourLibrary.load(tmp_path, verify_files=False)  # the index scan (the index has no files)
     load_s = time.perf_counter() - t0
     rng = np.random.default_rng(2)
     poses = rng.uniform([-0.3, -0.3, -180.0], [0.3, 0.3, 180.0], (2000, 3))
@@ -115,17 +115,33 @@ def test_query_time_on_1000_entries(tmp_path) -> None:
     assert per_query_s < 2e-3  # measured 30-60 us on the 2-core development machine under load
 
 
-def test_cli_query_and_info(synthetic, capsys) -> None:
-    assert main(["library", "query", str(synthetic), "--base-pose", "0.1", "-0.1", "45", "-k", "3", "--json"]) == 0
-    out = json.loads(capsys.readouterr().out)
-    lib = BehaviourLibrary.load(synthetic)
-    assert [m["instance_id"] for m in out["matches"]] == [m.instance_id for m in lib.nearest(0.1, -0.1, 45.0, k=3)]
-    assert out["entries"] == len(lib) and out["query_time_s"] < 0.1
-    assert main(["library", "query", str(synthetic), "--base-pose", "0", "0", "0", "--yaw-weight", "1.0"]) == 0
-    text = capsys.readouterr().out
-    assert "query time:" in text and "(1 m/rad * dyaw)" in text
+def test_cli_query_and_info(synthetic, tmp_path, capsys) -> None:
+    # the synthetic index names files that do not exist: nothing is served, info says so
+    assert main(["library", "query", str(synthetic), "--base-pose", "0.1", "-0.1", "45"]) == 2
+    assert "missing or damaged" in capsys.readouterr().err
     assert main(["library", "info", str(synthetic)]) == 0
     text = capsys.readouterr().out
     assert f"{N_ENTRIES - N_ENTRIES // 10} planned, {N_ENTRIES // 10} failed" in text
+    assert f"files: {N_ENTRIES - N_ENTRIES // 10} missing" in text and "NOT SERVED" in text
     assert main(["library", "query", str(synthetic / "nope"), "--base-pose", "0", "0", "0"]) == 2
     assert "is not a behaviour library" in capsys.readouterr().err
+    # a library with its files (the fake planner's robot is not in the registry: --trust-file)
+    spec = spec_from_dict({"preset": "wheel", "rate_hz": 5, "params": {"duration_s": 1.0},
+                           "grid": {"base_x_m": [-0.1, 0.0, 0.1], "base_yaw_deg": [0.0, 45.0]}})
+    run_batch(spec, tmp_path, workers=0, planner=FakePlanner(), progress=False)
+    assert main(["library", "query", str(tmp_path), "--base-pose", "0.1", "-0.1", "45", "-k", "3", "--json"]) == 2
+    assert "unknown robot 'fake'" in capsys.readouterr().err
+    assert main(["library", "query", str(tmp_path), "--base-pose", "0.1", "-0.1", "45", "-k", "3", "--json",
+                 "--trust-file"]) == 0
+    captured = capsys.readouterr()
+    out = json.loads(captured.out)
+    assert "served anyway (--trust-file)" in captured.err
+    lib = BehaviourLibrary.load(tmp_path)
+    assert [m["instance_id"] for m in out["matches"]] == [m.instance_id for m in lib.nearest(0.1, -0.1, 45.0, k=3)]
+    assert out["entries"] == len(lib) == 6 and out["query_time_s"] < 0.1
+    assert main(["library", "query", str(tmp_path), "--base-pose", "0", "0", "0", "--yaw-weight", "1.0",
+                 "--trust-file"]) == 0
+    text = capsys.readouterr().out
+    assert "query time:" in text and "(1 m/rad * dyaw)" in text
+    assert main(["library", "info", str(tmp_path)]) == 0
+    assert "files: 6 ok" in capsys.readouterr().out

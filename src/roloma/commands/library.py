@@ -1,8 +1,13 @@
-"""``roloma library query DIR --base-pose X Y YAW`` and ``roloma library info DIR``.
+"""``roloma library query DIR --base-pose X Y YAW``, ``roloma library info DIR`` and
+``roloma library check DIR``.
 
 ``query`` prints the certified behaviour nearest to the base pose (X, Y [m], YAW [deg],
 relative to the task object) by the metric ``sqrt(dx^2 + dy^2 + (w * dyaw)^2)`` (yaw
-wrapped, ``w`` = ``--yaw-weight`` [m/rad]), with the time the look-up took.
+wrapped, ``w`` = ``--yaw-weight`` [m/rad]), with the time the look-up took. Only entries whose
+file matches the index's checksum are served, and each served file's data are re-checked
+(:func:`roloma.planning.recheck.checked_trajectory`; ``--trust-file`` turns a failure into a
+warning). ``info`` counts missing and damaged files; ``check`` repairs the index from the files
+(:mod:`roloma.library.integrity`).
 """
 
 from __future__ import annotations
@@ -11,7 +16,7 @@ import argparse
 from pathlib import Path
 
 NAME = "library"
-HELP = "look up behaviours in a library folder made by `roloma batch` (query, info)"
+HELP = "look up behaviours in a library folder made by `roloma batch` (query, info, check)"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -29,14 +34,55 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     q.add_argument("--param", action="append", default=[], metavar="NAME=VALUE",
                    help="only behaviours with this value of a varied preset parameter (repeatable)")
     q.add_argument("--json", action="store_true", help="print JSON")
+    q.add_argument("--trust-file", action="store_true",
+                   help="serve a behaviour even if the certificate re-computed on its file fails (warns)")
     i = sub.add_parser("info", help="the library's spec and counts", description="the library's spec and counts")
     i.add_argument("directory", type=Path, metavar="DIR", help="library folder")
+    c = sub.add_parser("check", help="check every file against the index and repair the index",
+                       description="check every trajectory file against the index's checksums; drop the rows "
+                                   "of missing or damaged files (a resumed batch plans them again), restore rows "
+                                   "from files, rebuild an unreadable index")
+    c.add_argument("directory", type=Path, metavar="DIR", help="library folder")
+    c.add_argument("--spec", type=Path, default=None, metavar="SPEC.toml",
+                   help="the library's spec, if neither the index nor DIR/spec.json has it")
+    c.add_argument("--dry-run", action="store_true", help="report only; change nothing")
 
 
 def run(args: argparse.Namespace) -> int:
     if args.action == "info":
         return _info(args.directory)
+    if args.action == "check":
+        return _check(args)
     return _query(args)
+
+
+def _check(args: argparse.Namespace) -> int:
+    from ..library import load_spec
+    from ..library.integrity import check_library
+
+    report = check_library(args.directory, spec=load_spec(args.spec) if args.spec else None,
+                           repair=not args.dry_run)
+    print(report.format())
+    return 0 if report.clean or not args.dry_run else 1
+
+
+def _recheck(matches: list, trust: bool) -> None:
+    """Re-run the certificate on each served file (refuse, or with ``trust`` warn)."""
+    import sys
+
+    from ..errors import RolomaError
+    from ..planning.recheck import checked_trajectory
+
+    robots: dict = {}
+    for m in matches:
+        try:
+            warnings = checked_trajectory(m.path, trust=trust, robots=robots).warnings
+        except RolomaError as exc:
+            if not trust:
+                raise
+            warnings = [f"{m.path}: cannot re-check ({exc}); served anyway (--trust-file)"]
+        for warning in warnings:
+            print(f"roloma library: warning: {warning}", file=sys.stderr)
 
 
 def _parse_params(items: list[str]) -> dict[str, float]:
@@ -69,6 +115,12 @@ def _query(args: argparse.Namespace) -> int:
     matches = lib.nearest(x, y, yaw, k=args.k, yaw_weight_m_per_rad=w, min_suf_N=args.min_suf,
                           params=_parse_params(args.param))
     query_s = time.perf_counter() - t1
+    _recheck(matches, args.trust_file)
+    if lib.damaged:
+        import sys
+
+        print(f"roloma library: warning: skipped {len(lib.damaged)} behaviour(s) whose file is missing or damaged "
+              f"({', '.join(sorted(lib.damaged)[:5])}); run `roloma library check {args.directory}`", file=sys.stderr)
     if args.json:
         print(json.dumps({"query": {"base_x_m": x, "base_y_m": y, "base_yaw_deg": yaw, "yaw_weight_m_per_rad": w},
                           "matches": [m.as_dict() for m in matches], "query_time_s": query_s,
@@ -94,10 +146,19 @@ def _info(directory: Path) -> int:
     with LibraryStore.open(directory) as store:
         counts, meta = store.counts(), store.meta
         rows = list(store.iter_rows())
+        states = {r.instance_id: store.file_status(r) for r in rows if r.status == "planned"}
     print(f"library {directory}: spec {meta.get('spec_name', '?')!r} (sha256 {store.spec_sha256[:12]}...), "
           f"created {meta.get('created_at', '?')}")
     print("  spec: " + json.dumps(store.spec_dict, sort_keys=True))
     print(f"  rows: {counts.get('planned', 0)} planned, {counts.get('failed', 0)} failed")
+    by_state: dict[str, list[str]] = {}
+    for iid, state in states.items():
+        by_state.setdefault(state, []).append(iid)
+    print("  files: " + ", ".join(f"{len(v)} {k}" for k, v in sorted(by_state.items())) if by_state else "  files: none")
+    bad = by_state.get("missing", []) + by_state.get("damaged", [])
+    if bad:
+        print(f"  NOT SERVED ({len(bad)}; missing or damaged file): {', '.join(bad[:10])}"
+              f"{' ...' if len(bad) > 10 else ''}; run `roloma library check {directory}`")
     suf = [r.suf_min_N for r in rows if r.status == "planned" and r.suf_min_N is not None]
     if suf:
         print(f"  SUF min over planned behaviours: {min(suf):.2f} .. {max(suf):.2f} N")

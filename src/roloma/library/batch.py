@@ -42,7 +42,8 @@ class BatchReport:
         planned, failed: Rows this run committed, by status.
         skipped: Tasks whose worker found the instance recorded already.
         lost: Ids of instances whose workers kept dying (not recorded).
-        missing_files: Planned rows found without their file (planned again).
+        missing_files: Planned rows found without their file, or with a file that does not
+            match the index's checksum (truncated, changed): planned again.
         interrupted: Stopped by Ctrl-C (or a hook raising ``KeyboardInterrupt``).
         wall_time_s: Time from the first submission to the last result [s].
         workers: Worker processes (0: this process).
@@ -89,7 +90,8 @@ class BatchReport:
         else:
             lines.append("  this run: nothing to plan")
         if self.missing_files:
-            lines.append(f"  {self.missing_files} planned row(s) had lost their file and were planned again")
+            lines.append(f"  {self.missing_files} planned row(s) had lost their file or its file was damaged; "
+                         f"planned again")
         if self.lost:
             lines.append(f"  lost (workers kept dying; re-run to retry): {', '.join(self.lost)}")
         if self.interrupted:
@@ -101,7 +103,7 @@ class BatchReport:
 
 def pending_instances(store: LibraryStore, spec: BatchSpec, retry_failed: bool = False) -> tuple[list[Instance], int]:
     """The instances ``store`` does not record (with ``retry_failed``: or records as failed),
-    and how many planned rows lack their file."""
+    and how many planned rows lack their file or have a damaged one (checked by checksum)."""
     rows = store.rows()
     todo, missing_files = [], 0
     for inst in spec.instances():

@@ -39,5 +39,6 @@ class IndexDamaged(LibraryError):
 
     def __init__(self, directory: object, cause: Exception) -> None:
         self.directory = directory
+        self.cause = cause
         super().__init__(f"the index of {directory} is damaged ({type(cause).__name__}: {cause}); "
                          f"run `roloma library check {directory}` to rebuild it from the trajectory files")

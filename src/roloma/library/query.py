@@ -7,7 +7,11 @@ relative to the task object)::
 
 with ``wrap`` into [-pi, pi) and ``w`` [m/rad] the yaw weight (default
 :data:`DEFAULT_YAW_WEIGHT_M_PER_RAD`: 0.5 m/rad, so 10 degrees count like 8.7 cm). Only
-certified entries are candidates: status ``planned`` and certificate passed.
+certified entries are candidates: status ``planned`` and certificate passed. A candidate is
+served only if its file is intact (size and SHA-256 as the index records them,
+:func:`~roloma.library.files.file_state`); a missing or damaged file is skipped, the next
+nearest entry served instead, and the skipped ids kept in :attr:`BehaviourLibrary.damaged`
+(``roloma library check`` repairs the index).
 
 :meth:`BehaviourLibrary.load` reads the index into NumPy arrays once; :meth:`~BehaviourLibrary.nearest`
 is then an exact brute-force scan, O(n) with a small constant (tens of microseconds for
@@ -30,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import LibraryError, NoMatch, QueryError
+from .files import FILE_OK, FILE_UNVERIFIED, file_state
 from .store import LibraryStore
 
 #: Default yaw weight [m/rad] of the pose metric.
@@ -90,7 +95,8 @@ class BehaviourLibrary:
     """The certified entries of a library, in NumPy arrays, for fast look-ups."""
 
     def __init__(self, directory: Path, ids: list[str], pose: NDArray[np.float64], suf: NDArray[np.float64],
-                 params: dict[str, NDArray[np.float64]], files: list[str], total_rows: int) -> None:
+                 params: dict[str, NDArray[np.float64]], files: list[str], total_rows: int,
+                 checksums: list[tuple[str | None, int | None]] | None = None, verify_files: bool = True) -> None:
         self.directory = directory
         self.ids = ids
         self.x_m, self.y_m, self.yaw_deg = pose[:, 0].copy(), pose[:, 1].copy(), pose[:, 2].copy()
@@ -99,22 +105,43 @@ class BehaviourLibrary:
         self.params = params  # name -> (n,) values (NaN where an entry lacks it)
         self.files = files
         self.total_rows = total_rows
+        self.checksums = checksums if checksums is not None else [(None, None)] * len(ids)
+        self.verify_files = verify_files
+        self.damaged: dict[str, str] = {}  # id -> file state, of entries skipped for their file
+        self._intact: set[int] = set()
 
     @classmethod
-    def load(cls, directory: str | os.PathLike) -> BehaviourLibrary:
-        """Read the certified rows of the library in ``directory`` (once)."""
+    def load(cls, directory: str | os.PathLike, verify_files: bool = True) -> BehaviourLibrary:
+        """Read the certified rows of the library in ``directory`` (once). With
+        ``verify_files`` (default) every entry a query would return has its file checked
+        first (size and SHA-256, once per entry); False trusts the index (look-up tests and
+        timings on synthetic indexes without files)."""
         directory = Path(directory)
         with LibraryStore.open(directory) as store:
             total = sum(store.counts().values())
             rows = store.certified(("instance_id", "base_x_m", "base_y_m", "base_yaw_deg", "suf_min_N",
-                                    "suf_mean_N", "params_json", "file"))
+                                    "suf_mean_N", "params_json", "file", "file_sha256", "file_size"))
         n = len(rows)
         pose = np.array([r[1:4] for r in rows], dtype=float).reshape(n, 3)
         suf = np.array([[np.nan if v is None else v for v in r[4:6]] for r in rows], dtype=float).reshape(n, 2)
         decoded = [json.loads(r[6]) for r in rows]
         names = sorted({k for d in decoded for k in d})
         params = {k: np.array([d.get(k, np.nan) for d in decoded], dtype=float) for k in names}
-        return cls(directory, [r[0] for r in rows], pose, suf, params, [r[7] for r in rows], total)
+        return cls(directory, [r[0] for r in rows], pose, suf, params, [r[7] for r in rows], total,
+                   [(r[8], r[9]) for r in rows], verify_files)
+
+    def file_intact(self, i: int) -> bool:
+        """Whether entry ``i``'s file is as the index records it (checked once; a failure is
+        kept in :attr:`damaged`)."""
+        if not self.verify_files or i in self._intact:
+            return True
+        sha, size = self.checksums[i]
+        state = file_state(self.directory / self.files[i], sha, size) if self.files[i] else "missing"
+        if state in (FILE_OK, FILE_UNVERIFIED):
+            self._intact.add(i)
+            return True
+        self.damaged[self.ids[i]] = state
+        return False
 
     def __len__(self) -> int:
         return len(self.ids)
@@ -160,13 +187,22 @@ class BehaviourLibrary:
         mask = self._mask(min_suf_N, params)
         if mask is not None:
             d = np.where(mask, d, np.inf)
-        if k == 1:
-            order = np.array([int(np.argmin(d))])
-        else:
-            kk = min(k, len(d))
-            part = np.argpartition(d, kk - 1)[:kk]
-            order = part[np.lexsort((part, d[part]))]
-        order = order[np.isfinite(d[order])]
+        while True:
+            if k == 1:
+                order = np.array([int(np.argmin(d))])
+            else:
+                kk = min(k, len(d))
+                part = np.argpartition(d, kk - 1)[:kk]
+                order = part[np.lexsort((part, d[part]))]
+            order = order[np.isfinite(d[order])]
+            bad = [int(i) for i in order if not self.file_intact(int(i))]
+            if not bad:
+                break
+            d[bad] = np.inf  # skip them: the next nearest
+        if not len(order) and self.damaged:
+            raise NoMatch(f"no certified behaviour with an intact file satisfies the query; "
+                          f"{len(self.damaged)} file(s) missing or damaged (run `roloma library check "
+                          f"{self.directory}`)")
         return [self._match(int(i), float(d[i])) for i in order]
 
     def _distances(self, x_m: float, y_m: float, yaw_rad: float, w: float) -> NDArray[np.float64]:
