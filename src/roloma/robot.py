@@ -239,6 +239,11 @@ class Robot:
         q[self.layout.base_position][2] -= float(np.mean(self.foot_positions(q)[:, 2]))
         return q
 
+    def __repr__(self) -> str:
+        """One line (the Pinocchio model and the limit arrays are left out: see :meth:`summary`)."""
+        return (f"Robot({self.name!r}, {self.n_joints} joints, feet={list(self.feet)}, hand={self.hand!r}, "
+                f"mass {self.mass_kg:.1f} kg)")
+
     def summary(self) -> str:
         """A human-readable summary: joints and limits, feet, hand, mass."""
         lines = [

@@ -39,6 +39,34 @@ class ProblemSizes:
         return dict(self.__dict__)
 
 
+@dataclass(frozen=True)
+class HandMiss:
+    """The hand target an initial guess misses most (:func:`roloma.nlp.problem1.hand_miss`).
+
+    Attributes:
+        knot: Knot of the target; ``time_s`` its time [s].
+        target_m: The target point [m, world].
+        distance_m: How far the guess's hand (its inverse kinematics) stays from it [m].
+        base_m: The task's initial base position [m, world].
+    """
+
+    knot: int
+    time_s: float
+    target_m: NDArray[np.float64]
+    distance_m: float
+    base_m: NDArray[np.float64]
+
+    def describe(self) -> str:
+        """One sentence: which target, where, how far, and what to change."""
+        point = "(" + ", ".join(f"{float(x):.3f}" for x in self.target_m) + ") m"
+        base = "(" + ", ".join(f"{float(x):.2f}" for x in self.base_m[:2]) + ") m"
+        horizontal = float(np.linalg.norm(self.target_m[:2] - self.base_m[:2]))
+        return (f"the hand target at knot {self.knot} (t = {self.time_s:.2f} s), {point}, is out of reach: "
+                f"the inverse kinematics of the initial guess misses it by {self.distance_m:.3f} m; it is "
+                f"{horizontal:.2f} m (horizontally) from the base at x, y = {base}; move the target or the "
+                "base closer (a preset's base_xy parameter, or [base] position in a task file)")
+
+
 @dataclass
 class Problem:
     """An NLP ``min f(x) s.t. lbg <= g(x) <= ubg, lbx <= x <= ubx`` made of named blocks.
@@ -48,7 +76,7 @@ class Problem:
         sym: The symbolic dynamics the blocks were written with.
         guess_hand_error_m: Largest distance [m] between the initial guess's hand and its
             targets (a large value means an unreachable target; see
-            :func:`roloma.nlp.problem1.hand_error`).
+            :func:`roloma.nlp.problem1.hand_error`); ``guess_hand_miss`` says which target.
         suf_frame: The frame whose SUF the problem maximizes (Problem 3), else None.
         build_time_s: Wall time [s] of building the problem (its warm start included).
     """
@@ -64,6 +92,7 @@ class Problem:
     blocks: list[Block] = field(default_factory=list)
     costs: list[CostBlock] = field(default_factory=list)
     guess_hand_error_m: float = 0.0
+    guess_hand_miss: HandMiss | None = None
     suf_frame: str | None = None
     build_time_s: float = 0.0
     _assembled: Assembled | None = field(default=None, repr=False)

@@ -10,10 +10,10 @@ import numpy as np
 
 from ..robot import Robot
 from ..symbolic import SymbolicDynamics
-from ..task import Task
+from ..task import HandTarget, Task
 from . import blocks
 from .guess import Guess, initial_guess
-from .problem import Problem
+from .problem import HandMiss, Problem
 from .scenario import Scenario, resolve
 from .variables import VariableLayout
 
@@ -33,14 +33,26 @@ def nominal_foot_xy(sc: Scenario) -> np.ndarray:
     return out.ravel()
 
 
+def hand_miss(sc: Scenario, guess: Guess) -> HandMiss | None:
+    """The hand target the guess misses most (None without targets): knot, time, target, the
+    distance and the task's initial base position (for the message of an unreachable target)."""
+    if not sc.hand_targets:
+        return None
+
+    def miss(t: HandTarget) -> float:
+        return float(np.linalg.norm(sc.robot.frame_placement(guess.q[t.knot], sc.robot.hand).translation - t.position))
+
+    worst = max(sc.hand_targets, key=miss)
+    return HandMiss(knot=int(worst.knot), time_s=float(worst.knot * sc.task.dt_s),
+                    target_m=np.asarray(worst.position, dtype=float).copy(), distance_m=miss(worst),
+                    base_m=np.asarray(sc.q_init[sc.robot.layout.base_position], dtype=float).copy())
+
+
 def hand_error(sc: Scenario, guess: Guess) -> float:
     """Largest distance [m] between the guess's hand and its targets: the inverse kinematics of
     the guess reaches every reachable target, so a large value means an unreachable target."""
-    errors = [
-        np.linalg.norm(sc.robot.frame_placement(guess.q[t.knot], sc.robot.hand).translation - t.position)
-        for t in sc.hand_targets
-    ]
-    return float(max(errors, default=0.0))
+    miss = hand_miss(sc, guess)
+    return 0.0 if miss is None else miss.distance_m
 
 
 def transcription(
@@ -78,6 +90,7 @@ def transcription(
         scenario=sc,
         sym=sym,
         guess_hand_error_m=hand_error(sc, guess),
+        guess_hand_miss=hand_miss(sc, guess),
     )
     if task.foot_box_m > 0:
         nominal = nominal_foot_xy(sc)

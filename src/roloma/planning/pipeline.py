@@ -40,8 +40,9 @@ def solve_or_report(problem: Problem, options: PlanOptions) -> Solution:
     """Solve ``problem``, or report an unreachable hand target without running the solver."""
     miss = problem.guess_hand_error_m
     if miss > UNREACHABLE_M:
-        return not_run(problem, "Unreachable_Hand_Target",
-                       f"hand/position: inverse kinematics misses a target by {miss:.3f} m")
+        where = problem.guess_hand_miss
+        detail = where.describe() if where is not None else f"inverse kinematics misses a target by {miss:.3f} m"
+        return not_run(problem, "Unreachable_Hand_Target", f"hand/position: {detail}")
     return solve(problem, options.solver)
 
 

@@ -20,7 +20,7 @@ from ..certificate import Certificate, certify
 from ..nlp.blocks import FOOT_XY
 from ..nlp.problem import Problem
 from ..nlp.scenario import Scenario
-from ..solve import Solution
+from ..solve import Solution, SolveStatus
 from ..suf import analyze_trajectory
 from ..task import task_to_text
 from ..trajectory import Trajectory, urdf_sha256
@@ -52,15 +52,22 @@ class PlanResult:
     def success(self) -> bool:
         return self.trajectory.success
 
+    def __repr__(self) -> str:
+        """One line: problem, task, verdict, solver status and iterations, objective."""
+        s = self.solution
+        return (f"PlanResult({self.problem.name}, task {self.problem.scenario.task.name!r}, "
+                f"{'success' if self.success else 'failure'}, {s.solver_status}, {s.iterations} iterations, "
+                f"objective {s.objective:.6g})")
+
     def summary(self) -> str:
         s = self.solution
         sz = s.sizes
         verdict_word = "success" if self.success else "FAILURE"
-        lines = [
-            f"{self.problem.name}, task {self.problem.scenario.task.name}: {verdict_word}",
-            f"  solver: {s.solver_status}, {s.iterations} iterations, solve {s.solve_time_s:.2f} s, "
-            f"build {s.build_time_s:.2f} s",
-        ]
+        ran = s.status is not SolveStatus.NOT_RUN
+        solver_line = (f"  solver: {s.solver_status}, {s.iterations} iterations, solve {s.solve_time_s:.2f} s, "
+                       f"build {s.build_time_s:.2f} s" if ran else
+                       f"  solver: not run ({s.solver_status}), build {s.build_time_s:.2f} s")
+        lines = [f"{self.problem.name}, task {self.problem.scenario.task.name}: {verdict_word}", solver_line]
         if sz is not None:
             lines.append(
                 f"  sizes: {sz.variables} variables ({sz.free_variables} free), {sz.nonlinear_equalities} equalities, "
@@ -69,7 +76,8 @@ class PlanResult:
             )
         if not self.success:
             lines.append("  reason: " + self.failure_reason())
-        lines.append(self.certificate.format())
+        if ran:  # the start point's certificate of a solve that did not run is noise
+            lines.append(self.certificate.format())
         return "\n".join(lines)
 
     def as_summary(self) -> dict[str, Any]:
