@@ -28,6 +28,7 @@ EXTRA_FRAMES = {
     "anymal_kinova": ("LF_KFE", "j2s6s200_link_3", "base", "imu_link"),
     "b1_z1": ("FL_calf_joint", "link03", "trunk", "gripperMover"),
     "go2": ("FL_calf_joint", "RR_thigh", "FL_calf_rotor", "RL_foot_joint"),  # hand: the base
+    "talos": ("leg_left_4_link", "arm_right_7_link", "left_sole_link", "gripper_left_fingertip_1_link"),
 }
 
 
@@ -79,7 +80,7 @@ def _full_jacobian(fun: ca.Function) -> ca.Function:
     return ca.Function(f"{fun.name()}_jac", ins, [ca.densify(ca.jacobian(out, x))])
 
 
-@pytest.fixture(scope="module", params=["anymal_kinova", "b1_z1", "go2"])
+@pytest.fixture(scope="module", params=["anymal_kinova", "b1_z1", "go2", "talos"])
 def case(request: pytest.FixtureRequest, robots: dict[str, Robot]) -> Case:
     robot = robots[request.param] if request.param in robots else load_robot(request.param)
     sym = SymbolicDynamics(robot)
@@ -299,7 +300,7 @@ def _flipped_axis(model: pin.Model, joint_name: str) -> pin.Model:
 
 
 #: A knee joint of each robot (revolute about a coordinate axis) to break in the copies.
-KNEE = {"anymal_kinova": "LF_KFE", "b1_z1": "FL_calf_joint", "go2": "FL_calf_joint"}
+KNEE = {"anymal_kinova": "LF_KFE", "b1_z1": "FL_calf_joint", "go2": "FL_calf_joint", "talos": "leg_left_4_joint"}
 
 
 @pytest.fixture(scope="module")

@@ -20,7 +20,7 @@ from numpy.typing import NDArray
 
 from .errors import FrameNotFound, JointNotFound, RolomaError, UnsupportedJoint
 from .layout import ConfigLayout
-from .robots import DEFAULT_ROBOT, RobotDescription, robot_description
+from .robots import DEFAULT_ROBOT, FlatFoot, RobotDescription, robot_description
 
 #: Pinocchio joint models the symbolic dynamics can represent (besides the free-flyer root).
 SUPPORTED_JOINTS = (
@@ -42,7 +42,8 @@ class Robot:
     Attributes:
         name: Registry name or the URDF's stem.
         model: Pinocchio model with a free-flyer root joint (locked joints removed).
-        feet: Foot frame names (point contacts), in a fixed order.
+        feet: Contact point frame names, in a fixed order: the point feet, then the corners of
+            each flat foot (:attr:`flat_feet`).
         hand: Hand frame name: the first end effector, or the base link if there is none.
         urdf_path: The URDF file the model came from.
         q_nominal: Nominal standing configuration in roloma's layout (MRP base), feet on z = 0.
@@ -51,6 +52,8 @@ class Robot:
         tau_max: Joint torque limits [N m or N], shape (n_j,); lower limits are ``-tau_max``.
         end_effectors: The frames that manipulate (the hand first); empty without an arm.
         locked_joints: Joints of the URDF removed from the model, with their values [rad or m].
+        flat_feet: Rectangular soles; their corners are frames of the model and contacts in
+            :attr:`feet`.
         source: How to load the robot again (:func:`load_robot`): registry name or robot file.
     """
 
@@ -67,6 +70,7 @@ class Robot:
     layout: ConfigLayout = field(repr=False)
     end_effectors: tuple[str, ...] = ()
     locked_joints: tuple[tuple[str, float], ...] = ()
+    flat_feet: tuple[FlatFoot, ...] = ()
     source: str = ""
 
     # ------------------------------------------------------------------ construction
@@ -83,6 +87,7 @@ class Robot:
         end_effectors: tuple[str, ...] | list[str] = (),
         nominal_joints: Mapping[str, float] | None = None,
         locked_joints: Mapping[str, float] | None = None,
+        flat_feet: tuple[FlatFoot, ...] | list[FlatFoot] = (),
         source: str | None = None,
     ) -> Robot:
         """Build a robot from any URDF with a floating base.
@@ -99,6 +104,8 @@ class Robot:
             nominal_joints: Joint values [rad or m] of the nominal pose, over the SRDF state's.
             locked_joints: Joints to remove from the model, fixed at these values [rad or m]
                 (grippers, fingers, a head); their frames stay, on the parent body.
+            flat_feet: Rectangular soles; a frame is added at each corner and the corners are
+                contact points after ``feet`` (which may then be empty).
             source: What :func:`load_robot` takes to build this robot again (default: the name).
         """
         urdf_path = Path(urdf_path)
@@ -121,6 +128,9 @@ class Robot:
         if locked_joints:
             model, q_pin = _reduced(model, q_pin, tuple(locked_joints))
         _check_joints(model)
+        flat_feet = tuple(flat_feet)
+        _add_corner_frames(model, flat_feet)
+        feet = (*feet, *(c for foot in flat_feet for c in foot.corner_frames))
         frames = [f.name for f in model.frames]
         end_effectors = tuple(end_effectors)
         if hand is not None and hand not in end_effectors:
@@ -151,6 +161,7 @@ class Robot:
             layout=layout,
             end_effectors=end_effectors,
             locked_joints=tuple((j, float(x)) for j, x in (locked_joints or {}).items()),
+            flat_feet=flat_feet,
             source=source or name or urdf_path.stem,
         )
         robot.q_nominal = robot._feet_on_ground(robot.q_nominal)
@@ -168,6 +179,7 @@ class Robot:
             end_effectors=desc.end_effectors,
             nominal_joints=dict(desc.nominal_joints),
             locked_joints=dict(desc.locked_joints),
+            flat_feet=desc.flat_feet,
             source=desc.source or desc.name,
         )
 
@@ -251,6 +263,7 @@ class Robot:
             f"nq = {self.nq} (MRP base), mass = {self.mass_kg:.3f} kg",
             f"  URDF: {self.urdf_path.name}",
             f"  feet: {', '.join(self.feet)}",
+            *(f"  flat foot {f.name}: {f.length_m:.3f} x {f.width_m:.3f} m at {f.frame}" for f in self.flat_feet),
             f"  hand: {self.hand}" + ("" if self.end_effectors else " (no arm: the base link)"),
             f"  {'joint':<20} {'q_min [rad]':>12} {'q_max [rad]':>12} {'|v| max [rad/s]':>16} "
             f"{'|tau| max [N m]':>16} {'q_nominal':>10}",
@@ -302,6 +315,22 @@ def _reduced(model: pin.Model, q_pin: NDArray[np.float64], locked: tuple[str, ..
         src, dst = model.joints[model.getJointId(name)], reduced.joints[reduced.getJointId(name)]
         q_out[dst.idx_q:dst.idx_q + dst.nq] = q_pin[src.idx_q:src.idx_q + src.nq]
     return reduced, q_out
+
+
+def _add_corner_frames(model: pin.Model, flat_feet: tuple[FlatFoot, ...]) -> None:
+    """Add a frame at each corner of each flat foot, on the body of its sole frame."""
+    frames = [f.name for f in model.frames]
+    for foot in flat_feet:
+        if foot.frame not in frames:
+            raise FrameNotFound(foot.frame, frames)
+        sole_id = frames.index(foot.frame)
+        sole = model.frames[sole_id]
+        for name, offset in zip(foot.corner_frames, foot.corner_offsets_m):
+            if name in frames:
+                raise RolomaError(f"flat foot {foot.name!r}: the model already has a frame named {name!r}")
+            placement = sole.placement * pin.SE3(np.eye(3), np.array(offset))
+            model.addFrame(pin.Frame(name, sole.parentJoint, sole_id, placement, pin.FrameType.OP_FRAME))
+        frames = [f.name for f in model.frames]
 
 
 def _base_frame(model: pin.Model) -> str:

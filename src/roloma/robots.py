@@ -15,6 +15,16 @@ A robot file is TOML (the registry's own robots are such files, shipped in
     FL_calf_joint = -1.5                          # over the neutral pose without an SRDF)
     [locked_joints]    # joints removed from the model, fixed at these values [rad or m]
     finger_joint = 0.0
+    [flat_feet.left_foot]  # a rectangular sole: four corner contact points on one schedule
+    frame = "left_sole_link"   # centre of the sole; x forward, y left, z out of the ground
+    length_m = 0.20            # along x
+    width_m = 0.10             # along y
+
+A flat foot named ``left_foot`` contributes the point contacts ``left_foot_toe_left``,
+``left_foot_heel_left``, ``left_foot_toe_right`` and ``left_foot_heel_right`` (frames added to
+the model at the sole's corners), each with its own friction pyramid; a task's ``stance``,
+``foot_positions`` and ``foot_offsets`` name the foot (:func:`roloma.nlp.scenario.resolve`
+gives all four its schedule). ``feet`` (point contacts) may then be empty.
 
 Paths are absolute, relative to the robot file's folder, or ``package://NAME/...``: NAME is a
 package folder inside the installed ``example-robot-data`` (``package://example-robot-data/...``
@@ -38,13 +48,40 @@ from .errors import RobotFileError, RobotNotFound, RolomaError
 
 #: The keys of a robot file, in the order the docs list them.
 ROBOT_FILE_KEYS = ("name", "summary", "urdf", "srdf", "nominal_state", "feet", "end_effectors", "nominal",
-                   "locked_joints")
+                   "locked_joints", "flat_feet")
+
+#: Keys of a ``[flat_feet.NAME]`` table.
+FLAT_FOOT_KEYS = ("frame", "length_m", "width_m")
 
 #: URI scheme of paths inside installed packages.
 PACKAGE_SCHEME = "package://"
 
 #: The distribution the registry's URDFs come from.
 ROBOT_DATA_DISTRIBUTION = "example-robot-data"
+
+
+@dataclass(frozen=True)
+class FlatFoot:
+    """A rectangular sole: ``length_m`` along the frame's x, ``width_m`` along its y, centred
+    on ``frame``'s origin; in contact through its four corners (:attr:`CORNERS`)."""
+
+    name: str
+    frame: str
+    length_m: float
+    width_m: float
+
+    #: Corner tags and their signs along (x, y) of the sole frame: the order of the contacts.
+    CORNERS = (("toe_left", 1.0, 1.0), ("heel_left", -1.0, 1.0), ("toe_right", 1.0, -1.0), ("heel_right", -1.0, -1.0))
+
+    @property
+    def corner_frames(self) -> tuple[str, ...]:
+        """The contact point (frame) names of the corners, in :attr:`CORNERS` order."""
+        return tuple(f"{self.name}_{tag}" for tag, _, _ in self.CORNERS)
+
+    @property
+    def corner_offsets_m(self) -> tuple[tuple[float, float, float], ...]:
+        """Corner positions in the sole frame [m], in :attr:`CORNERS` order."""
+        return tuple((sx * self.length_m / 2, sy * self.width_m / 2, 0.0) for _, sx, sy in self.CORNERS)
 
 
 @dataclass(frozen=True)
@@ -62,6 +99,7 @@ class RobotDescription:
         nominal_state: Name of the SRDF ``group_state`` used as the nominal standing pose.
         nominal_joints: (joint, value [rad or m]) pairs set in the nominal pose over the SRDF's.
         locked_joints: (joint, value [rad or m]) pairs removed from the model at that value.
+        flat_feet: Rectangular soles, each four corner contacts after the point ``feet``.
         summary: One line for listings.
         source: How to load the robot again: its registry name, or the robot file's absolute
             path (what a trajectory file records).
@@ -75,6 +113,7 @@ class RobotDescription:
     nominal_state: str | None = None
     nominal_joints: tuple[tuple[str, float], ...] = ()
     locked_joints: tuple[tuple[str, float], ...] = ()
+    flat_feet: tuple[FlatFoot, ...] = ()
     summary: str = ""
     source: str = ""
 
@@ -136,21 +175,47 @@ def _joint_values(value: Any, field: str, source: str) -> tuple[tuple[str, float
     return tuple(out)
 
 
+def _flat_feet(value: Any, source: str) -> tuple[FlatFoot, ...]:
+    if not isinstance(value, Mapping):
+        raise RobotFileError(source, "flat_feet", "must be a table of [flat_feet.NAME] tables")
+    out = []
+    for name, table in value.items():
+        where = f"flat_feet.{name}"
+        if not isinstance(table, Mapping):
+            raise RobotFileError(source, where, f"must be a table with keys {', '.join(FLAT_FOOT_KEYS)}")
+        for key in FLAT_FOOT_KEYS:
+            if key not in table:
+                raise RobotFileError(source, f"{where}.{key}", "is required")
+        unknown = sorted(set(table) - set(FLAT_FOOT_KEYS))
+        if unknown:
+            raise RobotFileError(source, f"{where}.{unknown[0]}", f"unknown key; known keys are: {', '.join(FLAT_FOOT_KEYS)}")
+        if not isinstance(table["frame"], str):
+            raise RobotFileError(source, f"{where}.frame", f"must be a frame name, got {table['frame']!r}")
+        sizes = []
+        for key in ("length_m", "width_m"):
+            x = table[key]
+            if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x) or x <= 0:
+                raise RobotFileError(source, f"{where}.{key}", f"must be a positive length [m], got {x!r}")
+            sizes.append(float(x))
+        out.append(FlatFoot(str(name), table["frame"], *sizes))
+    return tuple(out)
+
+
 def description_from_dict(data: Mapping[str, Any], base_dir: Path, source: str, default_name: str) -> RobotDescription:
     """The description a parsed robot file gives (paths relative to ``base_dir``); every error
     names the file and the field."""
     unknown = sorted(set(data) - set(ROBOT_FILE_KEYS))
     if unknown:
         raise RobotFileError(source, unknown[0], f"unknown key; known keys are: {', '.join(ROBOT_FILE_KEYS)}")
-    for key in ("urdf", "feet"):
-        if key not in data:
-            raise RobotFileError(source, key, "is required")
+    if "urdf" not in data:
+        raise RobotFileError(source, "urdf", "is required")
+    flat = _flat_feet(data.get("flat_feet", {}), source)
     for key in ("name", "summary", "urdf", "srdf", "nominal_state"):
         if key in data and not isinstance(data[key], str):
             raise RobotFileError(source, key, f"must be a string, got {data[key]!r}")
-    feet = _names(data["feet"], "feet", source)
-    if not feet:
-        raise RobotFileError(source, "feet", "needs at least one contact frame")
+    feet = _names(data.get("feet", []), "feet", source)
+    if not feet and not flat:
+        raise RobotFileError(source, "feet", "needs at least one contact frame (or give flat_feet)")
     srdf = resolve_robot_path(data["srdf"], base_dir, "srdf", source) if "srdf" in data else None
     if srdf is not None and "nominal_state" not in data:
         raise RobotFileError(source, "nominal_state", "is required with an srdf (the name of its group_state)")
@@ -165,6 +230,7 @@ def description_from_dict(data: Mapping[str, Any], base_dir: Path, source: str, 
         nominal_state=data.get("nominal_state"),
         nominal_joints=_joint_values(data.get("nominal", {}), "nominal", source),
         locked_joints=_joint_values(data.get("locked_joints", {}), "locked_joints", source),
+        flat_feet=flat,
         summary=data.get("summary", ""),
         source=source,
     )

@@ -139,10 +139,45 @@ def tilt_onto_plane(robot: Robot, q: NDArray[np.float64], normal: NDArray[np.flo
     return out
 
 
+def contact_point_task(task: Task, robot: Robot, q0: NDArray[np.float64]) -> Task:
+    """``task`` with each flat foot it names (``stance``, ``foot_positions``, ``foot_offsets``)
+    replaced by the foot's corner contacts: the same stance intervals and offsets for all four;
+    a given position of the sole frame moves each corner by the same translation (the sole's
+    orientation is the initial one). Tasks of point feet are returned as they are."""
+    if not robot.flat_feet:
+        return task
+    named = {foot.name for foot in robot.flat_feet} & {*task.stance, *task.foot_positions, *task.foot_offsets}
+    if task.foot_box_m > 0:
+        raise TaskError("foot_box_m", "foot location optimization moves point feet; this robot has flat feet "
+                        f"({', '.join(f.name for f in robot.flat_feet)})")
+    if not named:
+        return task
+    stance, positions, offsets = dict(task.stance), dict(task.foot_positions), dict(task.foot_offsets)
+    for foot in robot.flat_feet:
+        corners = foot.corner_frames
+        if foot.name in stance:
+            intervals = stance.pop(foot.name)
+            stance.update({c: intervals for c in corners})
+        if foot.name in offsets:
+            steps = offsets.pop(foot.name)
+            offsets.update({c: steps for c in corners})
+        if foot.name in positions:
+            centre0 = robot.frame_placement(q0, foot.frame).translation
+            points = positions.pop(foot.name)
+            for c in corners:
+                corner0 = robot.frame_placement(q0, c).translation
+                positions[c] = [np.asarray(p, dtype=float) + (corner0 - centre0) for p in points]
+    return replace(task, stance=stance, foot_positions=positions, foot_offsets=offsets)
+
+
 def resolve(task: Task, robot: Robot) -> Scenario:
-    """Resolve ``task`` on ``robot``; raises :class:`TaskError` naming the field on bad input."""
-    task.validate(robot.feet)
+    """Resolve ``task`` on ``robot``; raises :class:`TaskError` naming the field on bad input.
+    A flat foot's name in the task stands for its corners (:func:`contact_point_task`); the
+    scenario's task names the corners."""
+    task.validate()
     q0 = initial_configuration(task, robot)
+    task = contact_point_task(task, robot, q0)
+    task.validate(robot.feet)
     schedule = task.stance_schedule(robot.feet)
     feet0 = robot.foot_positions(q0)
     M, nf = schedule.shape
