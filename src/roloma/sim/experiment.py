@@ -216,7 +216,8 @@ def push_test(
     for o, c in zip(outcomes, static_capacities(robot, traj, knot, dirs)):
         o.lp_capacity_N = float(c)
     s = asdict(settings)
-    s["gains"] = {"kp": setup.controller.gains.kp.tolist(), "kd": setup.controller.gains.kd.tolist()}
+    gains = getattr(setup.controller, "gains", None)  # the WBC has task gains in settings["wbc"]
+    s["gains"] = {"kp": gains.kp.tolist(), "kd": gains.kd.tolist()} if gains is not None else None
     return PushTestResult(
         label=label or traj.robot, problem=traj.problem, knot=knot, t_s=float(traj.t[knot] - traj.t[0]),
         frame=traj.hand_frame, rho_N=float(rho[knot]), rho_source=source, rho_min_N=float(rho.min()),

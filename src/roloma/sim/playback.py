@@ -34,12 +34,15 @@ from .model import SimModel
 from .monitor import FailureMode, FailureThresholds, StabilityMonitor
 from .push import ground_of
 from .reference import PlanReference
+from .wbc import WbcSettings
 
 
 #: A playback *tracks* the plan if the hand stays within this distance of its planned position
 #: at every knot [m] and no stance foot slips or lifts beyond its threshold, and the base does
 #: not tilt or drop beyond its thresholds (:class:`~roloma.sim.monitor.FailureThresholds`).
 HAND_TOLERANCE_M = 0.02
+#: Controllers a playback or push test can use: the paper's joint-PD tracker or the whole-body QP.
+CONTROLLERS = ("pd", "wbc")
 
 
 @dataclass(frozen=True)
@@ -55,6 +58,10 @@ class PlaybackSettings:
         thresholds: Slip/lift/tilt/fall criteria (the hand criterion is not used).
         mjcf: MJCF options.
         hand_tolerance_m: Largest hand position error of a tracking playback [m].
+        controller: ``"pd"`` (the paper's tracker, above) or ``"wbc"`` (the whole-body QP of
+            :mod:`roloma.sim.wbc` at ``wbc_rate_hz``, with ``wbc`` settings).
+        wbc: WBC settings (default :class:`~roloma.sim.wbc.WbcSettings`).
+        wbc_rate_hz: WBC rate [Hz].
     """
 
     settle_s: float = 0.5
@@ -65,8 +72,13 @@ class PlaybackSettings:
     thresholds: FailureThresholds = field(default_factory=FailureThresholds)
     mjcf: MjcfOptions = field(default_factory=MjcfOptions)
     hand_tolerance_m: float = HAND_TOLERANCE_M
+    controller: str = "pd"
+    wbc: WbcSettings | None = None
+    wbc_rate_hz: float = 1000.0
 
     def __post_init__(self) -> None:
+        if self.controller not in CONTROLLERS:
+            raise SimError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
         if not self.hand_tolerance_m > 0:
             raise SimError(f"hand_tolerance_m must be positive, got {self.hand_tolerance_m}")
         if self.settle_s < 0 or self.tail_s < 0:
@@ -205,15 +217,23 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
     if tuple(traj.joint_names) != tuple(robot.joint_names):
         raise SimError("the trajectory's joint_names differ from the robot's (model order)")
     sim = SimModel(robot, ground_of(traj, robot, 0), settings.mjcf, q_contact=traj.q[0])
-    gains = settings.gains or PdGains.for_robot(robot, q=traj.q[0], feedback=settings.feedback,
-                                                timestep_s=sim.timestep_s, rate_hz=settings.control_rate_hz)
-    controller = TrackingController(sim, gains, settings.control_rate_hz, settings.feedback)
     ref = PlanReference(traj, robot.layout)
+    if settings.controller == "wbc":
+        from .wbc_control import WbcController, WbcPlanReference
+
+        controller = WbcController(sim, traj.contact_normals, traj.friction_coefficient, settings.wbc,
+                                   settings.wbc_rate_hz)
+        loop_ref = WbcPlanReference(traj, robot.layout)
+    else:
+        gains = settings.gains or PdGains.for_robot(robot, q=traj.q[0], feedback=settings.feedback,
+                                                    timestep_s=sim.timestep_s, rate_hz=settings.control_rate_hz)
+        controller = TrackingController(sim, gains, settings.control_rate_hz, settings.feedback)
+        loop_ref = ref
     lay = robot.layout
 
     sim.set_state(traj.q[0])
     feet0, base0 = sim.foot_positions(), sim.base_pose()[0]
-    run_loop(controller, ref, settings.settle_s, t0_s=-settings.settle_s)
+    run_loop(controller, loop_ref, settings.settle_s, t0_s=-settings.settle_s)
     settle_drift = float(np.linalg.norm(sim.foot_positions() - feet0, axis=1).max())
     settle_drop = float(-(sim.base_pose()[0] - base0) @ np.asarray(sim.ground.normal))
 
@@ -228,7 +248,7 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
     max_slip, max_lift = np.zeros(nf), np.zeros(nf)
     first = {"mode": FailureMode.NONE, "t": float("nan"), "foot": ""}
     sat_ticks, ticks, sat_any = [0], [0], np.zeros(robot.n_joints, bool)
-    tol = 0.25 / settings.control_rate_hz
+    tol = 0.25 * controller.period_s
 
     def sample(k: int) -> None:
         base_p, base_r = sim.base_pose()
@@ -260,7 +280,7 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
             next_knot[0] += 1
         return False
 
-    run_loop(controller, ref, ref.duration_s + settings.tail_s, t0_s=0.0, monitor=watch)
+    run_loop(controller, loop_ref, ref.duration_s + settings.tail_s, t0_s=0.0, monitor=watch)
     if np.isnan(hand_err).any():
         raise SimError("some knots were not sampled (the simulation stopped early)")
     return PlaybackReport(

@@ -132,6 +132,8 @@ class WholeBodyReference:
         forces: World-frame foot forces [N], (n_feet, 3).
         stance: Stance flags, (n_feet,).
         hand_force_N: Estimated external force at the hand (world) [N], (3,).
+        force_gain: Optional (3 n_feet, 3) gain ``K_lambda`` [N/N]: the force reference becomes
+            ``forces + K_lambda hand_force_N`` (the SUF decision rule's redistribution).
     """
 
     q: NDArray[np.float64]
@@ -141,6 +143,7 @@ class WholeBodyReference:
     forces: NDArray[np.float64]
     stance: NDArray[np.bool_]
     hand_force_N: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
+    force_gain: NDArray[np.float64] | None = None
 
 
 def skew(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -190,6 +193,11 @@ class WholeBodyQp:
     def _lam(self, i: int) -> slice:
         start = self.nv + self.nj + 3 * i
         return slice(start, start + 3)
+
+    def reset(self) -> None:
+        """Forget the previous solution (the next solve starts cold)."""
+        self._qp = None
+        self.last_x = None
 
     def contact_jacobian(self, i: int) -> NDArray[np.float64]:
         """(3, nv) world-aligned Jacobian of foot ``i``'s contact point (after :meth:`build`)."""
@@ -242,7 +250,10 @@ class WholeBodyQp:
         g[:nv] -= w.hand * j_hand.T @ (acc_h - drift_h)
         # forces and torques
         lam = slice(nv + nj, self.n)
-        forces = np.where(np.asarray(ref.stance)[:, None], ref.forces, 0.0).ravel()
+        forces = np.asarray(ref.forces, dtype=float).ravel()
+        if ref.force_gain is not None:
+            forces = forces + ref.force_gain @ np.asarray(ref.hand_force_N, dtype=float)
+        forces = np.where(np.repeat(np.asarray(ref.stance, dtype=bool), 3), forces, 0.0)
         h[lam, lam] += w.forces * np.eye(3 * self.nf)
         g[lam] -= w.forces * forces
         tq = slice(nv, nv + nj)
@@ -311,6 +322,11 @@ class WholeBodyQp:
         else:
             self._qp.update(h, g, a, b, c, l, u)
             self._qp.solve()
+            if self._qp.results.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:
+                # a bad warm start (e.g. after a fall): once more from the equality-constrained guess
+                self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.EQUALITY_CONSTRAINED_INITIAL_GUESS
+                self._qp.solve()
+                self._qp.settings.initial_guess = proxsuite.proxqp.InitialGuess.WARM_START_WITH_PREVIOUS_RESULT
         res = self._qp.results
         self.iterations = int(res.info.iter)
         if res.info.status != proxsuite.proxqp.QPSolverOutput.PROXQP_SOLVED:

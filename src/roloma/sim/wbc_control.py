@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from ..mrp import matrix_to_mrp, mrp_to_matrix
 from ..layout import ConfigLayout
+from ..robot import Robot
 from ..trajectory import Trajectory
 from .errors import SimError, import_mujoco
 from .model import SimModel
@@ -112,7 +113,7 @@ class WbcController:
     def reset(self) -> None:
         """Forget the previous run (anchors, warm start, estimator)."""
         self._stance = None
-        self.qp.last_x = None
+        self.qp.reset()
         q, v = self.sim.state()
         self.estimator.reset(q, v)
 
@@ -132,7 +133,8 @@ class WbcController:
         tau_prev = sim.data.actuator_force[sim.actuators].copy()
         f_hat = self.estimator.estimate(q, v, tau_prev, stance, self.period_s)
         self.last_estimate = np.asarray(f_hat, dtype=float)
-        ref = WholeBodyReference(ref.q, ref.v, ref.a, ref.tau, ref.forces, stance, self.last_estimate)
+        ref = WholeBodyReference(ref.q, ref.v, ref.a, ref.tau, ref.forces, stance, self.last_estimate,
+                                 ref.force_gain)
         x = self.qp.solve(q, v, ref, self.anchors)
         self.solve_times_s.append(self.qp.solve_time_s)
         nv = self.qp.nv
@@ -191,17 +193,49 @@ class WbcPlanReference:
                                   tr.contact_schedule[k].copy())
 
 
-class WbcKnotHold:
-    """Hold knot ``k`` at rest: ``q_k``, zero rates and accelerations, ``tau_k``, ``lambda_k``."""
+def decision_rule_force_gains(robot: Robot, traj: Trajectory, knot: int) -> NDArray[np.float64]:
+    """``K_lambda = Kb_lambda / rho`` (3 n_feet, 3) [N/N] of ``knot``'s SUF SOCP at the hand:
+    the foot-force change that, with ``K_tau f``, holds the motion under a hand force ``f``."""
+    from ..suf import suf_at_knot
 
-    def __init__(self, traj: Trajectory, layout: ConfigLayout, knot: int) -> None:
+    res = suf_at_knot(robot, traj.q[knot], traj.tau[knot], traj.contact_forces[knot],
+                      stance=traj.contact_schedule[knot], frame=traj.hand_frame, normals=traj.contact_normals,
+                      mu=traj.friction_coefficient)
+    rho = float(res.rho)
+    if not (np.isfinite(rho) and rho > 0):
+        raise SimError(f"knot {knot} has no positive SUF (rho = {rho}); no decision rule to follow")
+    return np.asarray(res.Kb_lambda, dtype=float) / rho
+
+
+class WbcKnotHold:
+    """Hold knot ``k`` at rest: ``q_k``, zero rates and accelerations, ``tau_k``, ``lambda_k``;
+    with ``force_gain`` (``K_lambda``, see :class:`WholeBodyReference`) the force reference
+    follows the estimated hand force."""
+
+    def __init__(self, traj: Trajectory, layout: ConfigLayout, knot: int,
+                 force_gain: NDArray[np.float64] | None = None) -> None:
         if not 0 <= knot < traj.n_knots:
             raise SimError(f"knot must be in 0 .. {traj.n_knots - 1}, got {knot}")
         self.knot = knot
         self._ref = WbcPlanReference(traj, layout)._at_rest(knot)
+        self._ref.force_gain = None if force_gain is None else np.asarray(force_gain, dtype=float)
 
     def joints(self, t_s: float) -> WholeBodyReference:  # noqa: ARG002 - constant
         return self._ref
 
     def stance(self, t_s: float) -> NDArray[np.bool_]:  # noqa: ARG002 - constant
         return self._ref.stance.copy()
+
+
+def knot_push_controller(sim: SimModel, traj: Trajectory, knot: int, settings):  # noqa: ANN001, ANN201
+    """The WBC and its knot hold for a push test with ``settings.controller == "wbc"``
+    (``settings`` a :class:`~roloma.sim.push.PushSettings`)."""
+    from .observer import MomentumObserver
+
+    kind = settings.estimator
+    estimator = (PerfectEstimate() if kind == "perfect" else NoEstimate() if kind == "none"
+                 else MomentumObserver(sim.robot, traj.contact_normals, settings.observer))
+    controller = WbcController(sim, traj.contact_normals, traj.friction_coefficient, settings.wbc,
+                               settings.wbc_rate_hz, estimator=estimator)
+    gain = decision_rule_force_gains(sim.robot, traj, knot) if settings.wbc_forces == "decision_rule" else None
+    return controller, WbcKnotHold(traj, sim.robot.layout, knot, force_gain=gain)
