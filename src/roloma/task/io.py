@@ -37,6 +37,9 @@ from .spec import (KIND_FIELDS, KIND_REQUIRED, OBJECTIVES, ORIENTATION_FIELDS, O
 #: versions, which recorded preset parameters with ``repr``; unwrapped before parsing.
 _LEGACY_NUMPY_SCALAR = re.compile(r"np\.(?:float|int|uint|bool|str)_?\d*\(([^()]*)\)|np\.(True|False)_")
 
+#: Characters a TOML basic string must escape (control characters but tab).
+_CONTROL = re.compile(r"[\x00-\x08\x0a-\x1f\x7f]")
+
 #: Keys TOML accepts without quotes.
 _BARE_KEY = re.compile(r"^[A-Za-z0-9_-]+$")
 
@@ -50,8 +53,8 @@ def _toml_value(value: Any, where: str) -> str:
         return str(int(value))
     if isinstance(value, (float, np.floating)):
         return repr(float(value))  # 'nan', 'inf' and '-inf' are TOML floats too
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, str):  # a TOML basic string: backslash, quote and control characters escaped
+        return '"' + _CONTROL.sub(lambda m: f"\\u{ord(m.group()):04x}", value.replace("\\", "\\\\").replace('"', '\\"')) + '"'
     if isinstance(value, (list, tuple, np.ndarray)):
         return "[" + ", ".join(_toml_value(v, where) for v in list(value)) + "]"
     raise TaskError(where, f"cannot write a {type(value).__name__} into the task text")
@@ -63,9 +66,9 @@ def _key(name: str) -> str:
 
 def _segment_lines(seg: HandSegment, where: str) -> list[str]:
     lines = ["[[hand.segments]]", f"kind = {_toml_value(seg.kind, where)}",
-             f"t_start = {_toml_value(seg.t_start, where)}", f"t_end = {_toml_value(seg.t_end, where)}"]
+             f"t_start = {_toml_value(float(seg.t_start), where)}", f"t_end = {_toml_value(float(seg.t_end), where)}"]
     if seg.kind == "arc":
-        lines.append(f"sweep_deg = {_toml_value(seg.sweep_deg, where)}")
+        lines.append(f"sweep_deg = {_toml_value(float(seg.sweep_deg), where)}")  # 360 and 360.0 write alike
     lines.append(f"orientation = {_toml_value(seg.orientation, where)}")
     used = KIND_FIELDS.get(seg.kind, ()) + ORIENTATION_FIELDS.get(seg.orientation, ())  # what the reader accepts
     for key in ("position", "start", "end", "center", "axis", "positions", "times", "rotation",
@@ -145,7 +148,7 @@ TASK_FIELDS: dict[str, schema.Field] = {
     "swing_height_m": schema.Field(schema.nonnegative, "minimum swing foot height at mid-swing [m]"),
     "foot_box_m": schema.Field(schema.nonnegative, "foot location box half-width [m] (0: feet as given)"),
     "preset": schema.Field(schema.text, "start from this preset (files only)"),
-    "params": schema.Field(schema.mapping, "the preset's parameters"),
+    "params": schema.Field(schema.plain_table, "the preset's parameters (numbers, strings, booleans, lists)"),
     "ground": schema.Field(schema.sub_table(GROUND_FIELDS), "[ground]"),
     "base": schema.Field(schema.sub_table(BASE_FIELDS), "[base]"),
     "stance": schema.Field(schema.foot_map(schema.list_of(schema.interval)), "per foot, stance intervals [s]"),

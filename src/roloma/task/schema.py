@@ -251,6 +251,20 @@ def mapping(value: Any, where: str) -> dict[str, Any]:
     return dict(value)
 
 
+def plain(value: Any, where: str) -> Any:
+    """A value the task text can hold as it is: a boolean, number, string or list of them."""
+    if isinstance(value, (list, tuple)):
+        return [plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if not isinstance(value, (bool, np.bool_, numbers.Real, str)):
+        raise TaskError(where, f"must be a number, string, boolean or list of them, got {_kind(value)} {show(value)}")
+    return value
+
+
+def plain_table(value: Any, where: str) -> dict[str, Any]:
+    """A table of :func:`plain` values (a preset's parameters, kept for the record)."""
+    return {key: plain(v, f"{where}.{key}") for key, v in mapping(value, where).items()}
+
+
 def read_table(value: Any, where: str, fields: Mapping[str, Field], table: str | None = None) -> dict[str, Any]:
     """The keys of table ``value`` read by their fields; an unknown key is an error naming the
     table (``table``, default ``[where]``), the key and its close matches."""
