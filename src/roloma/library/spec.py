@@ -56,6 +56,7 @@ from functools import cached_property
 from pathlib import Path
 from typing import Any
 
+from ..errors import RolomaError
 from .errors import SpecError
 from .sampling import (GridSampling, Instance, RandomSampling, _canonical, _json, _number, canonical_float,
                        uniform)
@@ -192,15 +193,30 @@ def _preset_parameters(preset: str) -> dict[str, inspect.Parameter]:
     return dict(inspect.signature(PRESETS[preset]).parameters)
 
 
-def _axis_values(value: Any, where: str) -> tuple[float, ...]:
+def _axis_length(value: Any, where: str) -> int:
+    """How many values an axis has, without building them (a range's ``num`` is checked here,
+    so that a huge one is refused before anything is allocated)."""
     if isinstance(value, Mapping):
         extra = set(value) - {"start", "stop", "num"}
         if extra or not {"start", "stop", "num"} <= set(value):
-            raise SpecError(where, f"a range needs exactly start, stop and num; got {sorted(value)}")
-        start, stop = _number(value["start"], f"{where}.start"), _number(value["stop"], f"{where}.stop")
+            raise SpecError(where, f"a range needs exactly start, stop and num; got {sorted(map(str, value))}")
         num = value["num"]
         if isinstance(num, bool) or not isinstance(num, int) or num < 1:
             raise SpecError(f"{where}.num", f"must be a positive integer, got {num!r}")
+        if num > MAX_INSTANCES:
+            raise SpecError(f"{where}.num", f"{num} values; a spec defines at most {MAX_INSTANCES} instances")
+        return num
+    if isinstance(value, (list, tuple)):
+        if not value:
+            raise SpecError(where, "must not be empty")
+        return len(value)
+    return 1
+
+
+def _axis_values(value: Any, where: str) -> tuple[float, ...]:
+    if isinstance(value, Mapping):
+        num = _axis_length(value, where)
+        start, stop = _number(value["start"], f"{where}.start"), _number(value["stop"], f"{where}.stop")
         if num == 1:
             return (start,)
         return tuple(canonical_float(start + (stop - start) * i / (num - 1)) for i in range(num))
@@ -234,14 +250,46 @@ def _is_numeric(p: inspect.Parameter) -> bool:
     return not isinstance(d, bool) and isinstance(d, (int, float))
 
 
+def _table(value: Any, where: str) -> dict[str, Any]:
+    """``value`` as a table (a TOML table / mapping with string keys), or a SpecError."""
+    if not isinstance(value, Mapping) or not all(isinstance(k, str) for k in value):
+        raise SpecError(where, f"must be a table, got {type(value).__name__} {value!r:.60}")
+    return dict(value)
+
+
+def _check_fixed_value(key: str, value: Any, param: inspect.Parameter) -> None:
+    """A fixed preset parameter has the type of the preset's default (number, boolean, text,
+    or a vector of numbers of the default's length)."""
+    default, where = param.default, f"params.{key}"
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise SpecError(where, f"must be true or false (like the default {default}), got {value!r}")
+    elif isinstance(default, (int, float)):
+        _number(value, where)
+    elif isinstance(default, str):
+        if not isinstance(value, str):
+            raise SpecError(where, f"must be text (like the default {default!r}), got {value!r}")
+    elif isinstance(default, (tuple, list)):
+        if not isinstance(value, (list, tuple)) or len(value) != len(default):
+            raise SpecError(where, f"must be a list of {len(default)} numbers (like the default {list(default)}), "
+                                   f"got {value!r}")
+        for i, v in enumerate(value):
+            _number(v, f"{where}[{i}]")
+
+
 def spec_from_dict(data: Mapping[str, Any], name: str = "library") -> BatchSpec:
     """Validate a parsed spec (see the module docstring); errors name the field."""
+    data = _table(data, "spec")
     for key in data:
         if key not in _TOP_KEYS:
             raise SpecError(key, f"unknown field; known fields are: {', '.join(_TOP_KEYS)}")
     if "preset" not in data:
         raise SpecError("preset", "is required")
-    preset = str(data["preset"])
+    if not isinstance(data["preset"], str):
+        raise SpecError("preset", f"must be a preset name (text), got {data['preset']!r}")
+    preset = data["preset"]
+    if not isinstance(data.get("name", name), str):
+        raise SpecError("name", f"must be text, got {data['name']!r}")
     params_sig = _preset_parameters(preset)
     problem = data.get("problem", 1)
     if problem not in (1, 3) or isinstance(problem, bool):
@@ -254,35 +302,38 @@ def spec_from_dict(data: Mapping[str, Any], name: str = "library") -> BatchSpec:
     max_iter = data.get("max_iter", 500)
     if isinstance(max_iter, bool) or not isinstance(max_iter, int) or max_iter < 1:
         raise SpecError("max_iter", f"must be a positive integer, got {max_iter!r}")
-    plan = data.get("plan", {})
-    if not isinstance(plan, Mapping) or "problem" in plan or "max_iter" in dict(plan.get("solver", {})):
+    plan = _table(data.get("plan", {}), "plan")
+    if "problem" in plan or "max_iter" in _table(plan.get("solver", {}), "plan.solver"):
         raise SpecError("plan", "must be a table of plan options; problem and max_iter are top-level fields")
     objective = data.get("objective")
     if objective is not None and "objective" not in params_sig:
         raise SpecError("objective", f"preset {preset!r} has no objective parameter")
-    fixed = dict(data.get("params", {}))
+    if objective is not None and not isinstance(objective, str):
+        raise SpecError("objective", f"must be an objective name (text), got {objective!r}")
+    fixed = _table(data.get("params", {}), "params")
     for key in fixed:
         if key in _RESERVED:
             raise SpecError(f"params.{key}", "is set by the spec itself (rate_hz, objective, base axes)")
         if key not in params_sig:
             raise SpecError(f"params.{key}", f"unknown parameter of preset {preset!r}; its parameters are: "
                                              f"{', '.join(k for k in params_sig if k not in _RESERVED)}")
+        _check_fixed_value(key, fixed[key], params_sig[key])
     if ("grid" in data) == ("random" in data):
         raise SpecError("grid", "give exactly one of [grid] and [random]")
     sampling: GridSampling | RandomSampling
     if "grid" in data:
-        grid = dict(data["grid"])
+        grid = _table(data["grid"], "grid")
         if not grid:
             raise SpecError("grid", "needs at least one axis")
         for axis in grid:
             _check_axis(axis, preset, params_sig, fixed, f"grid.{axis}")
-        axes = tuple((axis, _axis_values(grid[axis], f"grid.{axis}")) for axis in _axis_order(grid))
-        count = math.prod(len(v) for _, v in axes)
+        count = math.prod(_axis_length(grid[axis], f"grid.{axis}") for axis in grid)  # before building any
         if count > MAX_INSTANCES:
             raise SpecError("grid", f"defines {count} instances; at most {MAX_INSTANCES}")
+        axes = tuple((axis, _axis_values(grid[axis], f"grid.{axis}")) for axis in _axis_order(grid))
         sampling = GridSampling(axes)
     else:
-        rnd = dict(data["random"])
+        rnd = _table(data["random"], "random")
         for key in rnd:
             if key not in ("n", "seed", "bounds"):
                 raise SpecError(f"random.{key}", "unknown field; known fields are: n, seed, bounds")
@@ -291,7 +342,7 @@ def spec_from_dict(data: Mapping[str, Any], name: str = "library") -> BatchSpec:
             raise SpecError("random.n", f"must be an integer in [1, {MAX_INSTANCES}], got {n!r}")
         if isinstance(seed, bool) or not isinstance(seed, int):
             raise SpecError("random.seed", f"must be an integer, got {seed!r}")
-        bounds_d = dict(rnd.get("bounds", {}))
+        bounds_d = _table(rnd.get("bounds", {}), "random.bounds")
         if not bounds_d:
             raise SpecError("random.bounds", "needs at least one axis = [low, high]")
         bounds = []
@@ -312,7 +363,14 @@ def spec_from_dict(data: Mapping[str, Any], name: str = "library") -> BatchSpec:
         max_iter=max_iter, plan=_canonical(dict(plan)),
     )
     spec.plan_options()  # bad options fail here, before anything is planned
-    spec.task(spec.instances()[0])  # bad parameter values fail here, not on the workers
+    try:
+        spec.task(spec.instances()[0])  # bad parameter values fail here, not on the workers
+    except SpecError:
+        raise
+    except RolomaError as exc:
+        raise SpecError("params", f"the first instance's task is invalid: {exc}") from None
+    except (TypeError, ValueError, ArithmeticError) as exc:  # a preset that does not check its arguments
+        raise SpecError("params", f"the first instance's task cannot be built: {type(exc).__name__}: {exc}") from None
     return spec
 
 
