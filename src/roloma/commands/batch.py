@@ -23,7 +23,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=2,
                         help="local Dask worker processes, one thread each (default 2; 0: this process)")
     parser.add_argument("--scheduler", default=None, metavar="ADDRESS",
-                        help="use the Dask cluster of this scheduler (tcp://host:port) instead of a local one")
+                        help="use the Dask cluster of this scheduler (tcp://host:port on a trusted network, or "
+                             "tls://host:port with the --tls-* files) instead of a local one; it must be trusted")
+    parser.add_argument("--tls-ca-file", default=None, metavar="PEM", help="with tls://: the CA certificate")
+    parser.add_argument("--tls-cert", default=None, metavar="PEM", help="with tls://: this client's certificate")
+    parser.add_argument("--tls-key", default=None, metavar="PEM", help="with tls://: this client's private key")
     parser.add_argument("--retry-failed", action="store_true", help="plan the instances recorded as failed again")
     parser.add_argument("--limit", type=int, default=None, metavar="N", help="plan at most N instances in this run")
     parser.add_argument("--list", action="store_true", help="list the instances and their status; plan nothing")
@@ -32,8 +36,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..library import LibraryError, load_spec, run_batch
+    from ..library.cluster import SchedulerConfig
 
     spec = load_spec(args.spec)
+    scheduler = None
+    if args.scheduler is not None or args.tls_ca_file or args.tls_cert or args.tls_key:
+        if args.scheduler is None:
+            raise LibraryError("--tls-ca-file, --tls-cert and --tls-key need --scheduler tls://host:port")
+        scheduler = SchedulerConfig.parse(args.scheduler, args.tls_ca_file, args.tls_cert, args.tls_key)
     out = args.out or Path("out") / "library" / spec.name
     if args.workers < 0:
         raise LibraryError(f"--workers must be >= 0, got {args.workers}")
@@ -44,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
              f"{args.workers} local worker process(es)" if args.workers else "this process")
     print(f"batch {spec.name!r}: {n} instances of {spec.preset!r}, problem {spec.problem}, {spec.rate_hz:g} Hz, "
           f"into {out}, on {where}")
-    report = run_batch(spec, out, workers=args.workers, scheduler=args.scheduler, retry_failed=args.retry_failed,
+    report = run_batch(spec, out, workers=args.workers, scheduler=scheduler, retry_failed=args.retry_failed,
                        limit=args.limit, progress=not args.quiet)
     print(report.format())
     if report.interrupted:

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from .cluster import SchedulerConfig
 from .spec import BatchSpec, Instance
 from .store import IndexRow, LibraryStore
 from .worker import InstanceJob, InstanceOutcome, Planner, plan_instance
@@ -122,7 +123,7 @@ def run_batch(
     directory: str | os.PathLike,
     *,
     workers: int = 2,
-    scheduler: str | None = None,
+    scheduler: str | SchedulerConfig | None = None,
     client: Any = None,
     retry_failed: bool = False,
     limit: int | None = None,
@@ -137,8 +138,10 @@ def run_batch(
         directory: Library folder (created if needed).
         workers: Processes of the local Dask cluster (one thread each); 0 runs the instances
             one after the other in this process, without Dask.
-        scheduler: Address of an existing Dask scheduler to use instead (``tcp://host:port``).
-            The workers need roloma installed; they do not need to see ``directory``.
+        scheduler: An existing Dask scheduler to use instead (``tcp://host:port``, or a
+            :class:`~roloma.library.cluster.SchedulerConfig` with TLS certificates), checked
+            before the folder is opened. It must be trusted (Dask exchanges pickles). The
+            workers need roloma installed; they do not need to see ``directory``.
         client: An existing ``distributed.Client`` to use instead (tests).
         retry_failed: Plan the instances recorded as failed again.
         limit: Plan at most this many instances in this run.
@@ -151,6 +154,8 @@ def run_batch(
         The run's :class:`BatchReport`. Ctrl-C does not raise: ``report.interrupted`` is set.
     """
     directory = Path(directory)
+    if isinstance(scheduler, str):
+        scheduler = SchedulerConfig.parse(scheduler)
     with LibraryStore.open_for_batch(directory, spec) as store:
         todo, missing_files = pending_instances(store, spec, retry_failed)
         total = len(spec.instances())
