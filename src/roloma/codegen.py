@@ -15,6 +15,11 @@ to a temporary name in that folder and renamed into place (``os.replace`` is ato
 file system), so a concurrent process sees either no library or a complete one, never a
 half-written file; two processes that miss the cache at the same time both compile and the
 last rename wins, with identical content.
+
+Each library has its SHA-256 beside it (``<name>.so.sha256``, written before the library is
+renamed into place); a cached library is loaded only if its bytes hash to that value, and is
+compiled again otherwise (a truncated, damaged or replaced file, or one without its digest),
+so a cache file is never loaded on its name alone.
 """
 
 from __future__ import annotations
@@ -44,6 +49,9 @@ compile_count = 0
 
 #: Wall time [s] of the last compiler run in this process (0.0 before any).
 last_compile_time_s = 0.0
+
+#: Suffix of the file beside each cached library that holds its SHA-256 (hex).
+DIGEST_SUFFIX = ".sha256"
 
 
 class CodegenError(RolomaError):
@@ -102,6 +110,41 @@ def cache_key(source: str, flags: Sequence[str], compiler_path: str) -> str:
     return h.hexdigest()
 
 
+def file_sha256(path: str | os.PathLike) -> str:
+    """SHA-256 (hex) of a file's bytes."""
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def digest_path(library: Path) -> Path:
+    """The file that holds ``library``'s SHA-256."""
+    return library.with_name(library.name + DIGEST_SUFFIX)
+
+
+def cached_library_intact(library: Path) -> bool:
+    """Whether ``library`` exists and hashes to the digest recorded beside it."""
+    try:
+        recorded = digest_path(library).read_text().strip()
+        return library.is_file() and file_sha256(library) == recorded
+    except (OSError, UnicodeDecodeError):
+        return False
+
+
+def _write_digest(library_tmp: str, target: Path) -> None:
+    """Record ``library_tmp``'s SHA-256 as the digest of ``target`` (atomically)."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".sha256.tmp", dir=target.parent)
+    try:
+        with os.fdopen(fd, "w") as handle:
+            handle.write(file_sha256(library_tmp) + "\n")
+        os.replace(tmp, digest_path(target))
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
 def _library_name(fun: ca.Function, source: str, flags: Sequence[str], compiler_path: str) -> str:
     return f"{fun.name()}-{cache_key(source, flags, compiler_path)[:32]}.so"
 
@@ -139,7 +182,7 @@ def compile_function(
     folder = Path(cache_dir) if cache_dir is not None else cache_dir_default()
     folder.mkdir(parents=True, exist_ok=True)
     target = folder / _library_name(fun, source, flags, compiler_path)
-    if not target.is_file():
+    if not cached_library_intact(target):
         if on_compile is not None:
             on_compile(fun.name(), folder)
         stem = target.stem
@@ -160,6 +203,7 @@ def compile_function(
                     f"compiling {fun.name()!r} with {Path(compiler_path).name} "
                     f"{' '.join(flags)} failed (exit {proc.returncode}):\n{tail}"
                 )
+            _write_digest(so_tmp, target)
             os.replace(so_tmp, target)
         finally:
             for tmp in (c_tmp, so_tmp):
