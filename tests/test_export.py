@@ -81,7 +81,7 @@ def test_npz_round_trip(h5_file: Path, raw: dict, tmp_path: Path) -> None:
             assert np.array_equal(z[key], raw[key]), key
         assert list(z["joint_names"]) == raw["joint_names"] and str(z["hand_frame"]) == raw["hand_frame"]
         units = json.loads(str(z["units"]))
-    assert units["t"] == "s" and units["contact_forces"].startswith("N")
+    assert units["t"] == "s" and units["contact_forces"].startswith("N") and units["suf/hand/rho"] == "N"
 
 
 def test_mjcf_keyframes_reproduce_the_file(h5_file: Path, raw: dict, robots, tmp_path: Path) -> None:
@@ -138,3 +138,14 @@ def test_cli_writes_the_default_path(h5_file: Path, capsys) -> None:
     assert exc.value.code == 2
     with pytest.raises(ExportError, match="choose one of csv, npz, mjcf, joint-trajectory"):
         export_file(h5_file, "urdf")
+
+
+def test_every_dataset_of_the_file_has_units(h5_file: Path) -> None:
+    """The writer labels each dataset; the npz export carries the same units."""
+    seen: dict[str, str] = {}
+    with h5py.File(h5_file) as f:
+        f.visititems(lambda name, obj: seen.__setitem__(name, obj.attrs.get("units"))
+                     if isinstance(obj, h5py.Dataset) else None)
+    assert None not in seen.values(), [k for k, v in seen.items() if v is None]
+    assert seen["t"] == "s" and seen["tau"] == "N m" and seen["suf/hand/rho"] == "N"
+    assert seen["contact_forces"].startswith("N") and seen["joint_names"] == ""

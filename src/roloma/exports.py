@@ -34,7 +34,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import RolomaError
-from .trajectory import Trajectory, atomic_write, load_trajectory, load_trajectory_robot
+from .trajectory import (DATASET_UNITS, Trajectory, atomic_write, extra_units, load_trajectory,
+                         load_trajectory_robot)
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -44,19 +45,6 @@ FORMATS: dict[str, str] = {"csv": ".csv", "npz": ".npz", "mjcf": ".xml", "joint-
 
 #: Nanoseconds per second (ROS ``builtin_interfaces/Duration``).
 NS_PER_S = 1_000_000_000
-
-#: Units of the trajectory file's datasets (joint coordinates: see :func:`joint_units`).
-DATASET_UNITS: dict[str, str] = {
-    "t": "s",
-    "q": "m (base position), 1 (quaternion x y z w), rad or m (joints)",
-    "q_mrp": "m (base position), 1 (MRP), rad or m (joints)",
-    "v": "m/s (base linear, base frame), rad/s (base angular, base frame), rad/s or m/s (joints)",
-    "tau": "N m (revolute joints) or N (prismatic)",
-    "contact_forces": "N (world frame)",
-    "hand_force": "N (world frame, applied by the environment)",
-    "contact_schedule": "1 (stance flag)",
-    "contact_normals": "1 (unit vector, world frame)",
-}
 
 _PRISMATIC = ("JointModelPX", "JointModelPY", "JointModelPZ", "JointModelPrismaticUnaligned")
 
@@ -143,11 +131,13 @@ def npz_arrays(traj: Trajectory, robot: Robot) -> dict[str, NDArray]:
         "robot": np.array(traj.robot, dtype=str),
         "friction_coefficient": np.array(traj.friction_coefficient),
     }
+    units = {k: u for k, u in DATASET_UNITS.items() if k in arrays}
     for key, value in traj.extras.items():
         arr = np.asarray(value)
         if arr.dtype.kind in "fiub":
             arrays[key] = arr
-    arrays["units"] = np.array(json.dumps(DATASET_UNITS))
+            units[key] = extra_units(key, arr)
+    arrays["units"] = np.array(json.dumps(units))
     return arrays
 
 

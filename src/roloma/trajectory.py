@@ -22,7 +22,9 @@ dataset                shape                meaning
 ``joint_names``        (n_j,) str           actuated joint names, model order
 =====================  ===================  ==================================================
 
-Root attributes: ``schema`` ("roloma-trajectory"), ``schema_version`` (1), ``robot``,
+Every dataset has a ``units`` attribute (:data:`DATASET_UNITS`; analysis groups:
+:func:`extra_units`). Root attributes: ``schema`` ("roloma-trajectory"), ``schema_version``
+(1), ``robot``,
 ``urdf_sha256``, ``friction_coefficient``, ``task`` (TOML text), ``problem`` (1, 2 or 3),
 ``solver`` (JSON), ``certificate`` (JSON), ``success`` (bool).
 
@@ -219,6 +221,36 @@ _OWNED = (
     "contact_normals", "foot_frames", "hand_frame", "joint_names",
 )
 
+#: The ``units`` attribute of each dataset the writer owns (per column where they differ;
+#: joints: rad and rad/s for revolute joints, m and m/s for prismatic ones; "" for names).
+DATASET_UNITS: dict[str, str] = {
+    "t": "s",
+    "q": "m (base position, world), 1 (quaternion x y z w), rad (joints)",
+    "q_mrp": "m (base position, world), 1 (MRP), rad (joints)",
+    "v": "m/s (base linear, base frame), rad/s (base angular, base frame), rad/s (joints)",
+    "tau": "N m",
+    "contact_forces": "N (world frame)",
+    "hand_force": "N (world frame, applied by the environment on the hand)",
+    "contact_schedule": "1 (true: stance)",
+    "contact_normals": "1 (unit vector, world frame)",
+    "foot_frames": "", "hand_frame": "", "joint_names": "",
+}
+
+#: Units of analysis datasets by the end of their path (``suf/<frame>/rho`` -> N, ...).
+EXTRA_UNITS: dict[str, str] = {
+    "/rho": "N", "/rho_optimizer": "N", "/exact": "N", "/exact_upper": "N", "/K_lambda": "N/N",
+    "feet_xy": "m (world)", "library/base_pose": "m, m, deg",
+}
+
+
+def extra_units(key: str, value: Any) -> str:
+    """The ``units`` attribute of analysis dataset ``key``: from :data:`EXTRA_UNITS`, "" for
+    text, "unspecified" for other numbers."""
+    for suffix, unit in EXTRA_UNITS.items():
+        if key == suffix or key.endswith(suffix):
+            return unit
+    return "" if np.asarray(value).dtype.kind in ("O", "U", "S") else "unspecified"
+
 
 def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
     """Write ``traj`` to ``path`` atomically; groups of an existing file that this schema does
@@ -259,6 +291,16 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
                 if key in f:
                     del f[key]
                 _write_dataset(f, key, value)
+                f[key].attrs["units"] = extra_units(key, value)
+            for key, unit in DATASET_UNITS.items():
+                f[key].attrs["units"] = unit
+
+            def label_kept(name: str, obj: Any) -> None:  # groups kept from an older file
+                if isinstance(obj, h5py.Dataset) and "units" not in obj.attrs:
+                    text = h5py.check_string_dtype(obj.dtype) is not None
+                    obj.attrs["units"] = extra_units(name, np.array([""]) if text else np.zeros(1))
+
+            f.visititems(label_kept)
             f.attrs["data_sha256"] = fingerprint
             f.attrs["schema"] = SCHEMA
             f.attrs["schema_version"] = SCHEMA_VERSION
