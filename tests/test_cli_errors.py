@@ -148,3 +148,11 @@ def test_a_bug_is_one_line_with_status_3_and_debug_shows_the_traceback(monkeypat
     err = capsys.readouterr().err
     assert "Traceback" in err and "ZeroDivisionError" in err and err.strip().splitlines()[-1].startswith("roloma plan:")
     assert main(["--debug", "plan", "wheel"]) == EXIT_BUG and "Traceback" in capsys.readouterr().err
+
+
+def test_a_coarse_plan_says_so_in_one_line(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    """``--rate 0.4``: the issue's "certified" 3-knot plan now comes with a one-line warning."""
+    assert main(["plan", "wheel", "--rate", "0.4", "--out", str(tmp_path / "coarse.h5"), "--quiet"]) == 0
+    warnings = [line for line in capsys.readouterr().err.splitlines() if "warning" in line]
+    assert warnings == ["roloma plan: warning: task 'wheel' at 0.4 Hz has only 3 knots over 4 s; the dynamics and "
+                        "the certificate hold at the knots only (use >= 5 Hz)"]
