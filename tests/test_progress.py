@@ -55,3 +55,9 @@ def test_compile_hook_runs_on_a_cache_miss_only(tmp_path: Path) -> None:
     value = np.array([0.3, -1.2])
     assert np.allclose(np.array(first(value)).ravel(), 3.0 * np.sin(value))
     assert np.allclose(np.array(again(value)).ravel(), 3.0 * np.sin(value))
+
+
+def test_a_limit_that_was_hit_is_named(robot) -> None:
+    result = plan(preset_task("wheel", rate_hz=5.0), robot, PlanOptions(solver=SolverOptions(max_iter=3)))
+    assert not result.success and result.solution.iterations == 3
+    assert "the limit is 3 iterations (--max-iter)" in result.failure_reason()

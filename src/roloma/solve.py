@@ -249,6 +249,18 @@ class _Progress(ca.Callback):
         return [0]
 
 
+def _reason(status: SolveStatus, raw: str, options: SolverOptions) -> str:
+    """Why IPOPT stopped ("" if it converged); a limit that was hit is named with its value
+    and the CLI option that sets it."""
+    if status is SolveStatus.SOLVED:
+        return ""
+    if status is SolveStatus.MAX_ITERATIONS:
+        return f"IPOPT: {raw}; the limit is {options.max_iter} iterations (--max-iter)"
+    if status is SolveStatus.TIME_LIMIT:
+        return f"IPOPT: {raw}; the limit is {options.max_wall_time_s:g} s of wall time (--max-time)"
+    return f"IPOPT: {raw}"
+
+
 class _CompileProgress:
     """Progress lines (stderr) of the one-time compile of a problem's functions to C: a line
     when the first cache miss starts, one per function, the total at the end."""
@@ -322,7 +334,7 @@ def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=Non
     return Solution(
         status=status,
         solver_status=raw,
-        reason="" if status is SolveStatus.SOLVED else f"IPOPT: {raw}",
+        reason=_reason(status, raw, options),
         iterations=int(stats.get("iter_count", -1)),
         solve_time_s=solve_s,
         build_time_s=problem.build_time_s + setup_s,
