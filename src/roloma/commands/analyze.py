@@ -58,7 +58,8 @@ def run(args: argparse.Namespace) -> int:
 
     if args.exact_tol <= 0:
         raise TrajectoryFileError(f"--exact-tol must be positive, got {args.exact_tol}")
-    output_file(args.out or args.trajectory)  # writable before any work
+    if args.out or args.trajectory.is_file():  # writable before any work (a missing input fails on reading)
+        output_file(args.out or args.trajectory)
     checked = checked_trajectory(args.trajectory, trust=args.trust_file,
                                  robot=load_robot(args.robot) if args.robot else None)
     traj, robot = checked.trajectory, checked.robot
