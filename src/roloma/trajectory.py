@@ -139,6 +139,10 @@ class Trajectory:
                 raise TrajectoryFileError(f"'{name}' contains NaN or infinite values")
         if not np.all(np.diff(self.t) > 0):
             raise TrajectoryFileError("'t' must be strictly increasing")
+        with np.errstate(over="ignore"):  # a huge normal's norm is inf: still nonzero
+            norms = np.linalg.norm(self.contact_normals, axis=1)
+        if not np.all(norms > 0):
+            raise TrajectoryFileError("'contact_normals' must be nonzero vectors")
 
 
 def data_fingerprint(traj: Trajectory) -> str:
@@ -451,7 +455,8 @@ def _extras(f: Any) -> dict[str, NDArray]:
 
 def _read(f: Any) -> Trajectory:
     """The trajectory in the open file ``f``; errors name the field (not the file)."""
-    if f.attrs.get("schema") != SCHEMA:
+    schema = _attr(f, "schema", None)
+    if not isinstance(schema, str) or schema != SCHEMA:
         raise TrajectoryFileError("not a roloma trajectory (attribute 'schema' missing)")
     version = _attr_int(f, "schema_version", -1, tuple(range(-1, SCHEMA_VERSION + 1)))
     if version > SCHEMA_VERSION:
