@@ -15,7 +15,9 @@ HELP = "plan a task with the baseline cost and with Problem 3, and compare their
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("task", help="preset name or .toml file")
     parser.add_argument("--rate", type=float, default=None, help="knots per second [Hz]")
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
+                        help="output folder (default out): <task>_baseline.h5 and <task>_proposed.h5 "
+                             "(certified plans only) and the SUF plot <task>_suf.png")
     parser.add_argument("--no-exact", action="store_true", help="skip the exact worst-case force")
     add_robot_argument(parser)
     add_problem3_arguments(parser)

@@ -18,7 +18,8 @@ HELP = "run the main job on the default robot (ANYmal B + Kinova) and the wheel 
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--out", type=Path, default=Path("out"), help="output folder")
+    parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
+                        help="output folder (default out): wheel_baseline.h5, wheel_robust.h5 and report/index.html")
     parser.add_argument("--rate", type=float, default=25.0, help="knots per second [Hz] of the demo plan")
     add_quiet_argument(parser)
 

@@ -19,7 +19,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", choices=("baseline", "feasibility"), default=None, help="Problem 1 objective")
     add_robot_argument(parser)
     add_problem3_arguments(parser)
-    parser.add_argument("--out", type=Path, default=None, help="output file (default: out/<task>_p<problem>.h5)")
+    parser.add_argument("--out", type=Path, default=None, metavar="FILE",
+                        help="output trajectory file, written only for a certified plan (default: out/<task>_p<problem>.h5)")
     parser.add_argument("--keep-failed", action="store_true", help="on failure, write the result to <out>.failed.h5")
     add_quiet_argument(parser)
     add_json_argument(parser)
