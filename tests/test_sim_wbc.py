@@ -26,7 +26,7 @@ from roloma.sim.playback import PlaybackSettings, play_trajectory  # noqa: E402
 from roloma.sim.push import KnotPush, PushSettings, ground_of, run_pushes  # noqa: E402
 from roloma.sim.testing import static_knot_trajectory  # noqa: E402
 from roloma.sim.wbc import WbcSettings, WholeBodyQp  # noqa: E402
-from roloma.sim.wbc_control import WbcController, WbcKnotHold  # noqa: E402
+from roloma.sim.wbc_control import WbcController, WbcKnotHold, WbcOptions  # noqa: E402
 from roloma.suf import suf_at_knot  # noqa: E402
 from roloma.suf.friction import friction_rows  # noqa: E402
 
@@ -141,8 +141,8 @@ def test_wbc_push_below_the_suf_never_fails(robot, standing, estimator):
     least 0.95 rho."""
     traj, rho = standing
     dirs = push_directions(robot, traj, 0, 26)
-    settings = PushSettings(ramp_N_s=100.0, max_force_N=0.95 * rho, settle_s=0.3, controller="wbc",
-                            estimator=estimator)
+    settings = PushSettings(ramp_N_s=100.0, max_force_N=0.95 * rho, settle_s=0.3,
+                            wbc=WbcOptions(estimator=estimator))
     setup = KnotPush(robot, traj, 0, settings)
     if estimator == "perfect":
         for o in run_pushes(setup, dirs, processes=2, progress=False):
@@ -160,12 +160,10 @@ def test_settings_are_checked():
 
     with pytest.raises(SimError, match="solver"):
         WbcSettings(solver="magic")
-    with pytest.raises(SimError, match="controller"):
-        PushSettings(controller="magic")
     with pytest.raises(SimError, match="estimator"):
-        PushSettings(estimator="magic")
-    with pytest.raises(SimError, match="controller"):
-        PlaybackSettings(controller="magic")
+        WbcOptions(estimator="magic")
+    with pytest.raises(SimError, match="forces"):
+        WbcOptions(forces="magic")
     with pytest.raises(SimError, match="bandwidth"):
         ObserverSettings(bandwidth_rad_s=0.0)
 
@@ -179,7 +177,7 @@ def test_wbc_plays_the_wheel_plan(robot, sym):
 
     result = plan(preset_task("wheel", rate_hz=25), robot, PlanOptions(problem=1), sym=sym)
     assert result.success, result.failure_reason()
-    report = play_trajectory(robot, result.trajectory, PlaybackSettings(controller="wbc"))
+    report = play_trajectory(robot, result.trajectory, PlaybackSettings(wbc=WbcOptions()))
     assert not report.failed, report.summary()
     assert report.hand_error_m.max() < 0.02
     assert report.max_slip_m.max() < 0.01 and report.max_lift_m.max() < 0.01

@@ -1,8 +1,9 @@
 """``roloma simulate TRAJ.h5 [TRAJ.h5 ...]``: closed-loop playback in MuJoCo and, with
 ``--push``, push tests.
 
-Playback: the plan is tracked by feed-forward torque plus joint PD at 400 Hz on a MuJoCo model
-written from the Pinocchio model; the report gives hand, base and joint tracking errors and
+Playback: the plan is tracked by feed-forward torque plus joint PD at 400 Hz (``--controller
+wbc``: the whole-body QP of :mod:`roloma.sim.wbc` at 1 kHz) on a MuJoCo model written from the
+Pinocchio model; the report gives hand, base and joint tracking errors and
 whether a stance foot slipped or lifted. ``--push`` holds one knot (default: the knot of the
 smallest predicted SUF), ramps a force at the hand along each of ``--directions`` Fibonacci
 directions plus three horizontal pulls until the robot fails, and compares the smallest force
@@ -52,6 +53,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="how the controller meets a push: pd (default; feed-forward + joint PD, the "
                              "paper's controller) or decision_rule (adds K_tau f, the SUF's own response, "
                              "with the push f measured at the wrist)")
+    parser.add_argument("--controller", choices=("pd", "wbc"), default="pd",
+                        help="pd (default): the paper's feed-forward + joint-PD tracker; wbc: the whole-body "
+                             "inverse-dynamics QP at 1 kHz, with the estimated hand force in its dynamics")
+    parser.add_argument("--estimator", choices=("observer", "perfect", "none"), default="observer",
+                        help="with --controller wbc: the hand force the QP compensates: observer (default; "
+                             "generalized-momentum observer from joint torques and the state), perfect (the "
+                             "applied push, one tick late) or none")
     parser.add_argument("--animate", action="store_true",
                         help="with --push: write the worst direction's push as a 3D animation (HTML)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -120,14 +128,20 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
     kd = args.kd or (defaults["leg"][1], defaults["arm"][1])
     stem = path.stem
     payload: dict = {"trajectory": path.name, "problem": traj.problem, "feedback": args.feedback,
-                     "gains": {"kp_leg_arm": list(kp), "kd_leg_arm": list(kd)}}
+                     "gains": {"kp_leg_arm": list(kp), "kd_leg_arm": list(kd)}, "controller": args.controller}
+    wbc = None
+    if args.controller == "wbc":
+        from ..sim.wbc_control import WbcOptions
+
+        wbc = WbcOptions(estimator=args.estimator)
+        payload["estimator"] = args.estimator
     playback_ok, result = True, None
 
     if not args.no_playback:
         from ..sim.playback import PlaybackSettings, play_trajectory
 
         gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[0], feedback=args.feedback)
-        report = play_trajectory(robot, traj, PlaybackSettings(gains=gains, feedback=args.feedback))
+        report = play_trajectory(robot, traj, PlaybackSettings(gains=gains, feedback=args.feedback, wbc=wbc))
         print(f"{path.name}: " + report.summary())
         payload["playback"] = report.to_dict()
         playback_ok = not report.failed
@@ -140,7 +154,7 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
         knot = int(np.argmin(rho)) if args.knot is None else args.knot
         gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[knot], feedback=args.feedback)
         settings = PushSettings(ramp_N_s=args.ramp, max_force_N=args.max_force, gains=gains, feedback=args.feedback,
-                                response=args.response)
+                                response=args.response, wbc=wbc)
         result = push_test(robot, traj, knot=knot, n_directions=args.directions, settings=settings,
                            processes=args.processes, progress=not args.quiet, label=stem)
         print(result.summary())

@@ -34,15 +34,13 @@ from .model import SimModel
 from .monitor import FailureMode, FailureThresholds, StabilityMonitor
 from .push import ground_of
 from .reference import PlanReference
-from .wbc import WbcSettings
+from .wbc_control import WbcOptions
 
 
 #: A playback *tracks* the plan if the hand stays within this distance of its planned position
 #: at every knot [m] and no stance foot slips or lifts beyond its threshold, and the base does
 #: not tilt or drop beyond its thresholds (:class:`~roloma.sim.monitor.FailureThresholds`).
 HAND_TOLERANCE_M = 0.02
-#: Controllers a playback or push test can use: the paper's joint-PD tracker or the whole-body QP.
-CONTROLLERS = ("pd", "wbc")
 
 
 @dataclass(frozen=True)
@@ -58,10 +56,8 @@ class PlaybackSettings:
         thresholds: Slip/lift/tilt/fall criteria (the hand criterion is not used).
         mjcf: MJCF options.
         hand_tolerance_m: Largest hand position error of a tracking playback [m].
-        controller: ``"pd"`` (the paper's tracker, above) or ``"wbc"`` (the whole-body QP of
-            :mod:`roloma.sim.wbc` at ``wbc_rate_hz``, with ``wbc`` settings).
-        wbc: WBC settings (default :class:`~roloma.sim.wbc.WbcSettings`).
-        wbc_rate_hz: WBC rate [Hz].
+        wbc: Control with the whole-body QP (:class:`~roloma.sim.wbc_control.WbcOptions`)
+            instead of the joint-PD tracker (None, default).
     """
 
     settle_s: float = 0.5
@@ -72,13 +68,9 @@ class PlaybackSettings:
     thresholds: FailureThresholds = field(default_factory=FailureThresholds)
     mjcf: MjcfOptions = field(default_factory=MjcfOptions)
     hand_tolerance_m: float = HAND_TOLERANCE_M
-    controller: str = "pd"
-    wbc: WbcSettings | None = None
-    wbc_rate_hz: float = 1000.0
+    wbc: WbcOptions | None = None
 
     def __post_init__(self) -> None:
-        if self.controller not in CONTROLLERS:
-            raise SimError(f"controller must be one of {CONTROLLERS}, got {self.controller!r}")
         if not self.hand_tolerance_m > 0:
             raise SimError(f"hand_tolerance_m must be positive, got {self.hand_tolerance_m}")
         if self.settle_s < 0 or self.tail_s < 0:
@@ -218,12 +210,8 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
         raise SimError("the trajectory's joint_names differ from the robot's (model order)")
     sim = SimModel(robot, ground_of(traj, robot, 0), settings.mjcf, q_contact=traj.q[0])
     ref = PlanReference(traj, robot.layout)
-    if settings.controller == "wbc":
-        from .wbc_control import WbcController, WbcPlanReference
-
-        controller = WbcController(sim, traj.contact_normals, traj.friction_coefficient, settings.wbc,
-                                   settings.wbc_rate_hz)
-        loop_ref = WbcPlanReference(traj, robot.layout)
+    if settings.wbc is not None:
+        controller, loop_ref = settings.wbc.plan_controller(sim, traj)
     else:
         gains = settings.gains or PdGains.for_robot(robot, q=traj.q[0], feedback=settings.feedback,
                                                     timestep_s=sim.timestep_s, rate_hz=settings.control_rate_hz)

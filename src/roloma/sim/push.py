@@ -36,10 +36,8 @@ from .errors import SimError
 from .mjcf import Ground, MjcfOptions
 from .model import SimModel
 from .monitor import FailureMode, FailureThresholds, StabilityMonitor
-from .observer import ObserverSettings
 from .reference import JointReference, KnotHold
-from .wbc import WbcSettings
-from .wbc_control import PerfectEstimate
+from .wbc_control import PerfectEstimate, WbcOptions
 
 #: Called after every control tick of a push with the reference time [s] and the applied
 #: hand force (world frame) [N].
@@ -47,8 +45,6 @@ Observer = Callable[[float, NDArray[np.float64]], None]
 
 #: Controller responses to the push (see :class:`PushSettings`).
 RESPONSES = ("pd", "decision_rule")
-#: Hand force estimators of the WBC (see :class:`PushSettings`).
-ESTIMATORS = ("perfect", "observer", "none")
 
 #: Golden angle [rad] of the Fibonacci sphere.
 _GOLDEN = np.pi * (3.0 - np.sqrt(5.0))
@@ -112,13 +108,8 @@ class PushSettings:
             feed-forward torque plus ``K_tau f`` with the push ``f`` measured at the wrist (an
             ideal force sensor read one control tick late) and ``K_tau = Kb_tau / rho`` of the
             knot's SUF SOCP: the torques that reject ``f`` without changing the motion.
-            Used by the ``"pd"`` controller only.
-        controller: ``"pd"`` (the tracker above, with ``response``) or ``"wbc"``: the QP of
-            :mod:`roloma.sim.wbc` (``wbc`` settings, at ``wbc_rate_hz``) with the
-            ``estimator``'s hand force (``"perfect"``: the push one tick late; ``"observer"``:
-            :mod:`roloma.sim.observer` with ``observer`` settings; ``"none"``) in its dynamics,
-            its force reference ``lambda_k`` (``wbc_forces="plan"``: the QP changes the forces
-            least, within the cones) or ``lambda_k + K_lambda f_hat`` (``"decision_rule"``).
+        wbc: Control with the whole-body QP instead (:class:`~roloma.sim.wbc_control.WbcOptions`:
+            its estimated hand force enters the QP); None (default): the tracker above.
     """
 
     ramp_N_s: float = 25.0
@@ -131,20 +122,9 @@ class PushSettings:
     feedback: str = "drive"
     mjcf: MjcfOptions = field(default_factory=MjcfOptions)
     response: str = "pd"
-    controller: str = "pd"
-    estimator: str = "perfect"
-    wbc: WbcSettings | None = None
-    wbc_rate_hz: float = 1000.0
-    observer: ObserverSettings | None = None
-    wbc_forces: str = "plan"
+    wbc: WbcOptions | None = None
 
     def __post_init__(self) -> None:
-        if self.controller not in ("pd", "wbc"):
-            raise SimError(f"controller must be 'pd' or 'wbc', got {self.controller!r}")
-        if self.wbc_forces not in ("decision_rule", "plan"):
-            raise SimError(f"wbc_forces must be 'decision_rule' or 'plan', got {self.wbc_forces!r}")
-        if self.estimator not in ESTIMATORS:
-            raise SimError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
         if self.response not in RESPONSES:
             raise SimError(f"response must be one of {RESPONSES}, got {self.response!r}")
         if not (self.ramp_N_s > 0 and np.isfinite(self.ramp_N_s)):
@@ -293,18 +273,14 @@ class KnotPush:
         self.settings = settings or PushSettings()
         self.sim = SimModel(robot, ground_of(traj, robot, knot), self.settings.mjcf, q_contact=traj.q[knot])
         st = self.settings
-        self.k_tau = None
-        if st.controller == "wbc":
-            from .wbc_control import knot_push_controller
-
-            self.controller, self.hold = knot_push_controller(self.sim, traj, knot, st)
+        self.k_tau = decision_rule_gains(robot, traj, knot) if st.response == "decision_rule" and not st.wbc else None
+        if st.wbc is not None:  # the whole-body QP
+            self.controller, self.hold = st.wbc.knot_controller(self.sim, traj, knot)
             return
         gains = st.gains or PdGains.for_robot(robot, q=traj.q[knot], feedback=st.feedback,
                                               timestep_s=self.sim.timestep_s, rate_hz=st.control_rate_hz)
-        self.controller = TrackingController(self.sim, gains, self.settings.control_rate_hz,
-                                             self.settings.feedback)
+        self.controller = TrackingController(self.sim, gains, st.control_rate_hz, st.feedback)
         self.hold = KnotHold(traj, robot.layout, knot)
-        self.k_tau = decision_rule_gains(robot, traj, knot) if st.response == "decision_rule" else None
 
     def settle(self) -> StabilityMonitor:
         """Reset to the knot at rest and settle; returns a monitor with fresh references."""
@@ -345,8 +321,7 @@ class KnotPush:
             return False
 
         reference = self.hold if self.k_tau is None else ForceFeedforward(self.hold, self.k_tau, push)
-        perfect = getattr(self.controller, "estimator", None)
-        if isinstance(perfect, PerfectEstimate):
+        if isinstance(perfect := getattr(self.controller, "estimator", None), PerfectEstimate):
             perfect.source = push  # the WBC's perfect estimate reads the push
         t_end = run_loop(self.controller, reference, s.max_force_N / s.ramp_N_s, t0_s=0.0, disturbance=push,
                          monitor=watch)
@@ -359,8 +334,6 @@ class KnotPush:
             run_loop(self.controller, reference, after_failure_s, t0_s=t_end, disturbance=push,
                      monitor=keep_observing)
         self.sim.data.xfrc_applied[:] = 0.0
-        if isinstance(perfect, PerfectEstimate):
-            perfect.source = None
         mode = state["mode"]
         failed = mode is not FailureMode.NONE
         at_failure = float(min(state["at_N"], s.max_force_N)) if failed else float(s.max_force_N)

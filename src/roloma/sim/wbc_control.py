@@ -16,6 +16,7 @@ tick late: the decision-rule test's ideal wrist sensor) and
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Protocol
 
 import numpy as np
@@ -28,6 +29,7 @@ from ..robot import Robot
 from ..trajectory import Trajectory
 from .errors import SimError, import_mujoco
 from .model import SimModel
+from .observer import ObserverSettings
 from .wbc import WbcSettings, WholeBodyQp, WholeBodyReference
 
 #: Default WBC rate [Hz] (a torque update every two 0.5 ms physics steps).
@@ -55,10 +57,14 @@ class NoEstimate:
 
 class PerfectEstimate(NoEstimate):
     """The force of ``source`` (a :class:`~roloma.sim.push.HandForce`, or None: zero) when the
-    tick's torques are computed, i.e. the previous tick's push (one tick of sensor delay)."""
+    tick's torques are computed, i.e. the previous tick's push (one tick of sensor delay);
+    :meth:`reset` (the start of a run) forgets the source."""
 
     def __init__(self, source=None) -> None:  # noqa: ANN001 - HandForce | None
         self.source = source
+
+    def reset(self, q: NDArray[np.float64], v: NDArray[np.float64]) -> None:  # noqa: ARG002
+        self.source = None
 
     def estimate(self, q, v, tau_prev, stance, dt_s) -> NDArray[np.float64]:  # noqa: ANN001, ARG002
         if self.source is None:
@@ -227,15 +233,58 @@ class WbcKnotHold:
         return self._ref.stance.copy()
 
 
-def knot_push_controller(sim: SimModel, traj: Trajectory, knot: int, settings):  # noqa: ANN001, ANN201
-    """The WBC and its knot hold for a push test with ``settings.controller == "wbc"``
-    (``settings`` a :class:`~roloma.sim.push.PushSettings`)."""
-    from .observer import MomentumObserver
 
-    kind = settings.estimator
-    estimator = (PerfectEstimate() if kind == "perfect" else NoEstimate() if kind == "none"
-                 else MomentumObserver(sim.robot, traj.contact_normals, settings.observer))
-    controller = WbcController(sim, traj.contact_normals, traj.friction_coefficient, settings.wbc,
-                               settings.wbc_rate_hz, estimator=estimator)
-    gain = decision_rule_force_gains(sim.robot, traj, knot) if settings.wbc_forces == "decision_rule" else None
-    return controller, WbcKnotHold(traj, sim.robot.layout, knot, force_gain=gain)
+#: Hand force estimators of :class:`WbcOptions`.
+ESTIMATORS = ("observer", "perfect", "none")
+#: Force references of :class:`WbcOptions` in a push test.
+FORCE_REFERENCES = ("decision_rule", "plan")
+
+
+@dataclass(frozen=True)
+class WbcOptions:
+    """The WBC as the controller of a playback or a push test.
+
+    Attributes:
+        qp: QP settings.
+        rate_hz: Control rate [Hz].
+        estimator: The hand force in the QP's dynamics: ``"observer"`` (default,
+            :class:`~roloma.sim.observer.MomentumObserver` with ``observer`` settings),
+            ``"perfect"`` (the applied push, one tick late) or ``"none"``.
+        observer: Observer settings.
+        forces: Force reference of a push test: ``"decision_rule"`` (default,
+            ``lambda_k + K_lambda f_hat`` with the SUF's gains: the planned redistribution, cut
+            by the cones beyond ``rho``) or ``"plan"`` (``lambda_k``: the QP changes the forces
+            least, within the cones; on the robust wheel plan, whose feet are loaded at the
+            pyramid's corners, that slips at 0.82 rho against 1.00 rho).
+    """
+
+    qp: WbcSettings = field(default_factory=WbcSettings)
+    rate_hz: float = WBC_RATE_HZ
+    estimator: str = "observer"
+    observer: ObserverSettings = field(default_factory=ObserverSettings)
+    forces: str = "decision_rule"
+
+    def __post_init__(self) -> None:
+        if self.estimator not in ESTIMATORS:
+            raise SimError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
+        if self.forces not in FORCE_REFERENCES:
+            raise SimError(f"forces must be one of {FORCE_REFERENCES}, got {self.forces!r}")
+
+    def controller(self, sim: SimModel, traj: Trajectory) -> WbcController:
+        """The WBC of ``sim`` with the pyramids of ``traj`` and this estimator."""
+        from .observer import MomentumObserver
+
+        kind = self.estimator
+        estimator = (PerfectEstimate() if kind == "perfect" else NoEstimate() if kind == "none"
+                     else MomentumObserver(sim.robot, traj.contact_normals, self.observer))
+        return WbcController(sim, traj.contact_normals, traj.friction_coefficient, self.qp, self.rate_hz,
+                             estimator=estimator)
+
+    def plan_controller(self, sim: SimModel, traj: Trajectory) -> tuple[WbcController, WbcPlanReference]:
+        """The WBC and the plan's whole-body reference, for a playback."""
+        return self.controller(sim, traj), WbcPlanReference(traj, sim.robot.layout)
+
+    def knot_controller(self, sim: SimModel, traj: Trajectory, knot: int) -> tuple[WbcController, WbcKnotHold]:
+        """The WBC and the hold of ``knot``, for a push test."""
+        gain = decision_rule_force_gains(sim.robot, traj, knot) if self.forces == "decision_rule" else None
+        return self.controller(sim, traj), WbcKnotHold(traj, sim.robot.layout, knot, force_gain=gain)
