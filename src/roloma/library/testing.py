@@ -62,8 +62,10 @@ class FakePlanner:
             return PlannedInstance(False, "fake failure (FakePlanner.fail_ids)", "Fake_Failure", 3,
                                    self.delay_s, 0.0, False, "fake: 1.0e+00 (tolerance 1e-06)")
         rho = fake_suf_N(inst, self.n_knots)
+        traj = synthetic_trajectory(inst, self.n_knots)
+        traj.extras[f"suf/{traj.hand_frame}/rho"] = rho  # where the real planner keeps it (library check reads it)
         return PlannedInstance(True, None, "Fake_Solved", 1, self.delay_s, 0.0, True,
-                               "fake: 0.000e+00 (tolerance 1e-06)", rho, synthetic_trajectory(inst, self.n_knots))
+                               "fake: 0.000e+00 (tolerance 1e-06)", rho, traj)
 
 
 def synthetic_spec(n: int, seed: int = 0) -> BatchSpec:
