@@ -1,4 +1,5 @@
-"""``roloma bench``: benchmarks, one section each (``--blocks``, ``--nlp``, ``--convergence``);
+"""``roloma bench``: benchmarks, one section each (``--blocks``, ``--nlp``, ``--convergence``,
+``--wbc``);
 the default sections (all but ``--convergence``) when no flag is given.
 
 A section is a :class:`Section` in :data:`SECTIONS`: its flag, a ``run(args) -> dict`` that
@@ -84,6 +85,18 @@ def _format_convergence(result: dict[str, Any]) -> str:
     return format_convergence(result)
 
 
+def _run_wbc(args: argparse.Namespace) -> dict[str, Any]:
+    from ..benchmarks.wbc import run_wbc
+
+    return run_wbc(args.robot)
+
+
+def _format_wbc(result: dict[str, Any]) -> str:
+    from ..benchmarks.wbc import format_wbc
+
+    return format_wbc(result)
+
+
 SECTIONS: tuple[Section, ...] = (
     Section(
         name="blocks",
@@ -104,6 +117,13 @@ SECTIONS: tuple[Section, ...] = (
         run=_run_convergence,
         format=_format_convergence,
         default=False,
+    ),
+    Section(
+        name="wbc",
+        help="whole-body QP controller in MuJoCo: per-tick build, solve and controller time (proxsuite warm "
+             "and cold, Clarabel; about 20 s)",
+        run=_run_wbc,
+        format=_format_wbc,
     ),
 )
 

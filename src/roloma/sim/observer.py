@@ -69,6 +69,7 @@ class MomentumObserver:
         self.foot_ids = [robot.frame_id(f) for f in robot.feet]
         self.hand_id = robot.frame_id(robot.hand)
         nv = robot.layout.nv
+        self._lower = np.tril_indices(nv, -1)
         self._p0 = np.zeros(nv)
         self._integral = np.zeros(nv)
         self.residual = np.zeros(nv)
@@ -79,8 +80,8 @@ class MomentumObserver:
         """``(M, C^T v - g)`` at ``(q, v)``; leaves the joint Jacobians in ``self.data``."""
         model, data = self.model, self.data
         q_pin = self.robot.layout.q_to_pinocchio(q)
-        m = pin.crba(model, data, q_pin)
-        m = np.triu(m) + np.triu(m, 1).T
+        m = pin.crba(model, data, q_pin).copy()
+        m[self._lower] = m.T[self._lower]  # crba fills the upper triangle
         c = pin.computeCoriolisMatrix(model, data, q_pin, v)
         g = pin.computeGeneralizedGravity(model, data, q_pin)
         pin.computeJointJacobians(model, data, q_pin)
@@ -113,7 +114,8 @@ class MomentumObserver:
         stance = np.asarray(stance, dtype=bool)
         cols = [self._jacobian(self.foot_ids[i], self.offsets[i]).T for i in np.flatnonzero(stance)]
         cols.append(self._jacobian(self.hand_id).T)
-        sol, *_ = np.linalg.lstsq(np.hstack(cols), self.residual, rcond=None)
+        a = np.hstack(cols)
+        sol = np.linalg.solve(a.T @ a, a.T @ self.residual)  # full column rank: normal equations
         self.contact_forces[:] = 0.0
         self.contact_forces[stance] = sol[:-3].reshape(-1, 3)
         self.hand_force = sol[-3:].copy()

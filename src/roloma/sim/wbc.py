@@ -31,7 +31,6 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..mrp import mrp_to_matrix
 from ..robot import Robot
 from .errors import SimError
 
@@ -105,6 +104,8 @@ class WbcSettings:
         contact_offset_m: Distance of the contact point below the foot frame point, along the
             ground normal [m] (the foot sphere's radius in MuJoCo).
         friction_coefficient: Friction coefficient of the pyramids (default: the plan's).
+        warm_start: proxsuite starts from the previous tick's solution (else every tick is a
+            new problem: the benchmark's cold start).
     """
 
     gains: WbcGains = field(default_factory=WbcGains)
@@ -112,6 +113,7 @@ class WbcSettings:
     solver: str = "proxsuite"
     contact_offset_m: float = 0.02
     friction_coefficient: float | None = None
+    warm_start: bool = True
 
     def __post_init__(self) -> None:
         if self.solver not in QP_SOLVERS:
@@ -185,9 +187,25 @@ class WholeBodyQp:
         self.C[5 * self.nf:, self.nv:self.nv + self.nj] = np.eye(self.nj)
         self.l = np.concatenate([np.full(5 * self.nf, -1e20), -self.tau_max])
         self.u = np.concatenate([np.zeros(5 * self.nf), self.tau_max])
+        # constant parts of the matrices
+        w, gk = self.settings.weights, self.settings.gains
+        nv, nj = self.nv, self.nj
+        self._zero_nv = np.zeros(nv)
+        self._lower = np.tril_indices(nv, -1)
+        self._skews = [skew(d) for d in self.offsets]
+        self._a0 = np.zeros((self.n_eq, self.n))
+        self._a0[6:nv, nv:nv + nj] = -np.eye(nj)
+        self._diag_a = np.concatenate([np.full(6, w.base), np.full(nj, w.joints)])
+        self._h0 = np.diag(np.concatenate([self._diag_a, np.full(nj, w.torques), np.full(3 * self.nf, w.forces)])
+                           + w.regularization)
+        self._kp = np.concatenate([np.full(6, gk.base_kp), np.full(nj, gk.joint_kp)])
+        self._kd = np.concatenate([np.full(6, gk.base_kd), np.full(nj, gk.joint_kd)])
+        self._ref_key: tuple | None = None
+        self._ref_kin: tuple = ()
         self._qp = None
         self.last_x: NDArray[np.float64] | None = None
         self.solve_time_s = 0.0
+        self.build_time_s = 0.0
         self.iterations = 0
 
     def _lam(self, i: int) -> slice:
@@ -209,82 +227,80 @@ class WholeBodyQp:
         """``(H, g, A, b, C, l, u)`` of the QP at state ``(q, v)`` with reference ``ref`` and
         stance-foot anchors (n_feet, 3) [m] (world positions the Baumgarte term pulls back to)."""
         model, data, lay = self.model, self.data, self.robot.layout
-        st, gk, w = self.settings, self.settings.gains, self.settings.weights
+        gk, w = self.settings.gains, self.settings.weights
         nv, nj = self.nv, self.nj
+        local = pin.LOCAL_WORLD_ALIGNED
         q_pin = lay.q_to_pinocchio(q)
-        pin.computeAllTerms(model, data, q_pin, v)
+        pin.crba(model, data, q_pin)
+        pin.nonLinearEffects(model, data, q_pin, v)
+        pin.computeJointJacobians(model, data, q_pin)
         pin.updateFramePlacements(model, data)
         dd = self.drift_data
-        pin.forwardKinematics(model, dd, q_pin, v, np.zeros(nv))
-        m = np.triu(data.M) + np.triu(data.M, 1).T
-        a_mat = np.zeros((self.n_eq, self.n))
-        b = np.zeros(self.n_eq)
+        pin.forwardKinematics(model, dd, q_pin, v, self._zero_nv)
+        a_mat, b = self._a0.copy(), np.zeros(self.n_eq)
+        m = data.M
         a_mat[:nv, :nv] = m
-        a_mat[6:nv, nv:nv + nj] = -np.eye(nj)
-        j_hand = pin.getFrameJacobian(model, data, self.hand_id, pin.LOCAL_WORLD_ALIGNED)[:3]
+        a_mat[:nv, :nv][self._lower] = m.T[self._lower]  # crba fills the upper triangle
+        j_hand = pin.getFrameJacobian(model, data, self.hand_id, local)[:3]
         b[:nv] = -data.nle + j_hand.T @ np.asarray(ref.hand_force_N, dtype=float)
         for i, fid in enumerate(self.foot_ids):
             rows = slice(nv + 3 * i, nv + 3 * i + 3)
-            a_mat[:nv, self._lam(i)] = -self.contact_jacobian(i).T
+            j6 = pin.getFrameJacobian(model, data, fid, local)
+            a_mat[:nv, self._lam(i)] = -(j6[:3] - self._skews[i] @ j6[3:]).T
             if ref.stance[i]:
-                j_foot = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)[:3]
-                drift = pin.getFrameClassicalAcceleration(model, dd, fid, pin.LOCAL_WORLD_ALIGNED).linear
-                vel = j_foot @ v
-                a_mat[rows, :nv] = j_foot
-                b[rows] = -drift - gk.contact_kd * vel - gk.contact_kp * (data.oMf[fid].translation - anchors[i])
+                drift = pin.getFrameClassicalAcceleration(model, dd, fid, local).linear
+                a_mat[rows, :nv] = j6[:3]
+                b[rows] = (-drift - gk.contact_kd * (j6[:3] @ v)
+                           - gk.contact_kp * (data.oMf[fid].translation - anchors[i]))
             else:
                 a_mat[rows, self._lam(i)] = np.eye(3)
-        # costs
-        h = np.zeros((self.n, self.n))
-        g = np.zeros(self.n)
-        a_des = self._joint_space_targets(q, v, ref)
-        diag = np.concatenate([np.full(6, w.base), np.full(nj, w.joints)])
-        h[:nv, :nv] += np.diag(diag)
-        g[:nv] -= diag * a_des
-        # hand point
-        hand_ref = self._hand_target(ref)
-        p_hand, v_hand = data.oMf[self.hand_id].translation, j_hand @ v
-        drift_h = pin.getFrameClassicalAcceleration(model, dd, self.hand_id, pin.LOCAL_WORLD_ALIGNED).linear
-        acc_h = hand_ref[2] + gk.hand_kp * (hand_ref[0] - p_hand) + gk.hand_kd * (hand_ref[1] - v_hand)
-        h[:nv, :nv] += w.hand * j_hand.T @ j_hand
-        g[:nv] -= w.hand * j_hand.T @ (acc_h - drift_h)
-        # forces and torques
-        lam = slice(nv + nj, self.n)
+        # costs: the constant diagonal, then the task terms
+        h, g = self._h0.copy(), np.zeros(self.n)
+        g[:nv] = -self._diag_a * self._joint_space_targets(q, v, ref, data.oMi[1].rotation)
+        p_ref, v_ref, a_ref = self._hand_target(ref)
+        drift_h = pin.getFrameClassicalAcceleration(model, dd, self.hand_id, local).linear
+        acc_h = (a_ref + gk.hand_kp * (p_ref - data.oMf[self.hand_id].translation)
+                 + gk.hand_kd * (v_ref - j_hand @ v))
+        h[:nv, :nv] += w.hand * (j_hand.T @ j_hand)
+        g[:nv] -= w.hand * (j_hand.T @ (acc_h - drift_h))
         forces = np.asarray(ref.forces, dtype=float).ravel()
         if ref.force_gain is not None:
             forces = forces + ref.force_gain @ np.asarray(ref.hand_force_N, dtype=float)
-        forces = np.where(np.repeat(np.asarray(ref.stance, dtype=bool), 3), forces, 0.0)
-        h[lam, lam] += w.forces * np.eye(3 * self.nf)
-        g[lam] -= w.forces * forces
-        tq = slice(nv, nv + nj)
-        h[tq, tq] += w.torques * np.eye(nj)
-        g[tq] -= w.torques * np.asarray(ref.tau, dtype=float)
-        h += w.regularization * np.eye(self.n)
+        g[nv + nj:] = -w.forces * np.where(np.repeat(np.asarray(ref.stance, dtype=bool), 3), forces, 0.0)
+        g[nv:nv + nj] = -w.torques * np.asarray(ref.tau, dtype=float)
         return h, g, a_mat, b, self.C, self.l, self.u
 
     def _joint_space_targets(self, q: NDArray[np.float64], v: NDArray[np.float64],
-                             ref: WholeBodyReference) -> NDArray[np.float64]:
-        """Desired ``a`` (nv,): plan acceleration plus PD on the base pose (base frame) and joints."""
-        lay, gk = self.robot.layout, self.settings.gains
-        rot = mrp_to_matrix(q[lay.base_mrp])
-        rot_ref = mrp_to_matrix(ref.q[lay.base_mrp])
-        e = np.zeros(self.nv)
+                             ref: WholeBodyReference, rot: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Desired ``a`` (nv,): plan acceleration plus PD on the base pose (base frame, ``rot``
+        base to world) and the joints."""
+        lay = self.robot.layout
+        e = np.empty(self.nv)
         e[0:3] = rot.T @ (ref.q[lay.base_position] - q[lay.base_position])
-        e[3:6] = pin.log3(rot.T @ rot_ref)
+        e[3:6] = pin.log3(rot.T @ self._reference_kinematics(ref)[3])
         e[6:] = ref.q[lay.joints] - q[lay.joints]
-        kp = np.concatenate([np.full(6, gk.base_kp), np.full(self.nj, gk.joint_kp)])
-        kd = np.concatenate([np.full(6, gk.base_kd), np.full(self.nj, gk.joint_kd)])
-        return np.asarray(ref.a, dtype=float) + kp * e + kd * (np.asarray(ref.v, dtype=float) - v)
+        return np.asarray(ref.a, dtype=float) + self._kp * e + self._kd * (np.asarray(ref.v, dtype=float) - v)
 
     def _hand_target(self, ref: WholeBodyReference) -> tuple[NDArray[np.float64], ...]:
         """Planned hand point position, velocity, acceleration (world) at the reference."""
+        return self._reference_kinematics(ref)[:3]
+
+    def _reference_kinematics(self, ref: WholeBodyReference) -> tuple[NDArray[np.float64], ...]:
+        """Hand position, velocity, acceleration and the base rotation of ``ref``, cached while
+        ``ref`` keeps the same arrays (a knot hold)."""
+        key = (ref.q, ref.v, ref.a)
+        if self._ref_key is not None and all(x is y for x, y in zip(key, self._ref_key)):
+            return self._ref_kin
         model, data = self.model, self.ref_data
         pin.forwardKinematics(model, data, self.robot.layout.q_to_pinocchio(ref.q), ref.v, ref.a)
         pin.updateFramePlacements(model, data)
         frame = pin.LOCAL_WORLD_ALIGNED
-        return (data.oMf[self.hand_id].translation.copy(),
-                pin.getFrameVelocity(model, data, self.hand_id, frame).linear,
-                pin.getFrameClassicalAcceleration(model, data, self.hand_id, frame).linear)
+        self._ref_kin = (data.oMf[self.hand_id].translation.copy(),
+                         pin.getFrameVelocity(model, data, self.hand_id, frame).linear,
+                         pin.getFrameClassicalAcceleration(model, data, self.hand_id, frame).linear,
+                         data.oMi[1].rotation.copy())
+        self._ref_key = key  # holds the arrays, so identity cannot be reused by others
+        return self._ref_kin
 
     @property
     def ref_data(self) -> pin.Data:
@@ -295,8 +311,12 @@ class WholeBodyQp:
     def solve(self, q: NDArray[np.float64], v: NDArray[np.float64], ref: WholeBodyReference,
               anchors: NDArray[np.float64]) -> NDArray[np.float64]:
         """Solve the tick's QP; returns ``x`` (the previous solution if the solver failed)."""
-        problem = self.build(q, v, ref, anchors)
         t0 = time.perf_counter()
+        problem = self.build(q, v, ref, anchors)
+        self.build_time_s = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        if not self.settings.warm_start:
+            self._qp = None
         x = self._solve_proxsuite(*problem) if self.settings.solver == "proxsuite" else self._solve_clarabel(*problem)
         self.solve_time_s = time.perf_counter() - t0
         if x is None or not np.all(np.isfinite(x)):

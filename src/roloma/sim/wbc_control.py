@@ -16,6 +16,7 @@ tick late: the decision-rule test's ideal wrist sensor) and
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field
 from typing import Protocol
 
@@ -104,6 +105,7 @@ class WbcController:
         self._stance: NDArray[np.bool_] | None = None
         self.last_estimate = np.zeros(3)
         self.solve_times_s: list[float] = []
+        self.tick_times_s: list[float] = []  # the whole apply(): state, estimate, build, solve
         mujoco = import_mujoco()
         m, act = sim.model, sim.actuators
         m.actuator_gaintype[act] = mujoco.mjtGain.mjGAIN_FIXED
@@ -126,6 +128,7 @@ class WbcController:
     def apply(self, ref: WholeBodyReference) -> None:
         """Solve the tick's QP at the measured state and write the torques (held over the tick)."""
         sim = self.sim
+        t0 = time.perf_counter()
         if sim.data.time == 0.0 or self._stance is None:
             self.reset()
             self.anchors[:] = sim.foot_positions()
@@ -145,6 +148,7 @@ class WbcController:
         self.solve_times_s.append(self.qp.solve_time_s)
         nv = self.qp.nv
         sim.data.ctrl[sim.actuators] = np.clip(x[nv:nv + self.qp.nj], -self.tau_max, self.tau_max)
+        self.tick_times_s.append(time.perf_counter() - t0)
 
     def applied(self) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
         """The actuator torques [N m] of the last physics step and which are at their limit."""
