@@ -51,6 +51,19 @@ def test_atomic_write_removes_its_temporary_and_keeps_the_old_file_on_failure(tm
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt"]
 
 
+def test_a_killed_writers_old_temporary_is_removed_by_the_next_write(tmp_path) -> None:
+    from roloma.trajectory import STALE_TEMPORARY_S
+
+    old = tmp_path / ".a.txt.abc123.tmp"  # what a SIGKILL-ed atomic_write leaves
+    fresh = tmp_path / ".a.txt.def456.tmp"  # a writer still at work
+    old.write_text("half")
+    fresh.write_text("half")
+    stale = os.stat(old).st_mtime - 2 * STALE_TEMPORARY_S
+    os.utime(old, (stale, stale))
+    atomic_write(tmp_path / "a.txt", lambda tmp: tmp.write_text("x"))
+    assert not old.exists() and fresh.exists()
+
+
 def test_atomic_write_syncs_the_file_before_the_rename(tmp_path, monkeypatch) -> None:
     calls: list[str] = []
     real_fsync, real_replace = os.fsync, os.replace

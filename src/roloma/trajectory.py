@@ -197,8 +197,9 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
 
     The temporary file is synced to disk before the rename and the folder after it, so a
     crash leaves the old file or the complete new one; it is removed if ``write`` raises (or
-    on Ctrl-C). The file gets ``0o666`` less the umask (as a plain ``open`` would), not the
-    private mode of :func:`tempfile.mkstemp`.
+    on Ctrl-C); temporaries of ``path`` older than :data:`STALE_TEMPORARY_S` (left by killed
+    writers) are removed after a successful write. The file gets ``0o666`` less the umask (as
+    a plain ``open`` would), not the private mode of :func:`tempfile.mkstemp`.
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -217,7 +218,25 @@ def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path
     finally:
         if tmp_path.exists():
             tmp_path.unlink()
+    _remove_stale_temporaries(path)
     return path
+
+
+#: A temporary of :func:`atomic_write` this old [s] belongs to a writer that was killed.
+STALE_TEMPORARY_S = 3600.0
+
+
+def _remove_stale_temporaries(path: Path) -> None:
+    """Remove the temporaries of ``path`` that killed writers (SIGKILL, power loss) left."""
+    import glob
+    import time
+
+    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
+        try:
+            if time.time() - tmp.stat().st_mtime > STALE_TEMPORARY_S:
+                tmp.unlink()
+        except OSError:  # removed meanwhile by another writer
+            pass
 
 
 _OWNED = (
