@@ -80,7 +80,8 @@ def test_atomic_write_syncs_the_file_before_the_rename(tmp_path, monkeypatch) ->
     monkeypatch.setattr(os, "replace", replace)
     atomic_write(tmp_path / "a.txt", lambda tmp: tmp.write_text("x"))
     tmp_name = calls[-2].split(" ", 1)[1]
-    assert calls[0] == f"fsync {tmp_name}" and calls[1].startswith("replace ") and Path(tmp_name).name.startswith(".a.txt.")
+    assert calls[0] == f"fsync {tmp_name}" and calls[1].startswith("replace ")
+    assert Path(tmp_name).name.startswith(".a.txt.")
     assert calls[-1] == f"fsync {tmp_path}"  # then the folder, so the rename itself is durable
 
 

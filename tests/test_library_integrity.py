@@ -195,7 +195,8 @@ def test_format_1_library_stays_readable_and_is_migrated(tmp_path) -> None:
 def test_spec_values_of_the_wrong_type_fail_the_spec_check() -> None:
     for params, field in (({"sweep_deg": "half"}, "params.sweep_deg"), ({"center": [1.0, 2.0]}, "params.center"),
                           ({"center": "up"}, "params.center"), ({"orientation": 3}, "params.orientation"),
-                          ({"duration_s": True}, "params.duration_s"), ({"duration_s": float("nan")}, "params.duration_s")):
+                          ({"duration_s": True}, "params.duration_s"),
+                          ({"duration_s": float("nan")}, "params.duration_s")):
         with pytest.raises(SpecError) as info:
             spec_from_dict({**SPEC, "params": params})
         assert info.value.field == field, params

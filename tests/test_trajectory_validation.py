@@ -3,7 +3,6 @@ re-checked by the certificate (not the file's own verdict); a hypothesis fuzz of
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import shutil
@@ -102,7 +101,8 @@ BAD_FILES = [
     ("v-nan", _set_item("v", (0, 0), np.nan), "'v' contains NaN or infinite"),
     ("schedule-floats", _replace("contact_schedule", np.full((4, 4), 0.5)), "'contact_schedule' must be booleans"),
     ("schedule-2", _replace("contact_schedule", np.full((4, 4), 2)), "'contact_schedule' must be booleans"),
-    ("foot-frames-numbers", _replace("foot_frames", np.arange(4.0)), "'foot_frames' has dtype float64, expected strings"),
+    ("foot-frames-numbers", _replace("foot_frames", np.arange(4.0)),
+     "'foot_frames' has dtype float64, expected strings"),
     ("hand-frame-list", _replace("hand_frame", ["a", "b"], dtype=h5py.string_dtype()),
      "'hand_frame' has 1 dimension(s), expected 0"),
     ("joint-names-utf8", _replace("joint_names", np.array([b"\xff"] * 18)), "'joint_names' is not valid UTF-8"),
@@ -301,4 +301,3 @@ def test_fuzz_template_is_valid(template, robot, tmp_path) -> None:
     path = tmp_path / "t.h5"
     path.write_bytes(template)
     assert recheck_trajectory(load_trajectory(path), robot).passed
-    assert io.BytesIO(template).getbuffer().nbytes > 0

@@ -154,7 +154,8 @@ def _info(directory: Path) -> int:
     by_state: dict[str, list[str]] = {}
     for iid, state in states.items():
         by_state.setdefault(state, []).append(iid)
-    print("  files: " + ", ".join(f"{len(v)} {k}" for k, v in sorted(by_state.items())) if by_state else "  files: none")
+    files = ", ".join(f"{len(v)} {k}" for k, v in sorted(by_state.items()))
+    print(f"  files: {files or 'none'}")
     bad = by_state.get("missing", []) + by_state.get("damaged", [])
     if bad:
         print(f"  NOT SERVED ({len(bad)}; missing or damaged file): {', '.join(bad[:10])}"

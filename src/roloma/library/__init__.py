@@ -16,6 +16,7 @@ Public API::
     LibraryStore.open(directory).rows() -> dict[id, IndexRow]
     BehaviourLibrary.load(directory).nearest(x_m, y_m, yaw_deg, k=1, ...) -> list[Match]
     query_library(directory, x_m, y_m, yaw_deg) -> Match
+    check_library(directory, spec=None, repair=True) -> CheckReport   (roloma library check)
 
 Dask (``pip install 'roloma[cluster]'``) is imported only when a batch runs on it.
 """
@@ -23,7 +24,8 @@ Dask (``pip install 'roloma[cluster]'``) is imported only when a batch runs on i
 from __future__ import annotations
 
 from .batch import BatchReport, pending_instances, run_batch
-from .errors import LibraryBusy, LibraryError, NoMatch, QueryError, SpecError, SpecMismatch
+from .errors import IndexDamaged, LibraryBusy, LibraryError, NoMatch, QueryError, SpecError, SpecMismatch
+from .integrity import CheckReport, check_library
 from .query import DEFAULT_YAW_WEIGHT_M_PER_RAD, BehaviourLibrary, Match, pose_distance, query_library, wrap_angle
 from .spec import BASE_AXES, BatchSpec, GridSampling, Instance, RandomSampling, load_spec, spec_from_dict
 from .store import COLUMNS, TIMING_COLUMNS, IndexRow, LibraryStore
@@ -31,9 +33,9 @@ from .worker import InstanceJob, InstanceOutcome, PlannedInstance, Planner, cach
 
 __all__ = [
     "BASE_AXES", "COLUMNS", "DEFAULT_YAW_WEIGHT_M_PER_RAD", "TIMING_COLUMNS", "BatchReport", "BatchSpec",
-    "BehaviourLibrary", "GridSampling", "IndexRow", "Instance", "InstanceJob", "InstanceOutcome", "LibraryBusy",
+    "BehaviourLibrary", "CheckReport", "GridSampling", "IndexRow", "Instance", "IndexDamaged", "InstanceJob", "InstanceOutcome", "LibraryBusy",
     "LibraryError", "LibraryStore", "Match", "NoMatch", "PlannedInstance", "Planner", "QueryError",
-    "RandomSampling", "SpecError", "SpecMismatch", "cached_model", "load_spec", "pending_instances",
+    "RandomSampling", "SpecError", "SpecMismatch", "cached_model", "check_library", "load_spec", "pending_instances",
     "plan_and_analyse", "plan_instance", "pose_distance", "query_library", "run_batch", "spec_from_dict",
     "wrap_angle",
 ]

@@ -29,7 +29,8 @@ import numpy as np
 
 from ..errors import RolomaError
 from .errors import IndexDamaged, LibraryError
-from .files import FILE_DAMAGED, FILE_MISSING, FILE_OK, FILE_UNVERIFIED, INDEX_NAME, file_digest, file_state, read_spec_copy
+from .files import (FILE_DAMAGED, FILE_MISSING, FILE_OK, FILE_UNVERIFIED, INDEX_NAME, file_digest, file_state,
+                    read_spec_copy)
 from .spec import BatchSpec, Instance, spec_from_dict
 from .store import TRAJECTORY_DIR, IndexRow, LibraryStore
 
