@@ -181,3 +181,28 @@ def test_wbc_plays_the_wheel_plan(robot, sym):
     assert not report.failed, report.summary()
     assert report.hand_error_m.max() < 0.02
     assert report.max_slip_m.max() < 0.01 and report.max_lift_m.max() < 0.01
+
+
+def test_realism_perturbs_the_model_and_delays_the_signals(robot, standing):
+    """Mismatch: every link mass within +-10 % of the Pinocchio model's (independent: the
+    URDF inertias), friction scaled by 0.8; the channel returns readings and commands exactly
+    the set number of ticks late."""
+    from roloma.sim.realism import Realism
+
+    traj, _ = standing
+    sim = SimModel(robot, ground_of(traj, robot, 0), q_contact=traj.q[0])
+    nominal = sim.model.body_mass.copy()
+    mu = sim.model.geom_friction[:, 0].copy()
+    Realism.preset("mismatch").apply_to_model(sim)
+    ratio = sim.model.body_mass[1:] / nominal[1:]
+    assert np.all(np.abs(ratio - 1.0) <= 0.1 + 1e-12) and np.ptp(ratio) > 0.05
+    pin_mass = sum(inertia.mass for inertia in robot.model.inertias)
+    assert abs(nominal.sum() - pin_mass) < 1e-6 * pin_mass
+    assert np.allclose(sim.model.geom_friction[:, 0], 0.8 * mu)
+    channel = Realism(sensing_delay_s=2e-3, actuation_delay_s=3e-3).channel(1000.0)
+    lay = robot.layout
+    seen = [channel.measure(np.full(lay.nq, k), np.full(lay.nv, k), np.full(robot.n_joints, k), lay.joints)[0][0]
+            for k in range(6)]
+    assert seen == [0, 0, 0, 1, 2, 3]
+    sent = [channel.command(np.full(robot.n_joints, k))[0] for k in range(6)]
+    assert sent == [0, 0, 0, 0, 1, 2]

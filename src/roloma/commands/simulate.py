@@ -60,6 +60,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --controller wbc: the hand force the QP compensates: observer (default; "
                              "generalized-momentum observer from joint torques and the state), perfect (the "
                              "applied push, one tick late) or none")
+    parser.add_argument("--realism", choices=("nominal", "mismatch", "sensors", "soft", "all"), default="nominal",
+                        help="departures from the ideal simulation (roloma.sim.realism): mismatch (link masses and "
+                             "CoMs +-10 %%, ground friction -20 %%; any controller), sensors (noise, 2 ms sensing and "
+                             "actuation delays; the WBC's), soft (contacts twice as soft), all; default nominal")
     parser.add_argument("--animate", action="store_true",
                         help="with --push: write the worst direction's push as a 3D animation (HTML)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -129,6 +133,10 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
     stem = path.stem
     payload: dict = {"trajectory": path.name, "problem": traj.problem, "feedback": args.feedback,
                      "gains": {"kp_leg_arm": list(kp), "kd_leg_arm": list(kd)}, "controller": args.controller}
+    from ..sim.realism import Realism
+
+    realism = None if args.realism == "nominal" else Realism.preset(args.realism)
+    payload["realism"] = args.realism
     wbc = None
     if args.controller == "wbc":
         from ..sim.wbc_control import WbcOptions
@@ -141,7 +149,8 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
         from ..sim.playback import PlaybackSettings, play_trajectory
 
         gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[0], feedback=args.feedback)
-        report = play_trajectory(robot, traj, PlaybackSettings(gains=gains, feedback=args.feedback, wbc=wbc))
+        report = play_trajectory(robot, traj, PlaybackSettings(gains=gains, feedback=args.feedback, wbc=wbc,
+                                                                 realism=realism))
         print(f"{path.name}: " + report.summary())
         payload["playback"] = report.to_dict()
         playback_ok = not report.failed
@@ -154,7 +163,7 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
         knot = int(np.argmin(rho)) if args.knot is None else args.knot
         gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[knot], feedback=args.feedback)
         settings = PushSettings(ramp_N_s=args.ramp, max_force_N=args.max_force, gains=gains, feedback=args.feedback,
-                                response=args.response, wbc=wbc)
+                                response=args.response, wbc=wbc, realism=realism)
         result = push_test(robot, traj, knot=knot, n_directions=args.directions, settings=settings,
                            processes=args.processes, progress=not args.quiet, label=stem)
         print(result.summary())

@@ -34,6 +34,7 @@ from .model import SimModel
 from .monitor import FailureMode, FailureThresholds, StabilityMonitor
 from .push import ground_of
 from .reference import PlanReference
+from .realism import Realism
 from .wbc_control import WbcOptions
 
 
@@ -58,6 +59,8 @@ class PlaybackSettings:
         hand_tolerance_m: Largest hand position error of a tracking playback [m].
         wbc: Control with the whole-body QP (:class:`~roloma.sim.wbc_control.WbcOptions`)
             instead of the joint-PD tracker (None, default).
+        realism: Model mismatch (any controller) and sensor noise and delays (the WBC's), see
+            :class:`~roloma.sim.realism.Realism`; None: the nominal, ideal simulation.
     """
 
     settle_s: float = 0.5
@@ -69,6 +72,7 @@ class PlaybackSettings:
     mjcf: MjcfOptions = field(default_factory=MjcfOptions)
     hand_tolerance_m: float = HAND_TOLERANCE_M
     wbc: WbcOptions | None = None
+    realism: Realism | None = None
 
     def __post_init__(self) -> None:
         if not self.hand_tolerance_m > 0:
@@ -209,9 +213,11 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
     if tuple(traj.joint_names) != tuple(robot.joint_names):
         raise SimError("the trajectory's joint_names differ from the robot's (model order)")
     sim = SimModel(robot, ground_of(traj, robot, 0), settings.mjcf, q_contact=traj.q[0])
+    if settings.realism is not None:
+        settings.realism.apply_to_model(sim)
     ref = PlanReference(traj, robot.layout)
     if settings.wbc is not None:
-        controller, loop_ref = settings.wbc.plan_controller(sim, traj)
+        controller, loop_ref = settings.wbc.plan_controller(sim, traj, settings.realism)
     else:
         gains = settings.gains or PdGains.for_robot(robot, q=traj.q[0], feedback=settings.feedback,
                                                     timestep_s=sim.timestep_s, rate_hz=settings.control_rate_hz)

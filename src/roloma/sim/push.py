@@ -36,6 +36,8 @@ from .errors import SimError
 from .mjcf import Ground, MjcfOptions
 from .model import SimModel
 from .monitor import FailureMode, FailureThresholds, StabilityMonitor
+from .directions import PushDirection, fibonacci_directions, horizontal_pulls  # noqa: F401 - re-exported
+from .realism import Realism
 from .reference import JointReference, KnotHold
 from .wbc_control import PerfectEstimate, WbcOptions
 
@@ -45,47 +47,6 @@ Observer = Callable[[float, NDArray[np.float64]], None]
 
 #: Controller responses to the push (see :class:`PushSettings`).
 RESPONSES = ("pd", "decision_rule")
-
-#: Golden angle [rad] of the Fibonacci sphere.
-_GOLDEN = np.pi * (3.0 - np.sqrt(5.0))
-
-
-@dataclass(frozen=True)
-class PushDirection:
-    """A named unit direction of the hand force (world frame)."""
-
-    name: str
-    direction: tuple[float, float, float]
-
-    @property
-    def vector(self) -> NDArray[np.float64]:
-        return np.asarray(self.direction, dtype=float)
-
-
-def fibonacci_directions(n: int) -> list[PushDirection]:
-    """``n`` unit vectors spread evenly over the sphere (``fib/00`` ... ), world frame."""
-    if n < 1:
-        raise SimError(f"the number of directions must be >= 1, got {n}")
-    out = []
-    for i in range(n):
-        z = 1.0 - (2.0 * i + 1.0) / n
-        r = np.sqrt(max(0.0, 1.0 - z * z))
-        phi = i * _GOLDEN
-        out.append(PushDirection(f"fib/{i:02d}", (float(r * np.cos(phi)), float(r * np.sin(phi)), float(z))))
-    return out
-
-
-def horizontal_pulls(base_rotation: NDArray[np.float64]) -> list[PushDirection]:
-    """Horizontal pulls to the robot's left, back and right (base heading frame, world z up)."""
-    x = np.asarray(base_rotation, dtype=float)[:, 0].copy()
-    x[2] = 0.0
-    if np.linalg.norm(x) < 1e-6:
-        raise SimError("the base's x axis is vertical: no heading for the horizontal pulls")
-    x /= np.linalg.norm(x)
-    y = np.cross([0.0, 0.0, 1.0], x)
-    return [PushDirection("pull/left", tuple(y)), PushDirection("pull/back", tuple(-x)),
-            PushDirection("pull/right", tuple(-y))]
-
 
 @dataclass(frozen=True)
 class PushSettings:
@@ -110,6 +71,8 @@ class PushSettings:
             knot's SUF SOCP: the torques that reject ``f`` without changing the motion.
         wbc: Control with the whole-body QP instead (:class:`~roloma.sim.wbc_control.WbcOptions`:
             its estimated hand force enters the QP); None (default): the tracker above.
+        realism: Model mismatch (any controller) and sensor noise and delays (the WBC's), see
+            :class:`~roloma.sim.realism.Realism`; None: the nominal, ideal simulation.
     """
 
     ramp_N_s: float = 25.0
@@ -123,6 +86,7 @@ class PushSettings:
     mjcf: MjcfOptions = field(default_factory=MjcfOptions)
     response: str = "pd"
     wbc: WbcOptions | None = None
+    realism: Realism | None = None
 
     def __post_init__(self) -> None:
         if self.response not in RESPONSES:
@@ -273,9 +237,11 @@ class KnotPush:
         self.settings = settings or PushSettings()
         self.sim = SimModel(robot, ground_of(traj, robot, knot), self.settings.mjcf, q_contact=traj.q[knot])
         st = self.settings
+        if st.realism is not None:
+            st.realism.apply_to_model(self.sim)
         self.k_tau = decision_rule_gains(robot, traj, knot) if st.response == "decision_rule" and not st.wbc else None
         if st.wbc is not None:  # the whole-body QP
-            self.controller, self.hold = st.wbc.knot_controller(self.sim, traj, knot)
+            self.controller, self.hold = st.wbc.knot_controller(self.sim, traj, knot, st.realism)
             return
         gains = st.gains or PdGains.for_robot(robot, q=traj.q[knot], feedback=st.feedback,
                                               timestep_s=self.sim.timestep_s, rate_hz=st.control_rate_hz)

@@ -31,6 +31,7 @@ from ..trajectory import Trajectory
 from .errors import SimError, import_mujoco
 from .model import SimModel
 from .observer import ObserverSettings
+from .realism import Realism
 from .wbc import WbcSettings, WholeBodyQp, WholeBodyReference
 
 #: Default WBC rate [Hz] (a torque update every two 0.5 ms physics steps).
@@ -83,6 +84,8 @@ class WbcController:
         settings: QP settings.
         rate_hz: Control rate [Hz].
         estimator: Hand force estimator (default none).
+        realism: Noise and delays of the readings and torques (its sensing part; the model
+            mismatch is applied to ``sim`` by the caller).
 
     The stance feet's Baumgarte anchors are their positions when the run starts (simulation
     time 0, i.e. after :meth:`SimModel.set_state`) and when a foot enters stance.
@@ -90,7 +93,7 @@ class WbcController:
 
     def __init__(self, sim: SimModel, normals: NDArray[np.float64], mu: float,
                  settings: WbcSettings | None = None, rate_hz: float = WBC_RATE_HZ,
-                 estimator: Estimator | None = None) -> None:
+                 estimator: Estimator | None = None, realism: Realism | None = None) -> None:
         steps = 1.0 / (rate_hz * sim.timestep_s)
         if rate_hz <= 0 or abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
             raise SimError(f"the WBC period 1/{rate_hz} s is not a whole number of physics steps of "
@@ -100,6 +103,7 @@ class WbcController:
         mu = settings.friction_coefficient or mu
         self.qp = WholeBodyQp(sim.robot, normals, mu, settings)
         self.estimator: Estimator = estimator or NoEstimate()
+        self.channel = realism.channel(self.rate_hz) if realism is not None else None
         self.tau_max = np.asarray(sim.robot.tau_max, dtype=float)
         self.anchors = np.zeros((len(sim.robot.feet), 3))
         self._stance: NDArray[np.bool_] | None = None
@@ -124,6 +128,8 @@ class WbcController:
         self.qp.reset()
         q, v = self.sim.state()
         self.estimator.reset(q, v)
+        if self.channel is not None:
+            self.channel.reset()
 
     def apply(self, ref: WholeBodyReference) -> None:
         """Solve the tick's QP at the measured state and write the torques (held over the tick)."""
@@ -140,6 +146,8 @@ class WbcController:
         self._stance = stance.copy()
         q, v = sim.state()
         tau_prev = sim.data.actuator_force[sim.actuators].copy()
+        if self.channel is not None:
+            q, v, tau_prev = self.channel.measure(q, v, tau_prev, sim.robot.layout.joints)
         f_hat = self.estimator.estimate(q, v, tau_prev, stance, self.period_s)
         self.last_estimate = np.asarray(f_hat, dtype=float)
         ref = WholeBodyReference(ref.q, ref.v, ref.a, ref.tau, ref.forces, stance, self.last_estimate,
@@ -147,7 +155,8 @@ class WbcController:
         x = self.qp.solve(q, v, ref, self.anchors)
         self.solve_times_s.append(self.qp.solve_time_s)
         nv = self.qp.nv
-        sim.data.ctrl[sim.actuators] = np.clip(x[nv:nv + self.qp.nj], -self.tau_max, self.tau_max)
+        tau = np.clip(x[nv:nv + self.qp.nj], -self.tau_max, self.tau_max)
+        sim.data.ctrl[sim.actuators] = tau if self.channel is None else self.channel.command(tau)
         self.tick_times_s.append(time.perf_counter() - t0)
 
     def applied(self) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
@@ -274,21 +283,24 @@ class WbcOptions:
         if self.forces not in FORCE_REFERENCES:
             raise SimError(f"forces must be one of {FORCE_REFERENCES}, got {self.forces!r}")
 
-    def controller(self, sim: SimModel, traj: Trajectory) -> WbcController:
-        """The WBC of ``sim`` with the pyramids of ``traj`` and this estimator."""
+    def controller(self, sim: SimModel, traj: Trajectory, realism: Realism | None = None) -> WbcController:
+        """The WBC of ``sim`` with the pyramids of ``traj``, this estimator and the sensing part of
+        ``realism``."""
         from .observer import MomentumObserver
 
         kind = self.estimator
         estimator = (PerfectEstimate() if kind == "perfect" else NoEstimate() if kind == "none"
                      else MomentumObserver(sim.robot, traj.contact_normals, self.observer))
         return WbcController(sim, traj.contact_normals, traj.friction_coefficient, self.qp, self.rate_hz,
-                             estimator=estimator)
+                             estimator=estimator, realism=realism)
 
-    def plan_controller(self, sim: SimModel, traj: Trajectory) -> tuple[WbcController, WbcPlanReference]:
+    def plan_controller(self, sim: SimModel, traj: Trajectory,
+                        realism: Realism | None = None) -> tuple[WbcController, WbcPlanReference]:
         """The WBC and the plan's whole-body reference, for a playback."""
-        return self.controller(sim, traj), WbcPlanReference(traj, sim.robot.layout)
+        return self.controller(sim, traj, realism), WbcPlanReference(traj, sim.robot.layout)
 
-    def knot_controller(self, sim: SimModel, traj: Trajectory, knot: int) -> tuple[WbcController, WbcKnotHold]:
+    def knot_controller(self, sim: SimModel, traj: Trajectory, knot: int,
+                        realism: Realism | None = None) -> tuple[WbcController, WbcKnotHold]:
         """The WBC and the hold of ``knot``, for a push test."""
         gain = decision_rule_force_gains(sim.robot, traj, knot) if self.forces == "decision_rule" else None
-        return self.controller(sim, traj), WbcKnotHold(traj, sim.robot.layout, knot, force_gain=gain)
+        return self.controller(sim, traj, realism), WbcKnotHold(traj, sim.robot.layout, knot, force_gain=gain)
