@@ -33,7 +33,8 @@ file keeps every group it does not own as long as the trajectory data are unchan
 attribute ``data_sha256``, :func:`data_fingerprint`); if the data changed, those groups are
 stale and dropped. String datasets read back as ``str`` object arrays and are written with
 HDF5's string type. Files are written to a temporary file in the same folder and renamed, so
-an interrupted write never leaves a half-written file.
+an interrupted write never leaves a half-written file (:func:`roloma.fileio.atomic_write`,
+re-exported here); the reader's typed field checks are in :mod:`roloma.fileio`.
 """
 
 from __future__ import annotations
@@ -41,8 +42,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
-import tempfile
-from collections.abc import Callable, MutableMapping
+from collections.abc import MutableMapping
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -51,6 +51,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import TrajectoryFileError
+from .fileio import NEW_FILE_MODE, STALE_TEMPORARY_S, atomic_write, fsync_path  # noqa: F401 - re-exported
+from .fileio import attr_bool, attr_int, attr_json, attr_number, attr_text, attr_value, flags, numbers, strings
 
 if TYPE_CHECKING:
     from .robot import Robot
@@ -172,73 +174,6 @@ def urdf_sha256(path: str | os.PathLike) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
-#: Permissions of a new file before the umask is applied (as ``open(..., "w")`` does).
-NEW_FILE_MODE = 0o666
-
-
-def _current_umask() -> int:
-    """The process's umask (read by setting it and setting it back)."""
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def fsync_path(path: str | os.PathLike) -> None:
-    """Flush a file's (or a folder's) data and metadata to disk."""
-    fd = os.open(path, os.O_RDONLY)
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def atomic_write(path: str | os.PathLike, write: Callable[[Path], None]) -> Path:
-    """Call ``write(tmp_path)`` then rename ``tmp_path`` onto ``path`` (same folder).
-
-    The temporary file is synced to disk before the rename and the folder after it, so a
-    crash leaves the old file or the complete new one; it is removed if ``write`` raises (or
-    on Ctrl-C); temporaries of ``path`` older than :data:`STALE_TEMPORARY_S` (left by killed
-    writers) are removed after a successful write. The file gets ``0o666`` less the umask (as
-    a plain ``open`` would), not the private mode of :func:`tempfile.mkstemp`.
-    """
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        write(tmp_path)
-        os.chmod(tmp_path, NEW_FILE_MODE & ~_current_umask())
-        fsync_path(tmp_path)
-        os.replace(tmp_path, path)
-        try:
-            fsync_path(path.parent)
-        except OSError:  # a folder that cannot be opened for syncing (some file systems)
-            pass
-    finally:
-        if tmp_path.exists():
-            tmp_path.unlink()
-    _remove_stale_temporaries(path)
-    return path
-
-
-#: A temporary of :func:`atomic_write` this old [s] belongs to a writer that was killed.
-STALE_TEMPORARY_S = 3600.0
-
-
-def _remove_stale_temporaries(path: Path) -> None:
-    """Remove the temporaries of ``path`` that killed writers (SIGKILL, power loss) left."""
-    import glob
-    import time
-
-    for tmp in path.parent.glob(f".{glob.escape(path.name)}.*.tmp"):
-        try:
-            if time.time() - tmp.stat().st_mtime > STALE_TEMPORARY_S:
-                tmp.unlink()
-        except OSError:  # removed meanwhile by another writer
-            pass
-
-
 _OWNED = (
     "t", "q", "q_mrp", "v", "tau", "contact_forces", "hand_force", "contact_schedule",
     "contact_normals", "foot_frames", "hand_frame", "joint_names",
@@ -352,105 +287,6 @@ def json_default(obj: Any) -> Any:
 PROBLEM_NUMBERS = (0, 1, 2, 3)
 
 
-def _dataset(f: Any, name: str) -> Any:
-    import h5py
-
-    obj = f.get(name)
-    if obj is None:
-        raise TrajectoryFileError(f"dataset '{name}' is missing")
-    if not isinstance(obj, h5py.Dataset):
-        raise TrajectoryFileError(f"'{name}' is a {type(obj).__name__.lower()}, expected a dataset")
-    return obj
-
-
-def _numbers(f: Any, name: str) -> NDArray[np.float64]:
-    """Dataset ``name`` as float64 (real numbers only; shapes are checked by ``validate``)."""
-    obj = _dataset(f, name)
-    if obj.dtype.kind not in "fiu":
-        raise TrajectoryFileError(f"'{name}' has dtype {obj.dtype}, expected real numbers")
-    return np.array(obj[()], dtype=float)
-
-
-def _flags(f: Any, name: str) -> NDArray[np.bool_]:
-    """Dataset ``name`` as booleans (stored as HDF5 booleans, or integers 0 and 1)."""
-    obj = _dataset(f, name)
-    data = np.asarray(obj[()])
-    if data.dtype.kind == "b":
-        return data.astype(bool)
-    if data.dtype.kind in "iu" and np.all((data == 0) | (data == 1)):
-        return data.astype(bool)
-    raise TrajectoryFileError(f"'{name}' must be booleans (or 0/1), got dtype {data.dtype}")
-
-
-def _strings(f: Any, name: str, ndim: int) -> Any:
-    """String dataset ``name`` of ``ndim`` dimensions (0: one string, 1: a tuple of them)."""
-    import h5py
-
-    obj = _dataset(f, name)
-    if h5py.check_string_dtype(obj.dtype) is None:
-        raise TrajectoryFileError(f"'{name}' has dtype {obj.dtype}, expected strings")
-    if obj.ndim != ndim:
-        raise TrajectoryFileError(f"'{name}' has {obj.ndim} dimension(s), expected {ndim}")
-    try:
-        data = obj.asstr()[()]
-    except UnicodeDecodeError:
-        raise TrajectoryFileError(f"'{name}' is not valid UTF-8 text") from None
-    return str(data) if ndim == 0 else tuple(str(v) for v in data)
-
-
-def _attr(f: Any, name: str, default: Any) -> Any:
-    value = f.attrs.get(name, default)
-    return value.item() if isinstance(value, np.generic) else value
-
-
-def _attr_text(f: Any, name: str) -> str:
-    value = _attr(f, name, "")
-    if isinstance(value, bytes):
-        try:
-            value = value.decode()
-        except UnicodeDecodeError:
-            raise TrajectoryFileError(f"attribute '{name}' is not valid UTF-8 text") from None
-    if not isinstance(value, str):
-        raise TrajectoryFileError(f"attribute '{name}' must be text, got {type(value).__name__} {value!r}")
-    return value
-
-
-def _attr_number(f: Any, name: str, default: float) -> float:
-    value = _attr(f, name, default)
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise TrajectoryFileError(f"attribute '{name}' must be a number, got {type(value).__name__} {value!r}")
-    return float(value)
-
-
-def _attr_int(f: Any, name: str, default: int, valid: tuple[int, ...]) -> int:
-    value = _attr(f, name, default)
-    if isinstance(value, float) and value.is_integer():
-        value = int(value)
-    if isinstance(value, bool) or not isinstance(value, int) or value not in valid:
-        raise TrajectoryFileError(f"attribute '{name}' must be one of {list(valid)}, got {value!r}")
-    return value
-
-
-def _attr_bool(f: Any, name: str) -> bool:
-    value = _attr(f, name, False)
-    if not isinstance(value, (bool, int)) or value not in (0, 1):
-        raise TrajectoryFileError(f"attribute '{name}' must be a boolean, got {value!r}")
-    return bool(value)
-
-
-def _attr_json(f: Any, name: str) -> dict[str, Any]:
-    text = _attr_text(f, name) or "{}"
-    try:
-        value = json.loads(text)
-    except ValueError:  # json.JSONDecodeError, and the recursion limit's RecursionError is not
-        raise TrajectoryFileError(f"attribute '{name}' is not valid JSON") from None
-    except RecursionError:
-        raise TrajectoryFileError(f"attribute '{name}' is nested too deeply") from None
-    if not isinstance(value, dict):
-        raise TrajectoryFileError(f"attribute '{name}' must be a JSON object, got {type(value).__name__}")
-    return value
-
-
 def _extras(f: Any) -> dict[str, NDArray]:
     """Every dataset the schema does not own (analysis groups), by path."""
     import h5py
@@ -474,32 +310,32 @@ def _extras(f: Any) -> dict[str, NDArray]:
 
 def _read(f: Any) -> Trajectory:
     """The trajectory in the open file ``f``; errors name the field (not the file)."""
-    schema = _attr(f, "schema", None)
+    schema = attr_value(f, "schema", None)
     if not isinstance(schema, str) or schema != SCHEMA:
         raise TrajectoryFileError("not a roloma trajectory (attribute 'schema' missing)")
-    version = _attr_int(f, "schema_version", -1, tuple(range(-1, SCHEMA_VERSION + 1)))
+    version = attr_int(f, "schema_version", -1, tuple(range(-1, SCHEMA_VERSION + 1)))
     if version > SCHEMA_VERSION:
         raise TrajectoryFileError(f"schema_version {version}; this roloma reads up to {SCHEMA_VERSION}")
     traj = Trajectory(
-        t=_numbers(f, "t"),
-        q=_numbers(f, "q_mrp"),
-        v=_numbers(f, "v"),
-        tau=_numbers(f, "tau"),
-        contact_forces=_numbers(f, "contact_forces"),
-        contact_schedule=_flags(f, "contact_schedule"),
-        contact_normals=_numbers(f, "contact_normals"),
-        hand_force=_numbers(f, "hand_force"),
-        foot_frames=_strings(f, "foot_frames", 1),
-        hand_frame=_strings(f, "hand_frame", 0),
-        joint_names=_strings(f, "joint_names", 1),
-        robot=_attr_text(f, "robot"),
-        urdf_sha256=_attr_text(f, "urdf_sha256"),
-        friction_coefficient=_attr_number(f, "friction_coefficient", float("nan")),
-        task_text=_attr_text(f, "task"),
-        problem=_attr_int(f, "problem", 0, PROBLEM_NUMBERS),
-        solver=_attr_json(f, "solver"),
-        certificate=_attr_json(f, "certificate"),
-        success=_attr_bool(f, "success"),
+        t=numbers(f, "t"),
+        q=numbers(f, "q_mrp"),
+        v=numbers(f, "v"),
+        tau=numbers(f, "tau"),
+        contact_forces=numbers(f, "contact_forces"),
+        contact_schedule=flags(f, "contact_schedule"),
+        contact_normals=numbers(f, "contact_normals"),
+        hand_force=numbers(f, "hand_force"),
+        foot_frames=strings(f, "foot_frames", 1),
+        hand_frame=strings(f, "hand_frame", 0),
+        joint_names=strings(f, "joint_names", 1),
+        robot=attr_text(f, "robot"),
+        urdf_sha256=attr_text(f, "urdf_sha256"),
+        friction_coefficient=attr_number(f, "friction_coefficient", float("nan")),
+        task_text=attr_text(f, "task"),
+        problem=attr_int(f, "problem", 0, PROBLEM_NUMBERS),
+        solver=attr_json(f, "solver"),
+        certificate=attr_json(f, "certificate"),
+        success=attr_bool(f, "success"),
         extras=_extras(f),
     )
     if not np.isfinite(traj.friction_coefficient) or traj.friction_coefficient <= 0:
