@@ -10,7 +10,8 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 
-from roloma import codegen, solve as solve_module
+from roloma import codegen
+from roloma.solve import ipopt as solve_module
 from roloma.planning import PlanOptions, plan
 from roloma.solve import SolverOptions
 from roloma.task import preset_task

@@ -9,7 +9,7 @@ from typing import Any
 
 def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     """``--suf-objective`` (sum or min of the SUF), ``--smoothness W`` (acceleration cost),
-    ``--max-iter``, ``--max-time``, ``--no-compile`` and ``--max-knots``."""
+    ``--max-iter``, ``--max-time``, ``--no-compile``, ``--solver`` and ``--max-knots``."""
     parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
                         help="Problem 3: maximize the sum of the SUF over the knots (the paper's) or its minimum")
     parser.add_argument("--smoothness", type=float, default=None, metavar="W",
@@ -19,6 +19,9 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="solver wall-time limit per NLP [s] (default 600)")
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
+    parser.add_argument("--solver", choices=("ipopt", "fatrop"), default="ipopt",
+                        help="NLP solver: IPOPT (default; faster here) or fatrop on the stage-wise form "
+                             "(no wall-time limit; see docs/perf-notes.md)")
     parser.add_argument("--max-knots", type=int, default=None, metavar="N",
                         help="refuse tasks with more knots than this before building (default 2000; "
                              "the refusal gives the estimated variables and memory)")
@@ -31,8 +34,8 @@ def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overr
     from ..planning import PlanOptions
     from ..solve import SolverOptions
 
-    solver = SolverOptions(max_iter=args.max_iter, max_wall_time_s=args.max_time, compiled=not args.no_compile,
-                           progress=progress)
+    solver = SolverOptions(solver=args.solver, max_iter=args.max_iter, max_wall_time_s=args.max_time,
+                           compiled=not args.no_compile, progress=progress)
     smoothness = SMOOTHNESS if args.smoothness is None else args.smoothness
     values: dict[str, Any] = {"problem": problem, "suf_objective": args.suf_objective, "smoothness": smoothness,
                               "solver": solver}

@@ -64,7 +64,7 @@ class PlanResult:
         sz = s.sizes
         verdict_word = "success" if self.success else "FAILURE"
         ran = s.status is not SolveStatus.NOT_RUN
-        solver_line = (f"  solver: {s.solver_status}, {s.iterations} iterations, solve {s.solve_time_s:.2f} s, "
+        solver_line = (f"  solver ({s.stats.get('solver', 'ipopt')}): {s.solver_status}, {s.iterations} iterations, solve {s.solve_time_s:.2f} s, "
                        f"build {s.build_time_s:.2f} s" if ran else
                        f"  solver: not run ({s.solver_status}), build {s.build_time_s:.2f} s")
         lines = [f"{self.problem.name}, task {self.problem.scenario.task.name}: {verdict_word}", solver_line]

@@ -1,0 +1,170 @@
+"""Helpers of :mod:`roloma.nlp.stagewise`: where each variable of a block sits (component,
+knot, element), the substitutions ``v_{k+1} = v_k + h a_k`` and ``tau_k = ID_joints(...)``,
+and the dropping of rows implied by fixed variables."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from ..errors import RolomaError
+from .assembly import Block
+from .variables import VariableLayout
+
+SX = ca.SX
+
+#: A row of stage 0 over fixed variables is dropped only if it holds there to this [row units].
+DROP_RESIDUAL_TOL = 1e-8
+
+
+class StagewiseError(RolomaError):
+    """The problem does not have the stage-wise structure :mod:`roloma.nlp.stagewise` can express."""
+
+
+class _Classifier:
+    """(component, knot, element) of every position of the problem's vector."""
+
+    def __init__(self, layout: VariableLayout) -> None:
+        n = layout.size
+        self.name = np.empty(n, dtype=object)
+        self.knot = np.full(n, -1, dtype=np.int64)
+        self.elem = np.full(n, -1, dtype=np.int64)
+        for k in range(layout.n_stages + 1):
+            parts = layout.stage if k < layout.n_stages else layout.terminal
+            for name, _ in parts:
+                idx = layout.indices(name, k)
+                self.name[idx], self.knot[idx], self.elem[idx] = name, k, np.arange(len(idx))
+
+    def signature(self, index: NDArray[np.int64], what: str) -> tuple[list[tuple[str, int, int]], NDArray[np.int64]]:
+        """Per row of ``index`` (nz, K): ``(name, knot - stage, element)``, equal for all
+        instances, and the stage (smallest knot) of every instance."""
+        knots = self.knot[index]
+        if np.any(knots < 0):
+            raise StagewiseError(f"{what}: uses global components")
+        stage = knots.min(axis=0)
+        dk = knots - stage[None, :]
+        sig = [(self.name[index[i, 0]], int(dk[i, 0]), int(self.elem[index[i, 0]])) for i in range(index.shape[0])]
+        same = (np.all(dk == dk[:, :1]) and np.all(self.elem[index] == self.elem[index[:, :1]])
+                and all(np.all(self.name[index[i]] == sig[i][0]) for i in range(index.shape[0])))
+        if not same:
+            raise StagewiseError(f"{what}: instances do not share one stage pattern")
+        for name, d, _ in sig:
+            if d > 1 or (d == 1 and name not in ("q", "v")):
+                raise StagewiseError(f"{what}: couples {name} of stage k + {d} to stage k")
+        return sig, stage
+
+
+@dataclass
+class _Torques:
+    """``tau_k = ID_joints(items_k, params_k)`` when the torques are eliminated."""
+
+    fun: ca.Function  # (z over items, p) -> tau
+    items: list[tuple[str, int, int]]
+    params: NDArray[np.float64]  # (n_p, N)
+
+
+def _substitute(sig, items: list[tuple[str, int, int]], zs: SX, h: SX, q1: SX | None,  # noqa: ANN001
+                tau: SX | None = None) -> SX:
+    """The block's original ``z`` as a function of the stage-wise items ``zs``:
+    ``v_{k+1} = v_k + h a_k``; ``q_{k+1}`` from ``q1`` (zeros when None); eliminated torques
+    from ``tau``."""
+    pos = {it: i for i, it in enumerate(items)}
+    parts = []
+    for name, d, e in sig:
+        if name == "tau" and tau is not None:
+            parts.append(tau[e])
+        elif d == 0:
+            parts.append(zs[pos[(name, 0, e)]])
+        elif name == "v":
+            parts.append(zs[pos[("v", 0, e)]] + h * zs[pos[("a", 0, e)]])
+        else:
+            parts.append(q1[e] if q1 is not None else SX(0))
+    return ca.vertcat(*parts)
+
+
+def _items(sig, with_q1: bool, torques: _Torques | None = None) -> list[tuple[str, int, int]]:  # noqa: ANN001
+    out: set[tuple[str, int, int]] = set()
+    for name, d, e in sig:
+        if name == "tau" and torques is not None:
+            out.update(torques.items)
+        elif d == 0:
+            out.add((name, 0, e))
+        elif name == "v":
+            out.update({("v", 0, e), ("a", 0, e)})
+        elif with_q1:
+            out.add(("q", 1, e))
+    return list(out)
+
+
+def _torque_expr(torques: _Torques | None, sig, items, zs: SX) -> tuple[SX | None, SX | None]:  # noqa: ANN001
+    """(tau expression, its parameter symbol) when ``sig`` uses eliminated torques."""
+    if torques is None or not any(n == "tau" for n, _, _ in sig):
+        return None, None
+    pos = {it: i for i, it in enumerate(items)}
+    pt = SX.sym("pt", torques.params.shape[0])
+    return torques.fun(ca.vertcat(*[zs[pos[it]] for it in torques.items]), pt), pt
+
+
+def _y_index(Y: VariableLayout, items, stage: NDArray[np.int64], what: str) -> tuple[list, NDArray[np.int64]]:  # noqa: ANN001
+    """Items sorted by their position in ``y`` and their (n_items, K) positions."""
+    idx = np.array([[Y.indices(n, int(s) + d)[e] for s in stage] for n, d, e in items], dtype=np.int64).reshape(len(items), len(stage))
+    order = np.argsort(idx[:, 0], kind="stable")
+    idx = idx[order]
+    if np.any(np.diff(idx, axis=0) <= 0):
+        raise StagewiseError(f"{what}: variables out of order in some stage")
+    return [items[i] for i in order], idx
+
+
+def _rows_depending_on_q1(fun: ca.Function, sig) -> NDArray[np.bool_]:  # noqa: ANN001
+    z = SX.sym("z", fun.size1_in(0))
+    p = SX.sym("p", fun.size1_in(1))
+    J = ca.jacobian(fun(z, p), z)
+    cols = [i for i, (n, d, _) in enumerate(sig) if n == "q" and d == 1]
+    if not cols:
+        return np.zeros(fun.size1_out(0), dtype=bool)
+    return np.asarray(ca.DM(J[:, cols].sparsity(), 1)).sum(axis=1) > 0
+
+
+def _keep(b: Block, keep: NDArray[np.bool_]) -> Block:
+    return Block(b.name, b.fun, b.index[:, keep], b.params[:, keep], b.lb[:, keep], b.ub[:, keep], b.linear,
+                 b.row_names, b.knots[keep])
+
+
+def _drop_implied(blocks: list[Block], Y: VariableLayout, lby: NDArray, uby: NDArray, y_fix: NDArray,
+                  gap: str) -> tuple[list[Block], list[tuple[str, int]]]:
+    """Drop the row instances implied by fixed variables (see the module docstring)."""
+    N = Y.n_stages
+    fixed = lby == uby
+    vN = Y.indices("v", N)
+    terminal_rest = bool(np.all(fixed[vN]) and np.all(lby[vN] == 0.0))
+    qN = set(Y.indices("q", N).tolist())
+    out, dropped = [], []
+    for b in blocks:
+        if b.name == gap:
+            out.append(b)
+            continue
+        keep = np.ones(b.n_instances, dtype=bool)
+        for j in np.flatnonzero(b.knots == 0):
+            cols = b.index[:, j]
+            if np.all(fixed[cols]):
+                r = np.array(b.fun(y_fix[cols], b.params[:, j])).ravel()
+                if np.all(r >= b.lb[:, j] - DROP_RESIDUAL_TOL) and np.all(r <= b.ub[:, j] + DROP_RESIDUAL_TOL):
+                    keep[j] = False
+        if terminal_rest:
+            prev = np.flatnonzero(b.knots == N - 1)
+            for j in np.flatnonzero(b.knots == N):
+                if not set(b.index[:, j].tolist()) <= qN:
+                    continue
+                for i in prev:
+                    if (np.array_equal(b.params[:, i], b.params[:, j]) and np.array_equal(b.lb[:, i], b.lb[:, j])
+                            and np.array_equal(b.ub[:, i], b.ub[:, j])
+                            and np.array_equal(b.index[:, j] - b.index[:, i], np.full(b.index.shape[0], Y.stage_size))):
+                        keep[j] = False
+                        break
+        dropped += [(b.name, int(b.knots[j])) for j in np.flatnonzero(~keep)]
+        if keep.any():
+            out.append(_keep(b, keep) if not keep.all() else b)
+    return out, dropped

@@ -1,0 +1,35 @@
+"""Solving a :class:`~roloma.nlp.problem.Problem`: solver settings, the solution, :func:`solve`.
+
+:func:`solve` hands the problem's assembled functions (per-knot symbolic derivatives, compiled
+to C by default) to IPOPT (or fatrop, ``SolverOptions.solver``) and returns a :class:`Solution`: a :class:`SolveStatus`, the solver's
+own word (``solver_status``), iterations, timings, the primal point and the multipliers, and the
+largest violation of every named constraint group. It never raises on a solver failure.
+
+A solve that did not run (an unreachable hand target found before the solver starts, a failed
+warm start) is a :class:`Solution` too, made by :func:`not_run`.
+"""
+
+from __future__ import annotations
+
+from ..nlp.problem import Problem
+from .fatrop import solve_fatrop
+from .ipopt import solve_ipopt
+from .options import SOLVERS, SolverOptions
+from .result import Solution, SolveStatus, not_run, status_from_ipopt
+
+__all__ = ["SOLVERS", "Solution", "SolveStatus", "SolverOptions", "not_run", "solve", "status_from_ipopt"]
+
+
+def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=None) -> Solution:  # noqa: ANN001
+    """Solve ``problem`` with ``options.solver``; never raises on solver failure
+    (``success`` False).
+
+    With ``options.hessian == "exact"`` IPOPT gets the assembled per-knot symbolic Hessian;
+    with ``"limited-memory"`` (the paper's configuration) it builds an L-BFGS approximation.
+    ``compile_fn`` (default: :func:`roloma.codegen.compile_function` when ``options.compiled``)
+    turns each per-knot function into the one evaluated.
+    """
+    options = options or SolverOptions()
+    if options.solver == "fatrop":
+        return solve_fatrop(problem, options, compile_fn)
+    return solve_ipopt(problem, options, compile_fn)

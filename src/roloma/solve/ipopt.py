@@ -1,0 +1,176 @@
+"""IPOPT on the assembled problem (:func:`solve_ipopt`), with progress lines."""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from ..nlp.problem import Problem
+from .options import SolverOptions
+from .result import Solution, SolveStatus, status_from_ipopt
+
+
+#: Without a terminal, the progress is a plain line every this many iterations ...
+PLAIN_PROGRESS_ITERATIONS = 25
+#: ... or after this many seconds since the last line, whichever comes first [s].
+PLAIN_PROGRESS_S = 10.0
+
+
+class _Progress(ca.Callback):
+    """IPOPT iteration callback: iteration / limit, objective and primal infeasibility (the
+    largest violation of the constraint bounds at the iterate, unscaled), on a tqdm bar on a
+    terminal, else as a plain line on stderr every :data:`PLAIN_PROGRESS_ITERATIONS`
+    iterations or :data:`PLAIN_PROGRESS_S` seconds. It only reads the iterate."""
+
+    def __init__(self, nx: int, lbg: NDArray[np.float64], ubg: NDArray[np.float64], max_iter: int,
+                 label: str, bar: Any = None) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng = nx, int(lbg.shape[0])
+        self.lbg, self.ubg = np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float)
+        self.max_iter, self.label, self.bar = max_iter, label, bar
+        self.iteration = -1  # IPOPT calls back at iteration 0 (the start point) too
+        self.last_line_s = time.perf_counter()
+        self.construct("roloma_progress", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        n = ca.nlpsol_out(i)
+        if n in ("f",):
+            return ca.Sparsity.scalar()
+        if n in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if n in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg: list) -> list:
+        names = ca.nlpsol_out()
+        objective = float(arg[names.index("f")])
+        g = np.asarray(arg[names.index("g")], dtype=float).ravel()
+        infeasibility = float(np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0))
+        self.iteration += 1
+        figures = f"objective {objective:.6g}, infeasibility {infeasibility:.1e}"
+        if self.bar is not None:
+            self.bar.update(self.iteration - self.bar.n)
+            self.bar.set_postfix_str(figures)
+        elif self.iteration > 0:
+            now = time.perf_counter()
+            if self.iteration % PLAIN_PROGRESS_ITERATIONS == 0 or now - self.last_line_s >= PLAIN_PROGRESS_S:
+                self.last_line_s = now
+                print(f"{self.label}: iteration {self.iteration}/{self.max_iter}, {figures}",
+                      file=sys.stderr, flush=True)
+        return [0]
+
+
+def _reason(status: SolveStatus, raw: str, options: SolverOptions) -> str:
+    """Why IPOPT stopped ("" if it converged); a limit that was hit is named with its value
+    and the CLI option that sets it."""
+    if status is SolveStatus.SOLVED:
+        return ""
+    if status is SolveStatus.MAX_ITERATIONS:
+        return f"IPOPT: {raw}; the limit is {options.max_iter} iterations (--max-iter)"
+    if status is SolveStatus.TIME_LIMIT:
+        return f"IPOPT: {raw}; the limit is {options.max_wall_time_s:g} s of wall time (--max-time)"
+    return f"IPOPT: {raw}"
+
+
+class _CompileProgress:
+    """Progress lines (stderr) of the one-time compile of a problem's functions to C: a line
+    when the first cache miss starts, one per function, the total at the end."""
+
+    def __init__(self, label: str) -> None:
+        self.label, self.count, self.start_s = label, 0, 0.0
+
+    def __call__(self, name: str, folder: Any) -> None:
+        if self.count == 0:
+            self.start_s = time.perf_counter()
+            print(f"{self.label}: compiling its derivative functions to C, once per machine; cached in {folder}",
+                  file=sys.stderr, flush=True)
+        self.count += 1
+        print(f"  compiling {name} ({self.count}, {time.perf_counter() - self.start_s:.0f} s so far)",
+              file=sys.stderr, flush=True)
+
+    def done(self) -> None:
+        if self.count:
+            print(f"{self.label}: compiled {self.count} functions in {time.perf_counter() - self.start_s:.1f} s; "
+                  "later runs load them", file=sys.stderr, flush=True)
+
+
+def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> Solution:  # noqa: ANN001
+    """Solve ``problem`` with IPOPT; never raises on solver failure (``success=False``).
+
+    With ``options.hessian == "exact"`` IPOPT gets the assembled per-knot symbolic Hessian;
+    with ``"limited-memory"`` (the paper's configuration) it builds an L-BFGS approximation.
+    """
+    t0 = time.perf_counter()
+    compiles = _CompileProgress(problem.name) if options.progress else None
+    if compile_fn is None and options.compiled:
+        from ..codegen import compile_function
+
+        def compile_fn(fun: ca.Function) -> ca.Function:
+            return compile_function(fun, flags=options.compile_flags, on_compile=compiles)
+
+    asm = problem.assembled(compile_fn)
+    if compiles is not None:
+        compiles.done()
+    nlp = {"x": problem.x, "f": asm.f, "g": asm.g}
+    opts: dict[str, Any] = {
+        "ipopt": options.ipopt(),
+        "print_time": False,
+        "grad_f": asm.grad_f,
+        "jac_g": asm.jac_g,
+    }
+    if options.hessian == "exact":
+        opts["hess_lag"] = asm.hess_lag
+    bar = None
+    lbg, ubg = problem.lbg(), problem.ubg()
+    if options.progress:
+        label = f"{problem.name}: IPOPT"
+        if sys.stderr.isatty():
+            from tqdm import tqdm
+
+            bar = tqdm(desc=label, total=options.max_iter, unit="it", leave=False, mininterval=0.5)
+        opts["iteration_callback"] = _Progress(problem.layout.size, np.asarray(lbg).ravel(), np.asarray(ubg).ravel(),
+                                               options.max_iter, label, bar)
+    solver = ca.nlpsol(problem.name, "ipopt", nlp, opts)
+    setup_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    res = solver(x0=problem.x0, lbx=problem.lbx, ubx=problem.ubx, lbg=lbg, ubg=ubg)
+    solve_s = time.perf_counter() - t0
+    if bar is not None:
+        bar.close()
+    stats = solver.stats()
+    x = np.array(res["x"]).ravel()
+    raw = str(stats.get("return_status", "unknown"))
+    status = status_from_ipopt(bool(stats.get("success", False)), raw)
+    return Solution(
+        status=status,
+        solver_status=raw,
+        reason=_reason(status, raw, options),
+        iterations=int(stats.get("iter_count", -1)),
+        solve_time_s=solve_s,
+        build_time_s=problem.build_time_s + setup_s,
+        x=x,
+        objective=float(res["f"]),
+        violations=problem.violations(x),
+        lam_g=np.array(res["lam_g"]).ravel(),
+        lam_x=np.array(res["lam_x"]).ravel(),
+        sizes=problem.sizes(),
+        stats={"solver": "ipopt", **{k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))}},
+    )

@@ -1,0 +1,95 @@
+"""Solver settings: :class:`SolverOptions`."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from ..errors import RolomaError
+
+#: The NLP solvers :func:`roloma.solve.solve` dispatches to.
+SOLVERS = ("ipopt", "fatrop")
+
+
+@dataclass(frozen=True)
+class SolverOptions:
+    """IPOPT settings. ``hessian``: ``exact`` or ``limited-memory`` (L-BFGS, the paper's)."""
+
+    #: The NLP solver: ``"ipopt"`` (one sparse KKT system, MUMPS) or ``"fatrop"`` (stage-wise
+    #: Riccati on :mod:`roloma.nlp.stagewise`'s form; exact Hessians only, uses ``tol``,
+    #: ``constr_viol_tol``, ``max_iter``, ``print_level``, the compile fields and
+    #: ``extra_fatrop``; measured slower than IPOPT here, see docs/perf-notes.md).
+    solver: str = "ipopt"
+    tol: float = 1e-6
+    constr_viol_tol: float = 1e-8
+    max_iter: int = 500
+    hessian: str = "exact"
+    linear_solver: str = "mumps"
+    #: MUMPS ordering: 0 = AMD. Measured on the wheel task at 50 Hz: 5.7 s of IPOPT CPU time
+    #: against 8.1 s with MUMPS's automatic choice (same 21 iterations).
+    mumps_pivot_order: int = 0
+    #: MUMPS's extra working space [% of its estimate]; IPOPT enlarges it and refactorizes if
+    #: MUMPS runs short.
+    mumps_mem_percent: int = 1000
+    #: IPOPT's NLP scaling: ``gradient-based`` (IPOPT's default) or ``none``. ``none`` with
+    #: ``mumps_mem_percent = 100`` was faster on the one wheel instance it was tuned on (Problem 1
+    #: at 50 Hz 16 iterations and 3.3 s CPU against 21 and 4.4 s; docs/perf-notes.md) but not on
+    #: others: on the bench's randomized 50 Hz instances Problem 1 took 35-55 iterations against
+    #: 32-33, and Problem 3 of one instance ran out of time (42 iterations in 659 s under load);
+    #: ``none`` alone took hind_foot_lift's Problem 3 at 50 Hz 412 iterations against 183. So
+    #: IPOPT's defaults stay.
+    nlp_scaling_method: str = "gradient-based"
+    #: ``adaptive`` or ``monotone`` (with ``mu_init``). Monotone with mu_init 1e-2 took Problem 3
+    #: at 25 Hz from 93 to 51 iterations (-30 % CPU) but was slower at 50 Hz (61 iterations,
+    #: 56-65 s against 71 and 50-64 s) and Problem 1 (25 Hz: 31 iterations against 21).
+    mu_strategy: str = "adaptive"
+    mu_init: float | None = None
+    print_level: int = 0
+    #: Wall-time limit of one solve [s]; the solve then ends with :attr:`SolveStatus.TIME_LIMIT`.
+    max_wall_time_s: float = 600.0
+    progress: bool = False
+    compiled: bool = True
+    compile_flags: tuple[str, ...] = ("-O1",)
+    extra: tuple[tuple[str, Any], ...] = ()
+    #: Options passed to fatrop as they are (``mu_init``, ``bound_push``, ...).
+    extra_fatrop: tuple[tuple[str, Any], ...] = ()
+    #: fatrop only: substitute ``tau = ID_joints(q, v, a, lambda)`` (54 -> 36 controls per
+    #: stage). None: where the torques enter only the dynamics and the costs (Problem 1).
+    eliminate_torques: bool | None = None
+
+    def __post_init__(self) -> None:
+        if self.max_iter < 0:
+            raise RolomaError(f"max_iter must be >= 0, got {self.max_iter}")
+        if not self.max_wall_time_s > 0:
+            raise RolomaError(f"max_wall_time_s must be positive, got {self.max_wall_time_s}")
+        if self.hessian not in ("exact", "limited-memory"):
+            raise RolomaError(f"hessian must be 'exact' or 'limited-memory', got {self.hessian!r}")
+        if not (self.tol > 0 and self.constr_viol_tol > 0):
+            raise RolomaError(f"tolerances must be positive, got tol={self.tol}, constr_viol_tol={self.constr_viol_tol}")
+        if self.solver not in SOLVERS:
+            raise RolomaError(f"unknown solver {self.solver!r}; known solvers: {', '.join(SOLVERS)}")
+        for name in ("extra", "extra_fatrop"):  # accept a dict, keep the dataclass hashable and frozen
+            value = getattr(self, name)
+            if isinstance(value, dict):
+                object.__setattr__(self, name, tuple(sorted(value.items())))
+
+    def ipopt(self) -> dict[str, Any]:
+        """IPOPT's options (CasADi's ``ipopt`` dictionary)."""
+        opts = {
+            "tol": self.tol,
+            "constr_viol_tol": self.constr_viol_tol,
+            "acceptable_constr_viol_tol": self.constr_viol_tol,
+            "max_iter": self.max_iter,
+            "hessian_approximation": self.hessian,
+            "linear_solver": self.linear_solver,
+            **({"mumps_pivot_order": self.mumps_pivot_order, "mumps_mem_percent": self.mumps_mem_percent}
+               if self.linear_solver == "mumps" else {}),
+            "nlp_scaling_method": self.nlp_scaling_method,
+            "mu_strategy": self.mu_strategy,
+            **({"mu_init": self.mu_init} if self.mu_init is not None else {}),
+            "print_level": self.print_level,
+            "max_wall_time": self.max_wall_time_s,
+            "sb": "yes",
+        }
+        opts.update(dict(self.extra))
+        return opts
