@@ -13,6 +13,9 @@ Public API::
     play_trajectory(robot, traj, settings=None) -> PlaybackReport
     push_test(robot, traj, knot=None, n_directions=26, ...) -> PushTestResult
     compare_trajectories(robot, {label: traj}, ...) -> (results, table)
+    PlaybackSettings(wbc=WbcOptions()), PushSettings(wbc=WbcOptions(estimator="observer"))
+                                                   # the whole-body QP controller (:mod:`.wbc`)
+    Realism.preset("mismatch")                     # model mismatch, noise, delays (:mod:`.realism`)
 
 ``mujoco`` is imported lazily; without it, :class:`roloma.errors.MissingExtra` names the
 ``sim`` extra. This module imports nothing heavy itself.
@@ -36,6 +39,10 @@ _EXPORTS = {
     "PushTestResult": ".experiment", "push_test": ".experiment", "compare_push_tests": ".experiment",
     "compare_trajectories": ".experiment", "plot_capacities": ".experiment", "save_plot": ".experiment",
     "predicted_suf": ".experiment", "static_capacities": ".experiment",
+    "WbcSettings": ".wbc", "WbcGains": ".wbc", "WbcWeights": ".wbc", "WholeBodyQp": ".wbc",
+    "WbcOptions": ".wbc_control", "WbcController": ".wbc_control", "WbcPlanReference": ".wbc_control",
+    "WbcKnotHold": ".wbc_control", "MomentumObserver": ".observer", "ObserverSettings": ".observer",
+    "Realism": ".realism",
 }
 
 __all__ = sorted(_EXPORTS)
