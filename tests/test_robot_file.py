@@ -167,3 +167,15 @@ def test_srdf_state_of_a_file_robot_is_the_nominal_pose(tmp_path: Path) -> None:
     # the base link is the free-flyer's body: it moves with the root joint exactly
     np.testing.assert_allclose(robot.frame_placement(robot.q_nominal, "base").translation,
                                robot.q_nominal[robot.layout.base_position], atol=1e-15)
+
+
+def test_the_readme_robot_file_loads_as_documented(tmp_path: Path) -> None:
+    """The README's Go1 robot file (its first TOML block under 'Your robot') is a valid robot."""
+    readme = (Path(__file__).resolve().parents[1] / "README.md").read_text(encoding="utf-8")
+    section = readme.split("## Your robot", 1)[1]
+    block = section.split("```toml\n", 1)[1].split("```", 1)[0]
+    path = tmp_path / "go1.toml"
+    path.write_text(block)
+    robot = load_robot(path)
+    assert robot.name == "go1" and robot.hand == "base" and len(robot.feet) == 4
+    assert robot.q_nominal[robot.layout.joints][robot.joint_index("FL_calf_joint")] == -1.85
