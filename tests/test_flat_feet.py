@@ -111,3 +111,24 @@ def test_talos_stands_on_flat_feet_certified(talos: Robot) -> None:
         assert np.all(np.abs(f[:, :2]) <= mu_inner * f[:, 2:3] + 1e-6)  # each corner's own pyramid
     # the eight corners carry the weight together
     np.testing.assert_allclose(traj.contact_forces[:, :, 2].sum(axis=1), talos.mass_kg * GRAVITY, rtol=1e-3)
+
+
+def test_talos_lifts_one_flat_foot_certified(talos: Robot) -> None:
+    """In swing the right sole's four corners carry nothing and rise together (the swing
+    height at mid-swing) while the left sole's four press; the ground carries the weight on average."""
+    task = load_task(ROOT / "examples" / "talos_one_foot.toml")
+    result = plan(task, talos, PlanOptions(solver=SolverOptions(compiled=False, progress=False)))
+    assert result.success, result.failure_reason()
+    traj = result.trajectory
+    right = [talos.foot_index(c) for c in talos.flat_feet[1].corner_frames]
+    left = [talos.foot_index(c) for c in talos.flat_feet[0].corner_frames]
+    t = traj.t[:-1]
+    swing = (t > 0.7 + 1e-9) & (t < 1.3 - 1e-9)
+    assert swing.sum() >= 10 and not traj.contact_schedule[:-1][swing][:, right].any()
+    np.testing.assert_array_equal(traj.contact_forces[swing][:, right], 0.0)
+    assert np.all(traj.contact_forces[swing][:, left, 2] > 0)  # all four left corners press
+    # at rest at both ends, the ground carries the weight on average (the left sole alone in swing)
+    np.testing.assert_allclose(traj.contact_forces[:, :, 2].sum(axis=1).mean(), talos.mass_kg * GRAVITY, rtol=1e-4)
+    middle = int(np.flatnonzero(swing)[swing.sum() // 2])
+    heights = [talos.frame_placement(traj.q[middle], talos.feet[i]).translation[2] for i in right]
+    assert min(heights) >= task.swing_height_m - 1e-6
