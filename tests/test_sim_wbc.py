@@ -109,13 +109,14 @@ def test_wbc_at_rest_reproduces_the_static_plan(robot, standing):
     assert np.median(controller.solve_times_s) < 0.01
 
 
-def test_momentum_observer_estimates_a_constant_hand_force(robot, standing):
+@pytest.mark.parametrize("rows", ["arm", "all"])
+def test_momentum_observer_estimates_a_constant_hand_force(robot, standing, rows):
     """A constant 30 N force applied in MuJoCo at the hand (the WBC not told): after 0.3 s
     (15 time constants at 50 rad/s) the observer's estimate is within 1.5 N of it; before the
     push the estimate is ~0. Independent: the force written into ``xfrc_applied``."""
     traj, _ = standing
     sim = SimModel(robot, ground_of(traj, robot, 0), q_contact=traj.q[0])
-    observer = MomentumObserver(robot, traj.contact_normals, ObserverSettings(bandwidth_rad_s=50.0))
+    observer = MomentumObserver(robot, traj.contact_normals, ObserverSettings(bandwidth_rad_s=50.0, rows=rows))
     controller = WbcController(sim, traj.contact_normals, traj.friction_coefficient, estimator=observer)
     hold = WbcKnotHold(traj, robot.layout, 0)
     sim.set_state(traj.q[0])
@@ -131,7 +132,8 @@ def test_momentum_observer_estimates_a_constant_hand_force(robot, standing):
     run_loop(controller, hold, 0.3, t0_s=0.3, disturbance=constant)
     assert np.linalg.norm(controller.last_estimate - applied) < 1.5, controller.last_estimate
     # the observer's foot forces carry the weight and the downward push
-    assert abs(observer.contact_forces[:, 2].sum() - (robot.mass_kg * 9.81 - applied[2])) < 5.0
+    if rows == "all":
+        assert abs(observer.contact_forces[:, 2].sum() - (robot.mass_kg * 9.81 - applied[2])) < 5.0
 
 
 @pytest.mark.parametrize("estimator", ["perfect", "observer"])

@@ -12,7 +12,9 @@ torques and the base state (an IMU and state estimator's job; here, the simulate
 accelerations needed. The external generalized force of a robot standing on its stance feet
 and pushed at the hand is ``tau_ext = sum_i J_i^T lambda_i + J_e^T f`` (world-frame forces, the
 foot forces at the contact points below the foot frames); least squares over its ``nv`` rows
-(``3 n_stance + 3`` unknowns, fewer than ``nv``) gives the hand force ``f_hat`` [N].
+(``3 n_stance + 3`` unknowns, fewer than ``nv``) gives the hand force ``f_hat`` [N]; or, by
+default, the rows of the arm joints alone (no foot force enters them; see
+:attr:`ObserverSettings.rows`).
 
 The discrete update runs once per control tick (rectangle rule, the torques of the previous
 tick). :class:`MomentumObserver` is an :class:`~roloma.sim.wbc_control.Estimator`.
@@ -39,16 +41,24 @@ class ObserverSettings:
         bandwidth_rad_s: Observer gain ``K_O`` [rad/s] (the estimate's first-order bandwidth).
         contact_offset_m: Distance of the foot contact point below the foot frame point along
             the ground normal [m] (the MuJoCo foot sphere's radius).
+        rows: Which rows of the residual give the hand force: ``"arm"`` (default: the rows of
+            the joints that carry the hand, where no foot force enters, so ``r_arm = J_e,arm^T
+            f``) or ``"all"`` (least squares with the stance foot forces as further unknowns).
+            The filter lags a changing foot force by ``1 / K_O``; with ``"all"`` that lag leaks
+            into ``f_hat`` (2-5 N while the base accelerates), with ``"arm"`` it cannot.
     """
 
     bandwidth_rad_s: float = 50.0
     contact_offset_m: float = 0.02
+    rows: str = "arm"
 
     def __post_init__(self) -> None:
         if not (np.isfinite(self.bandwidth_rad_s) and self.bandwidth_rad_s > 0):
             raise SimError(f"bandwidth_rad_s must be positive, got {self.bandwidth_rad_s}")
         if not (np.isfinite(self.contact_offset_m) and self.contact_offset_m >= 0):
             raise SimError(f"contact_offset_m must be >= 0, got {self.contact_offset_m}")
+        if self.rows not in ("arm", "all"):
+            raise SimError(f"rows must be 'arm' or 'all', got {self.rows!r}")
 
 
 class MomentumObserver:
@@ -70,6 +80,8 @@ class MomentumObserver:
         self.hand_id = robot.frame_id(robot.hand)
         nv = robot.layout.nv
         self._lower = np.tril_indices(nv, -1)
+        hand_joint = self.model.frames[self.hand_id].parentJoint
+        self.arm_rows = np.array([self.model.joints[j].idx_v for j in self.model.supports[hand_joint] if j > 1])
         self._p0 = np.zeros(nv)
         self._integral = np.zeros(nv)
         self.residual = np.zeros(nv)
@@ -112,6 +124,10 @@ class MomentumObserver:
         self._integral += dt_s * drive
         self.residual = self.settings.bandwidth_rad_s * (m @ v - self._p0 - self._integral)
         stance = np.asarray(stance, dtype=bool)
+        if self.settings.rows == "arm":
+            j_arm = self._jacobian(self.hand_id)[:, self.arm_rows].T
+            self.hand_force = np.linalg.lstsq(j_arm, self.residual[self.arm_rows], rcond=None)[0]
+            return self.hand_force.copy()
         cols = [self._jacobian(self.foot_ids[i], self.offsets[i]).T for i in np.flatnonzero(stance)]
         cols.append(self._jacobian(self.hand_id).T)
         a = np.hstack(cols)
