@@ -20,7 +20,15 @@ from roloma.sim.mjcf import Ground, MjcfOptions  # noqa: E402
 from roloma.sim.model import SimModel, quat_wxyz_to_matrix  # noqa: E402
 from roloma.suf.testing import random_configuration  # noqa: E402
 
-ROBOTS = ("anymal_kinova", "b1_z1")
+ROBOTS = ("anymal_kinova", "b1_z1", "go2", "talos")
+
+
+@pytest.fixture(scope="module")
+def robots(robots):
+    """The session's robots plus one without an arm (Go2: hand = base) and one with flat feet."""
+    from roloma.robot import load_robot
+
+    return {**robots, **{name: load_robot(name) for name in ROBOTS if name not in robots}}
 
 
 @pytest.fixture(scope="module")

@@ -306,7 +306,9 @@ def build_mjcf(
         frame = model.frames[robot.frame_id(foot)]
         sites.setdefault(frame.parentJoint, []).append((foot, frame.placement, True))
     hand_frame = model.frames[robot.frame_id(robot.hand)]
-    sites.setdefault(hand_frame.parentJoint, []).append((robot.hand, hand_frame.placement, False))
+    base_is_hand = robot.hand == BASE_BODY and hand_frame.parentJoint == 1 and hand_frame.placement.isIdentity()
+    if not base_is_hand:  # a robot without an arm: its hand is the base link, whose site exists
+        sites.setdefault(hand_frame.parentJoint, []).append((robot.hand, hand_frame.placement, False))
 
     bodies: dict[int, ET.Element] = {}
     body_names: dict[int, str] = {}
