@@ -143,3 +143,16 @@ def test_go2_suf_at_the_base_is_bounded_by_lps(go2_plan: tuple[Robot, Trajectory
         caps = [poly.capacity(d)[0] for d in np.vstack([rng.normal(size=(6, 3)), ex.direction])]
         assert rho[k] <= ex.lower + 1e-3 + 1e-6 * rho[k]
         assert ex.lower <= min(caps) + 1e-3
+
+
+def test_robot_command_lists_the_registry_and_checks_a_robot_file(tmp_path: Path) -> None:
+    """``roloma robot --list`` gives every registry robot with its mass (Pinocchio's); ``roloma
+    robot FILE`` checks a file robot's dynamics against Pinocchio."""
+    run = _cli("robot", "--list", cwd=tmp_path)
+    assert run.returncode == 0, run.stderr
+    for name in ("anymal_kinova", "b1_z1", "go2", "talos"):
+        mass = pin.computeTotalMass(load_robot(name).model)
+        assert f"| `{name}` | {mass:.1f} |" in run.stdout
+    (tmp_path / "go1.toml").write_text(GO1_FILE)
+    run = _cli("robot", "go1.toml", "--samples", "3", cwd=tmp_path)
+    assert run.returncode == 0 and "PASS" in run.stdout and "(no arm: the base link)" in run.stdout
