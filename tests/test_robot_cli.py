@@ -156,3 +156,17 @@ def test_robot_command_lists_the_registry_and_checks_a_robot_file(tmp_path: Path
     (tmp_path / "go1.toml").write_text(GO1_FILE)
     run = _cli("robot", "go1.toml", "--samples", "3", cwd=tmp_path)
     assert run.returncode == 0 and "PASS" in run.stdout and "(no arm: the base link)" in run.stdout
+
+
+def test_go2_problem3_raises_the_base_suf(go2_plan: tuple[Robot, Trajectory]) -> None:
+    """Problem 3 at the base link (the hand of a robot without an arm), warm-started from the
+    standing plan: certified, and its SUF (re-computed by the per-knot SOCPs) above the
+    baseline's at every knot."""
+    robot, baseline = go2_plan
+    task = load_task(ROOT / "examples" / "go2_stand.toml")
+    result = plan(task, robot, PlanOptions(problem=3, solver=SolverOptions(compiled=False, progress=False)))
+    assert result.success, result.failure_reason()
+    rho_base = analyze_trajectory(robot, baseline).frames["base"].rho
+    rho = analyze_trajectory(robot, result.trajectory).frames["base"].rho
+    np.testing.assert_allclose(result.trajectory.extras["suf/base/rho"], rho, rtol=1e-9)
+    assert np.all(rho > rho_base + 1.0)
