@@ -208,3 +208,20 @@ def test_realism_perturbs_the_model_and_delays_the_signals(robot, standing):
     assert seen == [0, 0, 0, 1, 2, 3]
     sent = [channel.command(np.full(robot.n_joints, k))[0] for k in range(6)]
     assert sent == [0, 0, 0, 0, 1, 2]
+
+
+def test_simulate_command_with_the_wbc(robot, standing, tmp_path):
+    """``roloma simulate --controller wbc --realism sensors`` plays the standing knot (exit 0)
+    and says so in its JSON."""
+    import json
+
+    from roloma.__main__ import main
+    from roloma.trajectory import save_trajectory
+
+    traj, _ = standing
+    path = save_trajectory(traj, tmp_path / "standing.h5")
+    out = tmp_path / "o"
+    assert main(["simulate", str(path), "--controller", "wbc", "--realism", "sensors", "--out", str(out)]) == 0
+    payload = json.loads((out / "standing_sim.json").read_text())
+    assert payload["controller"] == "wbc" and payload["estimator"] == "observer" and payload["realism"] == "sensors"
+    assert payload["playback"]["tracked"] and payload["playback"]["hand_error_m"]["max"] < 0.005
