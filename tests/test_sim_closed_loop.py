@@ -130,7 +130,7 @@ def test_push_test_result_compare_and_cli(robot, standing, tmp_path):
     json.dumps(result.to_dict())
 
     path = save_trajectory(traj, tmp_path / "standing.h5")
-    code = main(["simulate", str(path), "--push", "--directions", "1", "--processes", "1", "--ramp", "150",
+    code = main(["simulate", str(path), "--push", "--directions", "1", "--workers", "1", "--ramp", "150",
                  "--max-force", "120", "--out", str(tmp_path / "out"), "--quiet"])
     assert code == 0
     payload = json.loads((tmp_path / "out" / "standing_sim.json").read_text())

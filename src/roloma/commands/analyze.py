@@ -33,9 +33,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also the SUF with each foot's gains forced to zero (first frame)")
     parser.add_argument("--exact", action="store_true",
                         help="also the exact worst-case force (LPs; ~100x slower than rho)")
-    parser.add_argument("--exact-tol", type=float, default=1e-3, metavar="N",
+    parser.add_argument("--exact-tol", type=float, default=1e-3, metavar="NEWTON",
                         help="gap of the exact bracket [N] (default 1e-3)")
-    parser.add_argument("--processes", type=int, default=1, help="worker processes (default 1)")
+    parser.add_argument("--workers", "--processes", dest="workers", type=int, default=1,
+                        help="worker processes (default 1; the same name as in roloma batch)")
     parser.add_argument("--threads", type=int, default=None,
                         help="threads in one process (default: up to 2, by the number of knots)")
     parser.add_argument("--out", type=Path, default=None, metavar="FILE",
@@ -69,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
     printer.stage(f"analyze: SUF at {traj.n_knots - 1} knots x {len(args.frame or [traj.hand_frame])} frame(s)"
                   f"{' with leg faults' if args.leg_faults else ''}{' and the exact worst case' if args.exact else ''}")
     analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,
-                                  exact=args.exact, processes=args.processes, exact_tol_N=args.exact_tol,
+                                  exact=args.exact, processes=args.workers, exact_tol_N=args.exact_tol,
                                   threads=args.threads)
     traj.extras.update(analysis.to_extras())
     out = save_trajectory(traj, args.out or args.trajectory)

@@ -34,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--knot", type=int, default=None, metavar="K",
                         help="knot to hold for the push test (default: the knot of the smallest SUF)")
     parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR", help="output folder (default out)")
-    parser.add_argument("--processes", type=int, default=2, help="worker processes for the pushes (default 2)")
+    parser.add_argument("--workers", "--processes", dest="workers", type=int, default=2,
+                        help="worker processes for the pushes (default 2; the same name as in roloma batch)")
     parser.add_argument("--ramp", type=float, default=25.0, metavar="N_PER_S",
                         help="force ramp rate [N/s] (default 25)")
     parser.add_argument("--max-force", type=float, default=400.0, metavar="N",
@@ -165,7 +166,7 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
         settings = PushSettings(ramp_N_s=args.ramp, max_force_N=args.max_force, gains=gains, feedback=args.feedback,
                                 response=args.response, wbc=wbc, realism=realism)
         result = push_test(robot, traj, knot=knot, n_directions=args.directions, settings=settings,
-                           processes=args.processes, progress=not args.quiet, label=stem)
+                           processes=args.workers, progress=not args.quiet, label=stem)
         print(result.summary())
         payload["push"] = result.to_dict()
         plot = save_plot(result, args.out / f"{stem}_push.png")
