@@ -22,8 +22,7 @@ from roloma.sim.playback import PlaybackSettings, play_trajectory  # noqa: E402
 from roloma.sim.push import (  # noqa: E402
     KnotPush, PushSettings, fibonacci_directions, horizontal_pulls, run_pushes,
 )
-from roloma.sim.testing import slow_joint_trajectory, static_knot_trajectory  # noqa: E402
-from roloma.suf import suf_at_knot  # noqa: E402
+from roloma.sim.testing import slow_joint_trajectory, standing_knot_with_suf  # noqa: E402
 from roloma.trajectory import save_trajectory  # noqa: E402
 
 #: Stated tracking bound for the slow arm motion [m] (measured: about 1 mm with "drive").
@@ -34,12 +33,9 @@ HAND_TRACKING_M = 0.005
 @pytest.fixture(scope="module")
 def standing(robot):
     """Standing still at the nominal pose with static minimum-norm forces, and its SUF."""
-    traj = static_knot_trajectory(robot)
-    knot = suf_at_knot(robot, traj.q[0], traj.tau[0], traj.contact_forces[0],
-                       normals=traj.contact_normals, mu=traj.friction_coefficient)
-    assert knot.rho == pytest.approx(43.8, abs=0.5)  # docs/method.md §6 sanity value
-    traj.extras[f"suf/{traj.hand_frame}/rho"] = np.array([knot.rho])
-    return traj, knot.rho
+    traj, rho = standing_knot_with_suf(robot)
+    assert rho == pytest.approx(43.8, abs=0.5)  # docs/method.md §6 sanity value
+    return traj, rho
 
 
 def test_fibonacci_directions_cover_the_sphere():

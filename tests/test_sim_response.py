@@ -22,18 +22,13 @@ from roloma.sim.experiment import push_directions, static_capacities  # noqa: E4
 from roloma.sim.playback import PlaybackSettings, play_trajectory  # noqa: E402
 from roloma.sim.push import KnotPush, PushSettings, decision_rule_gains, run_pushes  # noqa: E402
 from roloma.sim.recording import record_push, write_push_animation  # noqa: E402
-from roloma.sim.testing import static_knot_trajectory  # noqa: E402
-from roloma.suf import suf_at_knot  # noqa: E402
+from roloma.sim.testing import standing_knot_with_suf  # noqa: E402
 from roloma.trajectory import save_trajectory  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def standing(robot):
-    traj = static_knot_trajectory(robot)
-    knot = suf_at_knot(robot, traj.q[0], traj.tau[0], traj.contact_forces[0],
-                       normals=traj.contact_normals, mu=traj.friction_coefficient)
-    traj.extras[f"suf/{traj.hand_frame}/rho"] = np.array([knot.rho])
-    return traj, knot.rho
+    return standing_knot_with_suf(robot)
 
 
 def test_decision_rule_gains_hold_the_motion(robot, standing):

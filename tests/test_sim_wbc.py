@@ -24,20 +24,15 @@ from roloma.sim.model import SimModel  # noqa: E402
 from roloma.sim.observer import MomentumObserver, ObserverSettings  # noqa: E402
 from roloma.sim.playback import PlaybackSettings, play_trajectory  # noqa: E402
 from roloma.sim.push import KnotPush, PushSettings, ground_of, run_pushes  # noqa: E402
-from roloma.sim.testing import static_knot_trajectory  # noqa: E402
+from roloma.sim.testing import standing_knot_with_suf  # noqa: E402
 from roloma.sim.wbc import WbcSettings, WholeBodyQp  # noqa: E402
 from roloma.sim.wbc_control import WbcController, WbcKnotHold, WbcOptions  # noqa: E402
-from roloma.suf import suf_at_knot  # noqa: E402
 from roloma.suf.friction import friction_rows  # noqa: E402
 
 
 @pytest.fixture(scope="module")
 def standing(robot):
-    traj = static_knot_trajectory(robot)
-    knot = suf_at_knot(robot, traj.q[0], traj.tau[0], traj.contact_forces[0],
-                       normals=traj.contact_normals, mu=traj.friction_coefficient)
-    traj.extras[f"suf/{traj.hand_frame}/rho"] = np.array([knot.rho])
-    return traj, knot.rho
+    return standing_knot_with_suf(robot)
 
 
 def _split(robot, x):

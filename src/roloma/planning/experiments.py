@@ -116,8 +116,9 @@ def compare(task: Task, robot: Robot | None = None, options: PlanOptions | None 
     worst-case force, the leg faults), and store the analysis in each trajectory.
     ``on_plan(name, result)`` is called after each plan (for progress); a failed baseline is
     still followed by a (failed) Problem 3 result."""
-    robot = robot or load_robot(task.robot)
     options = replace(options or PlanOptions(), problem=3)
+    options.check_task(task)  # Problem 3's options, before the baseline is solved
+    robot = robot or load_robot(task.robot)
     sym = SymbolicDynamics(robot)
     baseline = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
     if on_plan is not None:

@@ -52,12 +52,16 @@ def _announce(options: PlanOptions, text: str) -> None:
         print(text, file=sys.stderr, flush=True)
 
 
+def _guess(traj: Trajectory) -> Guess:
+    """A trajectory as a start point of the transcription."""
+    return Guess(q=traj.q, v=traj.v, tau=traj.tau, lam=traj.contact_forces)
+
+
 def warm_start(robot: Robot, traj: Trajectory, frame: str) -> WarmStart:
     """Problem 3's start: the trajectory plus its per-interval SUF and gains (SOCPs)."""
     analysis = analyze_trajectory(robot, traj, frames=[frame])
     fs = analysis.frames[frame]
-    guess = Guess(q=traj.q, v=traj.v, tau=traj.tau, lam=traj.contact_forces)
-    return WarmStart(guess=guess, rho=fs.rho, Kb_lambda=fs.Kb_lambda)
+    return WarmStart(guess=_guess(traj), rho=fs.rho, Kb_lambda=fs.Kb_lambda)
 
 
 def _problem1(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics) -> PlanResult:
@@ -73,10 +77,9 @@ def _warm_start_failed(task: Task, robot: Robot, options: PlanOptions, sym: Symb
                        baseline: PlanResult) -> PlanResult:
     """A failed Problem 3 result for a baseline that failed: Problem 3 built from the baseline's
     trajectory, not solved; the baseline is left as it is."""
-    warm = WarmStart(guess=Guess(q=baseline.trajectory.q, v=baseline.trajectory.v, tau=baseline.trajectory.tau,
-                                 lam=baseline.trajectory.contact_forces),
-                     rho=np.zeros(baseline.trajectory.t.shape[0] - 1),
-                     Kb_lambda=np.zeros((baseline.trajectory.t.shape[0] - 1, 3 * len(robot.feet), 3)))
+    n_intervals = baseline.trajectory.t.shape[0] - 1
+    warm = WarmStart(guess=_guess(baseline.trajectory), rho=np.zeros(n_intervals),
+                     Kb_lambda=np.zeros((n_intervals, 3 * len(robot.feet), 3)))
     prob = _build_problem3(task, robot, options, sym, warm, baseline)
     solution = not_run(prob, "Warm_Start_Failed",
                        f"the Problem 1 warm start failed: {baseline.failure_reason()}")

@@ -31,6 +31,7 @@ from numpy.typing import NDArray
 
 from ..robot import Robot
 from ..trajectory import Trajectory
+from .decision_rule import knot_decision_rule
 from .controller import CONTROL_RATE_HZ, PdGains, TrackingController, run_loop
 from .errors import SimError
 from .mjcf import Ground, MjcfOptions
@@ -190,15 +191,7 @@ def decision_rule_gains(robot: Robot, traj: Trajectory, knot: int) -> NDArray[np
     """``K_tau = Kb_tau / rho`` (n_j, 3) [N m/N] of ``knot``'s SUF SOCP at the hand: the joint
     torques that, with contact forces ``lambda + K_lambda f``, hold the motion under a hand
     force ``f`` (world frame)."""
-    from ..suf import suf_at_knot
-
-    res = suf_at_knot(robot, traj.q[knot], traj.tau[knot], traj.contact_forces[knot],
-                      stance=traj.contact_schedule[knot], frame=traj.hand_frame, normals=traj.contact_normals,
-                      mu=traj.friction_coefficient)
-    rho = float(res.rho)
-    if not (np.isfinite(rho) and rho > 0):
-        raise SimError(f"knot {knot} has no positive SUF (rho = {rho}); no decision rule to apply")
-    return np.asarray(res.Kb_tau, dtype=float) / rho
+    return knot_decision_rule(robot, traj, knot).k_tau
 
 
 class ForceFeedforward:

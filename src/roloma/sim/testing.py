@@ -56,3 +56,15 @@ def slow_joint_trajectory(
 def static_knot_trajectory(robot: Robot, q: NDArray[np.float64] | None = None, mu: float = 0.7) -> Trajectory:
     """Two knots standing still at ``q`` (default nominal) with static forces: a knot to push."""
     return static_trajectory(robot, n_knots=2, dt_s=0.04, q=q, mu=mu)
+
+
+def standing_knot_with_suf(robot: Robot, mu: float = 0.7) -> tuple[Trajectory, float]:
+    """:func:`static_knot_trajectory` at the nominal pose with its first knot's SUF at the hand
+    (the SOCP's rho [N]) stored as ``suf/<hand>/rho``, as push tests read it; and that rho."""
+    from ..suf import suf_at_knot
+
+    traj = static_knot_trajectory(robot, mu=mu)
+    knot = suf_at_knot(robot, traj.q[0], traj.tau[0], traj.contact_forces[0],
+                       normals=traj.contact_normals, mu=traj.friction_coefficient)
+    traj.extras[f"suf/{traj.hand_frame}/rho"] = np.array([knot.rho])
+    return traj, float(knot.rho)

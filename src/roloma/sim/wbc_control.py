@@ -28,6 +28,7 @@ from ..mrp import matrix_to_mrp, mrp_to_matrix
 from ..layout import ConfigLayout
 from ..robot import Robot
 from ..trajectory import Trajectory
+from .decision_rule import knot_decision_rule
 from .errors import SimError, import_mujoco
 from .model import SimModel
 from .observer import ObserverSettings
@@ -215,15 +216,7 @@ class WbcPlanReference:
 def decision_rule_force_gains(robot: Robot, traj: Trajectory, knot: int) -> NDArray[np.float64]:
     """``K_lambda = Kb_lambda / rho`` (3 n_feet, 3) [N/N] of ``knot``'s SUF SOCP at the hand:
     the foot-force change that, with ``K_tau f``, holds the motion under a hand force ``f``."""
-    from ..suf import suf_at_knot
-
-    res = suf_at_knot(robot, traj.q[knot], traj.tau[knot], traj.contact_forces[knot],
-                      stance=traj.contact_schedule[knot], frame=traj.hand_frame, normals=traj.contact_normals,
-                      mu=traj.friction_coefficient)
-    rho = float(res.rho)
-    if not (np.isfinite(rho) and rho > 0):
-        raise SimError(f"knot {knot} has no positive SUF (rho = {rho}); no decision rule to follow")
-    return np.asarray(res.Kb_lambda, dtype=float) / rho
+    return knot_decision_rule(robot, traj, knot).k_lambda
 
 
 class WbcKnotHold:
