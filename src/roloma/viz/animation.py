@@ -13,8 +13,10 @@ Scene (meshcat paths under ``/meshcat``):
   ``suf_scale_m_per_N * rho``, orange when friction limits the SUF, blue for a torque
   limit, grey otherwise (one sphere per class; the inactive ones are hidden).
 
-Interval values (forces, SUF) are shown at the interval's first knot; the last knot repeats
-the last interval. The animation runs in real time (one keyframe per knot, ``1 / dt_s``
+A line at the top left shows the time [s], the knot and the SUF [N] with its limiting
+constraint at the knot on screen (:func:`overlay_data`, :func:`overlay_text`), and the camera
+looks at the centre of mass of the first knot (:func:`camera_target`). Interval values
+(forces, SUF) are shown at the interval's first knot; the last knot repeats the last interval. The animation runs in real time (one keyframe per knot, ``1 / dt_s``
 keyframes per second) and loops.
 """
 
@@ -54,7 +56,8 @@ class AnimationStyle:
             URDF's COLLADA files with textures; about 50 MB of HTML for ANYmal + Kinova).
         cell_m: Grid cell [m] of the compact meshes' simplification.
         suf_frames: Frames whose SUF is drawn (None: every analysed frame).
-        camera_target: World point [m] the camera looks at.
+        camera_target: World point [m] the camera looks at (None: the robot's centre of
+            mass at the first knot, :func:`camera_target`).
         camera_offset: Camera position relative to the target [m, world].
     """
 
@@ -63,7 +66,7 @@ class AnimationStyle:
     meshes: str = "compact"
     cell_m: float = DEFAULT_CELL_M
     suf_frames: tuple[str, ...] | None = None
-    camera_target: tuple[float, float, float] = (0.35, 0.0, 0.35)
+    camera_target: tuple[float, float, float] | None = None
     camera_offset: tuple[float, float, float] = (0.9, -1.5, 0.6)
 
     def validate(self) -> AnimationStyle:
@@ -189,7 +192,7 @@ def build_scene(vis: Any, robot: Robot, traj: Trajectory, style: AnimationStyle 
             if obj.kind != "none":
                 _set_task_frame(frame, obj, kin[traj.hand_frame][k])
     _draw_ground(vis, np.mean(kin["feet"][0, :, :2], axis=0))
-    _set_camera(vis, style)
+    _set_camera(vis, style, camera_target(robot, traj, style))
     vis.set_animation(anim, play=True, repetitions=10_000)
     return anim
 
@@ -228,12 +231,23 @@ def _draw_ground(vis: Any, center_xy: NDArray, half_m: float = 1.5, step_m: floa
     vis["ground/grid"].set_object(lines)
 
 
-def _set_camera(vis: Any, style: AnimationStyle) -> None:
-    """Look at ``camera_target`` from ``camera_offset``. meshcat's orbit controls always aim
+def camera_target(robot: Robot, traj: Trajectory, style: AnimationStyle | None = None) -> NDArray[np.float64]:
+    """The world point [m] the camera looks at: ``style.camera_target`` if set, else the
+    centre of mass at the first knot (``pin.centerOfMass``), so the robot starts centred."""
+    style = style or AnimationStyle()
+    if style.camera_target is not None:
+        return np.asarray(style.camera_target, float)
+    import pinocchio as pin
+
+    return np.array(pin.centerOfMass(robot.model, robot.model.createData(), robot.layout.q_to_pinocchio(traj.q[0])))
+
+
+def _set_camera(vis: Any, style: AnimationStyle, target: NDArray[np.float64]) -> None:
+    """Look at ``target`` [m] from ``camera_offset``. meshcat's orbit controls always aim
     at the world origin, so the scene (with its grid and axes) is shifted by ``-target``, and
     the camera sits at the offset; its node is y-up below ``.../rotated``: world (x, y, z) is
     local (x, z, -y). The viewer's own grid is replaced by :func:`_draw_ground`."""
-    shift = pose(np.eye(3), -np.asarray(style.camera_target, float))
+    shift = pose(np.eye(3), -np.asarray(target, float))
     vis.set_transform(shift)
     vis["/Axes"].set_transform(shift)
     x, y, z = style.camera_offset
@@ -248,9 +262,74 @@ def animation_html(robot: Robot, traj: Trajectory, style: AnimationStyle | None 
     vis = recording_visualizer()
     build_scene(vis, robot, traj, style)
     html = vis.static_html()
+    extra = overlay_html(traj, (style or AnimationStyle()).suf_frames)
     if legend:
-        html = html.replace("</body>", _legend(style or AnimationStyle(), traj) + "\n</body>", 1)
-    return html
+        extra = _legend(style or AnimationStyle(), traj) + "\n" + extra
+    return html.replace("</body>", extra + "\n</body>", 1)
+
+
+def overlay_data(traj: Trajectory, suf_frames: tuple[str, ...] | None = None) -> dict[str, Any]:
+    """What the on-screen line of the animation shows at each knot ``k``: ``t_s[k]`` [s], the
+    knot ``k`` of ``n_knots``, and the SUF [N] at the first drawn frame (``rho_N[k]``, the
+    interval shown at knot ``k``, as in the scene; None where not solved or without SUF),
+    with its limiting constraint; ``fps`` keyframes per second (one per knot)."""
+    frames = list(suf_frames) if suf_frames is not None else series.suf_frames(traj)
+    n = traj.n_knots - 1
+    shown = [min(k, n - 1) for k in range(traj.n_knots)]
+    rho: list[float | None] = [None] * traj.n_knots
+    limiting = [""] * traj.n_knots
+    frame = frames[0] if frames else ""
+    if frame:
+        values, names = series.suf_rho(traj, frame), series.suf_limiting(traj, frame)
+        rho = [float(values[i]) if np.isfinite(values[i]) else None for i in shown]
+        limiting = [names[i] for i in shown]
+    return {"fps": 1.0 / traj.dt_s, "n_knots": traj.n_knots, "t_s": [float(x) for x in traj.t],
+            "frame": frame, "rho_N": rho, "limiting": limiting}
+
+
+def overlay_text(data: dict[str, Any], k: int) -> str:
+    """The on-screen line at knot ``k`` (the page's script writes the same with the same formats)."""
+    rho = data["rho_N"][k]
+    suf = f"SUF {rho:.1f} N" if rho is not None else "SUF -"
+    if rho is not None and data["limiting"][k]:
+        suf += f" ({data['limiting'][k]})"
+    return f"t = {data['t_s'][k]:.2f} s | knot {k} / {data['n_knots'] - 1} | {suf}"
+
+
+#: The script of the on-screen line: reads meshcat's animation clock (``viewer.animator.time``
+#: [s], looping) and shows the knot it is at; mirrors :func:`overlay_text`.
+_OVERLAY_SCRIPT = """
+<script>
+(function () {
+  var d = JSON.parse(document.getElementById("roloma-overlay-data").textContent);
+  var el = document.getElementById("roloma-overlay");
+  function text(k) {
+    var r = d.rho_N[k], suf = (r === null) ? "SUF -" : "SUF " + r.toFixed(1) + " N";
+    if (r !== null && d.limiting[k]) { suf += " (" + d.limiting[k] + ")"; }
+    return "t = " + d.t_s[k].toFixed(2) + " s | knot " + k + " / " + (d.n_knots - 1) + " | " + suf;
+  }
+  var last = -1;
+  setInterval(function () {
+    if (typeof viewer === "undefined" || !viewer.animator) { return; }
+    var k = Math.min(d.n_knots - 1, Math.max(0, Math.floor(viewer.animator.time * d.fps + 1e-6)));
+    if (k !== last) { el.textContent = text(k); last = k; }
+  }, 40);
+})();
+</script>
+"""
+
+
+def overlay_html(traj: Trajectory, suf_frames: tuple[str, ...] | None = None) -> str:
+    """The on-screen line (time, knot, SUF; top left) with its data and script."""
+    import html as _html
+    import json
+
+    data = overlay_data(traj, suf_frames)
+    payload = json.dumps(data, allow_nan=False).replace("</", "<\\/")
+    return ('<div id="roloma-overlay" style="position:fixed;left:8px;top:8px;font:bold 16px monospace;'
+            'background:rgba(255,255,255,0.85);padding:4px 8px;border-radius:4px;pointer-events:none">'
+            f"{_html.escape(overlay_text(data, 0))}</div>\n"
+            f'<script type="application/json" id="roloma-overlay-data">{payload}</script>' + _OVERLAY_SCRIPT)
 
 
 def _legend(style: AnimationStyle, traj: Trajectory) -> str:

@@ -6,8 +6,9 @@
 * :func:`plot_leg_faults`: SUF with each leg faulted (Fig. 6b: solid nominal, one dashed
   curve per foot);
 * :func:`plot_support`: top view of the feet, support polygons and the projected centre of
-  mass (Fig. 11);
-* :func:`plot_torques`: ``|tau| / tau_max`` per joint over time;
+  mass (Fig. 11), all stance changes on one axis (one panel each: :mod:`roloma.viz.panels`);
+* :func:`plot_torques`: ``|tau| / tau_max`` per joint over time, all joints on one axis (the
+  report draws one panel per limb instead: :mod:`roloma.viz.panels`);
 * :func:`plot_contact_forces` and :func:`plot_friction_margin`: normal foot forces and their
   distance to the friction pyramid, per foot.
 
@@ -29,6 +30,9 @@ from ..robot import Robot
 from ..trajectory import Trajectory
 from . import series
 from .errors import VizError, require_matplotlib
+from .support import OUTLINE_ORDER
+from .support import convex_hull as _convex_hull
+from .support import support_knots
 
 if TYPE_CHECKING:
     from ..planning import Comparison
@@ -101,34 +105,6 @@ def plot_leg_faults(ax: Any, traj: Trajectory) -> Any:
     return _finish_time_plot(ax, "SUF [N]", "SUF with one leg faulted")
 
 
-def support_knots(traj: Trajectory) -> list[int]:
-    """Knots where the set of stance feet changes (and the first knot)."""
-    s = traj.contact_schedule
-    return [0] + [k for k in range(1, traj.n_knots) if np.any(s[k] != s[k - 1])]
-
-
-def _convex_hull(points: np.ndarray) -> np.ndarray:
-    """Vertices (counter-clockwise) of the 2D convex hull (monotone chain)."""
-    pts = sorted(map(tuple, np.round(points, 12)))
-    if len(pts) <= 2:
-        return np.array(pts)
-
-    def cross(o: tuple, a: tuple, b: tuple) -> float:
-        return (a[0] - o[0]) * (b[1] - o[1]) - (a[1] - o[1]) * (b[0] - o[0])
-
-    lower: list[tuple] = []
-    for p in pts:
-        while len(lower) >= 2 and cross(lower[-2], lower[-1], p) <= 0:
-            lower.pop()
-        lower.append(p)
-    upper: list[tuple] = []
-    for p in reversed(pts):
-        while len(upper) >= 2 and cross(upper[-2], upper[-1], p) <= 0:
-            upper.pop()
-        upper.append(p)
-    return np.array(lower[:-1] + upper[:-1])
-
-
 def plot_support(ax: Any, robot: Robot, traj: Trajectory, knots: Sequence[int] | None = None) -> Any:
     """Top view [m]: stance foot positions, the support polygon (convex hull of the stance
     feet) at ``knots`` (default :func:`support_knots`), and the centre of mass projected on
@@ -155,6 +131,10 @@ def plot_support(ax: Any, robot: Robot, traj: Trajectory, knots: Sequence[int] |
                                  label=f"support polygon, t = {traj.t[k]:.2f} s"))
         ax.plot(com[k, 0], com[k, 1], "x", color=(0, 0, 0, shade), markersize=8)
     ax.plot(com[:, 0], com[:, 1], "-", color="tab:gray", label="centre of mass (ground projection)")
+    for foot in robot.flat_feet:  # each flat foot's sole at the first knot, through its corner contacts
+        idx = [traj.foot_frames.index(f"{foot.name}_{tag}") for tag in OUTLINE_ORDER]
+        ax.add_patch(Polygon(feet[knots[0], idx, :2], closed=True, facecolor=(0.55, 0.7, 0.9, 0.35),
+                             edgecolor="tab:blue", linewidth=0.8, label=f"sole {foot.name}"))
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_title("feet, support polygons and centre of mass")

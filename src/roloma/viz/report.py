@@ -6,7 +6,9 @@
   min/mean/max, certificate verdict and worst group), the SUF of all trajectories on one
   plot, and per trajectory its animation (an iframe) and plots;
 * ``animation_<i>_<stem>.html``: the self-contained meshcat animation (:mod:`.animation`);
-* ``suf.png`` and ``leg_faults_/support_/torques_/contacts_<i>_<stem>.png``.
+* ``suf.png`` (wide, below the first animation) and ``leg_faults_/support_/torques_/contacts_<i>_<stem>.png``:
+  the support and torque plots are small multiples (:mod:`.panels`), one panel per stance
+  change and per limb.
 
 Every file is written atomically (:func:`roloma.viz.files.write_shared`); the folder holds
 everything the page needs (relative links), so it can be sent as it is. Trajectory files
@@ -83,6 +85,10 @@ COLUMNS = ("trajectory", "problem", "knots", "variables", "equalities", "inequal
            "worst group")
 
 
+#: Size of the SUF plot beside the animation [in] (width, height).
+SUF_FIGSIZE_IN = (11.0, 4.2)
+
+
 def _sum(d: dict, *keys: str) -> int | None:
     vals = [d[k] for k in keys if d.get(k) is not None]
     return int(sum(vals)) if vals else None
@@ -113,26 +119,46 @@ def _figure(width_in: float = 7.0, height_in: float = 3.6, rows: int = 1) -> tup
     return fig, axes
 
 
-def _plots(entry: Entry, out_dir: Path) -> None:
-    from . import plots
+def _panels(draw: Callable[[Any], Any], n_panels: int) -> Any:
+    """A figure of ``n_panels`` small multiples drawn by ``draw(fig)`` (:mod:`.panels`)."""
+    from .panels import panel_figsize
 
-    # (file prefix, rows, width [in], draw)
-    jobs: list[tuple[str, int, float, Callable[[list[Any]], Any]]] = [
-        ("support", 1, 7.0, lambda ax: plots.plot_support(ax[0], entry.robot, entry.traj)),
-        ("torques", 1, 9.0, lambda ax: plots.plot_torques(ax[0], entry.robot, entry.traj)),
-        ("contacts", 2, 7.0, lambda ax: (plots.plot_contact_forces(ax[0], entry.traj),
-                                         plots.plot_friction_margin(ax[1], entry.traj))),
+    Figure = require_matplotlib()
+    fig = Figure(figsize=panel_figsize(n_panels))
+    draw(fig)
+    return fig
+
+
+def _plots(entry: Entry, out_dir: Path) -> None:
+    from . import panels, plots
+    from .limbs import robot_limbs
+    from .support import support_knots
+
+    robot, traj = entry.robot, entry.traj
+    n_changes = len(support_knots(traj))
+    if n_changes > panels.MAX_SUPPORT_PANELS:
+        entry.notes.append(f"{n_changes} stance changes: the support plot shows the first {panels.MAX_SUPPORT_PANELS}")
+    figures: list[tuple[str, Callable[[], Any]]] = [
+        ("support", lambda: _panels(lambda fig: panels.support_panels(fig, robot, traj),
+                                    min(n_changes, panels.MAX_SUPPORT_PANELS))),
+        ("torques", lambda: _panels(lambda fig: panels.torque_panels(fig, robot, traj), len(robot_limbs(robot)))),
     ]
-    if series.leg_faults(entry.traj):
-        jobs.insert(0, ("leg_faults", 1, 7.0, lambda ax: plots.plot_leg_faults(ax[0], entry.traj)))
+    if series.leg_faults(traj):
+        figures.insert(0, ("leg_faults", lambda: _drawn(1, lambda ax: plots.plot_leg_faults(ax[0], traj))))
     else:
         entry.notes.append("no leg-fault SUF in the file: leg-fault plot omitted")
-    for name, rows, width, draw in jobs:
-        fig, axes = _figure(width_in=width, rows=rows, height_in=3.6 if rows == 1 else 3.0)
-        draw(axes)
+    figures.append(("contacts", lambda: _drawn(2, lambda ax: (plots.plot_contact_forces(ax[0], traj),
+                                                              plots.plot_friction_margin(ax[1], traj)))))
+    for name, make in figures:
         file = f"{name}_{entry.slug}.png"
-        _save_figure(fig, out_dir / file)
+        _save_figure(make(), out_dir / file)
         entry.files[name] = file
+
+
+def _drawn(rows: int, draw: Callable[[list[Any]], Any]) -> Any:
+    fig, axes = _figure(width_in=7.0, rows=rows, height_in=3.6 if rows == 1 else 3.0)
+    draw(axes)
+    return fig
 
 
 def _load(paths: Sequence[str | os.PathLike], robots: dict[str, Robot]) -> list[Entry]:
@@ -195,7 +221,7 @@ def write_report(
             bar.update()
         from .plots import plot_suf
 
-        fig, (ax,) = _figure(width_in=8.0, height_in=3.8)
+        fig, (ax,) = _figure(width_in=SUF_FIGSIZE_IN[0], height_in=SUF_FIGSIZE_IN[1])
         plot_suf(ax, [e.traj for e in entries], labels=[e.slug for e in entries])
         _save_figure(fig, out / "suf.png")
         bar.update()
@@ -208,13 +234,12 @@ body { font-family: sans-serif; margin: 16px; color: #222; }
 table { border-collapse: collapse; font-size: 13px; margin-bottom: 16px; }
 th, td { border: 1px solid #bbb; padding: 3px 6px; text-align: right; }
 th { background: #eee; } td:first-child { text-align: left; }
-iframe.animation { width: 100%; max-width: 1100px; height: 500px; border: 1px solid #999; }
-.overview { display: flex; gap: 12px; align-items: flex-start; }
-.overview iframe.animation { flex: 3; min-width: 0; }
-.overview div { flex: 2; min-width: 0; font-size: 13px; }
+iframe.animation { width: 100%; max-width: 1200px; height: 560px; border: 1px solid #999; display: block; }
+.overview { max-width: 1200px; }
+.overview p { font-size: 13px; }
 img { max-width: 48%; margin: 4px; vertical-align: top; }
-img.wide { max-width: 80%; }
-img.suf { max-width: 100%; }
+img.wide { max-width: 100%; display: block; }
+img.suf { width: 100%; max-width: 1200px; display: block; }
 .notes { color: #845; font-size: 13px; }
 """
 
@@ -237,10 +262,11 @@ def render_index(entries: Sequence[Entry], title: str = "roloma report") -> str:
         f'<table id="numbers"><tr>{head}</tr>{body}</table>',
         '<div class="overview">',
         _iframe(first),
-        '<div><img class="suf" src="suf.png" alt="SUF over time">'
+        f'<p>The animation shows {esc(first.slug)}: time, knot and SUF at the top left; drag to turn, '
+        'scroll to zoom, "Open Controls" for the timeline.</p>',
+        '<img class="suf" src="suf.png" alt="SUF over time">'
         '<p>SUF: the smallest force at the hand, from any direction, that the robot cannot reject '
-        'without changing its motion (linear decision rules, NLP Problem 2) [N]. The animation '
-        f'shows {esc(first.slug)}; drag to turn, scroll to zoom, "Open Controls" for the timeline.</p></div>',
+        'without changing its motion (linear decision rules, NLP Problem 2) [N].</p>',
         "</div>",
     ]
     for e in entries:
@@ -252,7 +278,7 @@ def render_index(entries: Sequence[Entry], title: str = "roloma report") -> str:
         parts.append(f'<p><a href="{esc(e.files["animation"])}">open the animation of {esc(e.slug)} alone</a></p>')
         for key in ("leg_faults", "support", "torques", "contacts"):
             if key in e.files:
-                wide = ' class="wide"' if key == "torques" else ""
+                wide = ' class="wide"' if key in ("torques", "support") else ""
                 parts.append(f'<img{wide} src="{esc(e.files[key])}" alt="{esc(key)} of {esc(e.slug)}">')
     parts.append("</body></html>")
     return "\n".join(parts) + "\n"
