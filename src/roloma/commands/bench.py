@@ -6,7 +6,9 @@ A section is a :class:`Section` in :data:`SECTIONS`: its flag, a ``run(args) -> 
 returns a JSON-serializable result and a ``format(result) -> str``. To add one (e.g. the
 full NLP benchmarks), append a Section and, if it needs options, add them in
 :func:`add_arguments`; ``run`` stays as it is. With ``--json FILE`` the results of the
-sections that ran are written, atomically, as ``{"sections": {name: result}}``.
+sections that ran are written, atomically, as ``{"sections": {name: result}}``; ``--json`` alone
+prints ``{"version", "sections", "files"}`` on stdout instead of the text (the conventions of
+:mod:`roloma.commands._output`), with a line per section on stderr unless ``--quiet``.
 """
 
 from __future__ import annotations
@@ -18,7 +20,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ._output import Printer, add_quiet_argument
+
 NAME = "bench"
+#: ``--json`` without a file name: the results go to stdout.
+JSON_STDOUT = "-"
 HELP = "benchmarks: NLP Problems 1-3 vs the paper's Tables I and II; building blocks"
 
 
@@ -134,7 +140,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         group.add_argument(f"--{section.name}", action="store_true", help=section.help)
     parser.add_argument("--robot", default="anymal_kinova", help="registry name of the robot")
     parser.add_argument("--repeats", type=int, default=200, help="timing samples (the median is reported)")
-    parser.add_argument("--json", type=Path, metavar="FILE", help="also write the results as JSON")
+    parser.add_argument("--json", nargs="?", const=JSON_STDOUT, default=None, metavar="FILE",
+                        help="--json alone: print the results as one JSON object on stdout instead of the text "
+                             "(as plan, analyze, compare, simulate); --json FILE: also write them to FILE")
+    add_quiet_argument(parser)
     nlp = parser.add_argument_group("nlp")
     nlp.add_argument("--rates", type=float, nargs="+", default=[50.0, 100.0], help="knot rates [Hz]")
     nlp.add_argument("--instances", type=int, default=3, help="random base poses per rate")
@@ -178,14 +187,28 @@ def run(args: argparse.Namespace) -> int:
         raise RolomaError(f"--repeats must be at least 1, got {args.repeats}")
     if args.batch < 1:
         raise RolomaError(f"--batch must be at least 1, got {args.batch}")
+    to_stdout = args.json == JSON_STDOUT
+    printer = Printer(argparse.Namespace(json=to_stdout, quiet=args.quiet))
     results: dict[str, dict[str, Any]] = {}
-    for section in selected_sections(args):
+    chosen = selected_sections(args)
+    for n, section in enumerate(chosen):
+        printer.stage(f"bench: section {n + 1} / {len(chosen)}: {section.name}")
         results[section.name] = section.run(args)
-        print(section.format(results[section.name]), flush=True)
-    if args.json is not None:
+        printer.say(section.format(results[section.name]))
+    if args.json is not None and not to_stdout:
         from ..trajectory import atomic_write
 
         text = json.dumps({"sections": results}, indent=2) + "\n"
-        atomic_write(args.json, lambda tmp: tmp.write_text(text))
-        print(f"wrote {args.json}")
+        path = Path(args.json)
+        atomic_write(path, lambda tmp: tmp.write_text(text))
+        printer.wrote("results", path)
+    printer.emit(bench_summary(results))
     return 0
+
+
+def bench_summary(results: dict[str, dict[str, Any]]) -> dict[str, Any]:
+    """``--json``: ``{"version": ..., "sections": {name: result}}`` (the file ``--json FILE``
+    writes holds the same ``sections``)."""
+    from .._version import __version__
+
+    return {"version": __version__, "sections": results}

@@ -15,12 +15,17 @@ predicted and empirical SUF across them (``DIR/simulate_comparison.json``).
 
 Each file's data are re-checked first (:func:`roloma.planning.recheck.checked_trajectory`) and
 refused (exit status 2) unless ``--trust-file``. The exit status is 1 if a playback failed (a
-stance foot slipped or lifted beyond its threshold, or the base fell), so scripts can tell. """
+stance foot slipped or lifted beyond its threshold, or the base fell), so scripts can tell.
+``--json`` prints ``{"trajectories": [<each file's *_sim.json payload, with "playback_passed">],
+"failed_playbacks": [...], "comparison_table": [...] (several files with --push), "files": {...}}``
+on stdout instead of the text (progress on stderr). """
 
 from __future__ import annotations
 
 import argparse
 from pathlib import Path
+
+from ._output import Printer, add_json_argument, add_quiet_argument
 
 NAME = "simulate"
 HELP = "play a trajectory in closed loop in MuJoCo; --push: measure the force the hand can take"
@@ -67,9 +72,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "actuation delays; the WBC's), soft (contacts twice as soft), all; default nominal")
     parser.add_argument("--animate", action="store_true",
                         help="with --push: write the worst direction's push as a 3D animation (HTML)")
-    parser.add_argument("--quiet", action="store_true", help="no progress bar")
     parser.add_argument("--trust-file", action="store_true",
                         help="use the file even if the certificate re-computed on its data fails (warns)")
+    add_quiet_argument(parser)
+    add_json_argument(parser)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -88,29 +94,34 @@ def run(args: argparse.Namespace) -> int:
     from ._writable import output_folder
 
     output_folder(args.out)  # writable before any work
-    results, failed_playbacks = [], []
+    printer = Printer(args)
+    results, failed_playbacks, payloads = [], [], []
     for path in args.trajectories:
-        playback_ok, result = _simulate_one(args, path)
+        playback_ok, result, payload = _simulate_one(args, path, printer)
+        payloads.append({**payload, "playback_passed": playback_ok})
         if not playback_ok:
             failed_playbacks.append(path.name)
         if result is not None:
             results.append(result)
+    summary: dict = {"trajectories": payloads, "failed_playbacks": failed_playbacks}
     if len(results) > 1:
         from ..sim.experiment import compare_push_tests, write_json
 
         table = compare_push_tests(results)
-        print("\n" + table)
-        out = write_json(args.out / "simulate_comparison.json",
-                         {"trajectories": [r.to_dict() for r in results], "table": table.splitlines()})
-        print(f"wrote {out}")
+        printer.say("\n" + table)
+        comparison = {"trajectories": [r.to_dict() for r in results], "table": table.splitlines()}
+        printer.wrote("comparison", write_json(args.out / "simulate_comparison.json", comparison))
+        summary["comparison_table"] = comparison["table"]
+    printer.emit(summary)
     if failed_playbacks:
         print(f"roloma simulate: playback FAILED for {', '.join(failed_playbacks)}", file=sys.stderr)
         return 1
     return 0
 
 
-def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool, PushTestResult | None)
-    """Playback and push test of one file; returns (playback passed, push result or None)."""
+def _simulate_one(args: argparse.Namespace, path: Path, printer: Printer):  # noqa: ANN202 - see below
+    """Playback and push test of one file; returns (playback passed, push result or None, the
+    JSON payload written to ``<stem>_sim.json``)."""
     import sys
 
     import numpy as np
@@ -152,7 +163,7 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
         gains = PdGains.for_robot(robot, (kp[0], kd[0]), (kp[1], kd[1]), q=traj.q[0], feedback=args.feedback)
         report = play_trajectory(robot, traj, PlaybackSettings(gains=gains, feedback=args.feedback, wbc=wbc,
                                                                  realism=realism))
-        print(f"{path.name}: " + report.summary())
+        printer.say(f"{path.name}: " + report.summary())
         payload["playback"] = report.to_dict()
         playback_ok = not report.failed
 
@@ -166,11 +177,10 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
         settings = PushSettings(ramp_N_s=args.ramp, max_force_N=args.max_force, gains=gains, feedback=args.feedback,
                                 response=args.response, wbc=wbc, realism=realism)
         result = push_test(robot, traj, knot=knot, n_directions=args.directions, settings=settings,
-                           processes=args.workers, progress=not args.quiet, label=stem)
-        print(result.summary())
+                           processes=args.workers, progress=printer.progress, label=stem)
+        printer.say(result.summary())
         payload["push"] = result.to_dict()
-        plot = save_plot(result, args.out / f"{stem}_push.png")
-        print(f"wrote {plot}")
+        printer.wrote(f"{stem}_push_plot", save_plot(result, args.out / f"{stem}_push.png"))
         if args.animate:
             from ..sim.push import PushDirection
             from ..sim.recording import write_push_animation
@@ -179,10 +189,9 @@ def _simulate_one(args: argparse.Namespace, path: Path):  # noqa: ANN202 - (bool
             direction = PushDirection(w.name, np.asarray(w.direction))
             _, html = write_push_animation(KnotPush(robot, traj, knot, settings), direction,
                                            args.out / f"{stem}_push.html")
-            print(f"wrote {html} (push {w.name} until {w.mode} {w.foot})")
+            printer.wrote(f"{stem}_push_animation", html, f"wrote {html} (push {w.name} until {w.mode} {w.foot})")
 
     from ..sim.experiment import write_json
 
-    out = write_json(args.out / f"{stem}_sim.json", payload)
-    print(f"wrote {out}")
-    return playback_ok, result
+    printer.wrote(f"{stem}_sim", write_json(args.out / f"{stem}_sim.json", payload))
+    return playback_ok, result, payload

@@ -1,0 +1,56 @@
+"""``roloma bench --json``: one JSON object on stdout (the results of the sections that ran),
+the same numbers as ``--json FILE`` writes, and a progress line per section on stderr."""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+
+import pytest
+
+from roloma.__main__ import main
+from roloma._version import __version__
+from roloma.commands import bench
+
+#: What the stand-in section measures: floats, an int, a nested table and a NaN (null in JSON).
+RESULT = {"median_us": 12.5, "samples": 3, "table": [[1.0, 2.0], [3.0, 4.0]], "missing": math.nan}
+
+
+@pytest.fixture
+def one_section(monkeypatch):
+    """``roloma bench`` with one quick section (the real ones take minutes)."""
+    calls = []
+
+    def run(args):
+        calls.append(args.repeats)
+        return dict(RESULT, repeats=args.repeats)
+
+    section = bench.Section(name="blocks", help="stand-in", run=run, format=lambda r: f"blocks: {r['median_us']} us")
+    monkeypatch.setattr(bench, "SECTIONS", (section,))
+    return calls
+
+
+def test_bench_json_on_stdout_matches_the_file(one_section, tmp_path: Path, capsys) -> None:
+    assert main(["bench", "--blocks", "--repeats", "7", "--json"]) == 0
+    out = capsys.readouterr()
+    summary = json.loads(out.out)  # stdout is only the JSON
+    assert set(summary) == {"version", "sections", "files"}
+    assert summary["version"] == __version__ and summary["files"] == {}
+    assert summary["sections"] == {"blocks": {**RESULT, "missing": None, "repeats": 7}}
+    assert "bench: section 1 / 1: blocks" in out.err
+    assert one_section == [7]
+    # --json FILE keeps its meaning: the text on stdout and the same sections in FILE
+    file = tmp_path / "bench.json"
+    assert main(["bench", "--blocks", "--repeats", "7", "--json", str(file)]) == 0
+    out = capsys.readouterr()
+    assert "blocks: 12.5 us" in out.out and f"wrote {file}" in out.out
+    written = json.loads(file.read_text(), parse_constant=lambda c: None)
+    assert written["sections"] == summary["sections"]
+
+
+def test_bench_quiet_prints_no_progress(one_section, capsys) -> None:
+    assert main(["bench", "--blocks", "--json", "--quiet"]) == 0
+    out = capsys.readouterr()
+    assert json.loads(out.out)["sections"]["blocks"]["samples"] == 3
+    assert "section" not in out.err
