@@ -6,7 +6,9 @@ that fail the certificate are refused unless ``--trust-file``. Writes, for each 
 rule bound of NLP Problem 2 [N]), ``status``, ``limiting`` and ``K_lambda``; with ``--exact``
 also ``suf/<frame>/exact`` (the exact worst-case force, certified lower bound [N]) and
 ``exact_upper``: about 100x slower than ``rho`` (~30 LPs per knot), hence opt-in; with ``--leg-
-faults`` ``suf/leg_fault/<foot>/rho``. The layout is in :mod:`roloma.suf.results`. """
+faults`` ``suf/leg_fault/<foot>/rho``. The layout is in :mod:`roloma.suf.results`. A long
+analysis prints its progress over the knots (:mod:`._knot_progress`; stderr under ``--json``,
+none with ``--quiet``). """
 
 from __future__ import annotations
 
@@ -53,8 +55,8 @@ def run(args: argparse.Namespace) -> int:
     from ..errors import TrajectoryFileError
     from ..planning.recheck import checked_trajectory
     from ..robot import load_robot
-    from ..suf import analyze_trajectory
     from ..trajectory import save_trajectory
+    from ._knot_progress import analyze_with_progress
     from ._writable import output_file
 
     if args.exact_tol <= 0:
@@ -69,9 +71,9 @@ def run(args: argparse.Namespace) -> int:
     printer = Printer(args)
     printer.stage(f"analyze: SUF at {traj.n_knots - 1} knots x {len(args.frame or [traj.hand_frame])} frame(s)"
                   f"{' with leg faults' if args.leg_faults else ''}{' and the exact worst case' if args.exact else ''}")
-    analysis = analyze_trajectory(robot, traj, frames=args.frame, leg_faults=args.leg_faults,
-                                  exact=args.exact, processes=args.workers, exact_tol_N=args.exact_tol,
-                                  threads=args.threads)
+    analysis = analyze_with_progress(robot, traj, printer.stage if printer.progress else None,
+                                     frames=args.frame, leg_faults=args.leg_faults, exact=args.exact,
+                                     processes=args.workers, exact_tol_N=args.exact_tol, threads=args.threads)
     traj.extras.update(analysis.to_extras())
     out = save_trajectory(traj, args.out or args.trajectory)
     printer.say(analysis.format_table())
