@@ -90,7 +90,9 @@ def certify(
              "hand/orientation": "[rad]", "limits/position": "[rad]", "limits/velocity": "[rad/s]",
              "limits/torque": "[N m]", "boundary velocity": "[m/s, rad/s]", "clearance": "[m]"}
     pyramids = [friction_rows(n / np.linalg.norm(n), mu) for n in normals]
-    targets = {t.knot: t for t in hand_targets}
+    targets: dict[int, list] = {}  # knot -> its targets (the hand's, then other end effectors')
+    for t in hand_targets:
+        targets.setdefault(t.knot, []).append(t)
     placements = []
     for k in range(M):
         q_pin = lay.q_to_pinocchio(q[k])
@@ -101,9 +103,8 @@ def certify(
         stance = schedule[k]
         if stance.any():
             viol["contact"] = max(viol["contact"], float(np.abs(feet[stance] - foot_targets[k, stance]).max()))
-        if k in targets:
-            tgt = targets[k]
-            oMh = data.oMf[hand_id]
+        for tgt in targets.get(k, ()):
+            oMh = data.oMf[hand_id if tgt.frame is None else robot.frame_id(tgt.frame)]
             viol["hand/position"] = max(viol["hand/position"], float(np.linalg.norm(oMh.translation - tgt.position)))
             if tgt.rotation is not None:
                 ang = float(np.linalg.norm(pin.log3(tgt.rotation.T @ oMh.rotation)))

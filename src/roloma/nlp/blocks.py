@@ -10,9 +10,11 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
+from ..robot import Robot
 from ..symbolic import SymbolicDynamics
 from ..suf.block import pyramid_parameter
 from ..suf.friction import tangent_basis
+from ..task import HandTarget
 from .assembly import CostBlock, make_block
 from .problem import Problem
 from .scaling import ACCELERATION_SCALE, SPEED_WEIGHT, Scaling  # noqa: F401 - defaults, read from here too
@@ -105,34 +107,42 @@ def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
 def add_hand(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
     """``hand/position`` at every target knot; ``hand/orientation`` where the target has a
     rotation (``vee(Rd^T R - R^T Rd) / 2 = 0``) ; ``hand/axis`` where it has an axis (the hand
-    axis has no component across the world direction, 2 rows)."""
-    robot = sc.robot
+    axis has no component across the world direction, 2 rows). The other end effectors'
+    targets: the same groups named ``hand/<frame>/...``."""
+    for i, frame in enumerate((None, *sc.effector_frames)):
+        targets = [t for t in sc.hand_targets if t.frame == frame]
+        _add_effector(p, sym, sc.robot, frame or sc.robot.hand, targets,
+                      "hand" if frame is None else f"hand/{frame}", "" if frame is None else f"_{i}")
+
+
+def _add_effector(p: Problem, sym: SymbolicDynamics, robot: Robot, frame: str, targets: list[HandTarget],
+                  group: str, suffix: str) -> None:
+    """The target blocks of one end effector ``frame`` (groups ``<group>/position``, ...)."""
     q = SX.sym("q", robot.nq)
-    pos, rot = sym.frame_placement(robot.hand)(q)
-    targets = sc.hand_targets
+    pos, rot = sym.frame_placement(frame)(q)
     if not targets:
         return
     knots = [t.knot for t in targets]
     target = SX.sym("target", 3)
-    fun = ca.Function("hand_position", [q, target], [pos - target])
-    p.add(make_block("hand/position", fun, _cols(p, "q", knots), np.array([t.position for t in targets]).T, knots=knots))
+    fun = ca.Function("hand_position" + suffix, [q, target], [pos - target])
+    p.add(make_block(f"{group}/position", fun, _cols(p, "q", knots), np.array([t.position for t in targets]).T, knots=knots))
     rot_t = [t for t in targets if t.rotation is not None]
     if rot_t:
         Rd = SX.sym("Rd", 9)
         E = ca.mtimes(ca.reshape(Rd, 3, 3).T, rot)
         err = 0.5 * ca.vertcat(E[2, 1] - E[1, 2], E[0, 2] - E[2, 0], E[1, 0] - E[0, 1])
-        fun = ca.Function("hand_orientation", [q, Rd], [err])
+        fun = ca.Function("hand_orientation" + suffix, [q, Rd], [err])
         params = np.array([t.rotation.flatten(order="F") for t in rot_t]).T
         ks = [t.knot for t in rot_t]
-        p.add(make_block("hand/orientation", fun, _cols(p, "q", ks), params, knots=ks))
+        p.add(make_block(f"{group}/orientation", fun, _cols(p, "q", ks), params, knots=ks))
     ax_t = [t for t in targets if t.hand_axis is not None]
     if ax_t:
         par = SX.sym("axis_par", 9)  # hand axis (3, hand frame), two world tangents (3 + 3)
         w = ca.mtimes(rot, par[0:3])
-        fun = ca.Function("hand_axis", [q, par], [ca.vertcat(ca.dot(par[3:6], w), ca.dot(par[6:9], w))])
+        fun = ca.Function("hand_axis" + suffix, [q, par], [ca.vertcat(ca.dot(par[3:6], w), ca.dot(par[6:9], w))])
         params = np.array([np.concatenate([t.hand_axis, *tangent_basis(t.direction)]) for t in ax_t]).T
         ks = [t.knot for t in ax_t]
-        p.add(make_block("hand/axis", fun, _cols(p, "q", ks), params, knots=ks))
+        p.add(make_block(f"{group}/axis", fun, _cols(p, "q", ks), params, knots=ks))
 
 
 def add_bounds(p: Problem, sc: Scenario) -> None:

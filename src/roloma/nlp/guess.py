@@ -25,9 +25,10 @@ class Guess:
     lam: NDArray[np.float64]
 
 
-def _ik_step_rows(sc: Scenario, data: pin.Data, k: int, target: HandTarget | None) -> tuple[list, list]:
+def _ik_step_rows(sc: Scenario, data: pin.Data, k: int, target: HandTarget | None,
+                  others: tuple[HandTarget, ...] = ()) -> tuple[list, list]:
     """Rows and residuals of knot ``k``'s IK step: stance feet on their targets, the hand on
-    ``target`` (None: no hand target at this knot)."""
+    ``target`` (None: no hand target at this knot), other end effectors on ``others``."""
     robot = sc.robot
     model = robot.model
     rows, res = [], []
@@ -37,8 +38,8 @@ def _ik_step_rows(sc: Scenario, data: pin.Data, k: int, target: HandTarget | Non
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             rows.append(J[:3])
             res.append(data.oMf[fid].translation - sc.foot_targets[k, i])
-    if target is not None:
-        hid = robot.frame_id(robot.hand)
+    for target in ((target,) if target is not None else ()) + others:
+        hid = robot.frame_id(target.frame or robot.hand)
         J = pin.getFrameJacobian(model, data, hid, pin.LOCAL_WORLD_ALIGNED)
         rows.append(J[:3])
         res.append(data.oMf[hid].translation - target.position)
@@ -66,14 +67,18 @@ def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) ->
     # knot -> hand target, built once: O(M) over the path (the first target of a knot, as a
     # search of the list would find)
     targets: dict[int, HandTarget] = {}
+    others: dict[int, tuple[HandTarget, ...]] = {}  # the other end effectors' targets
     for t in sc.hand_targets:
-        targets.setdefault(t.knot, t)
+        if t.frame is None:
+            targets.setdefault(t.knot, t)
+        else:
+            others[t.knot] = others.get(t.knot, ()) + (t,)
     for k in range(sc.n_knots):
         q_ref = q_pin.copy()
         for _ in range(iterations):
             pin.computeJointJacobians(model, data, q_pin)
             pin.framesForwardKinematics(model, data, q_pin)
-            rows, res = _ik_step_rows(sc, data, k, targets.get(k))
+            rows, res = _ik_step_rows(sc, data, k, targets.get(k), others.get(k, ()))
             if not rows:
                 break
             J = np.vstack(rows)

@@ -78,6 +78,7 @@ class Problem:
             targets (a large value means an unreachable target; see
             :func:`roloma.nlp.problem1.hand_error`); ``guess_hand_miss`` says which target.
         suf_frame: The frame whose SUF the problem maximizes (Problem 3), else None.
+        suf_frames: Problem 3's SUF frames with their weights (the first is ``suf_frame``).
         build_time_s: Wall time [s] of building the problem (its warm start included).
     """
 
@@ -94,6 +95,7 @@ class Problem:
     guess_hand_error_m: float = 0.0
     guess_hand_miss: HandMiss | None = None
     suf_frame: str | None = None
+    suf_frames: tuple[tuple[str, float], ...] = ()
     build_time_s: float = 0.0
     _assembled: Assembled | None = field(default=None, repr=False)
     _assembled_key: int | None = field(default=None, repr=False)

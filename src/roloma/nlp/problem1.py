@@ -40,7 +40,8 @@ def hand_miss(sc: Scenario, guess: Guess) -> HandMiss | None:
         return None
 
     def miss(t: HandTarget) -> float:
-        return float(np.linalg.norm(sc.robot.frame_placement(guess.q[t.knot], sc.robot.hand).translation - t.position))
+        frame = t.frame or sc.robot.hand
+        return float(np.linalg.norm(sc.robot.frame_placement(guess.q[t.knot], frame).translation - t.position))
 
     worst = max(sc.hand_targets, key=miss)
     return HandMiss(knot=int(worst.knot), time_s=float(worst.knot * sc.task.dt_s),

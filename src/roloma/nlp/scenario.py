@@ -50,7 +50,8 @@ class Scenario:
         foot_targets: Stance position of each foot at each knot [m], (M, n_feet, 3); NaN
             where the foot is in swing.
         normals: Ground normal under each foot, (n_feet, 3).
-        hand_targets: Per-knot hand targets.
+        hand_targets: Per-knot targets of the hand (``frame`` None) and of the other end
+            effectors (:attr:`effector_frames`), in that order.
         clearances: Swing-height conditions.
     """
 
@@ -66,6 +67,11 @@ class Scenario:
     @property
     def n_knots(self) -> int:
         return self.schedule.shape[0]
+
+    @property
+    def effector_frames(self) -> tuple[str, ...]:
+        """The frames besides the hand that have targets, in the task's order."""
+        return tuple(dict.fromkeys(t.frame for t in self.hand_targets if t.frame is not None))
 
     @property
     def n_intervals(self) -> int:
@@ -203,8 +209,8 @@ def resolve(task: Task, robot: Robot) -> Scenario:
             elif k > 0 and schedule[k - 1, i]:
                 swing_start = k
                 lifted_from = current.copy()
-    hand0 = robot.frame_placement(q0, robot.hand)
-    hand_targets = tuple(_resolve_hand(t, hand0.translation) for t in _resolved_segments(task, hand0.translation))
+    task = _frames_resolved(task, robot)
+    hand_targets = tuple(_resolve_hand(t) for t in _resolved_segments(task, robot, q0))
     normals = np.tile(task.ground_normal, (nf, 1))
     return Scenario(task, robot, q0, schedule, targets, normals, hand_targets, tuple(clearances))
 
@@ -222,21 +228,35 @@ def _swing_conditions(foot: int, first: int, landing: int, height_m: float,
     ]
 
 
-def _resolved_segments(task: Task, hand0: NDArray[np.float64]) -> list[HandTarget]:
-    """Hand targets with placeholders (a 'hold' without position, NaN waypoints) replaced by
-    the hand's position in the initial configuration."""
+def _frames_resolved(task: Task, robot: Robot) -> Task:
+    """``task`` with each segment's ``frame`` checked against the robot (an unknown frame
+    lists the valid ones) and the hand's own name written as None (the hand)."""
     segments = []
     for seg in task.hand_segments:
-        if seg.kind == "hold" and seg.position is None and not segments:
-            seg = replace(seg, position=hand0.copy())
+        if seg.frame is not None:
+            robot.frame_id(seg.frame)
+            seg = replace(seg, frame=None) if seg.frame == robot.hand else seg
+        segments.append(seg)
+    return replace(task, hand_segments=tuple(segments))
+
+
+def _resolved_segments(task: Task, robot: Robot, q0: NDArray[np.float64]) -> list[HandTarget]:
+    """Targets with placeholders (a frame's first 'hold' without position, NaN waypoints)
+    replaced by that end effector's position in the initial configuration ``q0``."""
+    segments, started = [], set()
+    for seg in task.hand_segments:
+        start = robot.frame_placement(q0, seg.frame or robot.hand).translation
+        if seg.kind == "hold" and seg.position is None and seg.frame not in started:
+            seg = replace(seg, position=start.copy())
         if seg.kind == "waypoints" and np.isnan(seg.positions).any():
-            pts = np.where(np.isnan(seg.positions), hand0[None, :], seg.positions)
+            pts = np.where(np.isnan(seg.positions), start[None, :], seg.positions)
             seg = replace(seg, positions=pts)
+        started.add(seg.frame)
         segments.append(seg)
     return replace(task, hand_segments=tuple(segments)).hand_targets()
 
 
-def _resolve_hand(target: HandTarget, hand0: NDArray[np.float64]) -> HandTarget:
+def _resolve_hand(target: HandTarget) -> HandTarget:
     if not np.all(np.isfinite(target.position)):
         raise TaskError("hand.segments", f"target at knot {target.knot} is not finite")
     return target

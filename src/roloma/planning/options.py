@@ -3,6 +3,7 @@ benchmark, Python call) and passed whole to :func:`roloma.planning.plan`."""
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any
 
@@ -28,6 +29,26 @@ class PlanOptionsError(RolomaError):
         super().__init__(f"plan option {option!r}: {problem}")
 
 
+def _frame_weights(value: Any) -> tuple[tuple[str, float], ...]:
+    """``suf_frames`` as ``((frame, weight), ...)``: from pairs or a mapping (a TOML table);
+    distinct frame names, weights finite and > 0."""
+    items = list(value.items()) if isinstance(value, Mapping) else value
+    if isinstance(items, (str, bytes)) or not isinstance(items, (list, tuple)):
+        raise PlanOptionsError("suf_frames", f"must be (frame, weight) pairs or a table of frame = weight, got {value!r}")
+    out = []
+    for item in items:
+        if not (isinstance(item, (list, tuple)) and len(item) == 2 and isinstance(item[0], str) and item[0]):
+            raise PlanOptionsError("suf_frames", f"each entry must be a (frame, weight) pair, got {item!r}")
+        frame, weight = item
+        if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not 0 < weight < float("inf"):
+            raise PlanOptionsError("suf_frames", f"the weight of {frame!r} must be a finite number > 0, got {weight!r}")
+        out.append((frame, float(weight)))
+    names = [f for f, _ in out]
+    if len(set(names)) != len(names):
+        raise PlanOptionsError("suf_frames", f"names a frame twice: {names}")
+    return tuple(out)
+
+
 @dataclass(frozen=True)
 class PlanOptions:
     """How to plan a task.
@@ -42,7 +63,12 @@ class PlanOptions:
         regularization: Weight of Problem 1's baseline cost inside Problem 3's objective.
         cone_form: Problem 3's SUF cones, ``"smooth"`` or ``"squared"``
             (:func:`roloma.nlp.problem3.build_problem3`).
-        suf_frame: Where Problem 3 maximizes the SUF (None: the robot's hand).
+        suf_frame: Where Problem 3 maximizes the SUF (None: the robot's hand, and the other end
+            effectors the task gives targets to, each with weight 1).
+        suf_frames: Several frames where Problem 3 maximizes the SUF, each with its weight
+            (``(frame, weight)`` pairs, or a mapping; weights > 0, dimensionless): with
+            ``suf_objective="sum"`` the weighted sum over frames and knots, with ``"min"`` the
+            smallest weighted SUF over them. Empty (default): ``suf_frame``'s rule.
         fix_legs: The leg joints stay at their angles of the initial configuration (only the
             arm moves; the paper's *nominal* version of the foot-location experiment).
         solver: The NLP solver's settings.
@@ -57,6 +83,7 @@ class PlanOptions:
     regularization: float = REGULARIZATION
     cone_form: str = "smooth"
     suf_frame: str | None = None
+    suf_frames: tuple[tuple[str, float], ...] = ()
     fix_legs: bool = False
     solver: SolverOptions = field(default_factory=SolverOptions)
     max_knots: int = DEFAULT_MAX_KNOTS
@@ -74,6 +101,9 @@ class PlanOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value >= 0 and value < float("inf")):
                 raise PlanOptionsError(name, f"must be a finite number >= 0, got {value!r}")
+        object.__setattr__(self, "suf_frames", _frame_weights(self.suf_frames))
+        if self.suf_frames and self.suf_frame is not None:
+            raise PlanOptionsError("suf_frames", "give suf_frame or suf_frames, not both")
         if self.fix_legs and self.problem != 1:
             raise PlanOptionsError("fix_legs", "applies to Problem 1 only (the nominal version of the foot experiment)")
         if not isinstance(self.solver, SolverOptions):

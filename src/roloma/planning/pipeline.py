@@ -57,11 +57,25 @@ def _guess(traj: Trajectory) -> Guess:
     return Guess(q=traj.q, v=traj.v, tau=traj.tau, lam=traj.contact_forces)
 
 
-def warm_start(robot: Robot, traj: Trajectory, frame: str) -> WarmStart:
-    """Problem 3's start: the trajectory plus its per-interval SUF and gains (SOCPs)."""
-    analysis = analyze_trajectory(robot, traj, frames=[frame])
-    fs = analysis.frames[frame]
-    return WarmStart(guess=_guess(traj), rho=fs.rho, Kb_lambda=fs.Kb_lambda)
+def warm_start(robot: Robot, traj: Trajectory, frame: str | tuple[str, ...]) -> WarmStart:
+    """Problem 3's start: the trajectory plus its per-interval SUF and gains (SOCPs) at
+    ``frame`` (or at each of several frames, the first as ``rho``, the others as ``others``)."""
+    frames = (frame,) if isinstance(frame, str) else tuple(frame)
+    analysis = analyze_trajectory(robot, traj, frames=list(frames))
+    fs = analysis.frames[frames[0]]
+    others = tuple((analysis.frames[f].rho, analysis.frames[f].Kb_lambda) for f in frames[1:])
+    return WarmStart(guess=_guess(traj), rho=fs.rho, Kb_lambda=fs.Kb_lambda, others=others)
+
+
+def suf_frames(task: Task, robot: Robot, options: PlanOptions) -> tuple[tuple[str, float], ...]:
+    """Where Problem 3 maximizes the SUF, with the weights: ``options.suf_frames``; else
+    ``options.suf_frame``; else the hand and every other end effector the task gives targets
+    to, each with weight 1 (one frame, the hand, for a one-handed task)."""
+    if options.suf_frames:
+        return options.suf_frames
+    if options.suf_frame is not None:
+        return ((options.suf_frame, 1.0),)
+    return tuple((f, 1.0) for f in dict.fromkeys((robot.hand, *task.effector_frames)))
 
 
 def _problem1(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics) -> PlanResult:
@@ -78,8 +92,9 @@ def _warm_start_failed(task: Task, robot: Robot, options: PlanOptions, sym: Symb
     """A failed Problem 3 result for a baseline that failed: Problem 3 built from the baseline's
     trajectory, not solved; the baseline is left as it is."""
     n_intervals = baseline.trajectory.t.shape[0] - 1
-    warm = WarmStart(guess=_guess(baseline.trajectory), rho=np.zeros(n_intervals),
-                     Kb_lambda=np.zeros((n_intervals, 3 * len(robot.feet), 3)))
+    zeros = (np.zeros(n_intervals), np.zeros((n_intervals, 3 * len(robot.feet), 3)))
+    warm = WarmStart(guess=_guess(baseline.trajectory), rho=zeros[0], Kb_lambda=zeros[1],
+                     others=(zeros,) * (len(suf_frames(task, robot, options)) - 1))
     prob = _build_problem3(task, robot, options, sym, warm, baseline)
     solution = not_run(prob, "Warm_Start_Failed",
                        f"the Problem 1 warm start failed: {baseline.failure_reason()}")
@@ -88,7 +103,7 @@ def _warm_start_failed(task: Task, robot: Robot, options: PlanOptions, sym: Symb
 
 def _build_problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics, warm: WarmStart,
                     baseline: PlanResult) -> Problem:
-    prob = build_problem3(task, robot, warm, sym=sym, frame=options.suf_frame or robot.hand,
+    prob = build_problem3(task, robot, warm, sym=sym, frames=suf_frames(task, robot, options),
                           regularization=options.regularization, cone_form=options.cone_form,
                           objective=options.suf_objective, smoothness=options.smoothness)
     if prob.layout.has_global(FOOT_XY):  # start at the baseline's chosen foot locations
@@ -107,7 +122,7 @@ def _problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynam
     _announce(options, "problem3: stage 2/3, the per-knot SUF of that plan (Problem 2 SOCPs, the warm start); "
                        "stage 3/3, Problem 3")
     t0 = time.perf_counter()  # after the baseline: build time is the warm start and the build
-    warm = warm_start(robot, baseline.trajectory, options.suf_frame or robot.hand)
+    warm = warm_start(robot, baseline.trajectory, tuple(f for f, _ in suf_frames(task, robot, options)))
     prob = _build_problem3(task, robot, options, sym, warm, baseline)
     prob.build_time_s = time.perf_counter() - t0
     return finish(prob, solve_or_report(prob, options), 3, baseline=baseline)
@@ -138,8 +153,8 @@ def plan(
     options.check_task(task)
     check_size(task, options.problem, options.max_knots)  # before anything is built
     robot = robot or load_robot(task.robot)
-    if options.suf_frame is not None:
-        robot.frame_id(options.suf_frame)  # an unknown frame lists the valid ones
+    for frame, _ in suf_frames(task, robot, options):
+        robot.frame_id(frame)  # an unknown frame lists the valid ones
     sym = sym or SymbolicDynamics(robot)
     if options.problem == 1:
         return _problem1(task, robot, options, sym)

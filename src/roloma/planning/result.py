@@ -19,6 +19,7 @@ from numpy.typing import NDArray
 from ..certificate import Certificate, certify
 from ..nlp.blocks import FOOT_XY
 from ..nlp.problem import Problem
+from ..nlp.problem3 import suf_components
 from ..nlp.scenario import Scenario
 from ..solve import Solution, SolveStatus
 from ..suf import analyze_trajectory
@@ -201,22 +202,25 @@ def _trajectory(problem: Problem, solution: Solution, vals: dict[str, NDArray[np
 
 
 def _check_suf(problem: Problem, solution: Solution, traj: Trajectory, cert: Certificate) -> None:
-    """Problem 3's SUF check: the exact per-knot SOCPs recomputed on the result (their rho is
-    what the trajectory stores) against the optimizer's rho (stored as ``rho_optimizer``)."""
-    frame = problem.suf_frame
+    """Problem 3's SUF check: the exact per-knot SOCPs recomputed on the result at every SUF
+    frame (their rho is what the trajectory stores) against the optimizer's rho (stored as
+    ``rho_optimizer``); the worst frame's mismatch is the certificate's."""
+    frames = [f for f, _ in problem.suf_frames] or [problem.suf_frame]
     robot = problem.scenario.robot
-    check = analyze_trajectory(robot, traj, frames=[frame])
-    rho_socp = check.frames[frame].rho
-    rho_nlp = problem.layout.unpack(solution.x)["rho"].ravel()
-    ok = np.isfinite(rho_socp)
-    if ok.all():
-        rel = np.abs(rho_socp - rho_nlp) / np.maximum(rho_socp, SUF_MATCH_FLOOR_N)
-        mismatch = float(np.max(rel, initial=0.0))
-    else:
-        mismatch = float("inf")
-    cert.add("suf/rho vs SOCP", mismatch, SUF_MATCH_RTOL, "[relative]")
+    check = analyze_trajectory(robot, traj, frames=frames)
+    values = problem.layout.unpack(solution.x)
     traj.extras.update(check.to_extras())
-    traj.extras[f"suf/{frame}/rho_optimizer"] = rho_nlp
+    mismatch = 0.0
+    for place, frame in enumerate(frames):
+        rho_socp = check.frames[frame].rho
+        rho_nlp = values[suf_components(place)[0]].ravel()
+        if np.isfinite(rho_socp).all():
+            rel = np.abs(rho_socp - rho_nlp) / np.maximum(rho_socp, SUF_MATCH_FLOOR_N)
+            mismatch = max(mismatch, float(np.max(rel, initial=0.0)))
+        else:
+            mismatch = float("inf")
+        traj.extras[f"suf/{frame}/rho_optimizer"] = rho_nlp
+    cert.add("suf/rho vs SOCP", mismatch, SUF_MATCH_RTOL, "[relative]")
 
 
 def finish(problem: Problem, solution: Solution, problem_number: int,

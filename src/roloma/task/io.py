@@ -13,7 +13,7 @@ Layout (top-level keys before tables, as TOML requires)::
     [ground] normal          [base] position, yaw_deg
     [stance] <foot> = [[t0, t1], ...]
     [foot_positions] / [foot_offsets] <foot> = [[x, y, z], ...]
-    [hand] force             [[hand.segments]] kind, t_start, t_end, ...
+    [hand] force             [[hand.segments]] kind, t_start, t_end, ..., frame (default: the hand)
     [params]                 the preset's parameters (kept for the record)
 """
 
@@ -70,6 +70,8 @@ def _segment_lines(seg: HandSegment, where: str) -> list[str]:
     if seg.kind == "arc":
         lines.append(f"sweep_deg = {_toml_value(float(seg.sweep_deg), where)}")  # 360 and 360.0 write alike
     lines.append(f"orientation = {_toml_value(seg.orientation, where)}")
+    if seg.frame is not None:
+        lines.append(f"frame = {_toml_value(seg.frame, where)}")
     used = KIND_FIELDS.get(seg.kind, ()) + ORIENTATION_FIELDS.get(seg.orientation, ())  # what the reader accepts
     for key in ("position", "start", "end", "center", "axis", "positions", "times", "rotation",
                 "hand_axis", "direction"):
@@ -126,6 +128,7 @@ SEGMENT_FIELDS: dict[str, schema.Field] = {
     "rotation": schema.Field(schema.rotation, "fixed, follow: the hand's rotation matrix (world)"),
     "hand_axis": schema.Field(schema.unit, "axis: unit vector in the hand frame (default [1, 0, 0])"),
     "direction": schema.Field(schema.unit, "axis: unit vector in the world the hand axis keeps to"),
+    "frame": schema.Field(schema.text, "the end effector the segment moves (default: the robot's hand)"),
 }
 GROUND_FIELDS = {"normal": schema.Field(schema.upward_unit, "unit normal of the ground plane (world, z > 0)")}
 BASE_FIELDS = {
@@ -203,7 +206,7 @@ def _segment_from_dict(raw: Mapping[str, Any], where: str) -> HandSegment:
     kind, mode = d["kind"], d.get("orientation", "free")
     if "t_start" not in d or "t_end" not in d:
         raise TaskError(where, "needs t_start and t_end")
-    used = {"kind", "t_start", "t_end", "orientation", *KIND_FIELDS[kind], *ORIENTATION_FIELDS[mode]}
+    used = {"kind", "t_start", "t_end", "orientation", "frame", *KIND_FIELDS[kind], *ORIENTATION_FIELDS[mode]}
     for key in d:
         if key not in used:
             raise TaskError(f"{where}.{key}", f"has no effect on a '{kind}' segment with orientation '{mode}' "

@@ -378,3 +378,7 @@ def reach(
 
 
 PRESETS["reach"] = reach
+
+from .presets_bimanual import two_hand_wheel  # noqa: E402 - after PRESETS, which it joins
+
+PRESETS["two_hand_wheel"] = two_hand_wheel
