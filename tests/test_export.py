@@ -129,7 +129,8 @@ def test_joint_trajectory_round_trip(h5_file: Path, raw: dict, tmp_path: Path) -
 
 
 def test_cli_writes_the_default_path(h5_file: Path, capsys) -> None:
-    assert main(["export", str(h5_file), "--format", "joint-trajectory"]) == 0
+    # a hand-made motion (its torques are not its dynamics): exported on trust (re-check: tests/test_cli_export_recheck.py)
+    assert main(["export", str(h5_file), "--format", "joint-trajectory", "--trust-file"]) == 0
     out = default_path(h5_file, "joint-trajectory")
     assert out.name == "traj_joint_trajectory.json" and out.is_file()
     assert str(out) in capsys.readouterr().out
