@@ -4,7 +4,7 @@
 ``q_k``, ``tau_k``, ``lambda_k`` and the stance flags of knot ``k``) and has no progress hook,
 so :func:`analyze_with_progress` calls it on consecutive windows of knots (sub-trajectories
 that share the knots' data) and joins the results: the numbers are those of one call (tested
-in ``tests/test_cli_json_analyze.py``). A line ``analyze: K / N knots ...`` goes out through
+in ``tests/test_cli_json_analyze_progress.py``). A line ``analyze: K / N knots ...`` goes out through
 ``stage`` once the analysis has run for :data:`QUIET_FOR_S` and then at most every
 :data:`EVERY_S`, so short analyses print nothing extra.
 """

@@ -16,8 +16,9 @@ Scene (meshcat paths under ``/meshcat``):
 A line at the top left shows the time [s], the knot and the SUF [N] with its limiting
 constraint at the knot on screen (:func:`overlay_data`, :func:`overlay_text`), and the camera
 looks at the centre of mass of the first knot (:func:`camera_target`). Interval values
-(forces, SUF) are shown at the interval's first knot; the last knot repeats the last interval. The animation runs in real time (one keyframe per knot, ``1 / dt_s``
-keyframes per second) and loops.
+(forces, SUF) are shown at the interval's first knot; the last knot repeats the last interval.
+The animation runs in real time (one keyframe per knot, ``1 / dt_s`` keyframes per second) and
+loops.
 """
 
 from __future__ import annotations
