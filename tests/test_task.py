@@ -9,6 +9,7 @@ import pytest
 
 from roloma.errors import FrameNotFound, TaskError
 from roloma.nlp.scenario import resolve
+from roloma.robot import load_robot
 from roloma.task import PRESETS, load_task, min_jerk, preset_task, task_from_text, task_to_text
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
@@ -29,7 +30,7 @@ def test_presets_and_example_files_agree(name: str, robots) -> None:
     direct = preset_task(name)
     assert from_file.name == direct.name
     assert from_file.n_knots == direct.n_knots
-    robot = robots["anymal_kinova"]
+    robot = robots["anymal_kinova"] if direct.robot == "anymal_kinova" else load_robot(direct.robot)
     a, b = resolve(from_file, robot).hand_targets, resolve(direct, robot).hand_targets
     assert len(a) == len(b)
     assert all(np.allclose(x.position, y.position, equal_nan=True) for x, y in zip(a, b))
@@ -122,7 +123,7 @@ def test_task_text_in_trajectory_files_rebuilds_the_task(name: str, robots) -> N
     task = preset_task(name, rate_hz=20)
     again = task_from_text(task_to_text(task))
     assert again.params == task.params and again.n_knots == task.n_knots
-    robot = robots["anymal_kinova"]
+    robot = robots["anymal_kinova"] if task.robot == "anymal_kinova" else load_robot(task.robot)
     a, b = resolve(task, robot).hand_targets, resolve(again, robot).hand_targets
     assert all(np.allclose(x.position, y.position) for x, y in zip(a, b))
 

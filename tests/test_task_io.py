@@ -30,6 +30,7 @@ VARIANTS: dict[str, dict[str, Any]] = {
     "bucket": dict(walk_back_m=0.37, step_length_m=0.1, rate_hz=10),
     "gate_ramp": dict(pitch_deg=-7.5),
     "reach": dict(foot_box_m=0.05),
+    "two_hand_wheel": dict(radius_m=0.4, sweep_deg=20.0, second_hand="arm_right_7_link"),
 }
 
 

@@ -37,9 +37,10 @@ the model when the robot is built (:meth:`roloma.robot.Robot.from_description`).
 from __future__ import annotations
 
 import functools
+import json
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import metadata, resources
 from pathlib import Path
 from typing import Any
@@ -291,6 +292,43 @@ def is_robot_file(spec: str | Path) -> bool:
     return str(spec).endswith(".toml")
 
 
+#: The first line of a robot file's text kept as a robot spec (a task's ``[robot]`` table), then
+#: the robot's name.
+ROBOT_TEXT_MARK = "# robot file text: "
+
+#: Where errors of a robot file's text (a task's ``[robot]`` table) say they are.
+ROBOT_TABLE_SOURCE = "the task's [robot] table"
+
+
+def is_robot_text(spec: str | Path) -> bool:
+    """Whether ``spec`` is a robot file's text (:func:`robot_file_text`), not a name or path."""
+    return isinstance(spec, str) and spec.startswith(ROBOT_TEXT_MARK)
+
+
+def robot_file_text(desc: RobotDescription) -> str:
+    """``desc`` as the text of a robot file with absolute paths, behind :data:`ROBOT_TEXT_MARK`:
+    the robot spec of a task whose file has a ``[robot]`` table (what trajectory files then
+    record as the robot, so they need no other file). :func:`robot_description` reads it back."""
+    v = json.dumps  # a JSON string (or list of strings) is a TOML basic string (array)
+    lines = [f"{ROBOT_TEXT_MARK}{desc.name}", f"name = {v(desc.name)}", f"summary = {v(desc.summary)}",
+             f"urdf = {v(str(desc.urdf))}"]
+    if desc.srdf is not None:
+        lines += [f"srdf = {v(str(desc.srdf))}", f"nominal_state = {v(desc.nominal_state)}"]
+    lines += [f"feet = {v(list(desc.feet))}", f"end_effectors = {v(list(desc.end_effectors))}"]
+    for table, pairs in (("nominal", desc.nominal_joints), ("locked_joints", desc.locked_joints)):
+        if pairs:
+            lines += [f"[{table}]", *(f"{v(joint)} = {float(x)!r}" for joint, x in pairs)]
+    for foot in desc.flat_feet:
+        lines += [f"[flat_feet.{v(foot.name)}]", f"frame = {v(foot.frame)}", f"length_m = {float(foot.length_m)!r}",
+                  f"width_m = {float(foot.width_m)!r}"]
+    return "\n".join(lines) + "\n"
+
+
 def robot_description(spec: str | Path) -> RobotDescription:
-    """The description of a registry name or of a robot file (a path ending with ``.toml``)."""
+    """The description of a registry name, of a robot file (a path ending with ``.toml``) or
+    of a robot file's text (:func:`robot_file_text`; its source is the text itself)."""
+    if is_robot_text(spec):
+        data = _toml_loads(str(spec), ROBOT_TABLE_SOURCE)
+        desc = description_from_dict(data, Path.cwd(), ROBOT_TABLE_SOURCE, str(data.get("name", "robot")))
+        return replace(desc, source=str(spec))
     return read_robot_file(spec) if is_robot_file(spec) else describe(str(spec))

@@ -48,6 +48,10 @@ N_ROWS = len(FRICTION_ROW_NAMES)
 N_BASE = BASE_ROWS.stop - BASE_ROWS.start
 
 
+#: Clarabel's statuses that count as solved (``AlmostSolved``: its reduced tolerances, 5e-5).
+SOLVED_STATUSES = ("Solved", "AlmostSolved")
+
+
 @dataclass(frozen=True)
 class SocpSettings:
     """Clarabel settings of the per-knot SOCP.
@@ -76,6 +80,13 @@ class SocpSettings:
         s.equilibrate_enable = False
         s.iterative_refinement_enable = False
         s.max_threads = 1
+        return s
+
+    def fallback_clarabel(self) -> clarabel.DefaultSettings:
+        """The retry of a knot not solved: equilibrated and refined (TALOS's knots, 8 contacts and
+        28 joints, can be too badly scaled for the fast settings)."""
+        s = self.clarabel()
+        s.equilibrate_enable = s.iterative_refinement_enable = True
         return s
 
 
@@ -331,6 +342,9 @@ class SufSocp:
         else:
             self._solver.update(A=data, b=b)
         sol = self._solver.solve()
+        if str(sol.status) not in SOLVED_STATUSES:  # one retry, equilibrated and refined
+            self.A.data[:] = data
+            sol = clarabel.DefaultSolver(self.P, self.q, self.A, b, self.cones, self.settings.fallback_clarabel()).solve()
         elapsed = time.perf_counter() - t0
         status = str(sol.status)
         x, z, s = np.asarray(sol.x), np.asarray(sol.z), np.asarray(sol.s)
@@ -347,7 +361,7 @@ class SufSocp:
         if len(self._soc_u):
             u = s[self._soc_u]
             slacks[n_lin:] -= np.sqrt((u * u).sum(axis=1))
-        ok = status in ("Solved", "AlmostSolved")
+        ok = status in SOLVED_STATUSES
         best = int(np.argmax(duals)) if len(duals) and ok else -1
         return KnotSuf(
             rho=rho if ok else float("nan"),

@@ -15,6 +15,11 @@ Layout (top-level keys before tables, as TOML requires)::
     [foot_positions] / [foot_offsets] <foot> = [[x, y, z], ...]
     [hand] force             [[hand.segments]] kind, t_start, t_end, ..., frame (default: the hand)
     [params]                 the preset's parameters (kept for the record)
+    [robot]                  instead of ``robot = NAME``: the robot itself, the keys of a robot
+                             file (:mod:`roloma.robots`; paths relative to the task file)
+
+A ``[robot]`` table becomes the task's ``robot``: the robot file's text with absolute paths
+(:func:`roloma.robots.robot_file_text`), which the writer turns back into the table.
 """
 
 from __future__ import annotations
@@ -27,7 +32,8 @@ from typing import Any
 
 import numpy as np
 
-from ..errors import TaskError
+from ..errors import RobotFileError, TaskError
+from ..robots import ROBOT_TABLE_SOURCE, description_from_dict, is_robot_text, robot_file_text
 from .presets import PRESETS, preset_task
 from . import schema
 from .spec import (KIND_FIELDS, KIND_REQUIRED, OBJECTIVES, ORIENTATION_FIELDS, ORIENTATION_MODES,
@@ -87,7 +93,8 @@ def task_to_text(task: Task) -> str:
     v = _toml_value
     lines = [f"# task {task.name}"]
     for key in ("name", "robot", "objective", "fix_initial_configuration"):
-        lines.append(f"{key} = {v(getattr(task, key), key)}")
+        if not (key == "robot" and is_robot_text(task.robot)):  # a [robot] table, written last
+            lines.append(f"{key} = {v(getattr(task, key), key)}")
     for key in ("duration_s", "rate_hz", "friction_coefficient", "swing_height_m", "foot_box_m"):
         lines.append(f"{key} = {v(float(getattr(task, key)), key)}")  # 10 and 10.0 write alike
     lines += ["", "[ground]", f"normal = {v(task.ground_normal, 'ground.normal')}", "", "[base]"]
@@ -105,6 +112,9 @@ def task_to_text(task: Task) -> str:
     if task.params:
         lines += ["", "[params]"]
         lines += [f"{_key(k)} = {v(x, f'params.{k}')}" for k, x in task.params.items()]
+    if is_robot_text(task.robot):  # the robot file's text, its tables under [robot]
+        lines += ["", "[robot]"] + [f"[robot.{line[1:]}" if line.startswith("[") else line
+                                    for line in task.robot.splitlines()[1:]]
     return "\n".join(lines) + "\n"
 
 
@@ -139,10 +149,16 @@ HAND_FIELDS = {
     "force": schema.Field(schema.vector3, "constant force the environment applies at the hand [N, world]"),
     "segments": schema.Field(schema.list_of(schema.mapping), "the hand's path ([[hand.segments]])"),
 }
+def _robot_spec(value: Any, where: str) -> str | dict[str, Any]:
+    """``robot``: a name or robot file path (text), or a ``[robot]`` table (read against the
+    task file's folder in :func:`task_from_dict`)."""
+    return schema.mapping(value, where) if isinstance(value, Mapping) else schema.text(value, where)
+
+
 #: The top level of a task file: one definition per key.
 TASK_FIELDS: dict[str, schema.Field] = {
     "name": schema.Field(schema.text, "display name (default output files are named after it)"),
-    "robot": schema.Field(schema.text, "registry name of the robot"),
+    "robot": schema.Field(_robot_spec, "registry name or robot file (.toml) of the robot, or a [robot] table"),
     "objective": schema.Field(schema.choice(OBJECTIVES), "baseline or feasibility"),
     "fix_initial_configuration": schema.Field(schema.boolean, "pin q_1 to the initial configuration"),
     "duration_s": schema.Field(schema.positive, "horizon [s]"),
@@ -166,11 +182,20 @@ TASK_FIELDS: dict[str, schema.Field] = {
 KNOWN_FIELDS = frozenset(TASK_FIELDS)
 
 
-def task_from_dict(data: Mapping[str, Any]) -> Task:
+def task_from_dict(data: Mapping[str, Any], base_dir: Path | None = None) -> Task:
     """Build a task from a parsed TOML/YAML mapping; a ``preset`` key starts from a preset
     (called with ``params``), other fields override it. Every key, type and range is checked
-    (:mod:`.schema`); errors are :class:`TaskError` naming the field."""
+    (:mod:`.schema`); errors are :class:`TaskError` naming the field (``robot.urdf``, ... in a
+    ``[robot]`` table, whose relative paths start at ``base_dir``, default the working
+    directory)."""
     d = schema.read_table(data, "", TASK_FIELDS)
+    if isinstance(d.get("robot"), Mapping):
+        table = d["robot"]
+        try:
+            desc = description_from_dict(table, base_dir or Path.cwd(), ROBOT_TABLE_SOURCE, str(table.get("name", "robot")))
+        except RobotFileError as exc:  # a task's error, naming the table's key
+            raise TaskError(f"robot.{exc.field}", exc.problem) from None
+        d["robot"] = robot_file_text(desc)
     kwargs: dict[str, Any] = {}
     if "preset" in d:
         base = preset_task(d["preset"], **d.get("params", {}))
@@ -233,11 +258,12 @@ def _toml_loads(text: str, source: str) -> dict[str, Any]:
         raise TaskError("file", f"{source} is not valid TOML: {' '.join(str(exc).split())}") from None
 
 
-def task_from_text(text: str, source: str = "the task text") -> Task:
+def task_from_text(text: str, source: str = "the task text", base_dir: Path | None = None) -> Task:
     """The task a TOML text describes (the text of :func:`task_to_text`, a task file, or the
-    task text of an older trajectory file); raises :class:`TaskError` naming the field."""
+    task text of an older trajectory file); raises :class:`TaskError` naming the field.
+    ``base_dir``: where a ``[robot]`` table's relative paths start (default: the working directory)."""
     clean = _LEGACY_NUMPY_SCALAR.sub(lambda m: m.group(1) if m.group(1) is not None else m.group(2).lower(), text)
-    return task_from_dict(_toml_loads(clean, source))
+    return task_from_dict(_toml_loads(clean, source), base_dir)
 
 
 def _read_text(path: Path) -> str:
@@ -266,7 +292,7 @@ def load_task(path: str | Path) -> Task:
         raise TaskError("file", f"task file not found: {p}")
     text = _read_text(p)
     if p.suffix == ".toml":
-        return _robot_file_beside(task_from_text(text, p.name), p)
+        return _robot_file_beside(task_from_text(text, p.name, p.parent), p)
     try:
         import yaml
     except ModuleNotFoundError:
@@ -278,7 +304,7 @@ def load_task(path: str | Path) -> Task:
                         f"{' '.join(str(exc).split())}") from None
     if not isinstance(data, dict):
         raise TaskError("file", f"{p.name} must contain a table of fields")
-    return _robot_file_beside(task_from_dict(data), p)
+    return _robot_file_beside(task_from_dict(data, p.parent), p)
 
 
 def _robot_file_beside(task: Task, path: Path) -> Task:

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import FrameNotFound, TaskError
+from ..robots import is_robot_text
 from . import schema
 from .schema import UNIT_NORM_TOL  # noqa: F401 - re-exported
 from .segments import (  # noqa: F401 - re-exported
@@ -53,7 +54,8 @@ class Task:
 
     Attributes:
         name: Display name.
-        robot: Registry name of the robot.
+        robot: Registry name or robot file of the robot, or a robot file's text (a task file's
+            ``[robot]`` table, :func:`roloma.robots.robot_file_text`).
         duration_s: Horizon [s].
         rate_hz: Knots per second; ``M = round(duration * rate) + 1`` knots.
         friction_coefficient: mu of the ground (inner pyramid uses mu / sqrt(2)).
@@ -103,7 +105,8 @@ class Task:
     def __repr__(self) -> str:
         """One line: name, robot, horizon, knots, hand segments, objective (the arrays left out)."""
         kinds = ", ".join(seg.kind for seg in self.hand_segments) or "none"
-        return (f"Task({self.name!r}, robot={self.robot!r}, {self.duration_s:g} s at {self.rate_hz:g} Hz "
+        robot = self.robot.splitlines()[0] if "\n" in self.robot else self.robot  # a [robot] table: its first line
+        return (f"Task({self.name!r}, robot={robot!r}, {self.duration_s:g} s at {self.rate_hz:g} Hz "
                 f"({self.n_knots} knots), hand: {kinds}, objective={self.objective!r})")
 
     @property
@@ -188,7 +191,11 @@ class Task:
     def validate(self, feet: Sequence[str] | None = None) -> Task:
         """Check values that do not need the robot; with ``feet``, also the schedule."""
         schema.text(self.name, "name")
-        schema.text(self.robot, "robot")
+        if is_robot_text(self.robot):  # a [robot] table's text: printable lines
+            for line in filter(None, self.robot.splitlines()):
+                schema.text(line, "robot")
+        else:
+            schema.text(self.robot, "robot")
         schema.boolean(self.fix_initial_configuration, "fix_initial_configuration")
         _number(self.duration_s, "duration_s", positive=True)
         _number(self.rate_hz, "rate_hz", positive=True)
