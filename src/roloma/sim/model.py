@@ -189,6 +189,17 @@ class SimModel:
         """(n_feet, 3) world positions of the foot frame points [m]."""
         return self.data.site_xpos[self.foot_sites].copy()
 
+    def feet_in_contact(self) -> NDArray[np.bool_]:
+        """(n_feet,) whether each foot's sphere has a contact (with anything) now."""
+        slot = {int(g): i for i, g in enumerate(self.foot_geoms)}
+        out = np.zeros(len(self.foot_geoms), dtype=bool)
+        d = self.data
+        for c in range(d.ncon):
+            for g in (int(d.contact[c].geom1), int(d.contact[c].geom2)):
+                if g in slot:
+                    out[slot[g]] = True
+        return out
+
     def hand_position(self) -> NDArray[np.float64]:
         """World position of the hand frame point [m]."""
         return self.data.site_xpos[self.hand_site].copy()

@@ -71,6 +71,9 @@ class MomentumObserver:
         settings: Observer settings.
     """
 
+    #: The estimate is the whole external hand force (a planned one, e.g. a rope, included).
+    measures_total = True
+
     def __init__(self, robot: Robot, normals: NDArray[np.float64], settings: ObserverSettings | None = None) -> None:
         self.robot, self.settings = robot, settings or ObserverSettings()
         self.model, self.data = robot.model, robot.model.createData()

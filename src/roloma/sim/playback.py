@@ -12,8 +12,10 @@ against the plan's own knots so that no interpolation enters them: hand frame po
 base position [m], base orientation (angle of ``R_plan^T R_sim``) [deg], joint positions
 [rad]. Stance feet are watched with the
 slip/lift criteria of :mod:`roloma.sim.monitor` (references at the end of settling, or at a
-foot's touchdown in the plan); base tilt and drop are measured from the plan's base pose at the
-same time.
+foot's touchdown: the plan's, or under the WBC the tick it takes the landed foot as a contact);
+a foot is in stance over an interval if the plan has it in stance at both ends. Base tilt and
+drop are measured from the plan's base pose at the same time. The force the plan expects at
+the hand (its ``hand_force``, e.g. the bucket's rope) is applied throughout.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ from .errors import SimError
 from .mjcf import MjcfOptions
 from .model import SimModel
 from .monitor import FailureMode, FailureThresholds, StabilityMonitor
-from .push import ground_of
+from .push import PlannedHandForce, ground_of
 from .reference import PlanReference
 from .realism import Realism
 from .wbc_control import WbcOptions
@@ -227,7 +229,9 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
 
     sim.set_state(traj.q[0])
     feet0, base0 = sim.foot_positions(), sim.base_pose()[0]
-    run_loop(controller, loop_ref, settings.settle_s, t0_s=-settings.settle_s)
+    environment = PlannedHandForce(sim, traj)
+    environment = environment if environment.active else None
+    run_loop(controller, loop_ref, settings.settle_s, t0_s=-settings.settle_s, disturbance=environment)
     settle_drift = float(np.linalg.norm(sim.foot_positions() - feet0, axis=1).max())
     settle_drop = float(-(sim.base_pose()[0] - base0) @ np.asarray(sim.ground.normal))
 
@@ -260,7 +264,8 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
         if saturated.any():
             sat_ticks[0] += 1
             sat_any |= saturated
-        monitor.update_stance(ref.stance(t_s))
+        contacts = getattr(controller, "contact_set", None)  # the WBC's (landings when touching)
+        monitor.update_stance(ref.stance(t_s) if contacts is None else contacts)
         monitor.set_base_reference(*ref.base(t_s))
         mode, foot, meas = monitor.check()
         stance = monitor.in_stance
@@ -274,7 +279,8 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
             next_knot[0] += 1
         return False
 
-    run_loop(controller, loop_ref, ref.duration_s + settings.tail_s, t0_s=0.0, monitor=watch)
+    run_loop(controller, loop_ref, ref.duration_s + settings.tail_s, t0_s=0.0, disturbance=environment,
+             monitor=watch)
     if np.isnan(hand_err).any():
         raise SimError("some knots were not sampled (the simulation stopped early)")
     return PlaybackReport(

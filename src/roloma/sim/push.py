@@ -151,23 +151,46 @@ class HandForce:
     over the tick (2.5 ms: the force grows by ``ramp_N_s * 2.5 ms`` per tick, 0.06 N at 25 N/s).
     """
 
-    def __init__(self, sim: SimModel, direction: NDArray[np.float64], ramp_N_s: float, t0_s: float = 0.0) -> None:
+    def __init__(self, sim: SimModel, direction: NDArray[np.float64], ramp_N_s: float, t0_s: float = 0.0,
+                 planned_N: NDArray[np.float64] | None = None) -> None:
         d = np.asarray(direction, dtype=float)
         self.sim = sim
         self.direction = d / np.linalg.norm(d)
         self.ramp_N_s = float(ramp_N_s)
         self.t0_s = float(t0_s)
         self.magnitude_N = 0.0
+        self.planned_N = np.zeros(3) if planned_N is None else np.asarray(planned_N, dtype=float)
 
     def __call__(self, t_s: float) -> None:
-        sim = self.sim
         self.magnitude_N = max(0.0, self.ramp_N_s * (t_s - self.t0_s))
-        force = self.magnitude_N * self.direction
-        lx, ly, lz = sim.data.site_xpos[sim.hand_site] - sim.data.xipos[sim.hand_body]
-        fx, fy, fz = force
-        sim.data.xfrc_applied[sim.hand_body, :3] = force
-        # (p_hand - p_com) x F, written out (np.cross costs ~50 us per call)
-        sim.data.xfrc_applied[sim.hand_body, 3:] = (ly * fz - lz * fy, lz * fx - lx * fz, lx * fy - ly * fx)
+        apply_hand_force(self.sim, self.planned_N + self.magnitude_N * self.direction)
+
+
+def apply_hand_force(sim: SimModel, force_N: NDArray[np.float64]) -> None:
+    """Write a force [N] (world) at the hand frame point into ``xfrc_applied`` of the hand's
+    body: the force and its moment about the body's centre of mass (held until rewritten)."""
+    lx, ly, lz = sim.data.site_xpos[sim.hand_site] - sim.data.xipos[sim.hand_body]
+    fx, fy, fz = force_N
+    sim.data.xfrc_applied[sim.hand_body, :3] = force_N
+    # (p_hand - p_com) x F, written out (np.cross costs ~50 us per call)
+    sim.data.xfrc_applied[sim.hand_body, 3:] = (ly * fz - lz * fy, lz * fx - lx * fz, lx * fy - ly * fx)
+
+
+class PlannedHandForce:
+    """The force the plan expects the environment to apply at the hand (the trajectory's
+    ``hand_force`` of the current interval, e.g. a rope's pull), applied at every control tick
+    (reference time [s] since ``t_0``; before ``t_0`` the first interval's, after the end the
+    last's)."""
+
+    def __init__(self, sim: SimModel, traj: Trajectory) -> None:
+        self.sim = sim
+        self.t = np.asarray(traj.t, dtype=float) - float(traj.t[0])
+        self.forces = np.asarray(traj.hand_force, dtype=float)
+        self.active = bool(np.any(self.forces != 0.0))
+
+    def __call__(self, t_s: float) -> None:
+        k = int(np.clip(np.searchsorted(self.t, t_s, side="right") - 1, 0, len(self.forces) - 1))
+        apply_hand_force(self.sim, self.forces[k])
 
 
 def ground_of(traj: Trajectory, robot: Robot, knot: int = 0) -> Ground:
@@ -245,7 +268,9 @@ class KnotPush:
         """Reset to the knot at rest and settle; returns a monitor with fresh references."""
         s = self.settings
         self.sim.set_state(self.traj.q[self.knot])
-        run_loop(self.controller, self.hold, s.settle_s, t0_s=-s.settle_s)
+        planned = self.traj.hand_force[self.knot]
+        run_loop(self.controller, self.hold, s.settle_s, t0_s=-s.settle_s,
+                 disturbance=(lambda t_s: apply_hand_force(self.sim, planned)) if np.any(planned != 0) else None)
         monitor = StabilityMonitor(self.sim, s.thresholds, check_hand=True)
         monitor.reset(self.hold.stance(0.0))
         return monitor
@@ -260,7 +285,8 @@ class KnotPush:
         of the failure)."""
         s = self.settings
         monitor = self.settle()
-        push = HandForce(self.sim, direction.vector, s.ramp_N_s, t0_s=0.0)
+        push = HandForce(self.sim, direction.vector, s.ramp_N_s, t0_s=0.0,
+                         planned_N=self.traj.hand_force[self.knot])
         nf = len(self.robot.feet)
         onset = {"slip": np.full(nf, np.nan), "lift": np.full(nf, np.nan)}
         state = {"mode": FailureMode.NONE, "foot": "", "saturated": np.zeros(self.robot.n_joints, bool)}

@@ -45,6 +45,16 @@ class JointReference:
     tau_ff_Nm: NDArray[np.float64]
 
 
+def interval_stance(schedule: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """(M, n_feet) stance flags per interval start: ``schedule[k] & schedule[k+1]`` for
+    ``k < M - 1``, and the last knot's flags at the last knot: over a lift-off interval the foot
+    rises, over a touch-down interval it comes down (see :mod:`roloma.sim.wbc_reference`)."""
+    s = np.asarray(schedule, dtype=bool)
+    out = s.copy()
+    out[:-1] &= s[1:]
+    return out
+
+
 class PlanReference:
     """The joint and base references of a planned trajectory, at any time [s] since ``t_0``."""
 
@@ -58,6 +68,7 @@ class PlanReference:
         self.q_joints = traj.q[:, layout.joints]
         self._rates = np.diff(self.q_joints, axis=0) / np.diff(self.t)[:, None]
         self._rot = np.array([mrp_to_matrix(q[layout.base_mrp]) for q in traj.q])
+        self._stance = interval_stance(traj.contact_schedule)
 
     @property
     def duration_s(self) -> float:
@@ -89,10 +100,11 @@ class PlanReference:
         return p, r0 @ pin.exp3(s * pin.log3(r0.T @ r1))
 
     def stance(self, t_s: float) -> NDArray[np.bool_]:
-        """Stance flags (n_feet,) of the knot that starts the current interval."""
+        """Stance flags (n_feet,) of the current interval (:func:`interval_stance`: a foot
+        lifting off or landing over the interval is not in stance)."""
         if t_s >= self.t[-1]:
-            return self.traj.contact_schedule[-1].copy()
-        return self.traj.contact_schedule[self._interval(max(t_s, 0.0))[0]].copy()
+            return self._stance[-1].copy()
+        return self._stance[self._interval(max(t_s, 0.0))[0]].copy()
 
 
 class KnotHold:

@@ -11,10 +11,12 @@ the base frame) it solves one dense QP in ``x = [a (nv), tau (n_j), lambda (3 n_
   touched down); per swing foot ``lambda_i = 0``;
 * inequalities (``friction/<foot>``, ``torque``): the planner's inner friction pyramid
   (:func:`roloma.suf.friction.friction_rows` about each ground normal, ``mu`` of the
-  trajectory) and ``|tau| <= tau_max``;
+  trajectory) and ``|tau| <= tau_max``; optionally a cap on a stance foot's normal force (the
+  ramps that unload a foot before lift-off and load it after touch-down) and a minimum (a
+  stance foot is not unloaded to serve the motion tasks better: TSID's minimum normal force);
 * costs (weighted least squares): the planned accelerations plus PD feedback on the base pose,
-  the joints (the swing feet follow through their joints) and the hand point, the planned
-  contact forces and (a small weight) the planned torques.
+  the joints, the hand point and the swing feet's points (their planned positions, velocities
+  and accelerations), the planned contact forces and (a small weight) the planned torques.
 
 Solved with proxsuite's dense solver, warm-started from the previous tick. The foot forces act
 at the bottom of the foot spheres (the MuJoCo contact point, ``contact_offset_m`` below the
@@ -25,7 +27,6 @@ points.
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
 
 import numpy as np
 import pinocchio as pin
@@ -33,119 +34,13 @@ from numpy.typing import NDArray
 
 from ..robot import Robot
 from .errors import SimError
+from .wbc_settings import (  # noqa: F401 - re-exported
+    QP_SOLVERS, QP_TOLERANCE, WbcGains, WbcSettings, WbcWeights, WholeBodyReference,
+)
 
-#: QP solvers :class:`WholeBodyQp` can use.
-QP_SOLVERS = ("proxsuite", "clarabel")
-#: Primal/dual tolerance of the QP (absolute) [in the units of the rows].
-QP_TOLERANCE = 1e-6
-
-
-@dataclass(frozen=True)
-class WbcGains:
-    """Task-space PD gains: desired acceleration ``a_ref + kp e + kd e_dot``.
-
-    Attributes:
-        hand_kp, hand_kd: Hand point [1/s^2], [1/s].
-        base_kp, base_kd: Base position and orientation [1/s^2], [1/s].
-        joint_kp, joint_kd: Joint positions [1/s^2], [1/s].
-        contact_kp, contact_kd: Baumgarte stabilization of the stance feet [1/s^2], [1/s].
-    """
-
-    hand_kp: float = 400.0
-    hand_kd: float = 40.0
-    base_kp: float = 200.0
-    base_kd: float = 28.0
-    joint_kp: float = 200.0
-    joint_kd: float = 28.0
-    contact_kp: float = 100.0
-    contact_kd: float = 20.0
-
-    def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not (np.isfinite(value) and value >= 0):
-                raise SimError(f"WBC gain {name} must be finite and >= 0, got {value}")
-
-
-@dataclass(frozen=True)
-class WbcWeights:
-    """Cost weights (each term is ``w |residual|^2``).
-
-    Attributes:
-        hand: Hand point acceleration [1/(m/s^2)^2].
-        base: Base acceleration (linear and angular).
-        joints: Joint accelerations.
-        forces: Planned contact forces [1/N^2] (small: the forces give way to the motion).
-        torques: Planned torques [1/(N m)^2].
-        regularization: Added to every diagonal entry (strict convexity).
-    """
-
-    hand: float = 10.0
-    base: float = 1.0
-    joints: float = 0.1
-    forces: float = 1e-4
-    torques: float = 1e-6
-    regularization: float = 1e-9
-
-    def __post_init__(self) -> None:
-        for name, value in self.__dict__.items():
-            if not (np.isfinite(value) and value >= 0):
-                raise SimError(f"WBC weight {name} must be finite and >= 0, got {value}")
-
-
-@dataclass(frozen=True)
-class WbcSettings:
-    """The WBC's gains, weights, solver and contact model.
-
-    Attributes:
-        gains: Task PD gains.
-        weights: Cost weights.
-        solver: ``"proxsuite"`` (warm-started dense) or ``"clarabel"`` (interior point, for
-            comparison).
-        contact_offset_m: Distance of the contact point below the foot frame point, along the
-            ground normal [m] (the foot sphere's radius in MuJoCo).
-        friction_coefficient: Friction coefficient of the pyramids (default: the plan's).
-        warm_start: proxsuite starts from the previous tick's solution (else every tick is a
-            new problem: the benchmark's cold start).
-    """
-
-    gains: WbcGains = field(default_factory=WbcGains)
-    weights: WbcWeights = field(default_factory=WbcWeights)
-    solver: str = "proxsuite"
-    contact_offset_m: float = 0.02
-    friction_coefficient: float | None = None
-    warm_start: bool = True
-
-    def __post_init__(self) -> None:
-        if self.solver not in QP_SOLVERS:
-            raise SimError(f"solver must be one of {QP_SOLVERS}, got {self.solver!r}")
-        if not (np.isfinite(self.contact_offset_m) and self.contact_offset_m >= 0):
-            raise SimError(f"contact_offset_m must be >= 0, got {self.contact_offset_m}")
-
-
-@dataclass
-class WholeBodyReference:
-    """The plan at one instant, and the hand force to compensate.
-
-    Attributes:
-        q: roloma configuration (MRP base), (nq,).
-        v: Velocity (Pinocchio convention), (nv,).
-        a: Acceleration, (nv,).
-        tau: Joint torques [N m], (n_j,).
-        forces: World-frame foot forces [N], (n_feet, 3).
-        stance: Stance flags, (n_feet,).
-        hand_force_N: Estimated external force at the hand (world) [N], (3,).
-        force_gain: Optional (3 n_feet, 3) gain ``K_lambda`` [N/N]: the force reference becomes
-            ``forces + K_lambda hand_force_N`` (the SUF decision rule's redistribution).
-    """
-
-    q: NDArray[np.float64]
-    v: NDArray[np.float64]
-    a: NDArray[np.float64]
-    tau: NDArray[np.float64]
-    forces: NDArray[np.float64]
-    stance: NDArray[np.bool_]
-    hand_force_N: NDArray[np.float64] = field(default_factory=lambda: np.zeros(3))
-    force_gain: NDArray[np.float64] | None = None
+#: Row of a foot's unilateral constraint ``-n^T lambda <= 0`` among its five pyramid rows
+#: (:func:`roloma.suf.friction.friction_rows`); its lower bound is ``-cap`` under a force cap.
+UNILATERAL_ROW = 4
 
 
 def skew(x: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -200,6 +95,9 @@ class WholeBodyQp:
                            + w.regularization)
         self._kp = np.concatenate([np.full(6, gk.base_kp), np.full(nj, gk.joint_kp)])
         self._kd = np.concatenate([np.full(6, gk.base_kd), np.full(nj, gk.joint_kd)])
+        model = robot.model  # each foot's leg: the joints that support it, the root excluded
+        self._leg_dofs = [np.array([model.joints[j].idx_v for j in model.supports[model.frames[f].parentJoint]
+                                    if j > 1], dtype=int) for f in self.foot_ids]
         self._ref_key: tuple | None = None
         self._ref_kin: tuple = ()
         self._qp = None
@@ -257,6 +155,24 @@ class WholeBodyQp:
         # costs: the constant diagonal, then the task terms
         h, g = self._h0.copy(), np.zeros(self.n)
         g[:nv] = -self._diag_a * self._joint_space_targets(q, v, ref, data.oMi[1].rotation)
+        for i in np.flatnonzero(~np.asarray(ref.stance, dtype=bool)):  # swing feet on their paths
+            fid, dofs = self.foot_ids[i], self._leg_dofs[i]
+            h[dofs, dofs] -= w.joints  # the foot task replaces the leg's joint task
+            g[dofs] = 0.0
+            j_foot = pin.getFrameJacobian(model, data, fid, local)[:3]
+            swing = None if ref.swing_targets is None else ref.swing_targets[i]
+            p_f, v_f, a_f = self.planned_feet(ref)[i] if swing is None or np.isnan(swing).any() else swing
+            drift_f = pin.getFrameClassicalAcceleration(model, dd, fid, local).linear
+            acc_f = (a_f + gk.foot_kp * (p_f - data.oMf[fid].translation) + gk.foot_kd * (v_f - j_foot @ v))
+            h[:nv, :nv] += w.feet * (j_foot.T @ j_foot)
+            g[:nv] -= w.feet * (j_foot.T @ (acc_f - drift_f))
+        if w.com > 0:  # the plan's centre of mass, whatever the swing legs do
+            j_com = pin.jacobianCenterOfMass(model, data, q_pin)
+            pin.centerOfMass(model, dd, q_pin, v, self._zero_nv)
+            c_ref, vc_ref, ac_ref = self._reference_kinematics(ref)[5]
+            acc_c = ac_ref + gk.base_kp * (c_ref - dd.com[0]) + gk.base_kd * (vc_ref - dd.vcom[0])
+            h[:nv, :nv] += w.com * (j_com.T @ j_com)
+            g[:nv] -= w.com * (j_com.T @ (acc_c - dd.acom[0]))
         p_ref, v_ref, a_ref = self._hand_target(ref)
         drift_h = pin.getFrameClassicalAcceleration(model, dd, self.hand_id, local).linear
         acc_h = (a_ref + gk.hand_kp * (p_ref - data.oMf[self.hand_id].translation)
@@ -265,10 +181,20 @@ class WholeBodyQp:
         g[:nv] -= w.hand * (j_hand.T @ (acc_h - drift_h))
         forces = np.asarray(ref.forces, dtype=float).ravel()
         if ref.force_gain is not None:
-            forces = forces + ref.force_gain @ np.asarray(ref.hand_force_N, dtype=float)
+            push = np.asarray(ref.hand_force_N, dtype=float) - np.asarray(ref.planned_hand_force_N, dtype=float)
+            forces = forces + ref.force_gain @ push
         g[nv + nj:] = -w.forces * np.where(np.repeat(np.asarray(ref.stance, dtype=bool), 3), forces, 0.0)
         g[nv:nv + nj] = -w.torques * np.asarray(ref.tau, dtype=float)
-        return h, g, a_mat, b, self.C, self.l, self.u
+        lower, upper = self.l, self.u
+        rows = 5 * np.arange(self.nf) + UNILATERAL_ROW
+        cap = np.full(self.nf, np.inf) if ref.normal_force_cap_N is None else np.asarray(ref.normal_force_cap_N, float)
+        if ref.normal_force_cap_N is not None:  # -n^T lambda >= -cap
+            lower = self.l.copy()
+            lower[rows] = np.where(np.isfinite(cap), -cap, self.l[rows])
+        if ref.min_normal_force_N > 0:  # -n^T lambda <= -min(f_min, cap) on the stance feet
+            upper = self.u.copy()
+            upper[rows] = np.where(np.asarray(ref.stance, dtype=bool), -np.minimum(ref.min_normal_force_N, cap), 0.0)
+        return h, g, a_mat, b, self.C, lower, upper
 
     def _joint_space_targets(self, q: NDArray[np.float64], v: NDArray[np.float64],
                              ref: WholeBodyReference, rot: NDArray[np.float64]) -> NDArray[np.float64]:
@@ -281,13 +207,19 @@ class WholeBodyQp:
         e[6:] = ref.q[lay.joints] - q[lay.joints]
         return np.asarray(ref.a, dtype=float) + self._kp * e + self._kd * (np.asarray(ref.v, dtype=float) - v)
 
+    def planned_feet(self, ref: WholeBodyReference) -> list[tuple[NDArray[np.float64], ...]]:
+        """Per foot, its point's planned (position [m], velocity [m/s], acceleration [m/s^2])
+        (world) at the reference."""
+        return self._reference_kinematics(ref)[4]
+
     def _hand_target(self, ref: WholeBodyReference) -> tuple[NDArray[np.float64], ...]:
         """Planned hand point position, velocity, acceleration (world) at the reference."""
         return self._reference_kinematics(ref)[:3]
 
     def _reference_kinematics(self, ref: WholeBodyReference) -> tuple[NDArray[np.float64], ...]:
-        """Hand position, velocity, acceleration and the base rotation of ``ref``, cached while
-        ``ref`` keeps the same arrays (a knot hold)."""
+        """Hand position, velocity, acceleration, the base rotation and each foot point's
+        (position, velocity, acceleration) of ``ref``, cached while ``ref`` keeps the same
+        arrays (a knot hold)."""
         key = (ref.q, ref.v, ref.a)
         if self._ref_key is not None and all(x is y for x, y in zip(key, self._ref_key)):
             return self._ref_kin
@@ -298,9 +230,21 @@ class WholeBodyQp:
         self._ref_kin = (data.oMf[self.hand_id].translation.copy(),
                          pin.getFrameVelocity(model, data, self.hand_id, frame).linear,
                          pin.getFrameClassicalAcceleration(model, data, self.hand_id, frame).linear,
-                         data.oMi[1].rotation.copy())
+                         data.oMi[1].rotation.copy(),
+                         [(data.oMf[fid].translation.copy(), pin.getFrameVelocity(model, data, fid, frame).linear,
+                           pin.getFrameClassicalAcceleration(model, data, fid, frame).linear)
+                          for fid in self.foot_ids],
+                         self._reference_com(ref))
         self._ref_key = key  # holds the arrays, so identity cannot be reused by others
         return self._ref_kin
+
+    def _reference_com(self, ref: WholeBodyReference) -> tuple[NDArray[np.float64], ...]:
+        """The plan's centre of mass position [m], velocity, acceleration (world) at ``ref``."""
+        if self.settings.weights.com <= 0:
+            return ()
+        data = self.model.createData()
+        pin.centerOfMass(self.model, data, self.robot.layout.q_to_pinocchio(ref.q), ref.v, ref.a)
+        return data.com[0].copy(), data.vcom[0].copy(), data.acom[0].copy()
 
     @property
     def ref_data(self) -> pin.Data:

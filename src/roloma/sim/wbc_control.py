@@ -17,26 +17,33 @@ tick late: the decision-rule test's ideal wrist sensor) and
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..mrp import matrix_to_mrp, mrp_to_matrix
-from ..layout import ConfigLayout
-from ..robot import Robot
 from ..trajectory import Trajectory
-from .decision_rule import knot_decision_rule
 from .errors import SimError, import_mujoco
 from .model import SimModel
 from .observer import ObserverSettings
 from .realism import Realism
+from .swing import SWING_HEIGHT_M, SWING_KINDS, SwingPaths
 from .wbc import WbcSettings, WholeBodyQp, WholeBodyReference
+from .wbc_reference import (  # noqa: F401 - re-exported
+    FORCE_RAMP_S, WbcKnotHold, WbcPlanReference, decision_rule_force_gains, ramp_cap, robot_weight_N,
+)
 
 #: Default WBC rate [Hz] (a torque update every two 0.5 ms physics steps).
 WBC_RATE_HZ = 1000.0
+#: Default weight of the CoM task in the playback of a stepping plan [1/(m/s^2)^2].
+STEPPING_COM_WEIGHT = 10.0
+#: Default smallest normal force of a stance foot in a playback [N].
+MIN_NORMAL_FORCE_N = 20.0
+#: A landing foot within this distance above its planned position is a contact [m] (0: when it
+#: touches: a foot taken as a contact before it bears load makes the QP lean on it).
+TOUCHDOWN_TOLERANCE_M = 0.0
 
 
 class Estimator(Protocol):
@@ -50,6 +57,9 @@ class Estimator(Protocol):
 
 class NoEstimate:
     """No force estimate (the WBC then meets a push by feedback only)."""
+
+    #: False: the controller adds the plan's hand force (a rope's pull) to the estimate.
+    measures_total = False
 
     def reset(self, q: NDArray[np.float64], v: NDArray[np.float64]) -> None:  # noqa: ARG002
         return None
@@ -88,17 +98,29 @@ class WbcController:
         realism: Noise and delays of the readings and torques (its sensing part; the model
             mismatch is applied to ``sim`` by the caller).
 
+        force_ramp_s: Loading ramp of a foot's normal force after its touch-down [s].
+        touchdown_tolerance_m: A foot scheduled to land becomes a contact when MuJoCo reports
+            its contact with the ground or its point is within this distance above its planned
+            position along the normal [m] (until then it keeps tracking its path).
+
     The stance feet's Baumgarte anchors are their positions when the run starts (simulation
-    time 0, i.e. after :meth:`SimModel.set_state`) and when a foot enters stance.
+    time 0, i.e. after :meth:`SimModel.set_state`) and when a foot becomes a contact. The
+    contact set (:attr:`contact_set`) is the reference's stance flags, except that a landing
+    foot joins it only when it touches (above); its normal force is then capped by the robot's
+    weight times a ramp from 0 to 1 over ``force_ramp_s`` (the impact is not met by a force step).
     """
 
     def __init__(self, sim: SimModel, normals: NDArray[np.float64], mu: float,
                  settings: WbcSettings | None = None, rate_hz: float = WBC_RATE_HZ,
-                 estimator: Estimator | None = None, realism: Realism | None = None) -> None:
+                 estimator: Estimator | None = None, realism: Realism | None = None,
+                 force_ramp_s: float = FORCE_RAMP_S, touchdown_tolerance_m: float = TOUCHDOWN_TOLERANCE_M) -> None:
         steps = 1.0 / (rate_hz * sim.timestep_s)
         if rate_hz <= 0 or abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
             raise SimError(f"the WBC period 1/{rate_hz} s is not a whole number of physics steps of "
                            f"{sim.timestep_s} s")
+        if force_ramp_s < 0 or touchdown_tolerance_m < 0:
+            raise SimError(f"force_ramp_s and touchdown_tolerance_m must be >= 0, got {force_ramp_s}, "
+                           f"{touchdown_tolerance_m}")
         self.sim, self.rate_hz, self.steps_per_tick = sim, float(rate_hz), int(round(steps))
         settings = settings or WbcSettings()
         mu = settings.friction_coefficient or mu
@@ -106,7 +128,12 @@ class WbcController:
         self.estimator: Estimator = estimator or NoEstimate()
         self.channel = realism.channel(self.rate_hz) if realism is not None else None
         self.tau_max = np.asarray(sim.robot.tau_max, dtype=float)
-        self.anchors = np.zeros((len(sim.robot.feet), 3))
+        nf = len(sim.robot.feet)
+        self.anchors = np.zeros((nf, 3))
+        self.force_ramp_s, self.touchdown_tolerance_m = float(force_ramp_s), float(touchdown_tolerance_m)
+        self.weight_N = robot_weight_N(sim.robot)
+        self.normals = np.asarray(normals, dtype=float).reshape(nf, 3)
+        self.touchdown_s = np.full(nf, -np.inf)
         self._stance: NDArray[np.bool_] | None = None
         self.last_estimate = np.zeros(3)
         self.solve_times_s: list[float] = []
@@ -118,6 +145,11 @@ class WbcController:
         m.actuator_biasprm[act] = 0.0
         m.actuator_gainprm[act] = 0.0
         m.actuator_gainprm[act, 0] = 1.0
+
+    @property
+    def contact_set(self) -> NDArray[np.bool_] | None:
+        """(n_feet,) the feet the controller holds as contacts (None before the first tick)."""
+        return None if self._stance is None else self._stance.copy()
 
     @property
     def period_s(self) -> float:
@@ -132,27 +164,47 @@ class WbcController:
         if self.channel is not None:
             self.channel.reset()
 
+    def _update_contacts(self, ref: WholeBodyReference) -> tuple[NDArray[np.bool_], NDArray[np.float64] | None]:
+        """The tick's contact set and normal-force caps (see the class docstring)."""
+        sim = self.sim
+        t_s = float(sim.data.time)
+        scheduled = np.asarray(ref.stance, dtype=bool)
+        if t_s == 0.0 or self._stance is None:
+            self.reset()
+            self.anchors[:] = sim.foot_positions()
+            self._stance = scheduled.copy()
+            self.touchdown_s[:] = -np.inf
+        landing = scheduled & ~self._stance
+        if landing.any():
+            feet = sim.foot_positions()
+            planned = np.array([p for p, _, _ in self.qp.planned_feet(ref)])
+            gap = np.einsum("ij,ij->i", feet - planned, self.normals)
+            new = landing & (sim.feet_in_contact() | (gap <= self.touchdown_tolerance_m))
+            self.anchors[new] = feet[new]
+            self.touchdown_s[new] = t_s
+        else:
+            new = landing
+        self._stance = (self._stance & scheduled) | new
+        loading = ramp_cap(self.weight_N, t_s - self.touchdown_s, self.force_ramp_s)
+        caps = loading if ref.normal_force_cap_N is None else np.minimum(loading, ref.normal_force_cap_N)
+        return self._stance.copy(), None if np.all(np.isinf(caps)) else caps
+
     def apply(self, ref: WholeBodyReference) -> None:
         """Solve the tick's QP at the measured state and write the torques (held over the tick)."""
         sim = self.sim
         t0 = time.perf_counter()
-        if sim.data.time == 0.0 or self._stance is None:
-            self.reset()
-            self.anchors[:] = sim.foot_positions()
-            self._stance = np.asarray(ref.stance, dtype=bool).copy()
-        stance = np.asarray(ref.stance, dtype=bool)
-        new = stance & ~self._stance
-        if new.any():
-            self.anchors[new] = sim.foot_positions()[new]
-        self._stance = stance.copy()
+        stance, caps = self._update_contacts(ref)
         q, v = sim.state()
         tau_prev = sim.data.actuator_force[sim.actuators].copy()
         if self.channel is not None:
             q, v, tau_prev = self.channel.measure(q, v, tau_prev, sim.robot.layout.joints)
-        f_hat = self.estimator.estimate(q, v, tau_prev, stance, self.period_s)
-        self.last_estimate = np.asarray(f_hat, dtype=float)
-        ref = WholeBodyReference(ref.q, ref.v, ref.a, ref.tau, ref.forces, stance, self.last_estimate,
-                                 ref.force_gain)
+        f_hat = np.asarray(self.estimator.estimate(q, v, tau_prev, stance, self.period_s), dtype=float)
+        if not getattr(self.estimator, "measures_total", False):
+            f_hat = f_hat + ref.planned_hand_force_N  # the environment's planned force, known
+        self.last_estimate = f_hat
+        ref = WholeBodyReference(ref.q, ref.v, ref.a, ref.tau, ref.forces, stance, f_hat, ref.force_gain,
+                                 normal_force_cap_N=caps, planned_hand_force_N=ref.planned_hand_force_N,
+                                 swing_targets=ref.swing_targets, min_normal_force_N=ref.min_normal_force_N)
         x = self.qp.solve(q, v, ref, self.anchors)
         self.solve_times_s.append(self.qp.solve_time_s)
         nv = self.qp.nv
@@ -166,84 +218,12 @@ class WbcController:
         return tau, np.abs(tau) >= self.tau_max * (1.0 - 1e-9)
 
 
-class WbcPlanReference:
-    """Whole-body references of a planned trajectory at any time [s] since ``t_0``.
-
-    Between knots ``k`` and ``k + 1`` (fraction ``s``): positions linear (base orientation
-    along the geodesic), velocity ``v_k + s (v_{k+1} - v_k)``, acceleration
-    ``(v_{k+1} - v_k) / h`` (the plan's, whose inverse dynamics gave ``tau_k`` and
-    ``lambda_k``), torques and forces of knot ``k``. Before ``t_0`` and after the end: the
-    first / last knot at rest.
-    """
-
-    def __init__(self, traj: Trajectory, layout: ConfigLayout) -> None:
-        traj.validate()
-        self.traj, self.layout = traj, layout
-        self.t = np.asarray(traj.t, dtype=float) - float(traj.t[0])
-        self._rot = np.array([mrp_to_matrix(q[layout.base_mrp]) for q in traj.q])
-
-    @property
-    def duration_s(self) -> float:
-        return float(self.t[-1])
-
-    def _at_rest(self, k: int) -> WholeBodyReference:
-        tr = self.traj
-        n = tr.n_knots - 1
-        return WholeBodyReference(tr.q[k].copy(), np.zeros(tr.v.shape[1]), np.zeros(tr.v.shape[1]),
-                                  tr.tau[min(k, n - 1)].copy(), tr.contact_forces[min(k, n - 1)].copy(),
-                                  tr.contact_schedule[k].copy())
-
-    def joints(self, t_s: float) -> WholeBodyReference:
-        """The whole-body reference at ``t_s`` [s] (named as the joint references are)."""
-        tr, lay = self.traj, self.layout
-        if t_s < 0.0:
-            return self._at_rest(0)
-        if t_s >= self.t[-1]:
-            return self._at_rest(tr.n_knots - 1)
-        n = len(self.t) - 1
-        k = int(np.clip(np.searchsorted(self.t, t_s, side="right") - 1, 0, n - 1))
-        h = self.t[k + 1] - self.t[k]
-        s = float(np.clip((t_s - self.t[k]) / h, 0.0, 1.0))
-        q = (1.0 - s) * tr.q[k] + s * tr.q[k + 1]
-        r0, r1 = self._rot[k], self._rot[k + 1]
-        q[lay.base_mrp] = matrix_to_mrp(r0 @ pin.exp3(s * pin.log3(r0.T @ r1)))
-        v = (1.0 - s) * tr.v[k] + s * tr.v[k + 1]
-        a = (tr.v[k + 1] - tr.v[k]) / h
-        return WholeBodyReference(q, v, a, tr.tau[k].copy(), tr.contact_forces[k].copy(),
-                                  tr.contact_schedule[k].copy())
-
-
-def decision_rule_force_gains(robot: Robot, traj: Trajectory, knot: int) -> NDArray[np.float64]:
-    """``K_lambda = Kb_lambda / rho`` (3 n_feet, 3) [N/N] of ``knot``'s SUF SOCP at the hand:
-    the foot-force change that, with ``K_tau f``, holds the motion under a hand force ``f``."""
-    return knot_decision_rule(robot, traj, knot).k_lambda
-
-
-class WbcKnotHold:
-    """Hold knot ``k`` at rest: ``q_k``, zero rates and accelerations, ``tau_k``, ``lambda_k``;
-    with ``force_gain`` (``K_lambda``, see :class:`WholeBodyReference`) the force reference
-    follows the estimated hand force."""
-
-    def __init__(self, traj: Trajectory, layout: ConfigLayout, knot: int,
-                 force_gain: NDArray[np.float64] | None = None) -> None:
-        if not 0 <= knot < traj.n_knots:
-            raise SimError(f"knot must be in 0 .. {traj.n_knots - 1}, got {knot}")
-        self.knot = knot
-        self._ref = WbcPlanReference(traj, layout)._at_rest(knot)
-        self._ref.force_gain = None if force_gain is None else np.asarray(force_gain, dtype=float)
-
-    def joints(self, t_s: float) -> WholeBodyReference:  # noqa: ARG002 - constant
-        return self._ref
-
-    def stance(self, t_s: float) -> NDArray[np.bool_]:  # noqa: ARG002 - constant
-        return self._ref.stance.copy()
-
-
-
 #: Hand force estimators of :class:`WbcOptions`.
 ESTIMATORS = ("observer", "perfect", "none")
 #: Force references of :class:`WbcOptions` in a push test.
 FORCE_REFERENCES = ("decision_rule", "plan")
+#: Swing-foot references of :class:`WbcOptions`.
+SWINGS = SWING_KINDS
 
 
 @dataclass(frozen=True)
@@ -262,6 +242,21 @@ class WbcOptions:
             by the cones beyond ``rho``) or ``"plan"`` (``lambda_k``: the QP changes the forces
             least, within the cones; on the robust wheel plan, whose feet are loaded at the
             pyramid's corners, that slips at 0.82 rho against 1.00 rho).
+        force_ramp_s: Unloading ramp of a foot's normal force before its lift-off and loading
+            ramp after its touch-down [s] (:mod:`.wbc_reference`; 0: steps).
+        touchdown_tolerance_m: See :class:`WbcController`.
+        swing: ``"smooth"`` (default): the swing feet follow smooth paths between the plan's
+            footholds (:mod:`roloma.sim.swing`, apex ``swing_height_m`` [m]); ``"plan"``: a
+            spline through the plan's foot points at its knots.
+        swing_height_m: Apex of the smooth swing paths [m].
+        min_normal_force_N: Smallest normal force of a stance foot in a playback [N] (its cap
+            permitting; push tests have none): the QP may not unload a stance foot to serve the
+            motion tasks (at a lift-off it would unload the diagonal foot and tip the robot).
+        stepping_com_weight: In the playback of a plan with swing phases, the weight of a
+            centre-of-mass task (:class:`~roloma.sim.wbc.WbcWeights`' ``com``, if that is 0):
+            the smooth swing paths move the legs' mass elsewhere than the plan, and the plans'
+            CoM keeps only a few centimetres inside the support triangle, so the base must
+            move to keep the plan's CoM, not the plan's base position.
     """
 
     qp: WbcSettings = field(default_factory=WbcSettings)
@@ -269,28 +264,44 @@ class WbcOptions:
     estimator: str = "observer"
     observer: ObserverSettings = field(default_factory=ObserverSettings)
     forces: str = "decision_rule"
+    force_ramp_s: float = FORCE_RAMP_S
+    touchdown_tolerance_m: float = TOUCHDOWN_TOLERANCE_M
+    swing: str = "smooth"
+    swing_height_m: float = SWING_HEIGHT_M
+    min_normal_force_N: float = MIN_NORMAL_FORCE_N
+    stepping_com_weight: float = STEPPING_COM_WEIGHT
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATORS:
             raise SimError(f"estimator must be one of {ESTIMATORS}, got {self.estimator!r}")
         if self.forces not in FORCE_REFERENCES:
             raise SimError(f"forces must be one of {FORCE_REFERENCES}, got {self.forces!r}")
+        if self.swing not in SWINGS:
+            raise SimError(f"swing must be one of {SWINGS}, got {self.swing!r}")
 
-    def controller(self, sim: SimModel, traj: Trajectory, realism: Realism | None = None) -> WbcController:
+    def controller(self, sim: SimModel, traj: Trajectory, realism: Realism | None = None,
+                   qp: WbcSettings | None = None) -> WbcController:
         """The WBC of ``sim`` with the pyramids of ``traj``, this estimator and the sensing part of
-        ``realism``."""
+        ``realism`` (QP settings ``qp``, default :attr:`qp`)."""
         from .observer import MomentumObserver
 
         kind = self.estimator
         estimator = (PerfectEstimate() if kind == "perfect" else NoEstimate() if kind == "none"
                      else MomentumObserver(sim.robot, traj.contact_normals, self.observer))
-        return WbcController(sim, traj.contact_normals, traj.friction_coefficient, self.qp, self.rate_hz,
-                             estimator=estimator, realism=realism)
+        return WbcController(sim, traj.contact_normals, traj.friction_coefficient, qp or self.qp, self.rate_hz,
+                             estimator=estimator, realism=realism, force_ramp_s=self.force_ramp_s,
+                             touchdown_tolerance_m=self.touchdown_tolerance_m)
 
     def plan_controller(self, sim: SimModel, traj: Trajectory,
                         realism: Realism | None = None) -> tuple[WbcController, WbcPlanReference]:
         """The WBC and the plan's whole-body reference, for a playback."""
-        return self.controller(sim, traj, realism), WbcPlanReference(traj, sim.robot.layout)
+        qp = self.qp
+        if not np.all(traj.contact_schedule) and qp.weights.com == 0:
+            qp = replace(qp, weights=replace(qp.weights, com=self.stepping_com_weight))
+        swing = SwingPaths(sim.robot, traj, self.swing_height_m, self.swing)
+        reference = WbcPlanReference(traj, sim.robot.layout, self.force_ramp_s, caps=True, swing=swing,
+                                     min_normal_force_N=self.min_normal_force_N)
+        return self.controller(sim, traj, realism, qp), reference
 
     def knot_controller(self, sim: SimModel, traj: Trajectory, knot: int,
                         realism: Realism | None = None) -> tuple[WbcController, WbcKnotHold]:
