@@ -20,6 +20,41 @@ PLAIN_PROGRESS_ITERATIONS = 25
 #: ... or after this many seconds since the last line, whichever comes first [s].
 PLAIN_PROGRESS_S = 10.0
 
+#: IPOPT's barrier settings for a problem that starts at a certified point of a related one
+#: (Problem 3, at its Problem 1 plan and that plan's per-knot SUF), with the adaptive mu.
+#: ``mu_max``: IPOPT's adaptive oracle sets mu from the average complementarity, which at the
+#: warm start is O(1-10) (unit bound multipliers against slacks in N and N m: rho ~ 60 N from
+#: 0, torques tens of N m from their limits), and lets it rise to 1000 times that; Problem 3's
+#: objective pulls with only ``1 / rho_scale`` = 0.02 per knot, so at mu >= ~1e-2 the barrier
+#: dominates and the iterates run to the analytic centre of the cones (gain steps of
+#: 500-1,700 N in the first iterations), far from the warm start, into restoration and
+#: multipliers of 1e10 (the 10 Hz wheel and hind_foot_lift with smoothness 0.01 ran out of
+#: iterations that way, and which cells did was chaotic in the input). Capped at 1e-2, half
+#: the objective's pull, mu stays on the objective's scale (docs/perf-notes.md, session
+#: 2026-12-16 b). ``mu_init``: the start of the monotone mode the adaptive strategy may fall
+#: back to (IPOPT's 0.1 would reopen the same gap).
+WARM_START_IPOPT: dict[str, float] = {"mu_max": 1e-2, "mu_init": 1e-4}
+
+
+def warm_started(problem: Problem) -> bool:
+    """True for a problem built at a certified point of a related one: Problem 3 (a SUF
+    frame), built at a Problem 1 plan and its per-knot SUF."""
+    return problem.suf_frame is not None
+
+
+def ipopt_options(problem: Problem, options: SolverOptions) -> dict[str, Any]:
+    """IPOPT's option dictionary for ``problem``: :meth:`SolverOptions.ipopt`, plus
+    :data:`WARM_START_IPOPT` for a :func:`warm_started` problem under the adaptive mu (an
+    option the caller set, ``mu_init`` or an ``extra`` entry, wins)."""
+    opts = options.ipopt()
+    if warm_started(problem) and options.mu_strategy == "adaptive":
+        user = dict(options.extra)
+        for key, value in WARM_START_IPOPT.items():
+            if key in user or (key == "mu_init" and options.mu_init is not None):
+                continue
+            opts[key] = value
+    return opts
+
 
 class _Progress(ca.Callback):
     """IPOPT iteration callback: iteration / limit, objective and primal infeasibility (the
@@ -131,7 +166,7 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
         compiles.done()
     nlp = {"x": problem.x, "f": asm.f, "g": asm.g}
     opts: dict[str, Any] = {
-        "ipopt": options.ipopt(),
+        "ipopt": ipopt_options(problem, options),
         "print_time": False,
         "grad_f": asm.grad_f,
         "jac_g": asm.jac_g,

@@ -1,0 +1,67 @@
+"""Problem 3 converges from its warm start on a formerly failing cell of the convergence
+matrix: the 10 Hz wheel with the acceleration cost 0.01 ran out of iterations (500) with
+IPOPT's adaptive mu rising to O(1-10), far above the objective's pull (0.02 per knot); with
+the barrier capped for warm-started problems (:data:`roloma.solve.ipopt.WARM_START_IPOPT`) it
+converges in ~35 iterations. Checked outside the optimizer: the certificate (Pinocchio) and the
+SUF recomputed by the exact per-knot SOCPs."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from roloma.planning import PlanOptions, plan
+from roloma.solve import SolverOptions
+from roloma.solve.ipopt import WARM_START_IPOPT, ipopt_options
+from roloma.suf import analyze_trajectory
+from roloma.task import preset_task
+
+#: The formerly failing cell: rate [Hz] and acceleration-cost weight.
+RATE_HZ, SMOOTHNESS = 10.0, 0.01
+#: Iteration limit of the test: the cell took 35 iterations after the fix, 500+ before.
+MAX_ITER = 150
+
+
+@pytest.fixture(scope="module")
+def plans(robot, sym):  # noqa: ANN001, ANN201
+    task = preset_task("wheel", rate_hz=RATE_HZ)
+    options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=SolverOptions(max_iter=MAX_ITER))
+    baseline = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
+    robust = plan(task, robot, options, sym=sym, baseline=baseline)
+    return baseline, robust
+
+
+def test_warm_start_settings_apply_to_problem3_only(plans) -> None:
+    baseline, robust = plans
+    default = SolverOptions()
+    p3 = ipopt_options(robust.problem, default)
+    for key, value in WARM_START_IPOPT.items():
+        assert p3[key] == value
+    p1 = ipopt_options(baseline.problem, default)
+    assert "mu_max" not in p1 and "mu_init" not in p1
+    # an option the caller sets wins
+    assert ipopt_options(robust.problem, SolverOptions(mu_init=1e-2))["mu_init"] == 1e-2
+    assert ipopt_options(robust.problem, SolverOptions(extra={"mu_max": 1.0}))["mu_max"] == 1.0
+    assert "mu_max" not in ipopt_options(robust.problem, SolverOptions(mu_strategy="monotone"))
+
+
+def test_formerly_failing_cell_converges_and_is_certified(plans, robot) -> None:
+    baseline, robust = plans
+    assert baseline.success, baseline.failure_reason()
+    assert robust.success, robust.failure_reason()
+    assert robust.solution.iterations < MAX_ITER
+    cert = robust.certificate
+    assert cert.passed, cert.format()
+    for group in ("dynamics/base", "dynamics/joints", "contact", "friction", "limits/torque"):
+        assert cert.violations[group] <= 1e-6
+    # the SUF recomputed by the exact SOCPs: the robust plan raises it above the baseline's
+    rho_b = analyze_trajectory(robot, baseline.trajectory).frames[robot.hand].rho
+    rho_p = analyze_trajectory(robot, robust.trajectory).frames[robot.hand].rho
+    assert rho_p.min() > rho_b.min() + 5.0, (rho_b.min(), rho_p.min())
+    assert rho_p.mean() > 1.15 * rho_b.mean(), (rho_b.mean(), rho_p.mean())
+    # and the optimizer's own rho agrees with it (smoothed cones: conservative)
+    rho_opt = robust.trajectory.extras[f"suf/{robot.hand}/rho_optimizer"]
+    assert np.allclose(rho_opt, rho_p, rtol=1e-3, atol=0.05)
+    assert np.all(rho_opt <= rho_p + 1e-6)
