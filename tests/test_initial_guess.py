@@ -22,10 +22,11 @@ def test_each_ik_step_gets_the_target_a_search_finds(robots, monkeypatch: pytest
     calls: list[int] = []
     original = guess._ik_step_rows
 
-    def checked(sc_, data, k, target):  # noqa: ANN001, ANN202
+    def checked(sc_, data, k, target, others=()):  # noqa: ANN001, ANN202
         assert target is next((t for t in sc.hand_targets if t.knot == k), None)
+        assert others == ()  # one hand: no other end effector's targets
         calls.append(k)
-        return original(sc_, data, k, target)
+        return original(sc_, data, k, target, others)
 
     monkeypatch.setattr(guess, "_ik_step_rows", checked)
     q = guess.kinematic_path(sc)
