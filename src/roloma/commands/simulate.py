@@ -18,7 +18,14 @@ refused (exit status 2) unless ``--trust-file``. The exit status is 1 if a playb
 stance foot slipped or lifted beyond its threshold, or the base fell), so scripts can tell.
 ``--json`` prints ``{"trajectories": [<each file's *_sim.json payload, with "playback_passed">],
 "failed_playbacks": [...], "comparison_table": [...] (several files with --push), "files": {...}}``
-on stdout instead of the text (progress on stderr). """
+on stdout instead of the text (progress on stderr).
+
+``--sweep`` runs the whole experiment instead (:func:`roloma.sim.sweep.run_sweep`): for each of
+``--tasks`` it plans (or loads from ``DIR/plans``) the baseline and the robust plan at
+``--rate``, plays each back and pushes its weakest knot under each of ``--controllers`` (and,
+with ``--mismatch``, again with the mismatched model), and writes ``DIR/sweep.json`` and the plot
+``DIR/sweep.png`` (empirical worst-case push vs predicted rho, one point per plan and
+controller). """
 
 from __future__ import annotations
 
@@ -27,15 +34,21 @@ from pathlib import Path
 
 from ._output import Printer, add_json_argument, add_quiet_argument
 
+#: --sweep's default push directions (plus the three pulls) and planning rate [Hz].
+SWEEP_DIRECTIONS = 8
+SWEEP_RATE_HZ = 10.0
+
 NAME = "simulate"
 HELP = "play a trajectory in closed loop in MuJoCo; --push: measure the force the hand can take"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("trajectories", type=Path, nargs="+", metavar="TRAJ.h5", help="trajectory file(s)")
+    parser.add_argument("trajectories", type=Path, nargs="*", metavar="TRAJ.h5",
+                        help="trajectory file(s) (none with --sweep)")
     parser.add_argument("--push", action="store_true", help="also run the push test")
-    parser.add_argument("--directions", type=int, default=26, metavar="N",
-                        help="Fibonacci-sphere push directions (plus 3 horizontal pulls; default 26)")
+    parser.add_argument("--directions", type=int, default=None, metavar="N",
+                        help="Fibonacci-sphere push directions (plus 3 horizontal pulls; default 26, "
+                             f"{SWEEP_DIRECTIONS} with --sweep)")
     parser.add_argument("--knot", type=int, default=None, metavar="K",
                         help="knot to hold for the push test (default: the knot of the smallest SUF)")
     parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR", help="output folder (default out)")
@@ -74,6 +87,20 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="with --push: write the worst direction's push as a 3D animation (HTML)")
     parser.add_argument("--trust-file", action="store_true",
                         help="use the file even if the certificate re-computed on its data fails (warns)")
+    sweep = parser.add_argument_group("the whole experiment (--sweep)")
+    sweep.add_argument("--sweep", action="store_true",
+                       help="plan (or load from DIR/plans) each task's baseline and robust plan, play back and "
+                            "push each under each controller; write DIR/sweep.json and DIR/sweep.png "
+                            "(empirical vs predicted)")
+    sweep.add_argument("--tasks", default="wheel", metavar="T1,T2",
+                       help="with --sweep: preset tasks, comma-separated (default wheel)")
+    sweep.add_argument("--controllers", default="pd,rule,wbc", metavar="C1,C2",
+                       help="with --sweep: pd (joint PD), rule (joint PD + the decision rule's K_tau f), wbc "
+                            "(whole-body QP with the observer); default pd,rule,wbc")
+    sweep.add_argument("--mismatch", action="store_true",
+                       help="with --sweep: also every row with --realism mismatch")
+    sweep.add_argument("--rate", type=float, default=SWEEP_RATE_HZ, metavar="HZ",
+                       help=f"with --sweep: planning rate [Hz] (default {SWEEP_RATE_HZ:g})")
     add_quiet_argument(parser)
     add_json_argument(parser)
 
@@ -84,6 +111,11 @@ def run(args: argparse.Namespace) -> int:
     from ..sim.errors import SimError, import_mujoco
 
     import_mujoco()  # fail early with the name of the extra
+    if args.sweep:
+        return _sweep(args)
+    if not args.trajectories:
+        raise SimError("give trajectory files, or --sweep")
+    args.directions = 26 if args.directions is None else args.directions
     if args.directions < 1:
         raise SimError(f"--directions must be >= 1, got {args.directions}")
     if args.animate and not args.push:
@@ -195,3 +227,27 @@ def _simulate_one(args: argparse.Namespace, path: Path, printer: Printer):  # no
 
     printer.wrote(f"{stem}_sim", write_json(args.out / f"{stem}_sim.json", payload))
     return playback_ok, result, payload
+
+
+def _sweep(args: argparse.Namespace) -> int:
+    """``--sweep``: :func:`roloma.sim.sweep.run_sweep`, its table, JSON and plot."""
+    from ..sim.errors import SimError
+    from ..sim.sweep import SweepSettings, run_sweep, write_sweep
+    from ._writable import output_folder
+
+    if args.trajectories:
+        raise SimError("--sweep plans its own trajectories: give no files (plans are kept in DIR/plans)")
+    output_folder(args.out)
+    printer = Printer(args)
+    settings = SweepSettings(
+        tasks=tuple(t for t in args.tasks.split(",") if t), controllers=tuple(c for c in args.controllers.split(",") if c),
+        realisms=("nominal", "mismatch") if args.mismatch else ("nominal",), rate_hz=args.rate,
+        directions=SWEEP_DIRECTIONS if args.directions is None else args.directions, ramp_N_s=args.ramp,
+        max_force_N=args.max_force, workers=args.workers)
+    result = run_sweep(settings, args.out, progress=printer.progress, say=printer.say)
+    printer.say("\n" + result.table())
+    json_path, png_path = write_sweep(result, args.out)
+    printer.wrote("sweep", json_path)
+    printer.wrote("plot", png_path)
+    printer.emit(result.to_dict() | {"table": result.table().splitlines()})
+    return 0
