@@ -104,6 +104,8 @@ class PlaybackReport:
         saturated_fraction: Fraction of control ticks with at least one joint at its limit.
         saturated_joints: Joints that reached their torque limit.
         thresholds: The criteria used.
+        final_foot_positions_m: (n_feet, 3) world positions of the foot points at the end of
+            the run [m] (after the tail).
     """
 
     t_s: NDArray[np.float64]
@@ -126,6 +128,7 @@ class PlaybackReport:
     saturated_joints: tuple[str, ...]
     thresholds: FailureThresholds
     hand_tolerance_m: float = HAND_TOLERANCE_M
+    final_foot_positions_m: NDArray[np.float64] | None = None
 
     @property
     def hand_off(self) -> bool:
@@ -293,4 +296,5 @@ def play_trajectory(robot: Robot, traj: Trajectory, settings: PlaybackSettings |
         saturated_fraction=sat_ticks[0] / max(ticks[0], 1),
         saturated_joints=tuple(robot.joint_names[i] for i in np.flatnonzero(sat_any)),
         thresholds=settings.thresholds, hand_tolerance_m=settings.hand_tolerance_m,
+        final_foot_positions_m=sim.foot_positions(),
     )
