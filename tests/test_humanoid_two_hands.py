@@ -4,7 +4,8 @@ grippers, weighted sum).
 
 References: both grippers' targets recomputed from the wheel's geometry (rotation about +x with
 a minimum-jerk angle) against Pinocchio's forward kinematics of the plan; the SUF stored in the
-trajectory against the per-knot SOCPs re-solved on it; the robust plan against the baseline.
+trajectory against the per-knot SOCPs re-solved on it; the baseline's SUF against the exact LP
+bracket; the robust plan against the baseline.
 """
 
 from __future__ import annotations
@@ -83,3 +84,17 @@ def test_robust_plan_is_certified_and_raises_the_suf_at_both_grippers(
         np.testing.assert_allclose(traj.extras[f"suf/{frame}/rho_optimizer"], stored, rtol=1e-3, atol=0.05)
         assert np.all(traj.extras[f"suf/{frame}/rho_optimizer"] <= stored + 1e-6)  # smoothed cones: conservative
         assert stored.mean() > 1.2 * before.frames[frame].rho.mean(), frame
+
+
+def test_the_baseline_suf_is_solved_at_every_knot_and_bounded_by_the_exact_lps(
+        talos: Robot, plans: tuple[PlanResult, PlanResult]) -> None:
+    """The per-knot SOCPs of the 8-corner, 28-joint TALOS solve at every knot (a knot Clarabel's
+    fast settings miss is retried equilibrated), and each rho is a lower bound of the exact
+    worst-case force bracketed by the directional LPs (HiGHS)."""
+    baseline, _ = plans
+    analysis = analyze_trajectory(talos, baseline.trajectory, frames=[LEFT, RIGHT], exact=True)
+    for frame in (LEFT, RIGHT):
+        fs = analysis.frames[frame]
+        assert len(fs.failed) == 0, fs.status
+        assert np.all(fs.rho <= fs.exact + 1e-6), (frame, fs.rho, fs.exact)
+        assert np.all(fs.rho > 20.0), (frame, fs.rho)  # [N]; 26-32 N measured at 25 Hz
