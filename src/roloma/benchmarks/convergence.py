@@ -68,7 +68,9 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
     task = replace(preset_task(cell.task, rate_hz=cell.rate_hz, **dict(cell.params)), robot=cell.robot)
     options = PlanOptions(problem=3, smoothness=cell.smoothness, solver=solver)
     t0 = time.perf_counter()
-    base = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
+    # Problem 1 with IPOPT whatever Problem 3's solver, so every column starts from the same plan
+    base_options = replace(options.baseline(), solver=replace(solver, solver="ipopt"))
+    base = plan(replace(task, objective="baseline"), robot, base_options, sym=sym)
     result = plan(task, robot, options, sym=sym, baseline=base)
     s = result.solution
     return {
@@ -84,25 +86,27 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
 
 def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
-                    max_iter: int = 500, max_wall_time_s: float = 600.0) -> dict[str, Any]:
-    """Run the matrix; returns a JSON-serializable dict (see :func:`format_convergence`)."""
+                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "ipopt") -> dict[str, Any]:
+    """Run the matrix with ``solver_name`` for Problem 3 (Problem 1 always with IPOPT);
+    returns a JSON-serializable dict (see :func:`format_convergence`)."""
     from tqdm import tqdm
 
     from ..solve import SolverOptions
 
-    solver = SolverOptions(max_iter=max_iter, max_wall_time_s=max_wall_time_s)
+    solver = SolverOptions(solver=solver_name, max_iter=max_iter, max_wall_time_s=max_wall_time_s)
     todo = cells(tasks, rates, smoothness, extra)
     robots: dict[str, Any] = {}
     rows = []
     for cell in tqdm(todo, desc="bench: convergence matrix", unit="cell"):
         rows.append(run_cell(cell, solver, robots))
-    return {"solver": {"max_iter": max_iter, "max_wall_time_s": max_wall_time_s}, "cells": rows,
+    return {"solver": {"name": solver_name, "max_iter": max_iter, "max_wall_time_s": max_wall_time_s}, "cells": rows,
             "certified": sum(r["success"] for r in rows), "total": len(rows)}
 
 
 def format_convergence(res: dict[str, Any]) -> str:
     """One line per cell and the count."""
-    lines = [f"Problem 3 convergence matrix (per NLP: at most {res['solver']['max_iter']} iterations, "
+    lines = [f"Problem 3 convergence matrix, solver {res['solver'].get('name', 'ipopt')} "
+             f"(per NLP: at most {res['solver']['max_iter']} iterations, "
              f"{res['solver']['max_wall_time_s']:g} s); ok = converged and certified",
              f"  {'cell':<58} {'ok':>4} {'P3 it':>6} {'P3 [s]':>8} {'P1 it':>6} {'P1 [s]':>7}  status"]
     for r in res["cells"]:

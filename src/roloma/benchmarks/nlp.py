@@ -73,10 +73,33 @@ def _cold_start(task, robot, options, sym) -> dict[str, Any]:  # noqa: ANN001
             "p3_success": bool(r3 is not None and r3.success)}
 
 
+def _candidate(task, robot, solver: str, max_iter: int, sym, baseline) -> dict[str, Any]:  # noqa: ANN001
+    """Problems 1 and 3 with the candidate ``solver``; Problem 3 from the default solver's
+    ``baseline`` (the same start as the default's Problem 3), so the two are compared on the
+    same NLP."""
+    from ..planning import PlanOptions, plan
+    from ..solve import SolverOptions
+
+    opts = PlanOptions(solver=SolverOptions(solver=solver, max_iter=max_iter))
+    r1 = plan(task, robot, replace(opts, problem=1), sym=sym)
+    rec = {"p1_ok": bool(r1.success), "p1_s": r1.solution.solve_time_s, "p1_it": r1.solution.iterations,
+           "p1_obj": r1.solution.objective}
+    if baseline is not None and baseline.success:
+        r3 = plan(task, robot, replace(opts, problem=3), sym=sym, baseline=baseline)
+        suf = r3.as_summary()["suf"] or {}
+        rec.update({"p3_ok": bool(r3.success), "p3_s": r3.solution.solve_time_s, "p3_it": r3.solution.iterations,
+                    "p3_obj": r3.solution.objective, "p3_status": r3.solution.solver_status,
+                    "p3_suf_min": suf.get("min_N"), "p3_suf_mean": suf.get("mean_N")})
+    return rec
+
+
 def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed: int = 0,
             paper: bool = True, paper_p3: bool = False, scaling_rates: tuple[float, ...] = (25.0, 50.0, 100.0, 200.0),
-            max_iter: int = 500) -> dict[str, Any]:
-    """Run the benchmark; returns a JSON-serializable dict (see :func:`format_nlp`)."""
+            max_iter: int = 500, candidate: str | None = "riccati") -> dict[str, Any]:
+    """Run the benchmark; returns a JSON-serializable dict (see :func:`format_nlp`).
+
+    ``candidate``: another solver (:data:`roloma.solve.SOLVERS`) run on the same instances,
+    Problem 3 from the default solver's baseline (None: skip)."""
     from tqdm import tqdm
 
     from ..solve import SolverOptions
@@ -101,6 +124,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
         fails: dict[str, int] = {k: 0 for k in rec}
         sizes: dict[str, Any] = {}
         iters: dict[str, list[int]] = {"p1": [], "p3": [], "p1_paper": [], "p3_paper": []}
+        cand: list[dict[str, Any]] = []
         for inst in out["instances"]:
             task = _wheel(rate, inst)
             r1 = plan(task, robot, replace(ours, problem=1), sym=sym)
@@ -115,6 +139,11 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                 out["p2_threads"] = analysis.threads
                 fails["p2"] += int(np.sum(~np.isfinite(analysis.frames[robot.hand].rho)) > 0)
                 r3 = plan(task, robot, replace(ours, problem=3), sym=sym, baseline=r1)
+                suf3 = r3.as_summary()["suf"] or {}
+                ref = {"p1_s": r1.solution.solve_time_s, "p1_it": r1.solution.iterations,
+                       "p1_obj": r1.solution.objective, "p3_ok": bool(r3.success), "p3_s": r3.solution.solve_time_s,
+                       "p3_it": r3.solution.iterations, "p3_obj": r3.solution.objective,
+                       "p3_suf_min": suf3.get("min_N"), "p3_suf_mean": suf3.get("mean_N")}
                 sizes["p3"] = r3.solution.sizes.as_dict() if r3.solution.sizes else {}
                 (rec["p3"] if r3.success else []).append(r3.solution.solve_time_s)
                 fails["p3"] += 0 if r3.success else 1
@@ -135,6 +164,8 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                         (rec["p3_paper"] if r3p.success else []).append(r3p.solution.solve_time_s)
                         fails["p3_paper"] += 0 if r3p.success else 1
                         iters["p3_paper"].append(r3p.solution.iterations)
+                if candidate:
+                    cand.append({"ours": ref, "candidate": _candidate(task, robot, candidate, max_iter, sym, r1)})
             else:
                 fails["p2"] += 1
                 fails["p3"] += 1
@@ -145,7 +176,8 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                 iters["p1_paper"].append(r1p.solution.iterations)
             bar.update(1)
         out["rates"][f"{rate:g}"] = {"times": {k: _stats(v) for k, v in rec.items()}, "failures": fails,
-                                    "iterations": iters, "sizes": sizes}
+                                    "iterations": iters, "sizes": sizes, "candidate": cand}
+    out["candidate"] = candidate
     bar.close()
     for rate in tqdm(scaling_rates, desc="bench: scaling", unit="rate"):
         task = _wheel(rate, out["instances"][0])
@@ -198,6 +230,8 @@ def format_nlp(res: dict[str, Any]) -> str:
             if its.get(key)))
     if res.get("p2_threads"):
         lines.append(f"  Problem 2: per-knot SOCPs (Clarabel) on {res['p2_threads']} thread(s)")
+    if res.get("candidate"):
+        lines += _format_candidate(res)
     r100 = res["rates"].get("100")
     if r100:
         lines.append("sizes at 100 Hz (ours | paper's Table II):")
@@ -219,3 +253,29 @@ def format_nlp(res: dict[str, Any]) -> str:
             f"P1 {cold['p1_s']:.1f} s ({cold['p1_compiles']} compiler runs; solve {cold['p1_solve_s']:.1f} s), "
             f"P3 {cold['p3_s']:.1f} s ({cold['p3_compiles']} compiler runs; solve {cold['p3_solve_s']:.1f} s)")
     return "\n".join(lines)
+
+
+def _format_candidate(res: dict[str, Any]) -> list[str]:
+    """Per instance: the candidate solver beside the default one (same machine, same run)."""
+    name = res["candidate"]
+    lines = [f"candidate solver '{name}' beside the default (IPOPT) on the same instances; Problem 3 of both "
+             f"from IPOPT's Problem 1; time ratio = IPOPT / {name}; SUF [N] min / mean"]
+    for rate, rec in res["rates"].items():
+        for i, pair in enumerate(rec.get("candidate", [])):
+            o, c = pair["ours"], pair["candidate"]
+            lines.append(
+                f"  {rate:>4} Hz #{i} P1: IPOPT {o['p1_it']} it {o['p1_s']:.2f} s obj {o['p1_obj']:.6g} | {name} "
+                f"{'ok' if c['p1_ok'] else 'FAILED'} {c['p1_it']} it {c['p1_s']:.2f} s obj {c['p1_obj']:.6g} "
+                f"| ratio {o['p1_s'] / c['p1_s'] if c['p1_s'] else float('nan'):.2f}x")
+            if "p3_s" in c:
+                lines.append(
+                    f"  {'':>4}       P3: IPOPT {'ok' if o['p3_ok'] else 'FAILED'} {o['p3_it']} it {o['p3_s']:.1f} s "
+                    f"obj {o['p3_obj']:.6g} SUF {_f(o['p3_suf_min'])} / {_f(o['p3_suf_mean'])} | {name} "
+                    f"{'ok' if c['p3_ok'] else 'FAILED (' + str(c['p3_status']) + ')'} {c['p3_it']} it "
+                    f"{c['p3_s']:.1f} s obj {c['p3_obj']:.6g} SUF {_f(c['p3_suf_min'])} / {_f(c['p3_suf_mean'])} "
+                    f"| ratio {o['p3_s'] / c['p3_s'] if c['p3_s'] else float('nan'):.2f}x")
+    return lines
+
+
+def _f(v: float | None) -> str:
+    return "-" if v is None else f"{v:.1f}"

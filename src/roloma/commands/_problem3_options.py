@@ -19,9 +19,9 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="solver wall-time limit per NLP [s] (default 600)")
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
-    parser.add_argument("--solver", choices=("ipopt", "fatrop"), default="ipopt",
-                        help="NLP solver: IPOPT (default; faster here) or fatrop on the stage-wise form "
-                             "(no wall-time limit; see docs/perf-notes.md)")
+    parser.add_argument("--solver", choices=("ipopt", "fatrop", "riccati"), default="ipopt",
+                        help="NLP solver: IPOPT (default), fatrop, or roloma's own Riccati interior point "
+                             "(the last two on the stage-wise form; see docs/perf-notes.md)")
     parser.add_argument("--max-knots", type=int, default=None, metavar="N",
                         help="refuse tasks with more knots than this before building (default 2000; "
                              "the refusal gives the estimated variables and memory)")

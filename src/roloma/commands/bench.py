@@ -61,11 +61,13 @@ def _format_blocks(result: dict[str, Any]) -> str:
 def _run_nlp(args: argparse.Namespace) -> dict[str, Any]:
     from ..benchmarks.nlp import run_nlp
 
+    candidate = None if args.candidate == "none" else args.candidate
     if args.quick:
         return run_nlp(rates=(25.0,), n_instances=1, paper=not args.no_paper, paper_p3=args.paper_p3,
-                       scaling_rates=(10.0, 25.0))
+                       scaling_rates=(10.0, 25.0), candidate=candidate)
     return run_nlp(rates=tuple(args.rates), n_instances=args.instances, seed=args.seed,
-                   paper=not args.no_paper, paper_p3=args.paper_p3, scaling_rates=tuple(args.scaling_rates))
+                   paper=not args.no_paper, paper_p3=args.paper_p3, scaling_rates=tuple(args.scaling_rates),
+                   candidate=candidate)
 
 
 def _format_nlp(result: dict[str, Any]) -> str:
@@ -82,6 +84,7 @@ def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
         rates=tuple(args.matrix_rates) if args.matrix_rates else RATES_HZ,
         smoothness=tuple(args.smoothness) if args.smoothness else SMOOTHNESS,
         extra=not args.no_extra, max_iter=args.max_iter, max_wall_time_s=args.max_time,
+        solver_name=args.solver,
     )
 
 
@@ -152,6 +155,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     nlp.add_argument("--no-paper", action="store_true", help="skip the paper-faithful configuration")
     nlp.add_argument("--paper-p3", action="store_true", help="also Problem 3 with L-BFGS (slow)")
     nlp.add_argument("--quick", action="store_true", help="one instance at 25 Hz (a smoke run)")
+    nlp.add_argument("--candidate", default="riccati", choices=("riccati", "fatrop", "none"),
+                     help="another solver run on the same instances beside IPOPT (default: riccati, roloma's "
+                          "own Riccati interior point; none: skip)")
     conv = parser.add_argument_group("convergence")
     conv.add_argument("--tasks", nargs="+", default=None, metavar="PRESET", help="a subset of the matrix's tasks")
     conv.add_argument("--matrix-rates", type=float, nargs="+", default=None, metavar="HZ",
@@ -160,6 +166,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="acceleration-cost weights of the matrix (default 0 0.01)")
     conv.add_argument("--no-extra", action="store_true", help="leave out the B1 + Z1 wheel cell")
     conv.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP")
+    conv.add_argument("--solver", default="ipopt", choices=("ipopt", "fatrop", "riccati"),
+                      help="Problem 3's solver (Problem 1, the common start, always with IPOPT)")
     conv.add_argument("--max-time", type=float, default=600.0, metavar="S", help="solver wall-time limit per NLP [s]")
     blocks = parser.add_argument_group("blocks")
     blocks.add_argument("--batch", type=int, default=100, help="evaluations per Function.map call")

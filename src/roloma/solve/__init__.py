@@ -14,6 +14,7 @@ from __future__ import annotations
 from ..nlp.problem import Problem
 from .fatrop import solve_fatrop
 from .ipopt import solve_ipopt
+from .riccati_ip import solve_riccati
 from .options import SOLVERS, SolverOptions
 from .result import Solution, SolveStatus, not_run, status_from_ipopt
 
@@ -32,4 +33,6 @@ def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=Non
     options = options or SolverOptions()
     if options.solver == "fatrop":
         return solve_fatrop(problem, options, compile_fn)
+    if options.solver == "riccati":
+        return solve_riccati(problem, options, compile_fn)
     return solve_ipopt(problem, options, compile_fn)

@@ -8,17 +8,20 @@ from typing import Any
 from ..errors import RolomaError
 
 #: The NLP solvers :func:`roloma.solve.solve` dispatches to.
-SOLVERS = ("ipopt", "fatrop")
+SOLVERS = ("ipopt", "fatrop", "riccati")
 
 
 @dataclass(frozen=True)
 class SolverOptions:
     """IPOPT settings. ``hessian``: ``exact`` or ``limited-memory`` (L-BFGS, the paper's)."""
 
-    #: The NLP solver: ``"ipopt"`` (one sparse KKT system, MUMPS) or ``"fatrop"`` (stage-wise
+    #: The NLP solver: ``"ipopt"`` (one sparse KKT system, MUMPS), ``"fatrop"`` (stage-wise
     #: Riccati on :mod:`roloma.nlp.stagewise`'s form; exact Hessians only, uses ``tol``,
     #: ``constr_viol_tol``, ``max_iter``, ``print_level``, the compile fields and
-    #: ``extra_fatrop``; measured slower than IPOPT here, see docs/perf-notes.md).
+    #: ``extra_fatrop``; measured slower than IPOPT here, see docs/perf-notes.md) or
+    #: ``"riccati"`` (roloma's own interior point on the stage-wise form,
+    #: :mod:`roloma.solve.interior`; uses ``tol``, ``constr_viol_tol``, ``max_iter``,
+    #: ``max_wall_time_s``, ``mu_init``, ``progress``, the compile fields; see docs/solver.md).
     solver: str = "ipopt"
     tol: float = 1e-6
     constr_viol_tol: float = 1e-8

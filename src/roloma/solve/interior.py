@@ -1,0 +1,390 @@
+"""A primal-dual interior point for stage-wise NLPs whose Newton steps are Riccati recursions.
+
+The method is IPOPT's (Waechter & Biegler 2006) in its monotone form: a log barrier on the
+variable bounds and on slacks of the inequality rows, primal-dual Newton steps on the barrier
+problem's optimality conditions, a fraction-to-the-boundary rule, a filter line search on
+(constraint violation, barrier objective), the barrier parameter decreased as
+``mu <- max(mu_min, min(kappa_mu mu, mu^1.5))`` when the barrier problem is solved to
+``kappa_eps mu``, and IPOPT's inertia correction (a shift ``delta`` of the Hessian, grown until
+the Riccati factorization succeeds). The difference is the linear algebra: the slacks and bound
+multipliers are eliminated, which leaves per stage a dense condensed Hessian, the stage's
+equality rows and the dynamics -- the linear-quadratic problem of :mod:`roloma.solve.riccati`,
+factorized in O(N) dense stage blocks instead of one sparse KKT matrix.
+
+Interface: :func:`interior_point` ``(ev, y0, lby, uby, settings) -> IPResult`` on a
+:class:`~roloma.solve.stage_eval.StageEvaluator`.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .ip_filter import acceptable, alpha_min, clip_multipliers, fraction_to_boundary, optimality_errors
+from .ip_newton import NewtonSystem, Rhs, Rows
+from .stage_eval import StageEvaluator
+
+Array = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class IPSettings:
+    """Settings; defaults are IPOPT's (names as in IPOPT's documentation)."""
+
+    tol: float = 1e-6
+    constr_viol_tol: float = 1e-8
+    dual_inf_tol: float = 1.0
+    compl_inf_tol: float = 1e-4
+    max_iter: int = 500
+    max_wall_time_s: float = 600.0
+    mu_init: float = 0.1
+    kappa_mu: float = 0.2
+    theta_mu: float = 1.5
+    kappa_eps: float = 10.0
+    tau_min: float = 0.99
+    bound_push: float = 1e-2
+    kappa_sigma: float = 1e10
+    s_max: float = 100.0
+    # filter line search
+    gamma_theta: float = 1e-5
+    gamma_phi: float = 1e-8
+    eta_phi: float = 1e-8
+    delta: float = 1.0
+    s_theta: float = 1.1
+    s_phi: float = 2.3
+    max_soc: int = 4
+    kappa_soc: float = 0.99
+    # inertia correction
+    delta_w_min: float = 1e-20
+    delta_w_0: float = 1e-4
+    delta_w_max: float = 1e40
+    kappa_w_minus: float = 1.0 / 3.0
+    kappa_w_plus: float = 8.0
+    kappa_w_plus_first: float = 100.0
+    #: A proximal shift ``proximal * mu`` of the Hessian in every step: it limits the steps
+    #: along weakly curved directions (Problem 3's decision-rule gains: a first step of 522 N in
+    #: one gain, then restoration failures on 4 of 6 wheel cases at 10 Hz without it; all 6
+    #: converged with 0.1) and vanishes with mu [-].
+    proximal: float = 0.1
+    # restoration (minimum-distance steps towards the linearized rows)
+    max_restoration_iter: int = 100
+    restoration_reduction: float = 0.9
+    #: How far inside its bounds a reset slack must be (as ``bound_push``) [-].
+    restoration_slack_push: float = 1e-3
+
+
+@dataclass
+class IPResult:
+    """Outcome of :func:`interior_point`."""
+
+    success: bool
+    status: str
+    iterations: int
+    y: Array
+    lam_g: Array
+    objective: float
+    timings: dict[str, float] = field(default_factory=dict)
+    log: list[dict[str, float]] = field(default_factory=list)
+
+
+@dataclass
+class _Iterate:
+    y: Array
+    s: Array
+    lam: Array
+    zl_y: Array
+    zu_y: Array
+    zl_s: Array
+    zu_s: Array
+
+
+class _Solver:
+    """One run of the interior point (state and the steps of one iteration)."""
+
+    def __init__(self, ev: StageEvaluator, lby: Array, uby: Array, S: IPSettings) -> None:
+        self.ev, self.S = ev, S
+        self.R = Rows(ev, np.asarray(lby, float), np.asarray(uby, float))
+        self.tm = {"eval": 0.0, "structure": 0.0, "factorize": 0.0, "solve": 0.0, "line_search": 0.0,
+                   "restoration": 0.0}
+        self.delta_last = 0.0
+        self.filter: list[tuple[float, float]] = []
+
+    def timed(self, key: str, fn: Callable, *a):  # noqa: ANN202
+        t = time.perf_counter()
+        out = fn(*a)
+        self.tm[key] += time.perf_counter() - t
+        return out
+
+    def phi(self, f: float, y: Array, s: Array, mu: float) -> float:
+        """The barrier objective (inf outside the bounds)."""
+        R = self.R
+        parts = [*R.yb.slacks(y), *R.sb.slacks(s)]
+        if any(p.size and p.min() <= 0 for p in parts):
+            return math.inf
+        return f - mu * sum(float(np.sum(np.log(p))) for p in parts)
+
+    def start(self, y0: Array) -> _Iterate:
+        R, ev, S = self.R, self.ev, self.S
+        y = R.yb.push(np.clip(y0, R.yb.lo, R.yb.up), S.bound_push)
+        g = self.timed("eval", ev.g, y)
+        s = R.sb.push(g[R.ineq_rows], S.bound_push)
+        return _Iterate(y, s, np.zeros(ev.ng), np.ones(R.yb.il.size), np.ones(R.yb.iu.size),
+                        np.ones(R.sb.il.size), np.ones(R.sb.iu.size))
+
+    def system(self, it: _Iterate, W: Array) -> NewtonSystem:
+        R, ev = self.R, self.ev
+        sig_y = R.yb.sigma(it.zl_y, it.zu_y, it.y, ev.ny)
+        sig_s = R.sb.sigma(it.zl_s, it.zu_s, it.s, R.ineq_rows.size)
+        return NewtonSystem(R, W, sig_y, sig_s, self.timed)
+
+    def rhs(self, it: _Iterate, g: Array, grad_f: Array, mu: float) -> Rhs:
+        R, ev = self.R, self.ev
+        grad = grad_f + R.yb.barrier_gradient(mu, it.y, ev.ny)
+        return Rhs(grad, g[R.ineq_rows] - it.s, R.sb.barrier_gradient(mu, it.s, R.ineq_rows.size), g, it.y)
+
+    def bound_steps(self, it: _Iterate, dy: Array, ds: Array, mu: float, tau: float):  # noqa: ANN201
+        R = self.R
+        a_l, a_u = R.yb.slacks(it.y)
+        c_l, c_u = R.sb.slacks(it.s)
+        a_step = min(fraction_to_boundary(a_l, dy[R.yb.il], tau), fraction_to_boundary(a_u, -dy[R.yb.iu], tau),
+                     fraction_to_boundary(c_l, ds[R.sb.il], tau), fraction_to_boundary(c_u, -ds[R.sb.iu], tau))
+        dz = (mu / a_l - it.zl_y - (it.zl_y / a_l) * dy[R.yb.il],
+              mu / a_u - it.zu_y + (it.zu_y / a_u) * dy[R.yb.iu],
+              mu / c_l - it.zl_s - (it.zl_s / c_l) * ds[R.sb.il],
+              mu / c_u - it.zu_s + (it.zu_s / c_u) * ds[R.sb.iu])
+        zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
+        z_step = min(fraction_to_boundary(z, d, tau) for z, d in zip(zs, dz))
+        return a_step, dz, z_step
+
+    def line_search(self, it: _Iterate, sysn: NewtonSystem, rhs: Rhs, dy: Array, ds: Array, a_step: float,
+                    f: float, g: Array, mu: float, tau: float, theta_lims: tuple[float, float]):  # noqa: ANN201
+        """Backtracking filter line search with second-order corrections: ``(alpha, y, s, f,
+        f_type)`` or None if no step was accepted."""
+        S, R, ev = self.S, self.R, self.ev
+        theta_min, theta_max = theta_lims
+        theta = R.theta(g, it.s)
+        phi = self.phi(f, it.y, it.s, mu)
+        gphi = float(rhs.grad @ dy + rhs.dphi_s @ ds)
+        alpha = a_step
+        smallest = alpha_min(S, theta, gphi)
+        first = True
+        while alpha >= smallest:
+            y_t, s_t = it.y + alpha * dy, it.s + alpha * ds
+            g_t, f_t = ev.g(y_t), ev.f(y_t)
+            th_t, ph_t = R.theta(g_t, s_t), self.phi(f_t, y_t, s_t, mu)
+            ok, f_type = acceptable(S, theta, phi, gphi, alpha, th_t, ph_t, theta_min, theta_max, self.filter)
+            if ok:
+                return alpha, y_t, s_t, f_t, f_type
+            if first and th_t >= theta and S.max_soc > 0:
+                soc = self._soc(it, sysn, rhs, alpha, g_t, s_t, th_t, theta, phi, gphi, mu, tau, theta_lims)
+                if soc is not None:
+                    return soc
+            first = False
+            alpha *= 0.5
+        return None
+
+    def _soc(self, it, sysn, rhs, alpha, g_t, s_t, th_t, theta, phi, gphi, mu, tau, theta_lims):  # noqa: ANN001, ANN202
+        """IPOPT's second-order correction: the step re-solved with the rows' residuals
+        ``alpha c(x) + c(x + alpha d)`` accumulated, kept while the violation drops."""
+        S, R, ev = self.S, self.R, self.ev
+        c_acc_g = alpha * (rhs.g - self._targets()) + (g_t - self._targets())
+        c_acc_rI = alpha * rhs.r_I + (g_t[R.ineq_rows] - s_t)
+        th_old = theta
+        for _ in range(S.max_soc):
+            g_soc = c_acc_g + self._targets()
+            r = Rhs(rhs.grad, c_acc_rI, rhs.dphi_s, g_soc, it.y)
+            dy, ds, _ = sysn.solve(r, it.lam)
+            a_soc, _, _ = self.bound_steps(it, dy, ds, mu, tau)
+            y_t, s_t2 = it.y + a_soc * dy, it.s + a_soc * ds
+            g2, f2 = ev.g(y_t), ev.f(y_t)
+            th2, ph2 = R.theta(g2, s_t2), self.phi(f2, y_t, s_t2, mu)
+            ok, f_type = acceptable(S, theta, phi, gphi, alpha, th2, ph2, *theta_lims, self.filter)
+            if ok:
+                return alpha, y_t, s_t2, f2, f_type
+            if th2 > S.kappa_soc * th_old:
+                return None
+            th_old = th2
+            c_acc_g = a_soc * c_acc_g + (g2 - self._targets())
+            c_acc_rI = a_soc * c_acc_rI + (g2[R.ineq_rows] - s_t2)
+        return None
+
+    def _targets(self) -> Array:
+        """The value each row's residual is measured from (lbg for equality rows; inequality
+        rows use the slacks, so their target is irrelevant here)."""
+        return np.where(self.R.eq, self.ev.lbg, 0.0)
+
+    def least_squares_multipliers(self, it: _Iterate, grad_f: Array) -> Array:
+        """Multipliers minimizing the dual infeasibility (one solve with a unit Hessian)."""
+        R, ev = self.R, self.ev
+        nz = ev.ix.nz
+        W = np.broadcast_to(np.eye(nz), (ev.ix.N + 1, nz, nz)).copy()
+        sysn = NewtonSystem(R, W, np.zeros(ev.ny), np.zeros(R.ineq_rows.size), self.timed)
+        if sysn.factorize(0.0, self.S) is None:
+            return np.zeros(ev.ng)
+        zgrad = grad_f.copy()
+        zgrad[R.yb.il] -= it.zl_y
+        zgrad[R.yb.iu] += it.zu_y
+        g0 = self._targets().copy()  # zero residuals
+        g0[R.ineq_rows] = 0.0
+        r = Rhs(zgrad, np.zeros(R.ineq_rows.size), np.zeros(R.ineq_rows.size), g0, it.y)
+        # fixed variables' residual must be zero too: y at its fixed values already
+        _, _, lam = sysn.solve(r, np.zeros(ev.ng))
+        lam[R.ineq_rows] = 0.0
+        return lam
+
+    def reset_slacks(self, g: Array, s: Array) -> Array:
+        """The inequality rows' slacks moved to the rows' values where those are inside their
+        bounds (pushed into the interior); that part of the violation is then zero."""
+        R = self.R
+        gi = g[R.ineq_rows]
+        inside = np.ones(gi.size, dtype=bool)
+        inside[R.sb.il] &= gi[R.sb.il] > R.sb.lo[R.sb.il]
+        inside[R.sb.iu] &= gi[R.sb.iu] < R.sb.up[R.sb.iu]
+        pushed = R.sb.push(gi, self.S.restoration_slack_push)
+        inside &= (pushed == gi)  # far enough from the bounds
+        out = s.copy()
+        out[inside] = gi[inside]
+        return out
+
+    def restoration(self, it: _Iterate, f: float, mu: float, tau: float):  # noqa: ANN201
+        """Minimum-distance steps to the linearized rows (with the barrier terms, a proximity
+        weight ``sqrt(mu)`` and the inequality rows' slacks reset to their rows' values where
+        those are inside the bounds) until the violation has dropped to
+        ``restoration_reduction`` of its value and the point is acceptable to the filter;
+        ``(y, s, f)`` or None."""
+        S, R, ev = self.S, self.R, self.ev
+        g = ev.g(it.y)
+        theta0 = R.theta(g, it.s)
+        phi0 = self.phi(f, it.y, it.s, mu)
+        self.filter.append(((1.0 - S.gamma_theta) * theta0, phi0 - S.gamma_phi * theta0))
+        zeta = math.sqrt(mu)
+        nz = ev.ix.nz
+        y, s = it.y, self.reset_slacks(g, it.s)
+        for _ in range(S.max_restoration_iter):
+            g = self.timed("eval", ev.jacobian, y)
+            theta = R.theta(g, s)
+            f_t = ev.f(y)
+            ph = self.phi(f_t, y, s, mu)
+            if theta <= S.restoration_reduction * theta0 and not any(theta >= a and ph >= b for a, b in self.filter):
+                return y, s, f_t
+            cur = _Iterate(y, s, it.lam, it.zl_y, it.zu_y, it.zl_s, it.zu_s)
+            W = np.broadcast_to(zeta * np.eye(nz), (ev.ix.N + 1, nz, nz)).copy()
+            sysn = self.system(cur, W)
+            if sysn.factorize(0.0, S) is None:
+                return None
+            rhs = self.rhs(cur, g, np.zeros(ev.ny), mu)
+            dy, ds, _ = sysn.solve(rhs, it.lam)
+            a_step, _, _ = self.bound_steps(cur, dy, ds, mu, tau)
+            alpha = a_step
+            while alpha > 1e-8:
+                y_t, s_t = y + alpha * dy, s + alpha * ds
+                g_t = ev.g(y_t)
+                if R.theta(g_t, s_t) <= (1.0 - 1e-4 * alpha) * theta:
+                    break
+                alpha *= 0.5
+            else:
+                return None
+            y, s = y_t, self.reset_slacks(g_t, s_t)
+        return None
+
+
+def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settings: IPSettings | None = None,
+                   progress: Callable[[int, float, float], None] | None = None) -> IPResult:
+    """Solve ``min f(y) s.t. lbg <= g(y) <= ubg, lby <= y <= uby`` (the evaluator's problem)."""
+    S = settings or IPSettings()
+    sv = _Solver(ev, lby, uby, S)
+    R = sv.R
+    t_start = time.perf_counter()
+    it = sv.start(np.asarray(y0, float))
+    mu, mu_min = S.mu_init, S.tol / 10.0
+    g = ev.g(it.y)
+    theta0 = R.theta(g, it.s)
+    theta_lims = (1e-4 * max(1.0, theta0), 1e4 * max(1.0, theta0))
+    log: list[dict[str, float]] = []
+    status, success = "Maximum_Iterations_Exceeded", False
+    f = ev.f(it.y)
+    k = 0
+    for k in range(S.max_iter + 1):
+        g = sv.timed("eval", ev.jacobian, it.y)
+        grad_f = sv.timed("eval", ev.grad_f, it.y)
+        if k == 0:
+            it.lam = sv.least_squares_multipliers(it, grad_f)
+            if np.max(np.abs(it.lam), initial=0.0) > 1e3:
+                it.lam = np.zeros(ev.ng)
+        err = optimality_errors(sv, it, g, grad_f, mu)
+        log.append({"iter": k, "objective": f, "inf_pr": err["constr_viol"], "inf_du": err["dual_inf"], "mu": mu,
+                    "delta": sv.delta_last, "t": time.perf_counter() - t_start})
+        if progress is not None:
+            progress(k, f, err["constr_viol"])
+        if (err["e0"] <= S.tol and err["constr_viol"] <= S.constr_viol_tol and err["dual_inf"] <= S.dual_inf_tol
+                and err["compl"] <= S.compl_inf_tol):
+            status, success = "Solve_Succeeded", True
+            break
+        if k == S.max_iter:
+            break
+        if time.perf_counter() - t_start > S.max_wall_time_s:
+            status = "Maximum_WallTime_Exceeded"
+            break
+        while mu > mu_min and optimality_errors(sv, it, g, grad_f, mu, err)["e_mu"] <= S.kappa_eps * mu:
+            mu = max(mu_min, min(S.kappa_mu * mu, mu ** S.theta_mu))
+            sv.filter = []
+        tau = max(S.tau_min, 1.0 - mu)
+        sv.timed("eval", ev.hessian, it.y, 1.0, it.lam)
+        sysn = sv.system(it, ev.H.copy())
+        delta = sysn.factorize(sv.delta_last, S, S.proximal * mu)
+        if delta is None:
+            status = "Hessian_Regularization_Failed"
+            break
+        if delta > S.proximal * mu:
+            sv.delta_last = delta
+        rhs = sv.rhs(it, g, grad_f, mu)
+        dy, ds, lam_plus = sysn.solve(rhs, it.lam)
+        a_step, dzs, z_step = sv.bound_steps(it, dy, ds, mu, tau)
+        t_ls = time.perf_counter()
+        found = sv.line_search(it, sysn, rhs, dy, ds, a_step, f, g, mu, tau, theta_lims)
+        sv.tm["line_search"] += time.perf_counter() - t_ls
+        if found is None:
+            t_r = time.perf_counter()
+            back = sv.restoration(it, f, mu, tau)
+            sv.tm["restoration"] += time.perf_counter() - t_r
+            if back is None:
+                status = "Restoration_Failed"
+                break
+            it.y, it.s, f = back
+            g = ev.g(it.y)
+            it.lam = np.zeros(ev.ng)
+            _reset_bound_multipliers(sv, it, mu)
+            log[-1].update({"alpha": -1.0, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
+            continue
+        alpha, y_t, s_t, f_t, f_type = found
+        if not f_type:
+            theta, phi = R.theta(g, it.s), sv.phi(f, it.y, it.s, mu)
+            sv.filter.append(((1.0 - S.gamma_theta) * theta, phi - S.gamma_phi * theta))
+        it.y, it.s, f = y_t, s_t, f_t
+        it.lam = it.lam + alpha * (lam_plus - it.lam)
+        it.zl_y, it.zu_y, it.zl_s, it.zu_s = (z + z_step * d for z, d in zip((it.zl_y, it.zu_y, it.zl_s, it.zu_s), dzs))
+        _clip_bound_multipliers(sv, it, mu)
+        log[-1].update({"alpha": alpha, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
+    sv.tm["total"] = time.perf_counter() - t_start
+    return IPResult(success, status, k, it.y, it.lam, f, sv.tm, log)
+
+
+def _clip_bound_multipliers(sv: _Solver, it: _Iterate, mu: float) -> None:
+    R, kap = sv.R, sv.S.kappa_sigma
+    a_l, a_u = R.yb.slacks(it.y)
+    c_l, c_u = R.sb.slacks(it.s)
+    it.zl_y, it.zu_y = clip_multipliers(it.zl_y, a_l, mu, kap), clip_multipliers(it.zu_y, a_u, mu, kap)
+    it.zl_s, it.zu_s = clip_multipliers(it.zl_s, c_l, mu, kap), clip_multipliers(it.zu_s, c_u, mu, kap)
+
+
+def _reset_bound_multipliers(sv: _Solver, it: _Iterate, mu: float) -> None:
+    """After restoration: bound multipliers on the central path (``z = mu / slack``)."""
+    R = sv.R
+    a_l, a_u = R.yb.slacks(it.y)
+    c_l, c_u = R.sb.slacks(it.s)
+    it.zl_y, it.zu_y, it.zl_s, it.zu_s = mu / a_l, mu / a_u, mu / c_l, mu / c_u

@@ -1,0 +1,222 @@
+"""The Newton system of the Riccati interior point (:mod:`roloma.solve.interior`), stage by stage.
+
+With the slacks ``s`` of the inequality rows and all bound multipliers eliminated, one primal-
+dual Newton step of the barrier problem is the linear-quadratic problem of
+:mod:`roloma.solve.riccati` with, per stage k,
+
+* Hessian ``W_k + Sigma_y,k + J_I,k' Sigma_s J_I,k`` (``W`` the Lagrangian's Hessian or, in the
+  restoration phase, a proximity term; ``Sigma`` = bound multiplier / distance to the bound);
+* gradient ``grad f + grad phi_y + J_I' (Sigma_s r_I + grad phi_s)`` (``phi`` the barrier terms,
+  ``r_I = g_I(y) - s``);
+* equality rows: the path equality rows ``J_E z + (g_E - lb) = 0`` and the fixed variables;
+* dynamics: ``dx_{k+1} = -J_x dx - J_u du - gap``.
+
+The step returns the new multipliers of the equality rows (``lam_E``, ``lam_gap = -pi``) directly;
+the inequality rows' are ``Sigma_s ds + grad phi_s`` with ``ds = J_I dy + r_I``.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import NDArray
+
+from .riccati import InertiaError, StageData, constraint_structure, factorize
+from .riccati_fast import FastRiccati
+from .stage_eval import StageEvaluator
+
+Array = NDArray[np.float64]
+
+
+class Bounds:
+    """Finite, not fixed lower/upper bounds of a vector."""
+
+    def __init__(self, lo: Array, up: Array) -> None:
+        fixed = lo == up
+        self.lo, self.up = lo, up
+        self.hl = np.isfinite(lo) & ~fixed
+        self.hu = np.isfinite(up) & ~fixed
+        self.fixed = fixed
+        self.il, self.iu = np.flatnonzero(self.hl), np.flatnonzero(self.hu)
+
+    def push(self, v: Array, kappa: float) -> Array:
+        """``v`` moved inside its bounds as IPOPT's ``bound_push`` / ``bound_frac``."""
+        v = v.copy()
+        lo, up = self.lo, self.up
+        both = self.hl & self.hu
+        span = np.where(both, np.where(both, up, 0.0) - np.where(both, lo, 0.0), np.inf)
+        pl = np.minimum(kappa * np.maximum(1.0, np.abs(np.where(self.hl, lo, 0.0))), kappa * span)
+        pu = np.minimum(kappa * np.maximum(1.0, np.abs(np.where(self.hu, up, 0.0))), kappa * span)
+        v[self.il] = np.maximum(v[self.il], lo[self.il] + pl[self.il])
+        v[self.iu] = np.minimum(v[self.iu], up[self.iu] - pu[self.iu])
+        v[self.fixed] = lo[self.fixed]
+        return v
+
+    def slacks(self, v: Array) -> tuple[Array, Array]:
+        return v[self.il] - self.lo[self.il], self.up[self.iu] - v[self.iu]
+
+    def sigma(self, zl: Array, zu: Array, v: Array, n: int) -> Array:
+        a, b = self.slacks(v)
+        out = np.zeros(n)
+        out[self.il] += zl / a
+        out[self.iu] += zu / b
+        return out
+
+    def barrier_gradient(self, mu: float, v: Array, n: int) -> Array:
+        a, b = self.slacks(v)
+        out = np.zeros(n)
+        out[self.il] -= mu / a
+        out[self.iu] += mu / b
+        return out
+
+
+class Rows:
+    """The evaluator's rows split into equalities and inequalities, per stage."""
+
+    def __init__(self, ev: StageEvaluator, lby: Array, uby: Array) -> None:
+        ix = ev.ix
+        self.ev = ev
+        self.yb = Bounds(lby, uby)
+        self.eq = ev.lbg == ev.ubg
+        self.ineq_rows = np.flatnonzero(~self.eq)
+        self.sb = Bounds(ev.lbg[self.ineq_rows], ev.ubg[self.ineq_rows])
+        slot_of_row = -np.ones(ev.ng, dtype=np.int64)
+        slot_of_row[self.ineq_rows] = np.arange(self.ineq_rows.size)
+        mp = ix.rows_path.shape[1]
+        self.slot_pad = -np.ones((ix.N + 1, mp), dtype=np.int64)
+        self.eq_local, self.fixed_local, self.eq_rows = [], [], []
+        for k in range(ix.N + 1):
+            rp = ix.rows_path[k, :ix.n_path[k]]
+            el = np.flatnonzero(self.eq[rp])
+            self.eq_local.append(el)
+            self.eq_rows.append(rp[el])
+            il = np.flatnonzero(~self.eq[rp])
+            self.slot_pad[k, il] = slot_of_row[rp[il]]
+            n = ix.stage_size(k)
+            self.fixed_local.append(np.flatnonzero(self.yb.fixed[ix.cols[k, :n]]))
+        self.in_mask = self.slot_pad >= 0
+        # the inequality rows only, padded per stage (for the condensed Hessian)
+        mi = max(1, int(self.in_mask.sum(axis=1).max()))
+        self.in_pad = np.zeros((ix.N + 1, mi), dtype=np.int64)
+        self.in_valid = np.zeros((ix.N + 1, mi), dtype=bool)
+        for k in range(ix.N + 1):
+            loc = np.flatnonzero(self.in_mask[k])
+            self.in_pad[k, :loc.size] = loc
+            self.in_valid[k, :loc.size] = True
+        self._eye = {}
+
+    def theta(self, g: Array, s: Array) -> float:
+        """Constraint violation ``||(g_E - lb_E, g_I - s)||_1``."""
+        ev = self.ev
+        return float(np.sum(np.abs(g[self.eq] - ev.lbg[self.eq])) + np.sum(np.abs(g[self.ineq_rows] - s)))
+
+    def eye_rows(self, n: int, rows: NDArray[np.int64]) -> Array:
+        key = (n, rows.tobytes())
+        if key not in self._eye:
+            self._eye[key] = np.eye(n)[rows]
+        return self._eye[key]
+
+    def times_dy(self, dy: Array) -> Array:
+        """``J_I dy`` from the evaluator's stage blocks."""
+        ix = self.ev.ix
+        Z = dy[ix.cols]
+        Z[ix.N, ix.nx:] = 0.0
+        rows = np.einsum("kri,ki->kr", self.ev.Jp, Z)
+        out = np.zeros(self.ineq_rows.size)
+        out[self.slot_pad[self.in_mask]] = rows[self.in_mask]
+        return out
+
+
+@dataclass
+class Rhs:
+    """The parts of the Newton system's right-hand side."""
+
+    grad: Array  # gradient of the barrier objective in y (without the inequality rows' part)
+    r_I: Array  # g_I - s
+    dphi_s: Array  # barrier gradient in s
+    g: Array  # the rows at y (for the equality and gap residuals)
+    y: Array
+
+
+class NewtonSystem:
+    """The condensed Newton system at one iterate: factorized once, solved for several
+    right-hand sides (the step, second-order corrections, least-squares multipliers)."""
+
+    def __init__(self, R: Rows, W: Array, sig_y: Array, sig_s: Array, timed: Callable) -> None:
+        ev, ix = R.ev, R.ev.ix
+        self.R, self.sig_s, self.timed = R, sig_s, timed
+        N, nx = ix.N, ix.nx
+        w = np.where(R.in_valid, sig_s[np.maximum(R.slot_pad[np.arange(N + 1)[:, None], R.in_pad], 0)], 0.0)
+        JI = np.take_along_axis(ev.Jp, R.in_pad[:, :, None], axis=1)
+        Hc = W + np.einsum("kri,kr,krj->kij", JI, w, JI, optimize=True)
+        self.stages = []
+        for k in range(N + 1):
+            n = ix.stage_size(k)
+            cols = ix.cols[k, :n]
+            H = Hc[k, :n, :n]
+            H[np.arange(n), np.arange(n)] += sig_y[cols]
+            el, fl = R.eq_local[k], R.fixed_local[k]
+            C = np.vstack([ev.Jp[k, el, :n], R.eye_rows(n, fl)]) if fl.size else ev.Jp[k, el, :n]
+            if k < N:
+                A, B = -ev.Jg[k, :, :nx], -ev.Jg[k, :, nx:]
+            else:
+                A, B = np.zeros((0, nx)), np.zeros((0, 0))
+            self.stages.append(StageData(H, C, A, B, nx))
+        self.fac = None
+        self.delta = 0.0
+
+    def factorize(self, delta_last: float, S, floor: float = 0.0) -> float | None:  # noqa: ANN001 - IPSettings
+        """Factorize with IPOPT's inertia correction, starting from the shift ``floor``; the
+        shift used, or None if it failed."""
+        fast = self.timed("structure", FastRiccati(self.stages).prepare)
+        structure = None if fast is not None else self.timed("structure", constraint_structure, self.stages)
+        delta = floor
+        while True:
+            try:
+                if fast is not None:
+                    self.fac = self.timed("factorize", fast.factorize, delta)
+                else:
+                    self.fac = self.timed("factorize", factorize, self.stages, delta, structure)
+                self.delta = delta
+                return delta
+            except InertiaError:
+                if delta == floor:
+                    delta = S.delta_w_0 if delta_last == 0.0 else max(S.delta_w_min, S.kappa_w_minus * delta_last)
+                else:
+                    delta *= S.kappa_w_plus_first if delta_last == 0.0 else S.kappa_w_plus
+                if delta > S.delta_w_max:
+                    return None
+
+    def solve(self, rhs: Rhs, lam: Array) -> tuple[Array, Array, Array]:
+        """``(dy, ds, lam_plus)`` for the right-hand side ``rhs``."""
+        R = self.R
+        ev, ix = R.ev, R.ev.ix
+        N = ix.N
+        v = self.sig_s * rhs.r_I + rhs.dphi_s
+        v_pad = np.where(R.in_mask, v[np.maximum(R.slot_pad, 0)], 0.0)
+        hc = np.einsum("kri,kr->ki", ev.Jp, v_pad)
+        h, e, b = [], [], []
+        for k in range(N + 1):
+            n = ix.stage_size(k)
+            cols = ix.cols[k, :n]
+            h.append(rhs.grad[cols] + hc[k, :n])
+            er = R.eq_rows[k]
+            fl = R.fixed_local[k]
+            res = rhs.g[er] - ev.lbg[er]
+            e.append(np.concatenate([res, rhs.y[cols[fl]] - R.yb.lo[cols[fl]]]) if fl.size else res)
+            if k < N:
+                b.append(-rhs.g[ix.rows_gap[k]])
+        dz, nu, pi = self.timed("solve", self.fac.solve, h, e, b)
+        dy = np.zeros(ev.ny)
+        lam_plus = lam.copy()
+        for k in range(N + 1):
+            n = ix.stage_size(k)
+            dy[ix.cols[k, :n]] = dz[k]
+            lam_plus[R.eq_rows[k]] = nu[k][:R.eq_rows[k].size]
+            if k < N:
+                lam_plus[ix.rows_gap[k]] = -pi[k]
+        ds = R.times_dy(dy) + rhs.r_I
+        lam_plus[R.ineq_rows] = self.sig_s * ds + rhs.dphi_s
+        return dy, ds, lam_plus

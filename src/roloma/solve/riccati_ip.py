@@ -1,0 +1,101 @@
+"""Solve a :class:`~roloma.nlp.problem.Problem` with the project's own Riccati interior point
+(:mod:`roloma.solve.interior`) on its stage-wise form (:mod:`roloma.nlp.stagewise`).
+
+Interface: :func:`solve_riccati` ``(problem, options, compile_fn) -> Solution``, called by
+:func:`roloma.solve.solve` when ``options.solver == "riccati"``. It uses the options ``tol``,
+``constr_viol_tol``, ``max_iter``, ``max_wall_time_s``, ``progress``, the compile fields and
+``eliminate_torques`` of :class:`~roloma.solve.SolverOptions`. The returned ``Solution.x`` is in
+the problem's own vector, so the certificate and ``problem.violations`` apply unchanged; its
+``lam_g`` is in the stage-wise form's row order (``stats["row_order"] == "stagewise"``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable
+
+import casadi as ca
+
+from ..nlp.problem import Problem
+from ..nlp.stagewise import build_stagewise
+from .fatrop import stage_functions
+from .interior import IPSettings, interior_point
+from .options import SolverOptions
+from .result import Solution, SolveStatus
+from .stage_eval import StageEvaluator
+
+_STATUS = {
+    "Solve_Succeeded": SolveStatus.SOLVED,
+    "Maximum_Iterations_Exceeded": SolveStatus.MAX_ITERATIONS,
+    "Maximum_WallTime_Exceeded": SolveStatus.TIME_LIMIT,
+}
+
+#: The barrier parameter a warm-started Problem 3 starts from: IPOPT's 0.1 pulls the iterates far
+#: from the warm start (wheel, 25 Hz, smoothness 0.01, from this solver's Problem 1: restoration
+#: failure after 31 iterations with 0.1; 53 iterations and objective -125.013 with 1e-2; 52 and
+#: -124.098, a worse optimum, with 1e-3).
+WARM_MU_INIT = 1e-2
+#: IPOPT's default, for a cold start.
+COLD_MU_INIT = 0.1
+
+#: Without a terminal, a progress line every this many iterations.
+PROGRESS_EVERY = 25
+
+
+def _progress_printer(options: SolverOptions, label: str) -> Callable[[int, float, float], None] | None:
+    if not options.progress:
+        return None
+
+    def show(it: int, f: float, inf_pr: float) -> None:
+        if it % PROGRESS_EVERY == 0 or sys.stderr.isatty():
+            end = "\r" if sys.stderr.isatty() else "\n"
+            print(f"{label}: iteration {it}/{options.max_iter}, objective {f:.6g}, "
+                  f"infeasibility {inf_pr:.1e}", end=end, file=sys.stderr, flush=True)
+
+    return show
+
+
+def solve_riccati(problem: Problem, options: SolverOptions,
+                  compile_fn: Callable[[ca.Function], ca.Function] | None = None) -> Solution:
+    """Solve ``problem`` with the Riccati interior point; never raises on solver failure."""
+    t0 = time.perf_counter()
+    if compile_fn is None and options.compiled:
+        from ..codegen import compile_function
+
+        def compile_fn(fun: ca.Function) -> ca.Function:
+            return compile_function(fun, flags=options.compile_flags)
+
+    eliminate = bool(options.eliminate_torques) if options.eliminate_torques is not None else False
+    sw = build_stagewise(problem, eliminate_torques=eliminate)
+    sf = stage_functions(sw, compile_fn or (lambda f: f))
+    ev = StageEvaluator(sw, sf)
+    setup_s = time.perf_counter() - t0
+    mu_init = options.mu_init if options.mu_init is not None else (
+        WARM_MU_INIT if problem.name == "problem3" else COLD_MU_INIT)
+    settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
+                          max_wall_time_s=options.max_wall_time_s, mu_init=mu_init)
+    t0 = time.perf_counter()
+    res = interior_point(ev, sw.y0(), sw.lby, sw.uby, settings, _progress_printer(options, problem.name))
+    solve_s = time.perf_counter() - t0
+    if options.progress and sys.stderr.isatty():
+        print(file=sys.stderr)
+    x = sw.to_x(res.y)
+    status = _STATUS.get(res.status, SolveStatus.FAILED)
+    stats = {"solver": "riccati", "row_order": "stagewise", "dropped_rows": len(sw.dropped),
+             **{f"time/{k}": v for k, v in res.timings.items()}}
+    return Solution(
+        status=status,
+        solver_status=res.status,
+        reason="" if status is SolveStatus.SOLVED else f"riccati: {res.status}",
+        iterations=res.iterations,
+        solve_time_s=solve_s,
+        build_time_s=problem.build_time_s + setup_s,
+        x=x,
+        objective=float(res.objective),  # the stage-wise objective: the same function of x
+        violations=problem.violations(x),
+        lam_g=res.lam_g,
+        sizes=problem.sizes(),
+        stats=stats,
+    )
+

@@ -1,0 +1,182 @@
+"""Dense stage blocks of a stage-wise problem's derivatives, for the Riccati interior point.
+
+:class:`StageEvaluator` evaluates the global functions of :func:`roloma.solve.fatrop.stage_functions`
+(compiled per-block derivatives, rows in stage order) through zero-copy buffers and scatters
+their nonzeros into padded dense arrays, one block per stage:
+
+* ``Jg[k]`` (nx x nz): the gap rows ``x_{k+1} - F(x_k, u_k)`` of stage k over ``z_k``;
+  their ``x_{k+1}`` part is the identity (checked once);
+* ``Jp[k]`` (mp x nz): the path rows of stage k over ``z_k`` (padded to the largest stage);
+* ``H[k]`` (nz x nz): the Lagrangian's Hessian over ``z_k`` (block diagonal by construction).
+
+Stage k's variables ``z_k = (x_k, u_k)`` are the slice ``cols[k]`` of the decision vector ``y``;
+the terminal stage has ``x_N`` only (its padding columns are masked).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from ..nlp.stagewise import StagewiseProblem
+from .fatrop import StageFunctions
+
+Array = NDArray[np.float64]
+
+
+class _Buffered:
+    """A CasADi function evaluated into preallocated numpy arrays (no copies)."""
+
+    def __init__(self, fun: ca.Function, n_in: int) -> None:
+        self.fun = fun
+        self.args = [np.zeros(fun.nnz_in(i)) for i in range(n_in)]
+        self.outs = [np.zeros(fun.nnz_out(i)) for i in range(fun.n_out())]
+        self.buf, self.trigger = fun.buffer()
+        self.empty = [np.zeros(fun.nnz_in(i)) for i in range(n_in, fun.n_in())]
+        for i, a in enumerate(self.args + self.empty):
+            self.buf.set_arg(i, memoryview(a))
+        for i, o in enumerate(self.outs):
+            self.buf.set_res(i, memoryview(o))
+
+    def __call__(self, *args: Array) -> list[Array]:
+        for dst, src in zip(self.args, args):
+            dst[:] = src
+        self.trigger()
+        return self.outs
+
+
+@dataclass
+class StageIndex:
+    """Where each stage's variables and rows are in the global vectors."""
+
+    N: int
+    nx: int
+    nu: int
+    cols: NDArray[np.int64]  # (N+1, nz) indices into y (terminal: first nx valid)
+    rows_gap: NDArray[np.int64]  # (N, nx) indices into g
+    rows_path: NDArray[np.int64]  # (N+1, mp) indices into g, -1 = padding
+    n_path: NDArray[np.int64]  # (N+1,) path rows per stage
+
+    @property
+    def nz(self) -> int:
+        return self.nx + self.nu
+
+    def stage_size(self, k: int) -> int:
+        return self.nz if k < self.N else self.nx
+
+
+def _stage_index(sw: StagewiseProblem, sf: StageFunctions) -> StageIndex:
+    L = sw.layout
+    N = sw.n_stages
+    nx = sf.nx[0]
+    nu = sf.nu[0]
+    comps = [n for n, _ in L.stage]
+    cols = np.zeros((N + 1, nx + nu), dtype=np.int64)
+    for k in range(N):
+        cols[k] = np.concatenate([L.indices(n, k) for n in comps])
+    cols[N, :nx] = np.concatenate([L.indices(n, N) for n, _ in L.terminal])
+    cols[N, nx:] = cols[N, 0]  # padding, masked
+    mp = max(sf.ng)
+    rows_gap = np.zeros((N, nx), dtype=np.int64)
+    rows_path = -np.ones((N + 1, mp), dtype=np.int64)
+    r = 0
+    for k in range(N + 1):
+        if k < N:
+            rows_gap[k] = r + np.arange(nx)
+            r += nx
+        rows_path[k, :sf.ng[k]] = r + np.arange(sf.ng[k])
+        r += sf.ng[k]
+    return StageIndex(N, nx, nu, cols, rows_gap, rows_path, np.array(sf.ng))
+
+
+class StageEvaluator:
+    """Objective, rows, gradient, stage Jacobians and Hessians of a stage-wise problem."""
+
+    def __init__(self, sw: StagewiseProblem, sf: StageFunctions) -> None:
+        F = sf.functions
+        self.ix = ix = _stage_index(sw, sf)
+        self.ny = sw.layout.size
+        self.ng = int(sf.lbg.shape[0])
+        self.lbg, self.ubg = sf.lbg, sf.ubg
+        self._f = _Buffered(F["nlp_f"], 1)
+        self._g = _Buffered(F["nlp_g"], 1)
+        self._grad = _Buffered(F["nlp_grad_f"], 1)
+        self._jac = _Buffered(F["nlp_jac_g"], 1)
+        self._hess = _Buffered(F["nlp_hess_l"], 4)
+        N, nx, nz = ix.N, ix.nx, ix.nz
+        mp = ix.rows_path.shape[1]
+        stage_of_col = np.full(self.ny, -1, dtype=np.int64)
+        local_col = np.zeros(self.ny, dtype=np.int64)
+        for k in range(N + 1):
+            n = ix.stage_size(k)
+            stage_of_col[ix.cols[k, :n]] = k
+            local_col[ix.cols[k, :n]] = np.arange(n)
+        kind = np.zeros(self.ng, dtype=np.int64)  # 0 gap, 1 path
+        stage_of_row = np.zeros(self.ng, dtype=np.int64)
+        local_row = np.zeros(self.ng, dtype=np.int64)
+        for k in range(N + 1):
+            if k < N:
+                stage_of_row[ix.rows_gap[k]] = k
+                local_row[ix.rows_gap[k]] = np.arange(nx)
+            rp = ix.rows_path[k, :ix.n_path[k]]
+            kind[rp], stage_of_row[rp], local_row[rp] = 1, k, np.arange(rp.size)
+        jr, jc = (np.array(a, dtype=np.int64) for a in F["nlp_jac_g"].sparsity_out(1).get_triplet())
+        rs, cs = stage_of_row[jr], stage_of_col[jc]
+        same = rs == cs
+        nxt = (kind[jr] == 0) & (cs == rs + 1)
+        if not np.all(same | nxt):
+            raise ValueError("a row couples stages other than through the gap's next state")
+        gap = same & (kind[jr] == 0)
+        path = same & (kind[jr] == 1)
+        self._j_gap = np.flatnonzero(gap)
+        self._j_gap_dest = (rs[gap] * nx + local_row[jr[gap]]) * nz + local_col[jc[gap]]
+        self._j_path = np.flatnonzero(path)
+        self._j_path_dest = (rs[path] * mp + local_row[jr[path]]) * nz + local_col[jc[path]]
+        self._j_next = np.flatnonzero(nxt)
+        self._j_next_ok = local_row[jr[nxt]] == local_col[jc[nxt]]
+        hr, hc = (np.array(a, dtype=np.int64) for a in F["nlp_hess_l"].sparsity_out(1).get_triplet())
+        if np.any(stage_of_col[hr] != stage_of_col[hc]):
+            raise ValueError("the Hessian couples stages")
+        self._h_dest = (stage_of_col[hr] * nz + local_col[hr]) * nz + local_col[hc]
+        self.Jg = np.zeros((N, nx, nz))
+        self.Jp = np.zeros((N + 1, mp, nz))
+        self.H = np.zeros((N + 1, nz, nz))
+
+    def f(self, y: Array) -> float:
+        return float(self._f(y)[0][0])
+
+    def g(self, y: Array) -> Array:
+        return self._g(y)[0].copy()
+
+    def grad_f(self, y: Array) -> Array:
+        return self._grad(y)[0].copy()
+
+    def jacobian(self, y: Array) -> Array:
+        """Fill :attr:`Jg` and :attr:`Jp`; returns ``g(y)``."""
+        g, vals = self._jac(y)
+        if not np.allclose(vals[self._j_next], np.where(self._j_next_ok, 1.0, 0.0)):
+            raise ValueError("a gap row's next-state part is not the identity")
+        self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
+        self.Jp.reshape(-1)[self._j_path_dest] = vals[self._j_path]
+        return g.copy()
+
+    def hessian(self, y: Array, lam_f: float, lam_g: Array) -> None:
+        """Fill :attr:`H` with the Hessian of ``lam_f f + lam_g' g`` at ``y``."""
+        outs = self._hess(y, np.zeros(0), np.array([lam_f]), lam_g)
+        self.H.reshape(-1)[self._h_dest] = outs[1]
+
+    def jt(self, lam_g: Array) -> Array:
+        """``J(y)' lam_g`` from the last :meth:`jacobian` (gap rows' identity included)."""
+        ix = self.ix
+        out = np.zeros(self.ny)
+        lg = lam_g[ix.rows_gap]  # (N, nx)
+        lp = np.where(ix.rows_path >= 0, lam_g[np.maximum(ix.rows_path, 0)], 0.0)  # (N+1, mp)
+        contrib = np.einsum("kri,kr->ki", self.Jp, lp)
+        contrib[:ix.N] += np.einsum("kri,kr->ki", self.Jg, lg)
+        contrib[1:, :ix.nx] += lg  # the identity on x_{k+1}
+        np.add.at(out, ix.cols[:ix.N].reshape(-1), contrib[:ix.N].reshape(-1))
+        np.add.at(out, ix.cols[ix.N, :ix.nx], contrib[ix.N, :ix.nx])
+        return out

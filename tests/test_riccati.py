@@ -1,0 +1,132 @@
+"""The Riccati recursion (roloma.solve.riccati) against a dense solve of the same KKT system."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from roloma.solve.riccati import InertiaError, StageData, factorize
+
+
+def _random_problem(rng, N=6, nx=4, nu=3, indefinite=False):
+    stages, h, e, b = [], [], [], []
+    for k in range(N + 1):
+        nz = nx + (nu if k < N else 0)
+        M = rng.standard_normal((nz, nz))
+        H = M @ M.T + 0.1 * np.eye(nz)
+        if indefinite:
+            H -= 0.5 * np.eye(nz)  # indefinite, positive on the constraints' null space or not
+        if k < N:
+            # one control row, one state-only row (pushed back), at odd stages
+            rows = [rng.standard_normal(nz)]
+            if k % 2:
+                rows.append(np.concatenate([rng.standard_normal(nx), np.zeros(nu)]))
+            C = np.array(rows)
+            A, B = rng.standard_normal((nx, nx)), rng.standard_normal((nx, nu))
+        else:
+            C = rng.standard_normal((2, nx))  # terminal rows on the state
+            A, B = np.zeros((0, nx)), np.zeros((0, 0))
+        stages.append(StageData(H, C, A, B, nx))
+        h.append(rng.standard_normal(nz))
+        e.append(rng.standard_normal(C.shape[0]))
+        if k < N:
+            b.append(rng.standard_normal(nx))
+    return stages, h, e, b
+
+
+def _dense_kkt(stages, h, e, b, delta=0.0):
+    """The KKT matrix of the stage problem over (z_0..z_N, nu, pi) and its right-hand side."""
+    N = len(stages) - 1
+    nz = [s.H.shape[0] for s in stages]
+    off = np.concatenate([[0], np.cumsum(nz)])
+    n = off[-1]
+    rows_C = [s.C.shape[0] for s in stages]
+    m = sum(rows_C) + sum(s.nx for s in stages[1:])
+    W = np.zeros((n, n))
+    J = np.zeros((m, n))
+    rhs_x, rhs_c = np.zeros(n), np.zeros(m)
+    r = 0
+    for k, s in enumerate(stages):
+        sl = slice(off[k], off[k + 1])
+        W[sl, sl] = s.H + delta * np.eye(nz[k])
+        rhs_x[sl] = -h[k]
+        J[r:r + rows_C[k], sl] = s.C
+        rhs_c[r:r + rows_C[k]] = -e[k]
+        r += rows_C[k]
+    for k in range(N):  # A dx + B du + b - dx_{k+1} = 0
+        s = stages[k]
+        J[r:r + s.nx, off[k]:off[k] + s.nx] = s.A
+        J[r:r + s.nx, off[k] + s.nx:off[k + 1]] = s.B
+        J[r:r + s.nx, off[k + 1]:off[k + 1] + stages[k + 1].nx] = -np.eye(stages[k + 1].nx)
+        rhs_c[r:r + s.nx] = -b[k]
+        r += s.nx
+    K = np.block([[W, J.T], [J, np.zeros((m, m))]])
+    return K, np.concatenate([rhs_x, rhs_c]), n, off, rows_C
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_step_and_multipliers_equal_a_dense_kkt_solve(seed):
+    rng = np.random.default_rng(seed)
+    stages, h, e, b = _random_problem(rng)
+    dz, nu, pi = factorize(stages).solve(h, e, b)
+    K, rhs, n, off, rows_C = _dense_kkt(stages, h, e, b)
+    sol = np.linalg.solve(K, rhs)
+    np.testing.assert_allclose(np.concatenate(dz), sol[:n], atol=1e-8, rtol=1e-8)
+    nC = sum(rows_C)
+    np.testing.assert_allclose(np.concatenate(nu), sol[n:n + nC], atol=1e-8, rtol=1e-8)
+    np.testing.assert_allclose(np.concatenate(pi), sol[n + nC:], atol=1e-8, rtol=1e-8)
+
+
+def _inertia_ok(K, n):
+    ev = np.linalg.eigvalsh(K)
+    return int(np.sum(ev > 0)) == n and int(np.sum(ev < 0)) == K.shape[0] - n
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_inertia_error_exactly_when_the_kkt_inertia_is_wrong(seed):
+    rng = np.random.default_rng(100 + seed)
+    stages, h, e, b = _random_problem(rng, indefinite=True)
+    K, _, n, _, _ = _dense_kkt(stages, h, e, b)
+    try:
+        factorize(stages)
+        ok = True
+    except InertiaError:
+        ok = False
+    assert ok == _inertia_ok(K, n)
+    # a large enough shift always gives the right inertia
+    fac = factorize(stages, delta=10.0)
+    K2, rhs2, n, _, _ = _dense_kkt(stages, h, e, b, delta=10.0)
+    assert _inertia_ok(K2, n)
+    dz, _, _ = fac.solve(h, e, b)
+    np.testing.assert_allclose(np.concatenate(dz), np.linalg.solve(K2, rhs2)[:n], atol=1e-8)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_batched_recursion_equals_the_dense_kkt_solve(seed):
+    """The batched fast path (one-stage pushes) gives the dense solution too, with a shift."""
+    from roloma.solve.riccati_fast import FastRiccati
+
+    rng = np.random.default_rng(seed)
+    stages, h, e, b = _random_problem(rng)
+    for delta in (0.0, 0.7):
+        fast = FastRiccati(stages).prepare()
+        assert fast is not None
+        dz, nu, pi = fast.factorize(delta).solve(h, e, b)
+        K, rhs, n, off, rows_C = _dense_kkt(stages, h, e, b, delta=delta)
+        sol = np.linalg.solve(K, rhs)
+        nC = sum(rows_C)
+        np.testing.assert_allclose(np.concatenate(dz), sol[:n], atol=1e-8, rtol=1e-8)
+        np.testing.assert_allclose(np.concatenate(nu), sol[n:n + nC], atol=1e-8, rtol=1e-8)
+        np.testing.assert_allclose(np.concatenate(pi), sol[n + nC:], atol=1e-8, rtol=1e-8)
+
+
+def test_batched_recursion_declines_rows_it_cannot_push_once():
+    """More pushed rows than controls: the fast path says no (the general one handles it)."""
+    from roloma.solve.riccati_fast import FastRiccati
+
+    rng = np.random.default_rng(7)
+    stages, h, e, b = _random_problem(rng, nu=2)
+    assert FastRiccati(stages).prepare() is None
+    dz, _, _ = factorize(stages).solve(h, e, b)
+    K, rhs, n, _, _ = _dense_kkt(stages, h, e, b)
+    np.testing.assert_allclose(np.concatenate(dz), np.linalg.solve(K, rhs)[:n], atol=1e-7)

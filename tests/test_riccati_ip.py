@@ -1,0 +1,137 @@
+"""roloma's own Riccati interior point (``SolverOptions(solver="riccati")``) on Problems 1 and 3,
+checked against IPOPT on the same problem and against the Pinocchio certificate (and, for
+Problem 3, the per-knot SOCPs) that every plan goes through."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from roloma.nlp.problem1 import build_problem1
+from roloma.planning import PlanOptions, plan
+from roloma.solve import SolverOptions, solve
+from roloma.task import preset_task
+
+RATE_HZ = 10.0  # 40 intervals: ~30 iterations, a few seconds
+#: Local optima of Problem 1 differ between solvers by up to 0.4 % here (the wheel has several).
+OBJECTIVE_RTOL = 1e-2
+
+
+@pytest.fixture(scope="module")
+def wheel(robot, sym):  # noqa: ANN001, ANN201
+    task = preset_task("wheel", rate_hz=RATE_HZ)
+    ref = plan(task, robot, PlanOptions(), sym=sym)
+    ours = plan(task, robot, PlanOptions(solver=SolverOptions(solver="riccati")), sym=sym)
+    return task, ref, ours
+
+
+def test_problem1_certified_and_near_ipopts_optimum(wheel) -> None:
+    _, ref, ours = wheel
+    assert ref.success and ours.success and ours.certificate.passed
+    assert ours.solution.stats["solver"] == "riccati"
+    assert ours.solution.objective == pytest.approx(ref.solution.objective, rel=OBJECTIVE_RTOL)
+    # the objective the solver reports is the problem's own at the returned point
+    f = float(ours.problem.assembled().grad_f(ours.solution.x, [])[0])
+    assert ours.solution.objective == pytest.approx(f, rel=1e-9)
+
+
+def test_general_recursion_takes_the_same_steps_as_the_batched_one(robot, sym, monkeypatch) -> None:
+    """With the batched fast path switched off, the general (pushing) recursion gives the same
+    iterates: same iteration count and solution."""
+    from roloma.solve import riccati_fast
+
+    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
+    problem = build_problem1(task, robot, sym=sym)
+    fast = solve(problem, SolverOptions(solver="riccati"))
+    monkeypatch.setattr(riccati_fast.FastRiccati, "prepare", lambda self: None)
+    general = solve(problem, SolverOptions(solver="riccati"))
+    assert fast.success and general.success
+    assert general.iterations == fast.iterations
+    np.testing.assert_allclose(general.x, fast.x, rtol=0, atol=1e-6)
+
+
+def test_problem3_certified_and_its_suf_rechecked(robot, sym) -> None:
+    """Problem 3 (1 s of the wheel, acceleration cost 0.01) from IPOPT's baseline: certified,
+    rho equal to the per-knot SOCPs (checked in the finishing step), objective and SUF within
+    1 % of IPOPT's Problem 3 from the same baseline."""
+    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
+    ref = plan(task, robot, PlanOptions(), sym=sym)
+    ref3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=ref)
+    ours3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01, solver=SolverOptions(solver="riccati")),
+                 sym=sym, baseline=ref)
+    assert ref3.success and ours3.success
+    assert ours3.certificate.passed
+    assert ours3.solution.objective == pytest.approx(ref3.solution.objective, rel=OBJECTIVE_RTOL)
+    s_ref, s_ours = ref3.as_summary()["suf"], ours3.as_summary()["suf"]
+    assert s_ours["mean_N"] == pytest.approx(s_ref["mean_N"], rel=OBJECTIVE_RTOL)
+    assert s_ours["min_N"] > 0.97 * s_ref["min_N"]
+
+
+def test_iteration_limit_is_a_failure_not_a_plan(robot, sym) -> None:
+    task = preset_task("wheel", rate_hz=RATE_HZ)
+    r = plan(task, robot, PlanOptions(solver=SolverOptions(solver="riccati", max_iter=3)), sym=sym)
+    assert not r.success
+    assert r.solution.status.value == "max_iterations"
+    assert "riccati" in r.solution.reason
+
+
+def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym) -> None:
+    """The condensed, stage-wise Newton step of a small Problem 3 at a random interior iterate
+    (random multipliers, a Hessian shift from the inertia correction) equals a sparse LU solve
+    of the full primal-dual system in (dy, ds, lambda) built from the global Jacobian and
+    Hessian: the elimination of slacks and bound multipliers, the row splits and the recursion
+    are exact."""
+    import scipy.sparse as sps
+    import scipy.sparse.linalg as spl
+
+    from roloma.nlp.guess import initial_guess
+    from roloma.nlp.problem3 import WarmStart, build_problem3
+    from roloma.nlp.scenario import resolve
+    from roloma.nlp.stagewise import build_stagewise
+    from roloma.solve.fatrop import stage_functions
+    from roloma.solve.interior import IPSettings, _Solver
+    from roloma.solve.stage_eval import StageEvaluator
+
+    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
+    guess = initial_guess(resolve(task, robot))
+    N = guess.tau.shape[0]
+    problem = build_problem3(task, robot, WarmStart(guess, np.full(N, 50.0), np.zeros((N, 3 * len(robot.feet), 3))),
+                             sym=sym, smoothness=1e-2)
+    sw = build_stagewise(problem)
+    sf = stage_functions(sw)
+    ev = StageEvaluator(sw, sf)
+    sv = _Solver(ev, sw.lby, sw.uby, IPSettings())
+    it = sv.start(sw.y0())
+    rng = np.random.default_rng(0)
+    it.lam = 0.1 * rng.standard_normal(ev.ng)
+    it.zl_y, it.zu_y = rng.uniform(0.5, 2, it.zl_y.size), rng.uniform(0.5, 2, it.zu_y.size)
+    it.zl_s, it.zu_s = rng.uniform(0.5, 2, it.zl_s.size), rng.uniform(0.5, 2, it.zu_s.size)
+    mu = 0.05
+    g, grad_f = ev.jacobian(it.y), ev.grad_f(it.y)
+    ev.hessian(it.y, 1.0, it.lam)
+    newton = sv.system(it, ev.H.copy())
+    d = newton.factorize(0.0, sv.S)
+    assert d is not None
+    rhs = sv.rhs(it, g, grad_f, mu)
+    dy, ds, lam = newton.solve(rhs, it.lam)
+    F, R = sf.functions, sv.R
+    J = sps.csc_matrix(np.array(F["nlp_jac_g"](it.y, [])[1].full()))
+    H = sps.csc_matrix(np.array(F["nlp_hess_l"](it.y, [], 1.0, it.lam)[1].full()))
+    ny, ng, ns = ev.ny, ev.ng, R.ineq_rows.size
+    sig_y = R.yb.sigma(it.zl_y, it.zu_y, it.y, ny)
+    sig_s = R.sb.sigma(it.zl_s, it.zu_s, it.s, ns)
+    SI = sps.csc_matrix((np.ones(ns), (R.ineq_rows, np.arange(ns))), shape=(ng, ns))
+    K = sps.bmat([[H + sps.diags(sig_y + d), None, J.T], [None, sps.diags(sig_s), -SI.T], [J, -SI, None]],
+                 format="lil")
+    rhs_y, rhs_s = -rhs.grad.copy(), -rhs.dphi_s.copy()
+    res = g - np.where(R.eq, ev.lbg, 0.0)
+    res[R.ineq_rows] = g[R.ineq_rows] - it.s
+    for i in np.flatnonzero(R.yb.fixed):  # fixed variables do not move
+        K[i, :] = 0.0
+        K[:ny + ns, i] = 0.0
+        K[i, i] = 1.0
+        rhs_y[i] = 0.0
+    sol = spl.spsolve(K.tocsc(), np.concatenate([rhs_y, rhs_s, -res]))
+    np.testing.assert_allclose(dy, sol[:ny], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
+    np.testing.assert_allclose(ds, sol[ny:ny + ns], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
+    np.testing.assert_allclose(lam, sol[ny + ns:], rtol=0, atol=1e-6 * max(1.0, np.abs(sol[ny + ns:]).max()))
