@@ -6,7 +6,8 @@ every tick (default 1 kHz) it reads the simulated state (an ideal state estimato
 encoders plus the base pose and twist), asks its *estimator* for the external hand force,
 solves the QP and writes the torques, held over the tick (MuJoCo's actuators as pure torque
 sources). The references are whole-body ones (:class:`WbcPlanReference` for a playback,
-:class:`WbcKnotHold` for a push test).
+:class:`WbcKnotHold` for a push test; :mod:`roloma.sim.wbc_reference`). In a stepping plan the
+controller decides when a landing foot becomes a contact (when it touches) and ramps its load in.
 
 Estimators (``estimate(q, v, tau_prev, stance, dt_s) -> f_hat`` [N], world frame, and
 ``reset(q, v)``): :class:`NoEstimate` (zero), :class:`PerfectEstimate` (the applied push, one
@@ -21,7 +22,6 @@ from dataclasses import dataclass, field, replace
 from typing import Protocol
 
 import numpy as np
-import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..trajectory import Trajectory
