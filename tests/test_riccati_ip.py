@@ -135,3 +135,13 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym)
     np.testing.assert_allclose(dy, sol[:ny], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
     np.testing.assert_allclose(ds, sol[ny:ny + ns], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
     np.testing.assert_allclose(lam, sol[ny + ns:], rtol=0, atol=1e-6 * max(1.0, np.abs(sol[ny + ns:]).max()))
+
+
+def test_free_feet_are_refused_with_a_reason(robot, sym) -> None:
+    """Optimized foot locations couple every stage: the stage-wise solver says so and fails
+    (the plan is not written as a success) instead of raising."""
+    task = preset_task("reach", rate_hz=5.0, foot_box_m=0.15)
+    r = plan(task, robot, PlanOptions(solver=SolverOptions(solver="riccati")), sym=sym)
+    assert not r.success
+    assert r.solution.solver_status == "Not_Stagewise"
+    assert "ipopt" in r.solution.reason

@@ -18,11 +18,11 @@ from collections.abc import Callable
 import casadi as ca
 
 from ..nlp.problem import Problem
-from ..nlp.stagewise import build_stagewise
+from ..nlp.stagewise import StagewiseError, build_stagewise
 from .fatrop import stage_functions
 from .interior import IPSettings, interior_point
 from .options import SolverOptions
-from .result import Solution, SolveStatus
+from .result import Solution, SolveStatus, not_run
 from .stage_eval import StageEvaluator
 
 _STATUS = {
@@ -67,7 +67,10 @@ def solve_riccati(problem: Problem, options: SolverOptions,
             return compile_function(fun, flags=options.compile_flags)
 
     eliminate = bool(options.eliminate_torques) if options.eliminate_torques is not None else False
-    sw = build_stagewise(problem, eliminate_torques=eliminate)
+    try:
+        sw = build_stagewise(problem, eliminate_torques=eliminate)
+    except StagewiseError as err:  # e.g. optimized foot locations couple all stages
+        return not_run(problem, "Not_Stagewise", f"riccati: {err}; use the ipopt solver for this problem")
     sf = stage_functions(sw, compile_fn or (lambda f: f))
     ev = StageEvaluator(sw, sf)
     setup_s = time.perf_counter() - t0
