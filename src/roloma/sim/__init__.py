@@ -16,6 +16,10 @@ Public API::
     PlaybackSettings(wbc=WbcOptions()), PushSettings(wbc=WbcOptions(estimator="observer"))
                                                    # the whole-body QP controller (:mod:`.wbc`)
     Realism.preset("mismatch")                     # model mismatch, noise, delays (:mod:`.realism`)
+    run_sweep(SweepSettings(tasks=("wheel",)), out) # plan, play back, push per controller (:mod:`.sweep`)
+
+Stepping plans play back under the WBC with smooth swing paths between the plan's footholds
+(:mod:`.swing`) and the stance rules of :mod:`.wbc_reference`.
 
 ``mujoco`` is imported lazily; without it, :class:`roloma.errors.MissingExtra` names the
 ``sim`` extra. This module imports nothing heavy itself.
@@ -43,6 +47,9 @@ _EXPORTS = {
     "WbcOptions": ".wbc_control", "WbcController": ".wbc_control", "WbcPlanReference": ".wbc_control",
     "WbcKnotHold": ".wbc_control", "MomentumObserver": ".observer", "ObserverSettings": ".observer",
     "Realism": ".realism",
+    "SwingPaths": ".swing", "PlannedHandForce": ".push",
+    "SweepSettings": ".sweep", "SweepResult": ".sweep", "run_sweep": ".sweep", "plot_sweep": ".sweep",
+    "write_sweep": ".sweep",
 }
 
 __all__ = sorted(_EXPORTS)
