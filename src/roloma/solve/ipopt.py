@@ -31,8 +31,9 @@ PLAIN_PROGRESS_S = 10.0
 #: multipliers of 1e10 (the 10 Hz wheel and hind_foot_lift with smoothness 0.01 ran out of
 #: iterations that way, and which cells did was chaotic in the input). Capped at 1e-2, half
 #: the objective's pull, mu stays on the objective's scale (docs/perf-notes.md, session
-#: 2026-12-16 b). ``mu_init``: the start of the monotone mode the adaptive strategy may fall
-#: back to (IPOPT's 0.1 would reopen the same gap).
+#: 2026-12-16 b). ``mu_init``: IPOPT documents it for the monotone mode only (with the
+#: adaptive mu, 0.1, 1e-3 and 1e-4 gave identical iterates); kept at the objective's scale
+#: with the cap, the pair that was measured on the convergence matrix and the demo.
 WARM_START_IPOPT: dict[str, float] = {"mu_max": 1e-2, "mu_init": 1e-4}
 
 
