@@ -251,7 +251,7 @@ class _Solver:
         out[inside] = gi[inside]
         return out
 
-    def restoration(self, it: _Iterate, f: float, mu: float, tau: float):  # noqa: ANN201
+    def restoration(self, it: _Iterate, f: float, mu: float, tau: float, deadline: float = math.inf):  # noqa: ANN201
         """Minimum-distance steps to the linearized rows (with the barrier terms, a proximity
         weight ``sqrt(mu)`` and the inequality rows' slacks reset to their rows' values where
         those are inside the bounds) until the violation has dropped to
@@ -266,6 +266,8 @@ class _Solver:
         nz = ev.ix.nz
         y, s = it.y, self.reset_slacks(g, it.s)
         for _ in range(S.max_restoration_iter):
+            if time.perf_counter() > deadline:
+                return None
             g = self.timed("eval", ev.jacobian, y)
             theta = R.theta(g, s)
             f_t = ev.f(y)
@@ -350,10 +352,11 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         sv.tm["line_search"] += time.perf_counter() - t_ls
         if found is None:
             t_r = time.perf_counter()
-            back = sv.restoration(it, f, mu, tau)
+            back = sv.restoration(it, f, mu, tau, t_start + S.max_wall_time_s)
             sv.tm["restoration"] += time.perf_counter() - t_r
             if back is None:
-                status = "Restoration_Failed"
+                over = time.perf_counter() - t_start > S.max_wall_time_s
+                status = "Maximum_WallTime_Exceeded" if over else "Restoration_Failed"
                 break
             it.y, it.s, f = back
             g = ev.g(it.y)
