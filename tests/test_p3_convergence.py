@@ -1,8 +1,8 @@
 """Problem 3 converges from its warm start on a formerly failing cell of the convergence
 matrix: the 10 Hz wheel with the acceleration cost 0.01 ran out of iterations (500) with
 IPOPT's adaptive mu rising to O(1-10), far above the objective's pull (0.02 per knot); with
-the barrier capped for warm-started problems (:data:`roloma.solve.ipopt.WARM_START_IPOPT`) it
-converges in ~35 iterations. Checked outside the optimizer: the certificate (Pinocchio) and the
+the barrier capped for warm-started problems (``SolverOptions.warm_start_barrier``,
+:data:`roloma.solve.ipopt.WARM_START_IPOPT`) it converges in ~35 iterations. Checked outside the optimizer: the certificate (Pinocchio) and the
 SUF recomputed by the exact per-knot SOCPs."""
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ MAX_ITER = 150
 @pytest.fixture(scope="module")
 def plans(robot, sym):  # noqa: ANN001, ANN201
     task = preset_task("wheel", rate_hz=RATE_HZ)
-    options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=SolverOptions(max_iter=MAX_ITER))
+    solver = SolverOptions(max_iter=MAX_ITER, warm_start_barrier=True)
+    options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=solver)
     baseline = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
     robust = plan(task, robot, options, sym=sym, baseline=baseline)
     return baseline, robust
@@ -35,16 +36,17 @@ def plans(robot, sym):  # noqa: ANN001, ANN201
 
 def test_warm_start_settings_apply_to_problem3_only(plans) -> None:
     baseline, robust = plans
-    default = SolverOptions()
-    p3 = ipopt_options(robust.problem, default)
+    on = SolverOptions(warm_start_barrier=True)
+    p3 = ipopt_options(robust.problem, on)
     for key, value in WARM_START_IPOPT.items():
         assert p3[key] == value
-    p1 = ipopt_options(baseline.problem, default)
+    p1 = ipopt_options(baseline.problem, on)
     assert "mu_max" not in p1 and "mu_init" not in p1
+    assert "mu_max" not in ipopt_options(robust.problem, SolverOptions())  # off by default
     # an option the caller sets wins
-    assert ipopt_options(robust.problem, SolverOptions(mu_init=1e-2))["mu_init"] == 1e-2
-    assert ipopt_options(robust.problem, SolverOptions(extra={"mu_max": 1.0}))["mu_max"] == 1.0
-    assert "mu_max" not in ipopt_options(robust.problem, SolverOptions(mu_strategy="monotone"))
+    assert ipopt_options(robust.problem, replace(on, mu_init=1e-2))["mu_init"] == 1e-2
+    assert ipopt_options(robust.problem, replace(on, extra={"mu_max": 1.0}))["mu_max"] == 1.0
+    assert "mu_max" not in ipopt_options(robust.problem, replace(on, mu_strategy="monotone"))
 
 
 def test_formerly_failing_cell_converges_and_is_certified(plans, robot) -> None:

@@ -86,20 +86,24 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
 
 def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
-                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "ipopt") -> dict[str, Any]:
+                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "ipopt",
+                    warm_start_barrier: bool = False) -> dict[str, Any]:
     """Run the matrix with ``solver_name`` for Problem 3 (Problem 1 always with IPOPT);
-    returns a JSON-serializable dict (see :func:`format_convergence`)."""
+    ``warm_start_barrier``: :attr:`~roloma.solve.SolverOptions.warm_start_barrier` for
+    IPOPT. Returns a JSON-serializable dict (see :func:`format_convergence`)."""
     from tqdm import tqdm
 
     from ..solve import SolverOptions
 
-    solver = SolverOptions(solver=solver_name, max_iter=max_iter, max_wall_time_s=max_wall_time_s)
+    solver = SolverOptions(solver=solver_name, max_iter=max_iter, max_wall_time_s=max_wall_time_s,
+                           warm_start_barrier=warm_start_barrier)
     todo = cells(tasks, rates, smoothness, extra)
     robots: dict[str, Any] = {}
     rows = []
     for cell in tqdm(todo, desc="bench: convergence matrix", unit="cell"):
         rows.append(run_cell(cell, solver, robots))
-    return {"solver": {"name": solver_name, "max_iter": max_iter, "max_wall_time_s": max_wall_time_s}, "cells": rows,
+    return {"solver": {"name": solver_name, "max_iter": max_iter, "max_wall_time_s": max_wall_time_s,
+                       "warm_start_barrier": warm_start_barrier}, "cells": rows,
             "certified": sum(r["success"] for r in rows), "total": len(rows)}
 
 

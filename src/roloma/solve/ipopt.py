@@ -45,10 +45,11 @@ def warm_started(problem: Problem) -> bool:
 
 def ipopt_options(problem: Problem, options: SolverOptions) -> dict[str, Any]:
     """IPOPT's option dictionary for ``problem``: :meth:`SolverOptions.ipopt`, plus
-    :data:`WARM_START_IPOPT` for a :func:`warm_started` problem under the adaptive mu (an
-    option the caller set, ``mu_init`` or an ``extra`` entry, wins)."""
+    :data:`WARM_START_IPOPT` for a :func:`warm_started` problem under the adaptive mu when
+    ``options.warm_start_barrier`` (an option the caller set, ``mu_init`` or an ``extra``
+    entry, wins)."""
     opts = options.ipopt()
-    if warm_started(problem) and options.mu_strategy == "adaptive":
+    if options.warm_start_barrier and warm_started(problem) and options.mu_strategy == "adaptive":
         user = dict(options.extra)
         for key, value in WARM_START_IPOPT.items():
             if key in user or (key == "mu_init" and options.mu_init is not None):

@@ -47,6 +47,13 @@ class SolverOptions:
     #: 56-65 s against 71 and 50-64 s) and Problem 1 (25 Hz: 31 iterations against 21).
     mu_strategy: str = "adaptive"
     mu_init: float | None = None
+    #: Problem 3 (warm-started): cap IPOPT's adaptive mu at the objective's scale
+    #: (:data:`roloma.solve.ipopt.WARM_START_IPOPT`). Converges every cell of the 10 and 25 Hz
+    #: convergence matrix with the acceleration cost (and the B1 + Z1 wheel) in ~3x fewer
+    #: iterations, but moves the demo's plan to another optimum (objective -125.013 against
+    #: -124.953) whose MuJoCo playback lifts a foot 11 mm (test limit 10 mm), so off by default
+    #: (docs/perf-notes.md, session 2026-12-16 b).
+    warm_start_barrier: bool = False
     print_level: int = 0
     #: Wall-time limit of one solve [s]; the solve then ends with :attr:`SolveStatus.TIME_LIMIT`.
     max_wall_time_s: float = 600.0
