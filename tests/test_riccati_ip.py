@@ -145,3 +145,39 @@ def test_free_feet_are_refused_with_a_reason(robot, sym) -> None:
     assert not r.success
     assert r.solution.solver_status == "Not_Stagewise"
     assert "ipopt" in r.solution.reason
+
+
+def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkeypatch) -> None:
+    """The shift grows past a floor equal to IPOPT's first trial shift (a loop that reset the
+    shift to the floor once hung a solve at mu = 1e-3, where 0.1 mu = 1e-4), and gives up at the
+    largest shift."""
+    from roloma.solve import ip_newton
+    from roloma.solve.interior import IPSettings
+    from roloma.solve.riccati import InertiaError
+
+    tried = []
+
+    class Stub:
+        def __init__(self, stages, threshold):  # noqa: ANN001
+            self.threshold = threshold
+
+        def prepare(self):  # noqa: ANN201
+            return self
+
+        def factorize(self, delta):  # noqa: ANN001, ANN201
+            tried.append(delta)
+            if delta < self.threshold:
+                raise InertiaError("stub")
+            return self
+
+    S = IPSettings()
+    for threshold, expect in ((1e-2, True), (np.inf, False)):
+        tried.clear()
+        monkeypatch.setattr(ip_newton, "FastRiccati", lambda stages, t=threshold: Stub(stages, t))
+        newton = ip_newton.NewtonSystem.__new__(ip_newton.NewtonSystem)
+        newton.stages, newton.timed = [], lambda key, fn, *a: fn(*a)
+        delta = newton.factorize(0.0, S, floor=S.delta_w_0)
+        assert (delta is not None) == expect
+        assert len(tried) < 40 and all(b > a for a, b in zip(tried, tried[1:]))
+        if expect:
+            assert delta >= threshold

@@ -17,6 +17,7 @@ the inequality rows' are ``Sigma_s ds + grad phi_s`` with ``ds = J_I dy + r_I``.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable
 from dataclasses import dataclass
 
@@ -172,8 +173,8 @@ class NewtonSystem:
         shift used, or None if it failed."""
         fast = self.timed("structure", FastRiccati(self.stages).prepare)
         structure = None if fast is not None else self.timed("structure", constraint_structure, self.stages)
-        delta = floor
-        while True:
+        delta, first = floor, True
+        while math.isfinite(delta) and delta <= S.delta_w_max:
             try:
                 if fast is not None:
                     self.fac = self.timed("factorize", fast.factorize, delta)
@@ -182,12 +183,12 @@ class NewtonSystem:
                 self.delta = delta
                 return delta
             except InertiaError:
-                if delta == floor:
-                    delta = S.delta_w_0 if delta_last == 0.0 else max(S.delta_w_min, S.kappa_w_minus * delta_last)
+                if first:  # IPOPT's first trial shift, but always above the one that failed
+                    trial = S.delta_w_0 if delta_last == 0.0 else max(S.delta_w_min, S.kappa_w_minus * delta_last)
+                    delta, first = max(trial, 2.0 * delta), False
                 else:
                     delta *= S.kappa_w_plus_first if delta_last == 0.0 else S.kappa_w_plus
-                if delta > S.delta_w_max:
-                    return None
+        return None
 
     def solve(self, rhs: Rhs, lam: Array) -> tuple[Array, Array, Array]:
         """``(dy, ds, lam_plus)`` for the right-hand side ``rhs``."""
