@@ -155,8 +155,11 @@ def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = Fal
         from dataclasses import replace
 
         task = replace(task, foot_box_m=TASK_FOOT_BOX_M[task_name]).validate()
+    # the robust plans use the acceleration cost, where the warm-start barrier cap converges
+    # every cell of the convergence matrix (IPOPT's defaults ran out of iterations on the 10 Hz
+    # wheel; docs/perf-notes.md, session 2026-12-16 b)
     result = plan(task, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS,
-                                            solver=SolverOptions(progress=progress)))
+                                            solver=SolverOptions(progress=progress, warm_start_barrier=True)))
     if result.baseline is None or not (result.success and result.baseline.success):
         raise SimError(f"planning {task_name} at {rate_hz:g} Hz failed: {result.failure_reason()}")
     folder.mkdir(parents=True, exist_ok=True)
