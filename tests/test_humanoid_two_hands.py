@@ -98,3 +98,19 @@ def test_the_baseline_suf_is_solved_at_every_knot_and_bounded_by_the_exact_lps(
         assert len(fs.failed) == 0, fs.status
         assert np.all(fs.rho <= fs.exact + 1e-6), (frame, fs.rho, fs.exact)
         assert np.all(fs.rho > 20.0), (frame, fs.rho)  # [N]; 26-32 N measured at 25 Hz
+
+
+def test_json_summary_gives_the_suf_at_both_grippers(plans: tuple[PlanResult, PlanResult]) -> None:
+    """``roloma plan --json``'s summary lists the SUF of every stored frame, each equal to the
+    statistics of the file's own per-knot values."""
+    from roloma.suf.results import suf_stats
+
+    _, robust = plans
+    summary = robust.as_summary()
+    stored = {k.split("/")[1] for k in robust.trajectory.extras if k.startswith("suf/") and k.endswith("/rho")
+              and k.count("/") == 2}
+    assert len(stored) == 2 and set(summary["suf_frames"]) == stored
+    for frame, stats in summary["suf_frames"].items():
+        rho = np.asarray(robust.trajectory.extras[f"suf/{frame}/rho"])
+        assert stats == suf_stats(rho)
+        assert stats["min_N"] == pytest.approx(float(rho.min()))

@@ -85,10 +85,14 @@ class PlanResult:
         """A JSON-ready summary (``roloma plan --json``): task, problem, verdict and reason, the
         solver's record (status, iterations, times [s], objective, sizes), the certificate
         (largest violation per group with units and tolerances) and, if stored, the SUF's
-        min/mean/max [N] at the hand."""
+        min/mean/max [N] at the hand (``suf``) and at every frame the file stores a SUF for
+        (``suf_frames``, by frame name; several end effectors)."""
         from ..suf.results import suf_stats
 
-        rho = self.trajectory.extras.get(f"suf/{self.trajectory.hand_frame}/rho")
+        extras = self.trajectory.extras
+        rho = extras.get(f"suf/{self.trajectory.hand_frame}/rho")
+        frames = {key[len("suf/"):-len("/rho")]: suf_stats(val) for key, val in sorted(extras.items())
+                  if key.startswith("suf/") and key.endswith("/rho") and key.count("/") == 2}
         return {
             "task": self.problem.scenario.task.name,
             "problem": self.problem.name,
@@ -99,6 +103,7 @@ class PlanResult:
             "solver": _solver_record(self.solution),
             "certificate": self.certificate.as_dict(),
             "suf": None if rho is None else suf_stats(rho),
+            "suf_frames": frames,
         }
 
     def failure_reason(self) -> str:
