@@ -164,7 +164,8 @@ class _Solver:
     def line_search(self, it: _Iterate, sysn: NewtonSystem, rhs: Rhs, dy: Array, ds: Array, a_step: float,
                     f: float, g: Array, mu: float, tau: float, theta_lims: tuple[float, float]):  # noqa: ANN201
         """Backtracking filter line search with second-order corrections: ``(alpha, y, s, f,
-        f_type)`` or None if no step was accepted."""
+        f_type)`` or None if no step was accepted; an accepted step that is not f-type adds the
+        current point to the filter."""
         S, R, ev = self.S, self.R, self.ev
         theta_min, theta_max = theta_lims
         theta = R.theta(g, it.s)
@@ -179,6 +180,8 @@ class _Solver:
             th_t, ph_t = R.theta(g_t, s_t), self.phi(f_t, y_t, s_t, mu)
             ok, f_type = acceptable(S, theta, phi, gphi, alpha, th_t, ph_t, theta_min, theta_max, self.filter)
             if ok:
+                if not f_type:
+                    self.augment_filter(theta, phi)
                 return alpha, y_t, s_t, f_t, f_type
             if first and th_t >= theta and S.max_soc > 0:
                 soc = self._soc(it, sysn, rhs, alpha, g_t, s_t, th_t, theta, phi, gphi, mu, tau, theta_lims)
@@ -192,11 +195,11 @@ class _Solver:
         """IPOPT's second-order correction: the step re-solved with the rows' residuals
         ``alpha c(x) + c(x + alpha d)`` accumulated, kept while the violation drops."""
         S, R, ev = self.S, self.R, self.ev
-        c_acc_g = alpha * (rhs.g - self._targets()) + (g_t - self._targets())
+        c_acc_g = alpha * (rhs.g - R.targets) + (g_t - R.targets)
         c_acc_rI = alpha * rhs.r_I + (g_t[R.ineq_rows] - s_t)
         th_old = theta
         for _ in range(S.max_soc):
-            g_soc = c_acc_g + self._targets()
+            g_soc = c_acc_g + R.targets
             r = Rhs(rhs.grad, c_acc_rI, rhs.dphi_s, g_soc, it.y)
             dy, ds, _ = sysn.solve(r, it.lam)
             a_soc, _, _ = self.bound_steps(it, dy, ds, mu, tau)
@@ -205,18 +208,20 @@ class _Solver:
             th2, ph2 = R.theta(g2, s_t2), self.phi(f2, y_t, s_t2, mu)
             ok, f_type = acceptable(S, theta, phi, gphi, alpha, th2, ph2, *theta_lims, self.filter)
             if ok:
+                if not f_type:
+                    self.augment_filter(theta, phi)
                 return alpha, y_t, s_t2, f2, f_type
             if th2 > S.kappa_soc * th_old:
                 return None
             th_old = th2
-            c_acc_g = a_soc * c_acc_g + (g2 - self._targets())
+            c_acc_g = a_soc * c_acc_g + (g2 - R.targets)
             c_acc_rI = a_soc * c_acc_rI + (g2[R.ineq_rows] - s_t2)
         return None
 
-    def _targets(self) -> Array:
-        """The value each row's residual is measured from (lbg for equality rows; inequality
-        rows use the slacks, so their target is irrelevant here)."""
-        return np.where(self.R.eq, self.ev.lbg, 0.0)
+    def augment_filter(self, theta: float, phi: float) -> None:
+        """Add the point ``(theta, phi)`` to the filter with IPOPT's margins."""
+        S = self.S
+        self.filter.append(((1.0 - S.gamma_theta) * theta, phi - S.gamma_phi * theta))
 
     def least_squares_multipliers(self, it: _Iterate, grad_f: Array) -> Array:
         """Multipliers minimizing the dual infeasibility (one solve with a unit Hessian)."""
@@ -229,9 +234,8 @@ class _Solver:
         zgrad = grad_f.copy()
         zgrad[R.yb.il] -= it.zl_y
         zgrad[R.yb.iu] += it.zu_y
-        g0 = self._targets().copy()  # zero residuals
-        g0[R.ineq_rows] = 0.0
-        r = Rhs(zgrad, np.zeros(R.ineq_rows.size), np.zeros(R.ineq_rows.size), g0, it.y)
+        # rows at their targets: zero residuals
+        r = Rhs(zgrad, np.zeros(R.ineq_rows.size), np.zeros(R.ineq_rows.size), R.targets, it.y)
         # fixed variables' residual must be zero too: y at its fixed values already
         _, _, lam = sysn.solve(r, np.zeros(ev.ng))
         lam[R.ineq_rows] = 0.0
@@ -261,7 +265,7 @@ class _Solver:
         g = ev.g(it.y)
         theta0 = R.theta(g, it.s)
         phi0 = self.phi(f, it.y, it.s, mu)
-        self.filter.append(((1.0 - S.gamma_theta) * theta0, phi0 - S.gamma_phi * theta0))
+        self.augment_filter(theta0, phi0)
         zeta = math.sqrt(mu)
         nz = ev.ix.nz
         y, s = it.y, self.reset_slacks(g, it.s)
@@ -364,10 +368,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             _reset_bound_multipliers(sv, it, mu)
             log[-1].update({"alpha": -1.0, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
             continue
-        alpha, y_t, s_t, f_t, f_type = found
-        if not f_type:
-            theta, phi = R.theta(g, it.s), sv.phi(f, it.y, it.s, mu)
-            sv.filter.append(((1.0 - S.gamma_theta) * theta, phi - S.gamma_phi * theta))
+        alpha, y_t, s_t, f_t, _ = found
         it.y, it.s, f = y_t, s_t, f_t
         it.lam = it.lam + alpha * (lam_plus - it.lam)
         it.zl_y, it.zu_y, it.zl_s, it.zu_s = (z + z_step * d for z, d in zip((it.zl_y, it.zu_y, it.zl_s, it.zu_s), dzs))

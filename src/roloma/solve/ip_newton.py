@@ -98,6 +98,9 @@ class Rows:
             n = ix.stage_size(k)
             self.fixed_local.append(np.flatnonzero(self.yb.fixed[ix.cols[k, :n]]))
         self.in_mask = self.slot_pad >= 0
+        #: The value each row's residual is measured from: lbg for equality rows, 0 for the
+        #: inequality rows (theirs is measured from the slacks).
+        self.targets = np.where(self.eq, ev.lbg, 0.0)
         # the inequality rows only, padded per stage (for the condensed Hessian)
         mi = max(1, int(self.in_mask.sum(axis=1).max()))
         self.in_pad = np.zeros((ix.N + 1, mi), dtype=np.int64)
@@ -106,6 +109,8 @@ class Rows:
             loc = np.flatnonzero(self.in_mask[k])
             self.in_pad[k, :loc.size] = loc
             self.in_valid[k, :loc.size] = True
+        #: The slack of each padded inequality row (0 in the padding, masked by ``in_valid``).
+        self.in_slots = np.maximum(self.slot_pad[np.arange(ix.N + 1)[:, None], self.in_pad], 0)
         self._eye = {}
 
     def theta(self, g: Array, s: Array) -> float:
@@ -149,7 +154,7 @@ class NewtonSystem:
         ev, ix = R.ev, R.ev.ix
         self.R, self.sig_s, self.timed = R, sig_s, timed
         N, nx = ix.N, ix.nx
-        w = np.where(R.in_valid, sig_s[np.maximum(R.slot_pad[np.arange(N + 1)[:, None], R.in_pad], 0)], 0.0)
+        w = np.where(R.in_valid, sig_s[R.in_slots], 0.0)
         JI = np.take_along_axis(ev.Jp, R.in_pad[:, :, None], axis=1)
         Hc = W + np.einsum("kri,kr,krj->kij", JI, w, JI, optimize=True)
         self.stages = []

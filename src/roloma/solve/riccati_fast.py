@@ -27,14 +27,6 @@ from .riccati import RANK_RTOL, InertiaError, StageData, _chol, _cho_solve, _spl
 Array = NDArray[np.float64]
 
 
-def _grouped(mats: list[Array]) -> list[tuple[NDArray[np.int64], Array]]:
-    """Indices of equal-shape matrices and their stack."""
-    groups: dict[tuple[int, ...], list[int]] = defaultdict(list)
-    for i, M in enumerate(mats):
-        groups[M.shape].append(i)
-    return [(np.array(ix), np.stack([mats[i] for i in ix])) for ix in groups.values()]
-
-
 def _bmap(fn, *lists: list[Array]) -> list:  # noqa: ANN001
     """``fn`` applied to stacks of equal-shape groups of the first list (the others follow its
     grouping; they must have equal shapes within each group too)."""

@@ -21,6 +21,7 @@ from ..nlp.problem import Problem
 from ..nlp.stagewise import StagewiseError, build_stagewise
 from .fatrop import stage_functions
 from .interior import IPSettings, interior_point
+from .ipopt import PLAIN_PROGRESS_ITERATIONS
 from .options import SolverOptions
 from .result import Solution, SolveStatus, not_run
 from .stage_eval import StageEvaluator
@@ -39,8 +40,6 @@ WARM_MU_INIT = 1e-2
 #: IPOPT's default, for a cold start.
 COLD_MU_INIT = 0.1
 
-#: Without a terminal, a progress line every this many iterations.
-PROGRESS_EVERY = 25
 
 
 def _progress_printer(options: SolverOptions, label: str) -> Callable[[int, float, float], None] | None:
@@ -48,7 +47,7 @@ def _progress_printer(options: SolverOptions, label: str) -> Callable[[int, floa
         return None
 
     def show(it: int, f: float, inf_pr: float) -> None:
-        if it % PROGRESS_EVERY == 0 or sys.stderr.isatty():
+        if it % PLAIN_PROGRESS_ITERATIONS == 0 or sys.stderr.isatty():
             end = "\r" if sys.stderr.isatty() else "\n"
             print(f"{label}: iteration {it}/{options.max_iter}, objective {f:.6g}, "
                   f"infeasibility {inf_pr:.1e}", end=end, file=sys.stderr, flush=True)
