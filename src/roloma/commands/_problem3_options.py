@@ -6,12 +6,20 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+#: The weight of a ``--suf-frame`` given without one (dimensionless).
+DEFAULT_FRAME_WEIGHT = 1.0
+
 
 def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
-    """``--suf-objective`` (sum or min of the SUF), ``--smoothness W`` (acceleration cost),
-    ``--max-iter``, ``--max-time``, ``--no-compile``, ``--solver`` and ``--max-knots``."""
+    """``--suf-objective`` (sum or min of the SUF), ``--suf-frame NAME[=WEIGHT]`` (repeatable),
+    ``--smoothness W`` (acceleration cost), ``--max-iter``, ``--max-time``, ``--no-compile``,
+    ``--solver`` and ``--max-knots``."""
     parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
                         help="Problem 3: maximize the sum of the SUF over the knots (the paper's) or its minimum")
+    parser.add_argument("--suf-frame", action="append", type=frame_weight, default=None, metavar="NAME[=WEIGHT]",
+                        help="Problem 3: a frame whose SUF is maximized, with its weight (default 1; repeatable: "
+                             "the weighted sum, or with --suf-objective min the smallest weighted SUF; "
+                             "default: the hand and the task's other end effectors)")
     parser.add_argument("--smoothness", type=float, default=None, metavar="W",
                         help="Problem 3: weight of an acceleration cost (default 0, the paper's objective; "
                              "0.01 for plans a joint-PD tracker must follow, see roloma simulate)")
@@ -25,6 +33,31 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-knots", type=int, default=None, metavar="N",
                         help="refuse tasks with more knots than this before building (default 2000; "
                              "the refusal gives the estimated variables and memory)")
+
+
+def frame_weight(text: str) -> tuple[str, float]:
+    """``NAME`` or ``NAME=WEIGHT`` as ``(name, weight)`` (weight dimensionless, default
+    :data:`DEFAULT_FRAME_WEIGHT`); PlanOptions checks the weight's range and repeated names."""
+    name, sep, weight = text.partition("=")
+    name = name.strip()
+    if not name:
+        raise argparse.ArgumentTypeError(f"expected NAME or NAME=WEIGHT, got {text!r}")
+    if not sep:
+        return name, DEFAULT_FRAME_WEIGHT
+    try:
+        return name, float(weight)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"the weight of {name!r} must be a number, got {weight!r}") from None
+
+
+def _frame_options(frames: list[tuple[str, float]] | None) -> dict[str, Any]:
+    """``--suf-frame`` as PlanOptions fields: nothing (the default frames), one frame of weight 1
+    as ``suf_frame``, else ``suf_frames``."""
+    if not frames:
+        return {}
+    if len(frames) == 1 and frames[0][1] == DEFAULT_FRAME_WEIGHT:
+        return {"suf_frame": frames[0][0]}
+    return {"suf_frames": tuple(frames)}
 
 
 def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overrides: Any):  # noqa: ANN201
@@ -41,6 +74,7 @@ def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overr
                               "solver": solver}
     if args.max_knots is not None:
         values["max_knots"] = args.max_knots
+    values.update(_frame_options(args.suf_frame))
     values.update(overrides)
     return PlanOptions(**values)
 
