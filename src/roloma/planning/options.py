@@ -21,6 +21,12 @@ MIN_KNOTS = 3
 PROBLEMS = (1, 3)
 
 
+def planned_friction_coefficient(mu: float, friction_margin: float) -> float:
+    """The friction coefficient a plan with ``friction_margin`` is made for: ``mu (1 - m)``
+    (dimensionless); the re-check of a file compares its task's ``mu`` through this."""
+    return mu * (1.0 - friction_margin)
+
+
 class PlanOptionsError(RolomaError):
     """A planning option is invalid; the message names the option."""
 
@@ -71,6 +77,11 @@ class PlanOptions:
             smallest weighted SUF over them. Empty (default): ``suf_frame``'s rule.
         fix_legs: The leg joints stay at their angles of the initial configuration (only the
             arm moves; the paper's *nominal* version of the foot-location experiment).
+        friction_margin: Plan with the friction coefficient ``mu (1 - friction_margin)``
+            (dimensionless, ``0 <= m < 1``; 0: the task's ``mu``): Problems 1 and 3, the SUF's
+            cones and the certificate see the smaller pyramid, the task (and a simulator) keep
+            the true ``mu``; the trajectory records the margin
+            (:func:`planned_friction_coefficient`).
         solver: The NLP solver's settings.
         max_knots: The largest task :func:`~roloma.planning.plan` builds (knots); a larger one
             is refused before anything is built, with its estimated size
@@ -85,6 +96,7 @@ class PlanOptions:
     suf_frame: str | None = None
     suf_frames: tuple[tuple[str, float], ...] = ()
     fix_legs: bool = False
+    friction_margin: float = 0.0
     solver: SolverOptions = field(default_factory=SolverOptions)
     max_knots: int = DEFAULT_MAX_KNOTS
 
@@ -101,6 +113,10 @@ class PlanOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value >= 0 and value < float("inf")):
                 raise PlanOptionsError(name, f"must be a finite number >= 0, got {value!r}")
+        margin = self.friction_margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
+            raise PlanOptionsError("friction_margin", f"must be a number with 0 <= margin < 1, got {margin!r}")
+        object.__setattr__(self, "friction_margin", float(margin))
         object.__setattr__(self, "suf_frames", _frame_weights(self.suf_frames))
         if self.suf_frames and self.suf_frame is not None:
             raise PlanOptionsError("suf_frames", "give suf_frame or suf_frames, not both")
@@ -115,6 +131,14 @@ class PlanOptions:
         if task.foot_box_m > 0 and self.problem == 3 and self.suf_objective != "sum":
             raise PlanOptionsError("suf_objective", f"{self.suf_objective!r} is not available with free foot "
                                    f"locations (foot_box_m > 0); use 'sum'")
+
+    def planning_task(self, task: Task) -> Task:
+        """``task`` as the planner sees it: its friction coefficient times ``1 - friction_margin``
+        (the task itself at margin 0). The one place the margin is applied."""
+        if self.friction_margin == 0.0:
+            return task
+        mu = planned_friction_coefficient(task.friction_coefficient, self.friction_margin)
+        return replace(task, friction_coefficient=mu)
 
     def baseline(self) -> PlanOptions:
         """The options of the Problem 1 plan that warm-starts Problem 3."""
