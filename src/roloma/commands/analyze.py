@@ -2,7 +2,7 @@
 
 The file's data are re-checked first (:func:`roloma.planning.recheck.checked_trajectory`): data
 that fail the certificate are refused unless ``--trust-file``. Writes, for each ``--frame``
-(default: the file's hand frame), ``suf/<frame>/rho`` (the paper's SUF, the linear-decision-
+(default: every SUF frame the file records, :func:`default_frames`), ``suf/<frame>/rho`` (the paper's SUF, the linear-decision-
 rule bound of NLP Problem 2 [N]), ``status``, ``limiting`` and ``K_lambda``; with ``--exact``
 also ``suf/<frame>/exact`` (the exact worst-case force, certified lower bound [N]) and
 ``exact_upper``: about 100x slower than ``rho`` (~30 LPs per knot), hence opt-in; with ``--leg-
@@ -18,6 +18,10 @@ from pathlib import Path
 
 from ._output import Printer, add_json_argument, add_quiet_argument
 
+#: The per-frame groups whose frame a file records as a SUF frame: the analysed SUF and
+#: Problem 3's optimizer SUF (``suf/<frame>/<group>``).
+STORED_SUF = ("rho", "rho_optimizer")
+
 NAME = "analyze"
 HELP = "compute the smallest unrejectable force (SUF) along a saved trajectory"
 
@@ -30,7 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                      "limiting constraint (the cone that bounds the SUF at a knot):\n" + glossary_text())
     parser.add_argument("trajectory", type=Path, metavar="TRAJ.h5", help="trajectory file")
     parser.add_argument("--frame", action="append", default=None, metavar="NAME",
-                        help="frame at which to compute the SUF (repeatable; default: the hand)")
+                        help="frame at which to compute the SUF (repeatable; default: the hand, the task's other end "
+                             "effectors, the frames Problem 3 maximized and those the file already analysed)")
     parser.add_argument("--leg-faults", action="store_true",
                         help="also the SUF with each foot's gains forced to zero (first frame)")
     parser.add_argument("--exact", action="store_true",
@@ -68,11 +73,12 @@ def run(args: argparse.Namespace) -> int:
     traj, robot = checked.trajectory, checked.robot
     for warning in checked.warnings:
         print(f"roloma analyze: warning: {warning}", file=sys.stderr)
+    frames = args.frame or default_frames(traj)
     printer = Printer(args)
-    printer.stage(f"analyze: SUF at {traj.n_knots - 1} knots x {len(args.frame or [traj.hand_frame])} frame(s)"
+    printer.stage(f"analyze: SUF at {traj.n_knots - 1} knots x {len(frames)} frame(s)"
                   f"{' with leg faults' if args.leg_faults else ''}{' and the exact worst case' if args.exact else ''}")
     analysis = analyze_with_progress(robot, traj, printer.stage if printer.progress else None,
-                                     frames=args.frame, leg_faults=args.leg_faults, exact=args.exact,
+                                     frames=frames, leg_faults=args.leg_faults, exact=args.exact,
                                      processes=args.workers, exact_tol_N=args.exact_tol, threads=args.threads)
     traj.extras.update(analysis.to_extras())
     out = save_trajectory(traj, args.out or args.trajectory)
@@ -81,3 +87,22 @@ def run(args: argparse.Namespace) -> int:
     printer.wrote("trajectory", out, f"wrote {groups} to {out}")
     printer.emit(analysis.summary())
     return 0
+
+
+def default_frames(traj) -> list[str]:  # noqa: ANN001 - roloma.trajectory.Trajectory
+    """The SUF frames a trajectory file records, each once: the hand, the other end effectors
+    its task gives targets to, the frames Problem 3 maximized the SUF at
+    (``suf/<frame>/rho_optimizer``) and those already analysed (``suf/<frame>/rho``). A task
+    text that cannot be read adds no frames (the re-check has reported it)."""
+    from ..errors import RolomaError
+    from ..task import task_from_text
+
+    effectors: tuple[str, ...] = ()
+    if traj.task_text.strip():
+        try:
+            effectors = task_from_text(traj.task_text, "the file's task attribute").effector_frames
+        except RolomaError:
+            effectors = ()
+    stored = [key.split("/")[1] for key in traj.extras  # suf/leg_fault/<foot>/rho has one level more
+              if key.startswith("suf/") and key.count("/") == 2 and key.rsplit("/", 1)[1] in STORED_SUF]
+    return list(dict.fromkeys((traj.hand_frame, *effectors, *stored)))
