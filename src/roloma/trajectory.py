@@ -25,7 +25,8 @@ dataset                shape                meaning
 Every dataset has a ``units`` attribute (:data:`DATASET_UNITS`; analysis groups:
 :func:`extra_units`). Root attributes: ``schema`` ("roloma-trajectory"), ``schema_version``
 (1), ``robot``,
-``urdf_sha256``, ``friction_coefficient``, ``task`` (TOML text), ``problem`` (1, 2 or 3),
+``urdf_sha256``, ``friction_coefficient`` (the planned mu), ``friction_margin`` (0 if absent:
+older files), ``task`` (TOML text), ``problem`` (1, 2 or 3),
 ``solver`` (JSON), ``certificate`` (JSON), ``success`` (bool).
 
 Later analyses add groups (e.g. ``suf/<frame>/rho``) that older readers ignore. Rewriting a
@@ -77,7 +78,10 @@ class Trajectory:
         foot_frames, hand_frame, joint_names: Names matching the robot model.
         robot: Registry name of the robot.
         urdf_sha256: Hash of the URDF the trajectory was planned with.
-        friction_coefficient: mu of the ground.
+        friction_coefficient: mu the plan was made for (the SUF, the certificate and the
+            controllers' pyramids use it): the ground's times ``1 - friction_margin``.
+        friction_margin: The plan's friction margin (``PlanOptions.friction_margin``; 0: planned
+            with the ground's mu).
         task_text: The task specification (TOML) it was planned for.
         problem: The NLP problem that produced it (1 or 3; 0 if hand-made).
         solver: Solver statistics (status, iterations, times, sizes).
@@ -101,6 +105,7 @@ class Trajectory:
     robot: str
     urdf_sha256: str = ""
     friction_coefficient: float = 0.7
+    friction_margin: float = 0.0
     task_text: str = ""
     problem: int = 0
     solver: dict[str, Any] = field(default_factory=dict)
@@ -115,6 +120,13 @@ class Trajectory:
     @property
     def dt_s(self) -> float:
         return float(self.t[1] - self.t[0])
+
+    @property
+    def ground_friction_coefficient(self) -> float:
+        """mu of the ground (the task's; a simulator's): ``friction_coefficient / (1 - friction_margin)``."""
+        if self.friction_margin == 0.0:
+            return self.friction_coefficient
+        return self.friction_coefficient / (1.0 - self.friction_margin)
 
     def validate(self) -> None:
         """Check shapes and finiteness; raise :class:`TrajectoryFileError` naming the field."""
@@ -265,6 +277,7 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
             f.attrs["robot"] = traj.robot
             f.attrs["urdf_sha256"] = traj.urdf_sha256
             f.attrs["friction_coefficient"] = float(traj.friction_coefficient)
+            f.attrs["friction_margin"] = float(traj.friction_margin)
             f.attrs["task"] = traj.task_text
             f.attrs["problem"] = int(traj.problem)
             f.attrs["solver"] = json.dumps(traj.solver, default=json_default)
@@ -331,6 +344,7 @@ def _read(f: Any) -> Trajectory:
         robot=attr_text(f, "robot"),
         urdf_sha256=attr_text(f, "urdf_sha256"),
         friction_coefficient=attr_number(f, "friction_coefficient", float("nan")),
+        friction_margin=attr_number(f, "friction_margin", 0.0),
         task_text=attr_text(f, "task"),
         problem=attr_int(f, "problem", 0, PROBLEM_NUMBERS),
         solver=attr_json(f, "solver"),
@@ -340,6 +354,8 @@ def _read(f: Any) -> Trajectory:
     )
     if not np.isfinite(traj.friction_coefficient) or traj.friction_coefficient <= 0:
         raise TrajectoryFileError("attribute 'friction_coefficient' must be positive and finite")
+    if not 0 <= traj.friction_margin < 1:
+        raise TrajectoryFileError(f"attribute 'friction_margin' must be in [0, 1), got {traj.friction_margin}")
     traj.validate()
     return traj
 

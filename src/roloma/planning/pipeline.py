@@ -24,10 +24,10 @@ from ..robot import Robot, load_robot
 from ..solve import Solution, not_run, solve
 from ..suf import analyze_trajectory
 from ..symbolic import SymbolicDynamics
-from ..task import Task
+from ..task import Task, task_to_text
 from ..trajectory import Trajectory
 from .feet import fix_leg_joints
-from .options import PlanOptions
+from .options import PlanOptions, PlanOptionsError
 from .result import PlanResult, finish
 from .size import check_size
 
@@ -78,13 +78,26 @@ def suf_frames(task: Task, robot: Robot, options: PlanOptions) -> tuple[tuple[st
     return tuple((f, 1.0) for f in dict.fromkeys((robot.hand, *task.effector_frames)))
 
 
+def as_planned(result: PlanResult, task: Task, options: PlanOptions) -> PlanResult:
+    """``result`` (planned for ``options.planning_task(task)``) with its trajectory recording
+    the true task and the friction margin: ``friction_coefficient`` stays the planned ``mu``
+    (what the SUF, the certificate and the controllers' pyramids use), ``friction_margin`` and
+    the task text give the ground's (:attr:`~roloma.trajectory.Trajectory.ground_friction_coefficient`).
+    At margin 0 the trajectory is left as :func:`~roloma.planning.result.finish` wrote it."""
+    if options.friction_margin:
+        resolved = replace(result.problem.scenario.task, friction_coefficient=task.friction_coefficient)
+        result.trajectory.task_text = task_to_text(resolved)
+        result.trajectory.friction_margin = options.friction_margin
+    return result
+
+
 def _problem1(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics) -> PlanResult:
     t0 = time.perf_counter()
-    prob = build_problem1(task, robot, sym=sym)
+    prob = build_problem1(options.planning_task(task), robot, sym=sym)
     if options.fix_legs:
         fix_leg_joints(prob)
     prob.build_time_s = time.perf_counter() - t0
-    return finish(prob, solve_or_report(prob, options), 1)
+    return as_planned(finish(prob, solve_or_report(prob, options), 1), task, options)
 
 
 def _warm_start_failed(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics,
@@ -98,12 +111,12 @@ def _warm_start_failed(task: Task, robot: Robot, options: PlanOptions, sym: Symb
     prob = _build_problem3(task, robot, options, sym, warm, baseline)
     solution = not_run(prob, "Warm_Start_Failed",
                        f"the Problem 1 warm start failed: {baseline.failure_reason()}")
-    return finish(prob, solution, 3, baseline=baseline)
+    return as_planned(finish(prob, solution, 3, baseline=baseline), task, options)
 
 
 def _build_problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics, warm: WarmStart,
                     baseline: PlanResult) -> Problem:
-    prob = build_problem3(task, robot, warm, sym=sym, frames=suf_frames(task, robot, options),
+    prob = build_problem3(options.planning_task(task), robot, warm, sym=sym, frames=suf_frames(task, robot, options),
                           regularization=options.regularization, cone_form=options.cone_form,
                           objective=options.suf_objective, smoothness=options.smoothness)
     if prob.layout.has_global(FOOT_XY):  # start at the baseline's chosen foot locations
@@ -116,7 +129,7 @@ def _problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynam
               baseline: PlanResult | None) -> PlanResult:
     if baseline is None:
         _announce(options, "problem3: stage 1/3, Problem 1 with the baseline cost (Problem 3 starts from its plan)")
-        baseline = plan(replace(task, objective="baseline"), robot, options.baseline(), sym=sym)
+        baseline = _problem1(replace(task, objective="baseline"), robot, options.baseline(), sym)
     if not baseline.success:
         return _warm_start_failed(task, robot, options, sym, baseline)
     _announce(options, "problem3: stage 2/3, the per-knot SUF of that plan (Problem 2 SOCPs, the warm start); "
@@ -125,7 +138,7 @@ def _problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynam
     warm = warm_start(robot, baseline.trajectory, tuple(f for f, _ in suf_frames(task, robot, options)))
     prob = _build_problem3(task, robot, options, sym, warm, baseline)
     prob.build_time_s = time.perf_counter() - t0
-    return finish(prob, solve_or_report(prob, options), 3, baseline=baseline)
+    return as_planned(finish(prob, solve_or_report(prob, options), 3, baseline=baseline), task, options)
 
 
 def plan(
@@ -152,6 +165,9 @@ def plan(
     options = options or PlanOptions()
     options.check_task(task)
     check_size(task, options.problem, options.max_knots)  # before anything is built
+    if baseline is not None and baseline.trajectory.friction_margin != options.friction_margin:
+        raise PlanOptionsError("friction_margin", f"{options.friction_margin:g}, but the baseline given was planned "
+                               f"with {baseline.trajectory.friction_margin:g}")
     robot = robot or load_robot(task.robot)
     for frame, _ in suf_frames(task, robot, options):
         robot.frame_id(frame)  # an unknown frame lists the valid ones

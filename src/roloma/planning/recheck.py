@@ -103,6 +103,7 @@ def _task_groups(traj: Trajectory, robot: Robot, cert: Certificate) -> tuple | N
     targets, clearances) to certify against, or None when the task cannot be used."""
     from ..nlp.scenario import resolve
     from ..task import task_from_text
+    from .options import planned_friction_coefficient
     from .result import stance_targets
 
     task = task_from_text(traj.task_text, "the file's task attribute")
@@ -112,7 +113,8 @@ def _task_groups(traj: Trajectory, robot: Robot, cert: Certificate) -> tuple | N
         return None
     cert.add("task/schedule", float(np.sum(sc.schedule != traj.contact_schedule)), COUNT_TOL, "[flags]")
     cert.add("task/time step", abs(task.dt_s - traj.dt_s), TASK_MATCH_TOL, "[s]")
-    cert.add("task/friction", abs(task.friction_coefficient - traj.friction_coefficient), TASK_MATCH_TOL, "[-]")
+    planned_mu = planned_friction_coefficient(task.friction_coefficient, traj.friction_margin)
+    cert.add("task/friction", abs(planned_mu - traj.friction_coefficient), TASK_MATCH_TOL, "[-]")
     cert.add("task/normals", float(np.abs(sc.normals - traj.contact_normals).max()), TASK_MATCH_TOL, "[-]")
     cert.add("task/hand force", float(np.abs(traj.hand_force - task.hand_force).max()), TASK_MATCH_TOL, "[N]")
     targets = sc.foot_targets

@@ -207,7 +207,9 @@ def ground_of(traj: Trajectory, robot: Robot, knot: int = 0) -> Ground:
     point = feet[order][stance].mean(axis=0) if stance.any() else feet.mean(axis=0)
     n = normals[0] / np.linalg.norm(normals[0])
     # the plane through the stance feet: keep only the normal component of their mean
-    return Ground(normal=tuple(n), point=tuple(float(point @ n) * n), friction_coefficient=traj.friction_coefficient)
+    # the ground's mu is the task's, not the planned mu (1 - friction_margin)
+    return Ground(normal=tuple(n), point=tuple(float(point @ n) * n),
+                  friction_coefficient=traj.ground_friction_coefficient)
 
 
 def decision_rule_gains(robot: Robot, traj: Trajectory, knot: int) -> NDArray[np.float64]:
