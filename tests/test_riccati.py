@@ -130,3 +130,73 @@ def test_batched_recursion_declines_rows_it_cannot_push_once():
     dz, _, _ = factorize(stages).solve(h, e, b)
     K, rhs, n, _, _ = _dense_kkt(stages, h, e, b)
     np.testing.assert_allclose(np.concatenate(dz), np.linalg.solve(K, rhs)[:n], atol=1e-7)
+
+
+def _pivot_problem(rng, N=6, nx=4, npiv=3, nw=3, indefinite=False):
+    """Stages whose first control rows each fix one control (a -1 there, none elsewhere, none in
+    the dynamics), as the inverse-dynamics joint rows fix the torques; the other rows dense."""
+    stages, h, e, b = [], [], [], []
+    nu = npiv + nw
+    for k in range(N + 1):
+        nz = nx + (nu if k < N else 0)
+        M = rng.standard_normal((nz, nz))
+        H = M @ M.T + 0.1 * np.eye(nz) - (0.8 * np.eye(nz) if indefinite else 0.0)
+        if k < N:
+            rows = []
+            for i in range(npiv):
+                r = np.concatenate([rng.standard_normal(nx), np.zeros(npiv), rng.standard_normal(nw)])
+                r[nx + i] = -1.0
+                rows.append(r)
+            rows.append(np.concatenate([rng.standard_normal(nx), np.zeros(npiv), rng.standard_normal(nw)]))
+            if k % 2:
+                rows.append(np.concatenate([rng.standard_normal(nx), np.zeros(nu)]))
+            C = np.array(rows)
+            A = rng.standard_normal((nx, nx))
+            B = np.concatenate([np.zeros((nx, npiv)), rng.standard_normal((nx, nw))], axis=1)
+        else:
+            C = rng.standard_normal((1, nx))
+            A, B = np.zeros((0, nx)), np.zeros((0, 0))
+        stages.append(StageData(H, C, A, B, nx))
+        h.append(rng.standard_normal(nz))
+        e.append(rng.standard_normal(C.shape[0]))
+        if k < N:
+            b.append(rng.standard_normal(nx))
+    return stages, h, e, b
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_batched_recursion_with_pivot_rows_equals_the_dense_kkt_solve(seed):
+    """Rows that fix one control each are eliminated by substitution (no QR over them): same
+    step and multipliers as the dense KKT solve, with and without a shift."""
+    from roloma.solve.riccati_fast import FastRiccati
+
+    rng = np.random.default_rng(200 + seed)
+    stages, h, e, b = _pivot_problem(rng)
+    fast = FastRiccati(stages).prepare()
+    assert fast is not None
+    assert all(grp.X.shape[1] - (grp.Z.shape[2] + grp.X.shape[2]) == 0 for grp in fast.groups)
+    assert any(np.count_nonzero(np.abs(grp.X) == 1.0) >= 3 for grp in fast.groups)  # pivots used
+    for delta in (0.0, 0.7):
+        dz, nu, pi = fast.factorize(delta).solve(h, e, b)
+        K, rhs, n, off, rows_C = _dense_kkt(stages, h, e, b, delta=delta)
+        sol = np.linalg.solve(K, rhs)
+        nC = sum(rows_C)
+        np.testing.assert_allclose(np.concatenate(dz), sol[:n], atol=1e-8, rtol=1e-8)
+        np.testing.assert_allclose(np.concatenate(nu), sol[n:n + nC], atol=1e-8, rtol=1e-8)
+        np.testing.assert_allclose(np.concatenate(pi), sol[n + nC:], atol=1e-8, rtol=1e-8)
+
+
+@pytest.mark.parametrize("seed", range(8))
+def test_pivot_elimination_keeps_the_inertia_test_exact(seed):
+    from roloma.solve.riccati_fast import FastRiccati
+
+    rng = np.random.default_rng(300 + seed)
+    stages, h, e, b = _pivot_problem(rng, indefinite=True)
+    K, _, n, _, _ = _dense_kkt(stages, h, e, b)
+    fast = FastRiccati(stages).prepare()
+    try:
+        fast.factorize(0.0)
+        ok = True
+    except InertiaError:
+        ok = False
+    assert ok == _inertia_ok(K, n)

@@ -1,14 +1,32 @@
 """The Riccati recursion of :mod:`roloma.solve.riccati`, batched over stages where the rows allow.
 
 The common case of a whole-body transcription: every stage's own rows are either *control
-rows* (they have a control part: inverse dynamics, fixed controls) or *state rows* (no control
-part: contact positions, hand targets, fixed states), and the state rows of stage k+1, pushed
-through the dynamics, together with the control rows of stage k have full row rank in
-``du_k``. Then nothing is pushed further than one stage and every per-stage matrix except the
-cost-to-go recursion itself is computed for all stages at once (stacked ``numpy`` calls over
-groups of stages of equal shape); the sequential part is six small products and one Cholesky
-factorization per stage. :meth:`FastRiccati.prepare` returns None when the rows do not have
-this structure, and the caller uses the general recursion.
+rows* (they have a control part: inverse dynamics, fixed controls, the SUF's equalities) or
+*state rows* (no control part: contact positions, hand targets, fixed states), and the state
+rows of stage k+1, pushed through the dynamics, together with the control rows of stage k have
+full row rank in ``du_k``. Then nothing is pushed further than one stage and every per-stage
+matrix except the cost-to-go recursion itself is computed for all stages at once: the stages
+are grouped once per Newton step by the shape of their rows, each group's blocks are stacked
+once, and the per-stage matrices are views into the group's stacked results. The sequential
+part is six small products and one Cholesky factorization per stage.
+:meth:`FastRiccati.prepare` returns None when the rows do not have this structure, and the
+caller uses the general recursion.
+
+**Structured elimination.** A control row with a *pivot*, a control that has a coefficient in
+that row only (and none in the dynamics), fixes that control directly: the joint rows of the
+inverse dynamics ``tau_j - ID_j(q, v, a, lambda) = 0`` fix the torques. With the stage's rows
+``Du du + Cx dx + e = 0`` ordered as pivot rows ``R1`` and the rest ``R2``, and the controls as
+pivots ``P`` and the rest ``W``::
+
+    Du = [[D, C1W],    D diagonal (the pivots' coefficients)
+          [0, C2W]]
+
+so only ``C2W`` needs a QR factorization (``C2W' = Q R``); the right inverse ``X`` (``Du X = I``)
+and the null-space basis ``Z`` (``Du Z = 0``) of ``Du`` follow from ``D`` by substitution:
+``X = [[D^-1, -D^-1 C1W X2], [0, X2]]``, ``Z = [-D^-1 C1W Z2; Z2]`` with ``X2 = Q1 R^-T`` and
+``Z2 = Q2``. ``Z`` is not orthonormal (``Z'Z = I + (D^-1 C1W Z2)'(D^-1 C1W Z2)``), which enters
+the inertia correction's shift. Problem 3 of the wheel: the QR shrinks from 59 x 91 to 41 x 73
+per stage.
 
 Same problem, conventions and results as :mod:`roloma.solve.riccati` (the tests compare both
 with a dense KKT solve).
@@ -17,37 +35,51 @@ with a dense KKT solve).
 from __future__ import annotations
 
 from collections import defaultdict
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import lapack
 
-from .riccati import RANK_RTOL, InertiaError, StageData, _chol, _cho_solve, _split
+from .riccati import RANK_RTOL, StageData, _chol, _cho_solve, _split
 
 Array = NDArray[np.float64]
+Index = NDArray[np.int64]
 
-
-def _bmap(fn, *lists: list[Array]) -> list:  # noqa: ANN001
-    """``fn`` applied to stacks of equal-shape groups of the first list (the others follow its
-    grouping; they must have equal shapes within each group too)."""
-    n = len(lists[0])
-    out: list = [None] * n
-    groups: dict[tuple, list[int]] = defaultdict(list)
-    for i in range(n):
-        groups[tuple(L[i].shape for L in lists)].append(i)
-    for ix in groups.values():
-        res = fn(*[np.stack([L[i] for i in ix]) for L in lists])
-        if isinstance(res, tuple):
-            for j, i in enumerate(ix):
-                out[i] = tuple(r[j] for r in res)
-        else:
-            for j, i in enumerate(ix):
-                out[i] = res[j]
-    return out
+#: A pivot's coefficient must be at least this fraction of its row's largest control
+#: coefficient (threshold pivoting: the substitution ``du_p = -(C1W du_w + ...) / d`` then
+#: amplifies no row by more than 1 / PIVOT_RTOL) [-].
+PIVOT_RTOL = 0.1
 
 
 def _t(X: Array) -> Array:
     return np.swapaxes(X, -1, -2)
+
+
+def _pivots(D: Array, B: Array) -> tuple[Index, Index]:
+    """Rows of ``D`` (a stage's control rows) with a pivot column, and those columns: a column
+    with one nonzero in ``D``, none in ``B``, of at least :data:`PIVOT_RTOL` of its row's largest
+    entry; one pivot per row (sorted by row)."""
+    nz = D != 0.0
+    cand = np.flatnonzero((nz.sum(axis=0) == 1) & ~np.any(B != 0.0, axis=0))
+    if cand.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
+    rows = np.argmax(nz[:, cand], axis=0)
+    big = np.abs(D[rows, cand]) >= PIVOT_RTOL * np.abs(D[rows]).max(axis=1)
+    rows, cand = rows[big], cand[big]
+    rows, first = np.unique(rows, return_index=True)
+    return rows.astype(np.int64), cand[first].astype(np.int64)
+
+
+@dataclass
+class _Group:
+    """Stages whose rows have the same shape and pivots, with their stacked matrices."""
+
+    ks: Index  # the stages
+    H: Array  # (g, nz, nz) stage Hessians
+    B: Array  # (g, nx, nu)
+    X: Array  # (g, nu, r) right inverse of Du
+    K0: Array  # (g, nu, nx) du = K0 dx + Z dw + k0
+    Z: Array  # (g, nu, nw) null-space basis of Du
 
 
 class FastRiccati:
@@ -63,45 +95,88 @@ class FastRiccati:
         nx = st[0].nx
         self.ctrl, self.state = [], []
         for k in range(N):
-            C = st[k].C
-            is_state = ~np.any(C[:, nx:] != 0.0, axis=1)
+            is_state = ~np.any(st[k].C[:, nx:] != 0.0, axis=1)
             self.ctrl.append(np.flatnonzero(~is_state))
             self.state.append(np.flatnonzero(is_state))
         self.state.append(np.arange(st[N].C.shape[0]))
         Cs = [st[k].C[self.state[k], :nx] for k in range(N + 1)]
         self.Cs = Cs
         Du = [np.vstack([st[k].C[self.ctrl[k], nx:], Cs[k + 1] @ st[k].B]) for k in range(N)]
-        Cx = [np.vstack([st[k].C[self.ctrl[k], :nx], Cs[k + 1] @ st[k].A]) for k in range(N)]
         if any(D.shape[0] > D.shape[1] for D in Du):
             return None
-        qr = _bmap(lambda D: np.linalg.qr(_t(D), mode="complete"), Du)
-        self.Q1, self.Z, self.Lt = [], [], []
+        Cx = [np.vstack([st[k].C[self.ctrl[k], :nx], Cs[k + 1] @ st[k].A]) for k in range(N)]
+        by_key: dict[tuple, list[int]] = defaultdict(list)
+        piv: list[tuple[Index, Index]] = []
         for k in range(N):
-            Q, R = qr[k]
-            r = Du[k].shape[0]
-            d = np.abs(np.diag(R[:r, :r])) if r else np.zeros(0)
-            if r and d.min() <= RANK_RTOL * max(1.0, d.max()):
+            rows, cols = _pivots(Du[k][:self.ctrl[k].size], st[k].B)
+            piv.append((rows, cols))
+            by_key[(Du[k].shape, rows.tobytes(), cols.tobytes())].append(k)
+        self.groups: list[_Group] = []
+        self.where = np.zeros((N, 2), dtype=np.int64)  # stage -> (group, position)
+        red: list[tuple[Array, ...]] = []
+        for ks in by_key.values():
+            ks_a = np.array(ks, dtype=np.int64)
+            out = self._group(ks_a, np.stack([Du[k] for k in ks]), np.stack([Cx[k] for k in ks]), piv[ks[0]])
+            if out is None:
                 return None
-            self.Q1.append(Q[:, :r])
-            self.Z.append(Q[:, r:])
-            self.Lt.append(R[:r, :r])  # Du = Lt' Q1'
-        # K0 = -Q1 Lt^-T Cx
-        self.K0 = _bmap(lambda Q1, Lt, X: -Q1 @ np.linalg.solve(_t(Lt), X), self.Q1, self.Lt, Cx)
-        self.At = [st[k].A + st[k].B @ self.K0[k] for k in range(N)]
-        self.Bt = _bmap(lambda B, Z: B @ Z, [s.B for s in st[:N]], self.Z)
+            grp, red_g = out
+            self.where[ks_a] = np.column_stack([np.full(ks_a.size, len(self.groups)), np.arange(ks_a.size)])
+            self.groups.append(grp)
+            red.append(red_g)
+        self.red = [tuple(R[j] for R in red[g]) for g, j in self.where]
+        self.At = [red[g][6][j] for g, j in self.where]
+        self.Bt = [red[g][7][j] for g, j in self.where]
+        self.X = [self.groups[g].X[j] for g, j in self.where]
+        self.K0 = [self.groups[g].K0[j] for g, j in self.where]
+        self.Z = [self.groups[g].Z[j] for g, j in self.where]
         self.split0 = _split(Cs[0])
-        # delta-free reduced Hessians and their delta parts
-        nx_ = nx
-        H = [s.H for s in st[:N]]
-
-        def reduce(Hs: Array, K0: Array, Z: Array) -> tuple[Array, ...]:
-            Hxx, Hux, Huu = Hs[:, :nx_, :nx_], Hs[:, nx_:, :nx_], Hs[:, nx_:, nx_:]
-            HuuK0 = Huu @ K0
-            Ht_xx = Hxx + _t(Hux) @ K0 + _t(K0) @ Hux + _t(K0) @ HuuK0
-            return Ht_xx, _t(Z) @ (Hux + HuuK0), _t(Z) @ Huu @ Z, np.eye(nx_) + _t(K0) @ K0, _t(Z) @ K0
-
-        self.red = _bmap(reduce, H, self.K0, self.Z)
         return self
+
+    def _group(self, ks: Index, Du: Array, Cx: Array, pivots: tuple[Index, Index]
+               ) -> tuple[_Group, tuple[Array, ...]] | None:
+        """Right inverse, null-space basis, closed-loop dynamics and reduced Hessians of one
+        group of stages (``Du``, ``Cx`` stacked); None if a stage's ``Du`` is rank-deficient."""
+        st = self.stages
+        nx = st[0].nx
+        g, r, nu = Du.shape
+        R1, P = pivots
+        R2 = np.setdiff1d(np.arange(r), R1)
+        W = np.setdiff1d(np.arange(nu), P)
+        d = Du[:, R1, P]  # (g, m1)
+        M = Du[:, R1[:, None], W[None, :]] / d[:, :, None]  # D^-1 C1W, (g, m1, nw)
+        C2W = Du[:, R2[:, None], W[None, :]]
+        r2 = R2.size
+        if r2:
+            Q, R = np.linalg.qr(_t(C2W), mode="complete")
+            Lt = R[:, :r2, :]
+            diag = np.abs(np.diagonal(Lt, axis1=1, axis2=2))
+            if np.any(diag.min(axis=1) <= RANK_RTOL * np.maximum(1.0, diag.max(axis=1))):
+                return None
+            X2 = _t(np.linalg.solve(Lt, _t(Q[:, :, :r2])))  # Q1 Lt^-T
+            Z2 = Q[:, :, r2:]
+        else:
+            X2 = np.zeros((g, W.size, 0))
+            Z2 = np.broadcast_to(np.eye(W.size), (g, W.size, W.size))
+        X = np.zeros((g, nu, r))
+        X[:, P, R1] = 1.0 / d
+        X[:, P[:, None], R2[None, :]] = -M @ X2
+        X[:, W[:, None], R2[None, :]] = X2
+        MZ2 = M @ Z2
+        Z = np.empty((g, nu, Z2.shape[2]))
+        Z[:, P] = -MZ2
+        Z[:, W] = Z2
+        ZtZ = np.eye(Z.shape[2]) + _t(MZ2) @ MZ2
+        K0 = -X @ Cx
+        H = np.stack([st[k].H for k in ks])
+        A = np.stack([st[k].A for k in ks])
+        B = np.stack([st[k].B for k in ks])
+        Hxx, Hux, Huu = H[:, :nx, :nx], H[:, nx:, :nx], H[:, nx:, nx:]
+        HuuK0 = Huu @ K0
+        Ht_xx = Hxx + _t(Hux) @ K0 + _t(K0) @ Hux + _t(K0) @ HuuK0
+        ZtH = _t(Z) @ Huu
+        red = (Ht_xx, _t(Z) @ Hux + ZtH @ K0, ZtH @ Z, np.eye(nx) + _t(K0) @ K0, _t(Z) @ K0, ZtZ,
+               A + B @ K0, B @ Z)
+        return _Group(ks, H, B, X, K0, Z), red
 
     def factorize(self, delta: float) -> "FastRiccati":
         """The cost-to-go recursion with ``delta`` added to every Hessian's diagonal.
@@ -120,7 +195,7 @@ class FastRiccati:
         self.Kw = [None] * N
         self.Qwx = [None] * N
         for k in range(N - 1, -1, -1):
-            Ht_xx, Ht_wx, Ht_ww, TxTx, TwTx = self.red[k]
+            Ht_xx, Ht_wx, Ht_ww, TxTx, TwTx, ZtZ = self.red[k][:6]
             At, Bt = self.At[k], self.Bt[k]
             PA = P @ At
             Qxx = Ht_xx + At.T @ PA
@@ -131,7 +206,7 @@ class FastRiccati:
                 Qww = Ht_ww + Bt.T @ (P @ Bt)
                 if delta:
                     Qwx = Qwx + delta * TwTx
-                    Qww = Qww + delta * np.eye(Qww.shape[0])
+                    Qww = Qww + delta * ZtZ
                 L = _chol(Qww)
                 Kw = -_cho_solve(L, Qwx)
                 Qxx = Qxx + Qwx.T @ Kw
@@ -142,21 +217,35 @@ class FastRiccati:
         self.L0 = _chol(Q2.T @ P @ Q2) if Q2.shape[1] else None
         return self
 
+    def _affine_parts(self, h: list[Array], e_st: list[Array], b: list[Array]
+                      ) -> tuple[list[Array], list[Array], list[Array], list[Array]]:
+        """Per stage: the particular control ``k0 = -X e``, and the right-hand sides of the
+        reduced stage (``hx_t``, ``hw_t``, ``bt``), batched over each group."""
+        N, nx, d = self.N, self.stages[0].nx, self.delta
+        k0: list[Array] = [None] * N  # type: ignore[list-item]
+        hx_t: list[Array] = [None] * N  # type: ignore[list-item]
+        hw_t: list[Array] = [None] * N  # type: ignore[list-item]
+        bt: list[Array] = [None] * N  # type: ignore[list-item]
+        for grp in self.groups:
+            ks = grp.ks
+            E = np.stack([e_st[k] for k in ks])
+            Hg = np.stack([h[k] for k in ks])
+            K = -np.einsum("gur,gr->gu", grp.X, E)
+            hu = Hg[:, nx:] + np.einsum("guv,gv->gu", grp.H[:, nx:, nx:], K) + d * K
+            hx = Hg[:, :nx] + np.einsum("gux,gu->gx", grp.H[:, nx:, :nx], K) + np.einsum("gux,gu->gx", grp.K0, hu)
+            hw = np.einsum("guw,gu->gw", grp.Z, hu)
+            bb = np.stack([b[k] for k in ks]) + np.einsum("gxu,gu->gx", grp.B, K)
+            for j, k in enumerate(ks):
+                k0[k], hx_t[k], hw_t[k], bt[k] = K[j], hx[j], hw[j], bb[j]
+        return k0, hx_t, hw_t, bt
+
     def solve(self, h: list[Array], e: list[Array], b: list[Array]) -> tuple[list[Array], list[Array], list[Array]]:
         """Step, row multipliers and dynamics multipliers, as :meth:`riccati.Factorization.solve`."""
         N, st, d = self.N, self.stages, self.delta
         nx = st[0].nx
         e_st = [np.concatenate([e[k][self.ctrl[k]], self.Cs[k + 1] @ b[k] + e[k + 1][self.state[k + 1]]])
                 for k in range(N)]
-        k0 = [-self.Q1[k] @ lapack.dtrtrs(self.Lt[k], e_st[k], lower=0, trans=1)[0] if e_st[k].size
-              else np.zeros(self.Q1[k].shape[0]) for k in range(N)]
-        bt, hx_t, hw_t = [], [], []
-        for k in range(N):
-            H = st[k].H
-            hu = h[k][nx:] + H[nx:, nx:] @ k0[k] + d * k0[k]
-            hx_t.append(h[k][:nx] + H[:nx, nx:] @ k0[k] + self.K0[k].T @ hu)
-            hw_t.append(self.Z[k].T @ hu)
-            bt.append(b[k] + st[k].B @ k0[k])
+        k0, hx_t, hw_t, bt = self._affine_parts(h, e_st, b)
         p = h[N]
         ps = [None] * (N + 1)
         ps[N] = p
@@ -193,7 +282,7 @@ class FastRiccati:
             grad_next = self.P[k + 1] @ dxs[k + 1] + ps[k + 1]
             stat = H[nx:, :nx] @ dxs[k] + H[nx:, nx:] @ dus[k] + d * dus[k] + h[k][nx:] + st[k].B.T @ grad_next
             m_c = self.ctrl[k].size
-            alpha = -lapack.dtrtrs(self.Lt[k], self.Q1[k].T @ stat, lower=0)[0] if self.Lt[k].size else np.zeros(0)
+            alpha = -self.X[k].T @ stat  # Du' alpha = -stat
             nu[k][self.ctrl[k]] = alpha[:m_c]
             gam = alpha[m_c:]
             nu[k + 1][self.state[k + 1]] = gam
