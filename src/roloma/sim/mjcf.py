@@ -16,20 +16,11 @@ Pinocchio model sidesteps all three and makes the model agreement direct:
 * ``<inertial>`` per body from ``model.inertias[j]`` (mass [kg], CoM [m] and the full
   rotational inertia about the CoM [kg m^2], both in the joint frame, via ``fullinertia``);
   fixed URDF links are already merged into their joint's inertia by Pinocchio;
-* **feet**: a sphere of radius ``foot_radius_m`` per foot, placed in one of two ways
-  (:attr:`MjcfOptions.foot_placement`):
-
-  - ``"bottom"`` (default): at a given configuration ``q_contact`` (the plan's first knot, or
-    the knot a push test holds) the sphere's lowest point along the ground normal *is* the foot
-    frame point, so the contact force acts at the planner's contact point. If the shank then
-    turns by ``theta`` about a horizontal axis, the sphere rolls and the foot point (a point of
-    its rim) stays nearly fixed: it rises by ``r (1 - cos theta)`` (2.6 mm for 0.5 rad at
-    r = 2 cm) and moves ``r (theta - sin theta)`` along the ground (0.4 mm);
-  - ``"center"``: the sphere is centred at the foot frame point and the ground plane is lowered
-    by ``r`` along its normal; the foot point stays at the plan's height, but a rolling sphere
-    carries it ``r theta`` along the ground (1 cm for 0.5 rad at r = 2 cm: a slip by the
-    monitor's threshold) and the contact force acts ``r`` below it;
-* only the foot spheres collide, and only with the ground (no self-collision, no knee or
+* **feet** (:mod:`.foot_geoms`): a sphere of radius ``foot_radius_m`` per point foot, its
+  bottom at the foot frame point at ``q_contact`` (``foot_placement="bottom"``) or centred on
+  it above a lowered ground (``"center"``); a box of the sole per flat foot, its bottom face
+  holding the four corner contact points;
+* only the foot geoms collide, and only with the ground (no self-collision, no knee or
   base contact: a fall is detected from the base pose instead); friction = the planner's
   ``mu`` on an elliptic (Coulomb) cone by default, ``condim = 3`` (no torsional or rolling
   friction). The planner's pyramid ``|f_t|, |f_b| <= mu / sqrt(2) f_n`` lies inside this cone;
@@ -49,6 +40,7 @@ from numpy.typing import NDArray
 
 from ..robot import Robot
 from .errors import SimError
+from .foot_geoms import FLAT_FOOT_GEOMS, FootGeom, foot_geoms
 
 #: Name of the MuJoCo body of Pinocchio's root joint.
 BASE_BODY = "base"
@@ -58,6 +50,8 @@ GROUND_GEOM = "ground"
 CONES = ("elliptic", "pyramidal")
 #: Where the foot spheres sit relative to the foot frames (see the module docstring).
 FOOT_PLACEMENTS = ("bottom", "center")
+#: Thickest box of a flat foot [m] (MjcfOptions.sole_thickness_m).
+MAX_SOLE_THICKNESS_M = 0.2
 #: Integrators MuJoCo offers.
 INTEGRATORS = ("Euler", "implicit", "implicitfast", "RK4")
 
@@ -120,6 +114,9 @@ class MjcfOptions:
         visual_capsules: Add massless, non-colliding capsules between joint origins.
         foot_placement: ``"bottom"`` (sphere bottom at the foot point at ``q_contact``) or
             ``"center"`` (sphere centred at the foot point, ground lowered by the radius).
+        flat_foot_geom: A flat foot's geom: ``"box"`` (the sole) or ``"corners"`` (a sphere
+            at each corner contact); :mod:`.foot_geoms`.
+        sole_thickness_m: Thickness of a flat foot's box [m] (above the sole plane).
     """
 
     timestep_s: float = 5e-4
@@ -131,6 +128,8 @@ class MjcfOptions:
     integrator: str = "implicitfast"
     visual_capsules: bool = True
     foot_placement: str = "bottom"
+    flat_foot_geom: str = "box"
+    sole_thickness_m: float = 0.02
 
     def __post_init__(self) -> None:
         if not 0 < self.timestep_s <= 1e-3:
@@ -150,6 +149,10 @@ class MjcfOptions:
             )
         if self.foot_placement not in FOOT_PLACEMENTS:
             raise SimError(f"foot_placement must be one of {FOOT_PLACEMENTS}, got {self.foot_placement!r}")
+        if self.flat_foot_geom not in FLAT_FOOT_GEOMS:
+            raise SimError(f"flat_foot_geom must be one of {FLAT_FOOT_GEOMS}, got {self.flat_foot_geom!r}")
+        if not 0 < self.sole_thickness_m < MAX_SOLE_THICKNESS_M:
+            raise SimError(f"sole_thickness_m must be in (0, {MAX_SOLE_THICKNESS_M}) m, got {self.sole_thickness_m}")
         if self.armature < 0:
             raise SimError(f"armature must be >= 0, got {self.armature}")
 
@@ -161,7 +164,9 @@ class Mjcf:
     Attributes:
         xml: The MJCF text.
         joints: MuJoCo joint (and actuator) names of the actuated joints, robot order.
-        feet: Foot site (and geom) names, robot/trajectory order.
+        feet: Foot site names, robot/trajectory order.
+        foot_geoms: Name of the colliding geom of each foot, same order (the contact point's
+            sphere, or the box of the flat foot it is a corner of).
         hand_site: Site at the hand frame.
         hand_body: Body carrying the hand frame.
         ground: The ground plane it was written for.
@@ -175,6 +180,7 @@ class Mjcf:
     hand_body: str
     ground: Ground
     options: MjcfOptions = field(repr=False)
+    foot_geoms: tuple[str, ...] = ()
 
 
 def _vec(x: NDArray[np.float64] | tuple[float, ...]) -> str:
@@ -232,6 +238,17 @@ def _capsule(parent: ET.Element, end: NDArray[np.float64], radius_m: float = 0.0
     })
 
 
+def _foot_geom(body: ET.Element, geom: FootGeom, mu: float, options: MjcfOptions) -> None:
+    """A colliding foot geom (:mod:`.foot_geoms`): friction ``mu``, collides with the ground only."""
+    attrs = {"name": geom.name, "type": geom.kind, "size": _vec(geom.size), "pos": _vec(geom.position)}
+    if geom.kind != "sphere":
+        attrs["quat"] = _vec(_quat_wxyz(geom.rotation))
+    ET.SubElement(body, "geom", {
+        **attrs, "friction": f"{mu:.17g} 0 0", "condim": "3", "contype": "1", "conaffinity": "0",
+        "solref": _vec(options.contact_solref), "rgba": "0.2 0.2 0.2 1",
+    })
+
+
 def build_mjcf(
     robot: Robot,
     ground: Ground | None = None,
@@ -245,7 +262,8 @@ def build_mjcf(
         ground: The ground plane (default: z = 0, ``mu = 0.7``).
         options: Timestep, foot radius, contact parameters.
         q_contact: roloma configuration (MRP base) at which the foot spheres' bottoms are at
-            the foot points (``foot_placement="bottom"``; default: the robot's nominal pose).
+            the foot points (``foot_placement="bottom"``; default: the robot's nominal pose;
+            a flat foot's box does not depend on it).
 
     Returns:
         The document and the names of its joints, foot sites and hand site.
@@ -254,24 +272,8 @@ def build_mjcf(
     options = options or MjcfOptions()
     model = robot.model
     normal = np.asarray(ground.normal)
-    radius = options.foot_radius_m
-    # Sphere centres in the parent joint frames of the feet.
-    centres: dict[str, NDArray[np.float64]] = {}
-    if options.foot_placement == "bottom":
-        q_contact = robot.q_nominal if q_contact is None else np.asarray(q_contact, dtype=float)
-        if q_contact.shape != (robot.nq,) or not np.all(np.isfinite(q_contact)):
-            raise SimError(f"q_contact must be a finite vector of size {robot.nq}")
-        data = model.createData()
-        pin.forwardKinematics(model, data, robot.layout.q_to_pinocchio(q_contact))
-        for foot in robot.feet:
-            frame = model.frames[robot.frame_id(foot)]
-            rot = data.oMi[frame.parentJoint].rotation
-            centres[foot] = frame.placement.translation + rot.T @ (radius * normal)
-        plane_offset = 0.0
-    else:
-        for foot in robot.feet:
-            centres[foot] = model.frames[robot.frame_id(foot)].placement.translation.copy()
-        plane_offset = radius
+    geoms, plane_offset = foot_geoms(robot, options, normal, q_contact)
+    geom_of = {contact: g.name for g in geoms for contact in g.contacts}
     root_placement = model.jointPlacements[1]
     if not np.allclose(root_placement.homogeneous, np.eye(4)):
         raise SimError("the root joint's placement must be the identity")
@@ -305,6 +307,11 @@ def build_mjcf(
     for foot in robot.feet:
         frame = model.frames[robot.frame_id(foot)]
         sites.setdefault(frame.parentJoint, []).append((foot, frame.placement, True))
+    spheres = {g.name: g for g in geoms if g.kind == "sphere"}  # written after their foot's site
+    boxes: dict[int, list] = {}  # written after the body's sites
+    for geom in geoms:
+        if geom.kind != "sphere":
+            boxes.setdefault(geom.joint, []).append(geom)
     hand_frame = model.frames[robot.frame_id(robot.hand)]
     base_is_hand = robot.hand == BASE_BODY and hand_frame.parentJoint == 1 and hand_frame.placement.isIdentity()
     if not base_is_hand:  # a robot without an arm: its hand is the base link, whose site exists
@@ -352,15 +359,12 @@ def build_mjcf(
                 "name": site_name, "pos": _vec(placement_in_joint.translation),
                 "quat": _vec(_quat_wxyz(placement_in_joint.rotation)), "size": "0.01",
             })
-            if is_foot:
-                ET.SubElement(body, "geom", {
-                    "name": site_name, "type": "sphere", "size": f"{radius:.17g}",
-                    "pos": _vec(centres[site_name]),
-                    "friction": f"{mu:.17g} 0 0", "condim": "3", "contype": "1", "conaffinity": "0",
-                    "solref": _vec(options.contact_solref), "rgba": "0.2 0.2 0.2 1",
-                })
-                if options.visual_capsules:
-                    _capsule(body, placement_in_joint.translation)
+            if is_foot and site_name in spheres:
+                _foot_geom(body, spheres[site_name], mu, options)
+            if is_foot and options.visual_capsules:
+                _capsule(body, placement_in_joint.translation)
+        for geom in boxes.get(j, []):
+            _foot_geom(body, geom, mu, options)
     if tuple(joint_names) != robot.joint_names:
         raise SimError("the model's actuated joints are not in Pinocchio's joint order")
 
@@ -383,4 +387,5 @@ def build_mjcf(
         hand_body=body_names[hand_frame.parentJoint],
         ground=ground,
         options=options,
+        foot_geoms=tuple(geom_of[f] for f in robot.feet),
     )

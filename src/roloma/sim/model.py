@@ -70,7 +70,8 @@ class SimModel:
         joint_qpos, joint_dof: (n_j,) ``qpos`` / ``qvel`` addresses of the actuated joints,
             robot order.
         actuators: (n_j,) actuator ids, robot order.
-        foot_sites, foot_geoms: (n_feet,) ids, robot order.
+        foot_sites, foot_geoms: (n_feet,) ids, robot order (the corners of a flat foot share
+            its box geom; a contact of that box counts for the corner nearest to it).
         hand_site, hand_body, base_body: ids.
     """
 
@@ -105,7 +106,10 @@ class SimModel:
         self.joint_dof = np.array([m.jnt_dofadr[j] for j in jids], dtype=int)
         self.actuators = np.array([ident(obj.mjOBJ_ACTUATOR, n) for n in self.mjcf.joints], dtype=int)
         self.foot_sites = np.array([ident(obj.mjOBJ_SITE, f) for f in self.mjcf.feet], dtype=int)
-        self.foot_geoms = np.array([ident(obj.mjOBJ_GEOM, f) for f in self.mjcf.feet], dtype=int)
+        self.foot_geoms = np.array([ident(obj.mjOBJ_GEOM, g) for g in self.mjcf.foot_geoms], dtype=int)
+        self._geom_feet: dict[int, list[int]] = {}  # geom id -> the feet (contact points) it carries
+        for i, g in enumerate(self.foot_geoms):
+            self._geom_feet.setdefault(int(g), []).append(i)
         self.hand_site = ident(obj.mjOBJ_SITE, self.mjcf.hand_site)
         self.hand_body = ident(obj.mjOBJ_BODY, self.mjcf.hand_body)
         self.base_body = ident(obj.mjOBJ_BODY, BASE_BODY)
@@ -189,15 +193,27 @@ class SimModel:
         """(n_feet, 3) world positions of the foot frame points [m]."""
         return self.data.site_xpos[self.foot_sites].copy()
 
+    def _contact_foot(self, c: int) -> tuple[int, int] | None:
+        """``(foot, geom)`` of contact ``c``: the foot (contact point) whose geom it touches,
+        for a shared box the corner nearest to the contact point; None if no foot's."""
+        con = self.data.contact[c]
+        geom = next((g for g in (int(con.geom1), int(con.geom2)) if g in self._geom_feet), None)
+        if geom is None:
+            return None
+        feet = self._geom_feet[geom]
+        if len(feet) == 1:
+            return feet[0], geom
+        gap = np.linalg.norm(self.data.site_xpos[self.foot_sites[feet]] - con.pos, axis=1)
+        return feet[int(np.argmin(gap))], geom
+
     def feet_in_contact(self) -> NDArray[np.bool_]:
-        """(n_feet,) whether each foot's sphere has a contact (with anything) now."""
-        slot = {int(g): i for i, g in enumerate(self.foot_geoms)}
+        """(n_feet,) whether each foot's geom has a contact (with anything) now (a flat foot's
+        corner: a contact of its box nearest to that corner)."""
         out = np.zeros(len(self.foot_geoms), dtype=bool)
-        d = self.data
-        for c in range(d.ncon):
-            for g in (int(d.contact[c].geom1), int(d.contact[c].geom2)):
-                if g in slot:
-                    out[slot[g]] = True
+        for c in range(self.data.ncon):
+            hit = self._contact_foot(c)
+            if hit is not None:
+                out[hit[0]] = True
         return out
 
     def hand_position(self) -> NDArray[np.float64]:
@@ -213,17 +229,16 @@ class SimModel:
         """(n_feet, 3) world-frame ground forces on the feet [N] (sum over each foot's contacts)."""
         mujoco = import_mujoco()
         out = np.zeros((len(self.foot_geoms), 3))
-        slot = {int(g): i for i, g in enumerate(self.foot_geoms)}
         wrench = np.zeros(6)
         d = self.data
         for c in range(d.ncon):
-            con = d.contact[c]
-            geoms = (int(con.geom1), int(con.geom2))
-            foot = next((g for g in geoms if g in slot), None)
-            if foot is None:
+            hit = self._contact_foot(c)
+            if hit is None:
                 continue
+            foot, geom = hit
+            con = d.contact[c]
             mujoco.mj_contactForce(self.model, d, c, wrench)
             # contact frame rows: normal, tangent 1, tangent 2; the force acts on geom2
             force_world = con.frame.reshape(3, 3).T @ wrench[:3]
-            out[slot[foot]] += force_world if geoms[1] == foot else -force_world
+            out[foot] += force_world if int(con.geom2) == geom else -force_world
         return out
