@@ -27,17 +27,13 @@ foot (:mod:`.mjcf` writes them; :class:`~roloma.sim.model.SimModel` maps contact
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
-
+from typing import Any
 import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
 from ..robot import Robot
 from .errors import SimError
-
-if TYPE_CHECKING:
-    from .mjcf import MjcfOptions
 
 #: How a flat foot collides: one box of the sole, or a sphere at each corner contact.
 FLAT_FOOT_GEOMS = ("box", "corners")
@@ -66,13 +62,16 @@ class FootGeom:
     contacts: tuple[str, ...]
 
 
-def foot_geoms(robot: Robot, options: MjcfOptions, normal: NDArray[np.float64],
+def foot_geoms(robot: Robot, options: Any, normal: NDArray[np.float64],
                q_contact: NDArray[np.float64] | None) -> tuple[tuple[FootGeom, ...], float]:
     """The foot geoms of ``robot`` (module docstring) and the distance [m] the ground plane is
     lowered along ``normal`` (the radius for ``"center"``, else 0).
 
-    ``q_contact`` (roloma configuration, default the nominal pose): for ``"bottom"``, the
-    configuration at which each sphere's lowest point along ``normal`` is its contact point."""
+    ``options`` is the :class:`~roloma.sim.mjcf.MjcfOptions` (its ``foot_radius_m``,
+    ``foot_placement``, ``flat_foot_geom`` and ``sole_thickness_m``; not imported here, as
+    :mod:`.mjcf` imports this module). ``q_contact`` (roloma configuration, default the nominal
+    pose): for ``"bottom"``, the configuration at which each sphere's lowest point along
+    ``normal`` is its contact point."""
     model, radius = robot.model, options.foot_radius_m
     boxes = {c: foot for foot in robot.flat_feet for c in foot.corner_frames} if options.flat_foot_geom == "box" else {}
     rotations: dict[int, NDArray[np.float64]] = {}
