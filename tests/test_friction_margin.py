@@ -102,3 +102,23 @@ def test_cli_option() -> None:
     assert plan_options(parser.parse_args(["--friction-margin", "0.2"]), 3, False).friction_margin == MARGIN
     with pytest.raises(PlanOptionsError, match="friction_margin"):
         plan_options(parser.parse_args(["--friction-margin", "1"]), 3, False)
+
+
+def test_sweep_names_and_checks_the_margin_of_its_plans(robust, tmp_path) -> None:
+    """A sweep keeps the margin in its plan files' names and refuses a kept plan whose file says
+    another margin (here: margin-0 names holding the margin-0.2 plans)."""
+    pytest.importorskip("mujoco")
+    from roloma.sim.errors import SimError
+    from roloma.sim.sweep import SweepSettings, plan_tag, run_sweep
+
+    assert plan_tag("wheel", 10.0) == "wheel_10hz" and plan_tag("wheel", 10.0, MARGIN) == "wheel_10hz_fm0.2"
+    with pytest.raises(SimError, match="friction_margins"):
+        SweepSettings(friction_margins=(1.0,))
+    folder = tmp_path / "plans"
+    folder.mkdir()
+    result = robust[MARGIN]
+    for name, traj in (("baseline", result.baseline.trajectory), ("robust", result.trajectory)):
+        save_trajectory(traj, folder / f"{plan_tag('wheel', RATE_HZ)}_{name}.h5")
+    settings = SweepSettings(tasks=("wheel",), controllers=("rule",), rate_hz=RATE_HZ, friction_margins=(0.0,))
+    with pytest.raises(SimError, match="planned with friction margin 0.2, not 0"):
+        run_sweep(settings, tmp_path)

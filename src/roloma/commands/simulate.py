@@ -101,6 +101,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                        help="with --sweep: also every row with --realism mismatch")
     sweep.add_argument("--rate", type=float, default=SWEEP_RATE_HZ, metavar="HZ",
                        help=f"with --sweep: planning rate [Hz] (default {SWEEP_RATE_HZ:g})")
+    sweep.add_argument("--friction-margin", default="0", metavar="M1,M2",
+                       help="with --sweep: friction margins of the plans, comma-separated (each plan pair planned "
+                            "with mu (1 - M), simulated on mu; roloma plan --friction-margin); default 0")
     add_quiet_argument(parser)
     add_json_argument(parser)
 
@@ -229,6 +232,16 @@ def _simulate_one(args: argparse.Namespace, path: Path, printer: Printer):  # no
     return playback_ok, result, payload
 
 
+def _margins(text: str) -> tuple[float, ...]:
+    """``--friction-margin M1,M2`` as numbers (SweepSettings checks their range)."""
+    from ..sim.errors import SimError
+
+    try:
+        return tuple(float(m) for m in text.split(",") if m.strip())
+    except ValueError:
+        raise SimError(f"--friction-margin takes comma-separated numbers, got {text!r}") from None
+
+
 def _sweep(args: argparse.Namespace) -> int:
     """``--sweep``: :func:`roloma.sim.sweep.run_sweep`, its table, JSON and plot."""
     from ..sim.errors import SimError
@@ -243,7 +256,7 @@ def _sweep(args: argparse.Namespace) -> int:
         tasks=tuple(t for t in args.tasks.split(",") if t), controllers=tuple(c for c in args.controllers.split(",") if c),
         realisms=("nominal", "mismatch") if args.mismatch else ("nominal",), rate_hz=args.rate,
         directions=SWEEP_DIRECTIONS if args.directions is None else args.directions, ramp_N_s=args.ramp,
-        max_force_N=args.max_force, workers=args.workers)
+        max_force_N=args.max_force, workers=args.workers, friction_margins=_margins(args.friction_margin))
     result = run_sweep(settings, args.out, progress=printer.progress, say=printer.say)
     printer.say("\n" + result.table())
     json_path, png_path = write_sweep(result, args.out)

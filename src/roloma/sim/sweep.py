@@ -1,12 +1,13 @@
 """The closed-loop experiment as one call: plan baseline and robust, play back, push, compare.
 
 :func:`run_sweep` takes, for each task, the baseline plan (Problem 1) and the robust plan
-(Problem 3, with the tracking smoothness of :data:`ROBUST_SMOOTHNESS`), from
-``plans/<task>_<rate>hz_<plan>.h5`` under the output folder if present (re-checked on loading) or
-planned and saved there; then for each controller and realism setting it plays the plan back
+(Problem 3, with the tracking smoothness of :data:`ROBUST_SMOOTHNESS`), for each friction margin
+of the settings (``PlanOptions.friction_margin``: planned with ``mu (1 - m)``, simulated on the
+task's ``mu``), from ``plans/<task>_<rate>hz[_fm<m>]_<plan>.h5`` under the output folder if
+present (re-checked on loading) or planned and saved there; then for each controller and realism setting it plays the plan back
 (:func:`~roloma.sim.playback.play_trajectory`) and pushes its weakest knot
 (:func:`~roloma.sim.experiment.push_test`). One :class:`SweepRow` per plan, controller and
-realism: the playback verdict, the predicted SUF ``rho``, the LP minimum, the empirical
+realism and margin: the playback verdict, the predicted SUF ``rho``, the LP minimum, the empirical
 worst-case push, its direction and the ratio. Controllers:
 
 * ``pd``: the paper's feed-forward plus joint PD (``--controller pd``);
@@ -51,6 +52,10 @@ class SweepSettings:
         ramp_N_s: Push ramp rate [N/s].
         max_force_N: A push stops without failure at this force [N].
         workers: Worker processes of the pushes.
+        friction_margins: Friction margins of the plans (``PlanOptions.friction_margin``, each
+            ``0 <= m < 1``): the baseline and the robust plan of a task are planned with the same
+            margin (the baseline is Problem 3's first stage, and the pair then differs only in
+            the SUF objective); the margin-0 rows are the plans without one.
     """
 
     tasks: tuple[str, ...] = ("wheel",)
@@ -61,6 +66,7 @@ class SweepSettings:
     ramp_N_s: float = 25.0
     max_force_N: float = 400.0
     workers: int = 2
+    friction_margins: tuple[float, ...] = (0.0,)
 
     def __post_init__(self) -> None:
         for name, values, allowed in (("controllers", self.controllers, CONTROLLERS),
@@ -70,6 +76,9 @@ class SweepSettings:
                 raise SimError(f"{name} must be a non-empty selection of {allowed}, got {list(values)}")
         if not self.tasks:
             raise SimError("a sweep needs at least one task")
+        margins = self.friction_margins
+        if not margins or len(set(margins)) != len(margins) or not all(0 <= m < 1 for m in margins):
+            raise SimError(f"friction_margins must be distinct numbers with 0 <= m < 1, got {list(margins)}")
         if not (self.rate_hz > 0 and self.directions >= 1 and self.workers >= 1):
             raise SimError(f"rate_hz > 0, directions >= 1 and workers >= 1 needed, got {self.rate_hz}, "
                            f"{self.directions}, {self.workers}")
@@ -83,6 +92,7 @@ class SweepRow:
         task, plan: Task name and ``"baseline"`` / ``"robust"``.
         problem: The NLP problem of the plan.
         controller, realism: See :data:`CONTROLLERS`, :data:`REALISMS`.
+        friction_margin: The plan's friction margin (``PlanOptions.friction_margin``).
         knot: The knot pushed (the plan's smallest SUF).
         predicted_suf_N: ``rho`` at the knot [N].
         lp_min_N: Smallest directional LP capacity [N].
@@ -107,6 +117,7 @@ class SweepRow:
     worst_mode: str
     worst_foot: str
     playback: dict[str, Any] | None = None
+    friction_margin: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -127,26 +138,36 @@ class SweepResult:
 
     def table(self) -> str:
         """One line per row."""
-        head = (f"{'task':<10} {'plan':<9} {'controller':<10} {'realism':<9} {'rho [N]':>8} {'LP [N]':>8} "
+        head = (f"{'task':<10} {'plan':<9} {'margin':>6} {'controller':<10} {'realism':<9} {'rho [N]':>8} {'LP [N]':>8} "
                 f"{'sim [N]':>8} {'ratio':>6}  playback; worst push")
         lines = [head, "-" * len(head)]
         for r in self.rows:
             pb = "-" if r.playback is None else ("tracked" if r.playback["tracked"] else "FAILED")
-            lines.append(f"{r.task:<10} {r.plan:<9} {r.controller:<10} {r.realism:<9} {r.predicted_suf_N:8.1f} "
+            lines.append(f"{r.task:<10} {r.plan:<9} {r.friction_margin:6.2f} {r.controller:<10} {r.realism:<9} "
+                         f"{r.predicted_suf_N:8.1f} "
                          f"{r.lp_min_N:8.1f} {r.empirical_suf_N:8.1f} {r.ratio:6.2f}  {pb}; {r.worst_direction} -> "
                          f"{r.worst_mode} {r.worst_foot}")
         return "\n".join(lines)
 
 
-def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = False) -> dict[str, Path]:
-    """``{"baseline": path, "robust": path}``: the task's two plans at ``rate_hz`` in ``folder``,
-    planned (Problem 3, whose first stage is the baseline) unless both files exist."""
+def plan_tag(task_name: str, rate_hz: float, friction_margin: float = 0.0) -> str:
+    """The stem of a task's plan files: ``<task>_<rate>hz``, with ``_fm<m>`` for a margin > 0
+    (margin-0 plans keep the names they had before margins existed)."""
+    tag = f"{task_name}_{rate_hz:g}hz"
+    return tag if friction_margin == 0.0 else f"{tag}_fm{friction_margin:g}"
+
+
+def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = False,
+              friction_margin: float = 0.0) -> dict[str, Path]:
+    """``{"baseline": path, "robust": path}``: the task's two plans at ``rate_hz`` with
+    ``friction_margin`` in ``folder``, planned (Problem 3, whose first stage is the baseline)
+    unless both files exist."""
     from ..planning import PlanOptions, plan
     from ..solve import SolverOptions
     from ..task import preset_task
     from ..trajectory import save_trajectory
 
-    tag = f"{task_name}_{rate_hz:g}hz"
+    tag = plan_tag(task_name, rate_hz, friction_margin)
     paths = {p: folder / f"{tag}_{p}.h5" for p in PLANS}
     if all(p.exists() for p in paths.values()):
         return paths
@@ -158,10 +179,11 @@ def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = Fal
     # the robust plans use the acceleration cost, where the warm-start barrier cap converges
     # every cell of the convergence matrix (IPOPT's defaults ran out of iterations on the 10 Hz
     # wheel; docs/perf-notes.md, session 2026-12-16 b)
-    result = plan(task, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS,
+    result = plan(task, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS, friction_margin=friction_margin,
                                             solver=SolverOptions(progress=progress, warm_start_barrier=True)))
     if result.baseline is None or not (result.success and result.baseline.success):
-        raise SimError(f"planning {task_name} at {rate_hz:g} Hz failed: {result.failure_reason()}")
+        raise SimError(f"planning {task_name} at {rate_hz:g} Hz (friction margin {friction_margin:g}) failed: "
+                       f"{result.failure_reason()}")
     folder.mkdir(parents=True, exist_ok=True)
     save_trajectory(result.baseline.trajectory, paths["baseline"])
     save_trajectory(result.trajectory, paths["robust"])
@@ -208,31 +230,43 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
     out = Path(out)
     result = SweepResult(settings)
     for task_name in settings.tasks:
-        paths = plan_pair(task_name, settings.rate_hz, out / "plans", progress=progress)
-        for plan_name in PLANS:
-            checked = checked_trajectory(paths[plan_name])
-            traj, robot = checked.trajectory, checked.robot
-            result.plans[f"{task_name}/{plan_name}"] = str(paths[plan_name])
-            for realism in settings.realisms:
-                for controller in settings.controllers:
-                    label = f"{task_name}_{plan_name}_{controller}_{realism}"
-                    report, push = run_one(robot, traj, controller, realism, settings, progress, label)
-                    w = push.worst
-                    row = SweepRow(task=task_name, plan=plan_name, problem=traj.problem, controller=controller,
-                                   realism=realism, knot=push.knot, predicted_suf_N=push.rho_N, lp_min_N=push.lp_min_N,
-                                   empirical_suf_N=push.empirical_suf_N, ratio=push.ratio, worst_direction=w.name,
-                                   worst_mode=w.mode, worst_foot=w.foot,
-                                   playback=None if report is None else _playback_summary(report))
-                    result.rows.append(row)
-                    if say is not None:
-                        say(_row_line(row))
+        for margin in settings.friction_margins:
+            paths = plan_pair(task_name, settings.rate_hz, out / "plans", progress=progress, friction_margin=margin)
+            for plan_name in PLANS:
+                checked = checked_trajectory(paths[plan_name])
+                traj, robot = checked.trajectory, checked.robot
+                if traj.friction_margin != margin:
+                    raise SimError(f"{paths[plan_name]} was planned with friction margin {traj.friction_margin:g}, "
+                                   f"not {margin:g}; remove it to plan again")
+                key = f"{task_name}/{plan_name}" + ("" if margin == 0.0 else f"/fm{margin:g}")
+                result.plans[key] = str(paths[plan_name])
+                for realism in settings.realisms:
+                    for controller in settings.controllers:
+                        label = f"{plan_tag(task_name, settings.rate_hz, margin)}_{plan_name}_{controller}_{realism}"
+                        report, push = run_one(robot, traj, controller, realism, settings, progress, label)
+                        row = _row(task_name, plan_name, margin, controller, realism, traj, report, push)
+                        result.rows.append(row)
+                        if say is not None:
+                            say(_row_line(row))
     result.wall_s = time.perf_counter() - t0
     return result
 
 
+def _row(task_name: str, plan_name: str, margin: float, controller: str, realism: str, traj: Any, report: Any,
+         push: Any) -> SweepRow:
+    """The row of one plan's playback ``report`` (or None) and ``push`` result."""
+    w = push.worst
+    return SweepRow(task=task_name, plan=plan_name, problem=traj.problem, controller=controller, realism=realism,
+                    knot=push.knot, predicted_suf_N=push.rho_N, lp_min_N=push.lp_min_N,
+                    empirical_suf_N=push.empirical_suf_N, ratio=push.ratio, worst_direction=w.name,
+                    worst_mode=w.mode, worst_foot=w.foot,
+                    playback=None if report is None else _playback_summary(report), friction_margin=margin)
+
+
 def _row_line(row: SweepRow) -> str:
     pb = "" if row.playback is None else ("tracked, " if row.playback["tracked"] else "playback FAILED, ")
-    return (f"{row.task} {row.plan} {row.controller} {row.realism}: {pb}rho {row.predicted_suf_N:.1f} N, "
+    margin = "" if row.friction_margin == 0.0 else f" (friction margin {row.friction_margin:g})"
+    return (f"{row.task} {row.plan}{margin} {row.controller} {row.realism}: {pb}rho {row.predicted_suf_N:.1f} N, "
             f"push {row.empirical_suf_N:.1f} N (ratio {row.ratio:.2f}), {row.worst_direction} -> {row.worst_mode} "
             f"{row.worst_foot}")
 
@@ -252,7 +286,8 @@ def plot_sweep(result: SweepResult, ax: Any) -> Any:
         colour = colours[r.realism]
         ax.plot(r.predicted_suf_N, r.empirical_suf_N, MARKERS[r.controller], color=colour,
                 mfc=colour if r.plan == "robust" else "none", ms=8)
-        ax.annotate(f"{r.task}", (r.predicted_suf_N, r.empirical_suf_N), fontsize=6, xytext=(3, 3),
+        name = r.task if r.friction_margin == 0.0 else f"{r.task} fm{r.friction_margin:g}"
+        ax.annotate(name, (r.predicted_suf_N, r.empirical_suf_N), fontsize=6, xytext=(3, 3),
                     textcoords="offset points")
     top = 1.1 * top if top > 0 else 1.0
     ax.plot([0, top], [0, top], "k--", lw=1, label="empirical = predicted")
