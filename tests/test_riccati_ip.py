@@ -177,9 +177,9 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
     S = IPSettings()
     for threshold, expect in ((1e-2, True), (np.inf, False)):
         tried.clear()
-        monkeypatch.setattr(ip_newton, "FastRiccati", lambda stages, t=threshold: Stub(stages, t))
+        monkeypatch.setattr(ip_newton, "FastRiccati", lambda stages, *_, t=threshold: Stub(stages, t))
         newton = ip_newton.NewtonSystem.__new__(ip_newton.NewtonSystem)
-        newton.stages, newton.timed = [], lambda key, fn, *a: fn(*a)
+        newton.stages, newton.stacked, newton.timed = [], (), lambda key, fn, *a: fn(*a)
         delta = newton.factorize(0.0, S, floor=S.delta_w_0)
         assert (delta is not None) == expect
         assert len(tried) < 40 and all(b > a for a, b in zip(tried, tried[1:]))

@@ -192,6 +192,8 @@ class NewtonSystem:
         N, nx = ix.N, ix.nx
         Hc = W + R.condensed(sig_s)
         self.stages = []
+        self.A, self.B = -ev.Jg[:, :, :nx], -ev.Jg[:, :, nx:]
+        self.stacked = (Hc[:N], self.A, self.B)  # the stages' H, A, B for the batched recursion
         for k in range(N + 1):
             n = ix.stage_size(k)
             cols = ix.cols[k, :n]
@@ -200,7 +202,7 @@ class NewtonSystem:
             el, fl = R.eq_local[k], R.fixed_local[k]
             C = np.vstack([ev.Jp[k, el, :n], R.eye_rows(n, fl)]) if fl.size else ev.Jp[k, el, :n]
             if k < N:
-                A, B = -ev.Jg[k, :, :nx], -ev.Jg[k, :, nx:]
+                A, B = self.A[k], self.B[k]
             else:
                 A, B = np.zeros((0, nx)), np.zeros((0, 0))
             self.stages.append(StageData(H, C, A, B, nx))
@@ -210,7 +212,7 @@ class NewtonSystem:
     def factorize(self, delta_last: float, S, floor: float = 0.0) -> float | None:  # noqa: ANN001 - IPSettings
         """Factorize with IPOPT's inertia correction, starting from the shift ``floor``; the
         shift used, or None if it failed."""
-        fast = self.timed("structure", FastRiccati(self.stages).prepare)
+        fast = self.timed("structure", FastRiccati(self.stages, *self.stacked).prepare)
         structure = None if fast is not None else self.timed("structure", constraint_structure, self.stages)
         delta, first = floor, True
         while math.isfinite(delta) and delta <= S.delta_w_max:

@@ -55,19 +55,24 @@ def _t(X: Array) -> Array:
     return np.swapaxes(X, -1, -2)
 
 
-def _pivots(D: Array, B: Array) -> tuple[Index, Index]:
-    """Rows of ``D`` (a stage's control rows) with a pivot column, and those columns: a column
-    with one nonzero in ``D``, none in ``B``, of at least :data:`PIVOT_RTOL` of its row's largest
-    entry; one pivot per row (sorted by row)."""
+def _pivots(D: Array, B: Array) -> list[tuple[Index, Index]]:
+    """For stacked stages' control rows ``D`` (g, m, nu) and dynamics ``B`` (g, nx, nu): per
+    stage, the rows with a pivot column and those columns (a column with one nonzero in ``D``,
+    none in ``B``, of at least :data:`PIVOT_RTOL` of its row's largest entry; one pivot per
+    row, sorted by row)."""
     nz = D != 0.0
-    cand = np.flatnonzero((nz.sum(axis=0) == 1) & ~np.any(B != 0.0, axis=0))
-    if cand.size == 0:
-        return np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64)
-    rows = np.argmax(nz[:, cand], axis=0)
-    big = np.abs(D[rows, cand]) >= PIVOT_RTOL * np.abs(D[rows]).max(axis=1)
-    rows, cand = rows[big], cand[big]
-    rows, first = np.unique(rows, return_index=True)
-    return rows.astype(np.int64), cand[first].astype(np.int64)
+    single = (nz.sum(axis=1) == 1) & ~np.any(B != 0.0, axis=1)  # (g, nu)
+    rows = np.argmax(nz, axis=1)  # (g, nu): the column's row where single
+    rowmax = np.abs(D).max(axis=2) if D.shape[1] else np.zeros((D.shape[0], 0))
+    val = np.abs(np.take_along_axis(D, rows[:, None, :], axis=1)[:, 0, :]) if D.shape[1] else rowmax
+    out = []
+    for j in range(D.shape[0]):
+        cols = np.flatnonzero(single[j])
+        r = rows[j, cols]
+        keep = val[j, cols] >= PIVOT_RTOL * rowmax[j, r]
+        r, first = np.unique(r[keep], return_index=True)
+        out.append((r.astype(np.int64), cols[keep][first].astype(np.int64)))
+    return out
 
 
 @dataclass
@@ -85,9 +90,24 @@ class _Group:
 class FastRiccati:
     """Batched structure, factorization and solves for one Newton step (see the module doc)."""
 
-    def __init__(self, stages: list[StageData]) -> None:
+    def __init__(self, stages: list[StageData], H: Array | None = None, A: Array | None = None,
+                 B: Array | None = None) -> None:
+        """``stages``; optionally the same stages' ``H`` (N+1, nz, nz), ``A`` (N, nx, nx) and ``B``
+        (N, nx, nu) already stacked (views of a contiguous run of stages are then taken instead
+        of copies)."""
         self.stages = stages
         self.N = len(stages) - 1
+        self._stacked = {"H": H, "A": A, "B": B}
+
+    def _stack(self, name: str, ks: Index) -> Array:
+        """The stages ``ks``' matrices ``name`` stacked: a view if given stacked and ``ks`` is a
+        contiguous run."""
+        full = self._stacked[name]
+        if full is None:
+            return np.stack([getattr(self.stages[k], name) for k in ks])
+        if ks[-1] - ks[0] == ks.size - 1:
+            return full[ks[0]:ks[-1] + 1]
+        return full[ks]
 
     def prepare(self) -> "FastRiccati | None":
         """The rows' splits and null-space bases; None if the rows are not of the common kind."""
@@ -105,18 +125,23 @@ class FastRiccati:
         if any(D.shape[0] > D.shape[1] for D in Du):
             return None
         Cx = [np.vstack([st[k].C[self.ctrl[k], :nx], Cs[k + 1] @ st[k].A]) for k in range(N)]
-        by_key: dict[tuple, list[int]] = defaultdict(list)
-        piv: list[tuple[Index, Index]] = []
+        by_shape: dict[tuple, list[int]] = defaultdict(list)
         for k in range(N):
-            rows, cols = _pivots(Du[k][:self.ctrl[k].size], st[k].B)
-            piv.append((rows, cols))
-            by_key[(Du[k].shape, rows.tobytes(), cols.tobytes())].append(k)
+            by_shape[(Du[k].shape, self.ctrl[k].size)].append(k)
+        by_key: dict[tuple, tuple[list[int], list[Array], tuple[Index, Index]]] = {}
+        for (_, m_c), ks in by_shape.items():
+            DuS = np.stack([Du[k] for k in ks])
+            for k, D, piv in zip(ks, DuS, _pivots(DuS[:, :m_c], self._stack("B", np.array(ks)))):
+                key = (D.shape, piv[0].tobytes(), piv[1].tobytes())
+                by_key.setdefault(key, ([], [], piv))
+                by_key[key][0].append(k)
+                by_key[key][1].append(D)
         self.groups: list[_Group] = []
         self.where = np.zeros((N, 2), dtype=np.int64)  # stage -> (group, position)
         red: list[tuple[Array, ...]] = []
-        for ks in by_key.values():
+        for ks, Ds, piv in by_key.values():
             ks_a = np.array(ks, dtype=np.int64)
-            out = self._group(ks_a, np.stack([Du[k] for k in ks]), np.stack([Cx[k] for k in ks]), piv[ks[0]])
+            out = self._group(ks_a, np.stack(Ds), np.stack([Cx[k] for k in ks]), piv)
             if out is None:
                 return None
             grp, red_g = out
@@ -167,9 +192,7 @@ class FastRiccati:
         Z[:, W] = Z2
         ZtZ = np.eye(Z.shape[2]) + _t(MZ2) @ MZ2
         K0 = -X @ Cx
-        H = np.stack([st[k].H for k in ks])
-        A = np.stack([st[k].A for k in ks])
-        B = np.stack([st[k].B for k in ks])
+        H, A, B = self._stack("H", ks), self._stack("A", ks), self._stack("B", ks)
         Hxx, Hux, Huu = H[:, :nx, :nx], H[:, nx:, :nx], H[:, nx:, nx:]
         HuuK0 = Huu @ K0
         Ht_xx = Hxx + _t(Hux) @ K0 + _t(K0) @ Hux + _t(K0) @ HuuK0
