@@ -81,29 +81,32 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
         "status": s.status.value, "solver_status": s.solver_status, "iterations": s.iterations,
         "solve_s": s.solve_time_s, "build_s": s.build_time_s, "wall_s": time.perf_counter() - t0,
         "reason": "" if result.success else result.failure_reason(),
+        "attempts": [a["solver"] for a in s.stats.get("attempts", [])],
     }
 
 
 def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
                     max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "ipopt",
-                    warm_start_barrier: bool = False) -> dict[str, Any]:
+                    warm_start_barrier: bool = False, fallback: bool = True) -> dict[str, Any]:
     """Run the matrix with ``solver_name`` for Problem 3 (Problem 1 always with IPOPT);
     ``warm_start_barrier``: :attr:`~roloma.solve.SolverOptions.warm_start_barrier` for
-    IPOPT. Returns a JSON-serializable dict (see :func:`format_convergence`)."""
+    IPOPT; ``fallback``: :attr:`~roloma.solve.SolverOptions.fallback` (a cell's P3 iterations and
+    seconds are then the sums over its attempts). Returns a JSON-serializable dict (see
+    :func:`format_convergence`)."""
     from tqdm import tqdm
 
     from ..solve import SolverOptions
 
     solver = SolverOptions(solver=solver_name, max_iter=max_iter, max_wall_time_s=max_wall_time_s,
-                           warm_start_barrier=warm_start_barrier)
+                           warm_start_barrier=warm_start_barrier, fallback=fallback)
     todo = cells(tasks, rates, smoothness, extra)
     robots: dict[str, Any] = {}
     rows = []
     for cell in tqdm(todo, desc="bench: convergence matrix", unit="cell"):
         rows.append(run_cell(cell, solver, robots))
     return {"solver": {"name": solver_name, "max_iter": max_iter, "max_wall_time_s": max_wall_time_s,
-                       "warm_start_barrier": warm_start_barrier}, "cells": rows,
+                       "warm_start_barrier": warm_start_barrier, "fallback": fallback}, "cells": rows,
             "certified": sum(r["success"] for r in rows), "total": len(rows)}
 
 
@@ -111,12 +114,13 @@ def format_convergence(res: dict[str, Any]) -> str:
     """One line per cell and the count."""
     lines = [f"Problem 3 convergence matrix, solver {res['solver'].get('name', 'ipopt')} "
              f"(per NLP: at most {res['solver']['max_iter']} iterations, "
-             f"{res['solver']['max_wall_time_s']:g} s); ok = converged and certified",
+             f"{res['solver']['max_wall_time_s']:g} s"
+             f"{', with fallbacks' if res['solver'].get('fallback') else ''}); ok = converged and certified",
              f"  {'cell':<58} {'ok':>4} {'P3 it':>6} {'P3 [s]':>8} {'P1 it':>6} {'P1 [s]':>7}  status"]
     for r in res["cells"]:
         lines.append(f"  {r['cell']:<58} {'yes' if r['success'] else 'NO':>4} {r['iterations']:>6} "
                      f"{r['solve_s']:>8.1f} {r['p1_iterations']:>6} {r['p1_solve_s']:>7.1f}  "
-                     f"{r['solver_status']}")
+                     f"{r['solver_status']}" + (f" (after {' -> '.join(r['attempts'])})" if r.get("attempts") else ""))
     share = 100.0 * res["certified"] / max(res["total"], 1)
     lines.append(f"  certified: {res['certified']} of {res['total']} cells ({share:.0f} %)")
     return "\n".join(lines)

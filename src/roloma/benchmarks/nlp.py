@@ -80,7 +80,7 @@ def _candidate(task, robot, solver: str, max_iter: int, sym, baseline) -> dict[s
     from ..planning import PlanOptions, plan
     from ..solve import SolverOptions
 
-    opts = PlanOptions(solver=SolverOptions(solver=solver, max_iter=max_iter))
+    opts = PlanOptions(solver=SolverOptions(solver=solver, max_iter=max_iter, fallback=False))
     r1 = plan(task, robot, replace(opts, problem=1), sym=sym)
     rec = {"p1_ok": bool(r1.success), "p1_s": r1.solution.solve_time_s, "p1_it": r1.solution.iterations,
            "p1_obj": r1.solution.objective}
@@ -111,8 +111,9 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
 
     robot = load_robot()
     sym = SymbolicDynamics(robot)
-    ours = PlanOptions(solver=SolverOptions(max_iter=max_iter))
-    lbfgs = PlanOptions(solver=SolverOptions(max_iter=max(max_iter, 3000), hessian="limited-memory"))
+    # each solver alone (no fallback attempts), so the times are one solver's
+    ours = PlanOptions(solver=SolverOptions(max_iter=max_iter, fallback=False))
+    lbfgs = PlanOptions(solver=SolverOptions(max_iter=max(max_iter, 3000), hessian="limited-memory", fallback=False))
     out: dict[str, Any] = {"robot": robot.name, "instances": instances(n_instances, seed), "seed": seed,
                            "rates": {}, "scaling": {}}
     out["cold"] = _cold_start(_wheel(rates[0], out["instances"][0]), robot, ours, sym)

@@ -33,6 +33,9 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--solver", choices=("ipopt", "fatrop", "riccati"), default="ipopt",
                         help="NLP solver: IPOPT (default), fatrop, or roloma's own Riccati interior point "
                              "(the last two on the stage-wise form; see docs/perf-notes.md)")
+    parser.add_argument("--no-fallback", action="store_true",
+                        help="Problem 3: do not retry a solve that did not converge with IPOPT with the barrier "
+                             "cap, then the Riccati interior point (the default; see docs/solver.md)")
     parser.add_argument("--max-knots", type=int, default=None, metavar="N",
                         help="refuse tasks with more knots than this before building (default 2000; "
                              "the refusal gives the estimated variables and memory)")
@@ -71,7 +74,7 @@ def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overr
     from ..solve import SolverOptions
 
     solver = SolverOptions(solver=args.solver, max_iter=args.max_iter, max_wall_time_s=args.max_time,
-                           compiled=not args.no_compile, progress=progress)
+                           compiled=not args.no_compile, progress=progress, fallback=not args.no_fallback)
     smoothness = SMOOTHNESS if args.smoothness is None else args.smoothness
     values: dict[str, Any] = {"problem": problem, "suf_objective": args.suf_objective, "smoothness": smoothness,
                               "friction_margin": args.friction_margin, "solver": solver}

@@ -84,7 +84,7 @@ def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
         rates=tuple(args.matrix_rates) if args.matrix_rates else RATES_HZ,
         smoothness=tuple(args.smoothness) if args.smoothness else SMOOTHNESS,
         extra=not args.no_extra, max_iter=args.max_iter, max_wall_time_s=args.max_time,
-        solver_name=args.solver,
+        solver_name=args.solver, fallback=not args.no_fallback,
     )
 
 
@@ -169,6 +169,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     conv.add_argument("--solver", default="ipopt", choices=("ipopt", "fatrop", "riccati"),
                       help="Problem 3's solver (Problem 1, the common start, always with IPOPT)")
     conv.add_argument("--max-time", type=float, default=600.0, metavar="S", help="solver wall-time limit per NLP [s]")
+    conv.add_argument("--no-fallback", action="store_true",
+                      help="Problem 3 with the chosen solver alone (default: retried with the other solvers "
+                           "where it does not converge, as roloma plan does)")
     blocks = parser.add_argument_group("blocks")
     blocks.add_argument("--batch", type=int, default=100, help="evaluations per Function.map call")
     blocks.add_argument(

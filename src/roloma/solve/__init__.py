@@ -12,6 +12,7 @@ warm start) is a :class:`Solution` too, made by :func:`not_run`.
 from __future__ import annotations
 
 from ..nlp.problem import Problem
+from .fallback import solve_with_fallback
 from .fatrop import solve_fatrop
 from .ipopt import solve_ipopt
 from .riccati_ip import solve_riccati
@@ -28,9 +29,14 @@ def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=Non
     With ``options.hessian == "exact"`` IPOPT gets the assembled per-knot symbolic Hessian;
     with ``"limited-memory"`` (the paper's configuration) it builds an L-BFGS approximation.
     ``compile_fn`` (default: :func:`roloma.codegen.compile_function` when ``options.compiled``)
-    turns each per-knot function into the one evaluated.
+    turns each per-knot function into the one evaluated. A warm-started problem that does not
+    converge is retried with other solvers (``options.fallback``, :mod:`roloma.solve.fallback`).
     """
     options = options or SolverOptions()
+    return solve_with_fallback(problem, options, lambda p, o: _solve_once(p, o, compile_fn))
+
+
+def _solve_once(problem: Problem, options: SolverOptions, compile_fn) -> Solution:  # noqa: ANN001
     if options.solver == "fatrop":
         return solve_fatrop(problem, options, compile_fn)
     if options.solver == "riccati":

@@ -54,6 +54,10 @@ class SolverOptions:
     #: -124.953) whose MuJoCo playback lifts a foot 11 mm (test limit 10 mm), so off by default
     #: (docs/perf-notes.md, session 2026-12-16 b).
     warm_start_barrier: bool = False
+    #: A warm-started problem (Problem 3) whose solve stops without converging is solved again
+    #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, within
+    #: the wall-time limit left (:mod:`roloma.solve.fallback`).
+    fallback: bool = True
     print_level: int = 0
     #: Wall-time limit of one solve [s]; the solve then ends with :attr:`SolveStatus.TIME_LIMIT`.
     max_wall_time_s: float = 600.0

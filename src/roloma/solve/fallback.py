@@ -1,0 +1,89 @@
+"""Second attempts for a warm-started Problem 3 whose solve failed (``SolverOptions.fallback``).
+
+The solvers fail on different cells of the convergence matrix (``roloma bench
+--convergence``): IPOPT with its defaults runs out of iterations on the smoothed 10 Hz wheel
+and hind_foot_lift, IPOPT with the warm-start barrier cap on pick_up without the acceleration
+cost, the Riccati interior point on the 10 Hz bucket; no cell failed for all three. So when
+the first solve of a warm-started problem (:func:`~roloma.solve.ipopt.warm_started`) stops
+without converging (iteration limit, restoration failure, infeasibility), the same problem is
+solved again from the same start with the next configuration of :func:`attempt_plan`, within
+what is left of the wall-time limit. A time-limit stop is not retried (the user's budget is
+spent), and nothing is retried for a cold start (Problem 1 fails when the task is infeasible,
+which another solver does not change).
+
+The returned :class:`~roloma.solve.Solution` is the first converged attempt's (its
+``iterations`` and ``solve_time_s`` the sums over all attempts), or the first attempt's failure
+if none converged; ``stats["attempts"]`` lists every attempt (solver, status, iterations,
+seconds).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import replace
+from typing import Any
+
+from ..nlp.problem import Problem
+from .ipopt import warm_started
+from .options import SolverOptions
+from .result import Solution, SolveStatus
+
+#: Statuses after which another configuration is tried.
+RETRY = (SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.INFEASIBLE)
+#: A second attempt needs at least this much of the wall-time limit left [s].
+MIN_ATTEMPT_S = 5.0
+
+
+def label(options: SolverOptions) -> str:
+    """A configuration's name in ``stats["attempts"]``: ``ipopt``, ``ipopt+cap``, ``riccati``."""
+    return options.solver + ("+cap" if options.solver == "ipopt" and options.warm_start_barrier else "")
+
+
+def attempt_plan(options: SolverOptions) -> list[SolverOptions]:
+    """The configurations tried after ``options`` failed, in order: IPOPT with the warm-start
+    barrier cap (unless it already ran), the Riccati interior point (unless it already ran),
+    IPOPT with the cap after a Riccati or fatrop failure."""
+    out: list[SolverOptions] = []
+    if options.solver != "ipopt" or not options.warm_start_barrier:
+        out.append(replace(options, solver="ipopt", warm_start_barrier=True))
+    if options.solver != "riccati":
+        out.append(replace(options, solver="riccati"))
+    return out
+
+
+def _summary(options: SolverOptions, sol: Solution) -> dict[str, Any]:
+    return {"solver": label(options), "status": sol.status.value, "solver_status": sol.solver_status,
+            "iterations": sol.iterations, "solve_time_s": sol.solve_time_s}
+
+
+def solve_with_fallback(problem: Problem, options: SolverOptions,
+                        solve_once: Callable[[Problem, SolverOptions], Solution]) -> Solution:
+    """``solve_once(problem, options)``, then the :func:`attempt_plan` configurations while the
+    problem is warm-started, the last attempt failed with a :data:`RETRY` status and at least
+    :data:`MIN_ATTEMPT_S` of ``options.max_wall_time_s`` is left."""
+    t0 = time.perf_counter()
+    first = solve_once(problem, options)
+    if first.success or not options.fallback or not warm_started(problem):
+        return first
+    attempts = [_summary(options, first)]
+    last = first
+    for alt in attempt_plan(options):
+        left = options.max_wall_time_s - (time.perf_counter() - t0)
+        if last.status not in RETRY or left < MIN_ATTEMPT_S:
+            break
+        if options.progress:
+            import sys
+
+            print(f"{problem.name}: {label(options)} did not converge ({last.solver_status}); "
+                  f"trying {label(alt)}", file=sys.stderr, flush=True)
+        last = solve_once(problem, replace(alt, max_wall_time_s=left))
+        attempts.append(_summary(alt, last))
+        if last.success:
+            total_it = sum(a["iterations"] for a in attempts)
+            total_s = sum(a["solve_time_s"] for a in attempts)
+            return replace(last, iterations=total_it, solve_time_s=total_s,
+                           stats={**last.stats, "attempts": attempts})
+    tried = "; ".join(f"{a['solver']}: {a['solver_status']}" for a in attempts[1:])
+    return replace(first, reason=f"{first.reason or first.solver_status}; also tried {tried}" if tried else first.reason,
+                   stats={**first.stats, "attempts": attempts})

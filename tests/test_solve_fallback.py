@@ -1,0 +1,96 @@
+"""Second attempts for a warm-started Problem 3 that did not converge (roloma.solve.fallback):
+the order and the stopping rules on stub solves, and one real plan whose IPOPT attempts are cut
+short, so the Riccati interior point's plan is the one returned, certified and rechecked."""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from roloma.solve import Solution, SolveStatus, SolverOptions
+from roloma.solve.fallback import solve_with_fallback
+
+
+def _solution(status: SolveStatus, iterations: int = 10, seconds: float = 1.0) -> Solution:
+    return Solution(status=status, solver_status=status.value, iterations=iterations, solve_time_s=seconds,
+                    build_time_s=0.0, x=np.zeros(2), objective=0.0, violations={"dynamics": 1e-3})
+
+
+class _Script:
+    """A stub solver: the statuses to return in turn, and the options it was called with."""
+
+    def __init__(self, *statuses: SolveStatus) -> None:
+        self.statuses, self.calls = list(statuses), []
+
+    def __call__(self, problem, options: SolverOptions) -> Solution:  # noqa: ANN001
+        self.calls.append(options)
+        return _solution(self.statuses[len(self.calls) - 1], iterations=10 * len(self.calls))
+
+
+WARM = SimpleNamespace(name="problem3", suf_frame="hand")
+COLD = SimpleNamespace(name="problem1", suf_frame=None)
+
+
+def test_ipopt_then_the_cap_then_riccati_until_one_converges() -> None:
+    run = _Script(SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.SOLVED)
+    sol = solve_with_fallback(WARM, SolverOptions(max_wall_time_s=100.0), run)
+    assert sol.success
+    assert [(o.solver, o.warm_start_barrier) for o in run.calls] == [("ipopt", False), ("ipopt", True),
+                                                                        ("riccati", False)]
+    assert [a["solver"] for a in sol.stats["attempts"]] == ["ipopt", "ipopt+cap", "riccati"]
+    assert sol.iterations == 10 + 20 + 30 and sol.solve_time_s == pytest.approx(3.0)
+    assert all(o.max_wall_time_s <= 100.0 for o in run.calls[1:])  # the time left, not a new budget
+
+
+def test_when_nothing_converges_the_first_failure_is_returned_with_the_others_named() -> None:
+    run = _Script(SolveStatus.MAX_ITERATIONS, SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED)
+    sol = solve_with_fallback(WARM, SolverOptions(), run)
+    assert sol.status is SolveStatus.MAX_ITERATIONS and not sol.success
+    assert "ipopt+cap" in sol.reason and "riccati" in sol.reason
+    assert len(sol.stats["attempts"]) == 3 and sol.violations == {"dynamics": 1e-3}
+
+
+@pytest.mark.parametrize("problem, options, first", [
+    (WARM, SolverOptions(), SolveStatus.TIME_LIMIT),  # the user's time is spent
+    (WARM, SolverOptions(fallback=False), SolveStatus.MAX_ITERATIONS),  # switched off
+    (COLD, SolverOptions(), SolveStatus.MAX_ITERATIONS),  # Problem 1: infeasible tasks stay infeasible
+    (WARM, SolverOptions(), SolveStatus.SOLVED),
+])
+def test_no_second_attempt(problem, options, first) -> None:  # noqa: ANN001
+    run = _Script(first, SolveStatus.SOLVED)
+    sol = solve_with_fallback(problem, options, run)
+    assert len(run.calls) == 1 and sol.status is first
+
+
+def test_riccati_after_ipopt_failed_and_a_riccati_start_falls_back_to_ipopt_with_the_cap() -> None:
+    run = _Script(SolveStatus.FAILED, SolveStatus.SOLVED)
+    sol = solve_with_fallback(WARM, SolverOptions(solver="riccati"), run)
+    assert sol.success and [(o.solver, o.warm_start_barrier) for o in run.calls] == [("riccati", False),
+                                                                                       ("ipopt", True)]
+
+
+def test_a_real_plan_from_the_fallback_is_certified(robot, sym, monkeypatch) -> None:
+    """Problem 3 (1 s of the wheel, 10 Hz, smoothness 0.01) with both IPOPT attempts cut to 3
+    iterations: the Riccati interior point's plan is returned, certified, its rho equal to the
+    per-knot SOCPs (the finishing step's check), its objective within 1 % of IPOPT's own."""
+    import roloma.solve as solve_module
+    from roloma.planning import PlanOptions, plan
+    from roloma.task import preset_task
+
+    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=10.0)
+    base = plan(task, robot, PlanOptions(), sym=sym)
+    ref = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=base)
+    real = solve_module._solve_once
+
+    def short_ipopt(problem, options, compile_fn):  # noqa: ANN001, ANN202
+        return real(problem, replace(options, max_iter=3) if options.solver == "ipopt" else options, compile_fn)
+
+    monkeypatch.setattr(solve_module, "_solve_once", short_ipopt)
+    ours = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=base)
+    assert ref.success and ours.success and ours.certificate.passed
+    assert [a["solver"] for a in ours.solution.stats["attempts"]] == ["ipopt", "ipopt+cap", "riccati"]
+    assert ours.solution.stats["solver"] == "riccati"
+    assert ours.solution.objective == pytest.approx(ref.solution.objective, rel=1e-2)
