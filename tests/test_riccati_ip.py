@@ -88,7 +88,7 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym)
     from roloma.nlp.problem3 import WarmStart, build_problem3
     from roloma.nlp.scenario import resolve
     from roloma.nlp.stagewise import build_stagewise
-    from roloma.solve.fatrop import stage_functions
+    from roloma.solve.stage_functions import stage_functions
     from roloma.solve.interior import IPSettings, _Solver
     from roloma.solve.stage_eval import StageEvaluator
 

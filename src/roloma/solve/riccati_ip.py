@@ -19,7 +19,7 @@ import casadi as ca
 
 from ..nlp.problem import Problem
 from ..nlp.stagewise import StagewiseError, build_stagewise
-from .fatrop import stage_functions
+from .stage_functions import stage_functions
 from .interior import IPSettings, interior_point
 from .ipopt import PLAIN_PROGRESS_ITERATIONS
 from .options import SolverOptions

@@ -1,6 +1,6 @@
 """Dense stage blocks of a stage-wise problem's derivatives, for the Riccati interior point.
 
-:class:`StageEvaluator` evaluates the global functions of :func:`roloma.solve.fatrop.stage_functions`
+:class:`StageEvaluator` evaluates the global functions of :func:`roloma.solve.stage_functions.stage_functions`
 (compiled per-block derivatives, rows in stage order) through zero-copy buffers and scatters
 their nonzeros into padded dense arrays, one block per stage:
 
@@ -22,7 +22,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..nlp.stagewise import StagewiseProblem
-from .fatrop import StageFunctions
+from .stage_functions import StageFunctions
 
 Array = NDArray[np.float64]
 

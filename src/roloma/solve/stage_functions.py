@@ -1,0 +1,185 @@
+"""The global functions of a stage-wise problem (:mod:`roloma.nlp.stagewise`), for the
+stage-wise solvers (fatrop, :mod:`roloma.solve.fatrop`; the Riccati interior point,
+:mod:`roloma.solve.stage_eval`).
+
+:func:`stage_functions` builds the five global functions ``nlp_f``, ``nlp_g``, ``nlp_grad_f``,
+``nlp_jac_g``, ``nlp_hess_l`` from ``map``\\ ped per-block compiled functions. Row order: stage by
+stage, ``[gap_k, path_k]`` for k < N and ``path_N`` last; the decision vector
+``[x_0, u_0, ..., x_N]`` is the stage layout's. The Lagrangian Hessian is full (both triangles)
+and block-diagonal per stage by construction.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import scipy.sparse as sps
+from numpy.typing import NDArray
+
+from ..nlp.assembly import Block, CostBlock
+from ..nlp.stagewise import StagewiseProblem
+
+SX, MX = ca.SX, ca.MX
+
+
+@dataclass
+class StageFunctions:
+    """The global functions of a stage-wise problem, rows in stage order."""
+
+    functions: dict[str, ca.Function]
+    lbg: NDArray[np.float64]
+    ubg: NDArray[np.float64]
+    nx: list[int]
+    nu: list[int]
+    ng: list[int]
+
+
+def _row_positions(sw: StagewiseProblem) -> tuple[dict[str, NDArray[np.int64]], int]:
+    """Stage-ordered row of every (row, instance) of every block; total rows."""
+    N = sw.n_stages
+    nx, _, ng = sw.sizes()
+    start = np.zeros(N + 2, dtype=np.int64)
+    for s in range(N + 1):
+        start[s + 1] = start[s] + (nx[s + 1] if s < N else 0) + ng[s]
+    cursor = start[:-1].copy()
+    pos: dict[str, NDArray[np.int64]] = {}
+    for b in sw.blocks:  # the gap block first: it takes the first nx rows of each stage
+        rows = np.zeros((b.n_rows, b.n_instances), dtype=np.int64)
+        for j, s in enumerate(b.knots):
+            rows[:, j] = cursor[s] + np.arange(b.n_rows)
+            cursor[s] += b.n_rows
+        pos[b.name] = rows
+    return pos, int(start[-1])
+
+
+def _scatter_matrix(keys: NDArray[np.int64], n_rows: int, n_cols: int) -> tuple[ca.Sparsity, ca.DM]:
+    """Pattern of triplets ``key = col * n_rows + row`` and the 0/1 matrix summing values into it."""
+    uniq, inverse = np.unique(keys, return_inverse=True)
+    cols, rows = np.divmod(uniq, n_rows)
+    colind = np.searchsorted(cols, np.arange(n_cols + 1))
+    sp = ca.Sparsity(n_rows, n_cols, colind.tolist(), rows.tolist())
+    S = sps.csc_matrix((np.ones(len(keys)), (inverse, np.arange(len(keys)))), shape=(len(uniq), len(keys)))
+    return sp, ca.DM(ca.Sparsity(S.shape[0], S.shape[1], S.indptr.tolist(), S.indices.tolist()), S.data)
+
+
+def _symmetric(H: SX) -> SX:
+    """Full symmetric matrix from the upper triangle of ``H``."""
+    Hu = ca.triu(H)
+    return Hu + ca.triu(Hu, False).T
+
+
+def _derive_block(fun: ca.Function, linear: bool, compile_fn: Callable) -> dict[str, Any]:  # noqa: ANN001
+    z, p = SX.sym("z", fun.size1_in(0)), SX.sym("p", fun.size1_in(1))
+    r = fun(z, p)
+    mu = SX.sym("mu", r.shape[0])
+    J = ca.jacobian(r, z)
+    jr, jc = J.sparsity().get_triplet()
+    out = {"fun": compile_fn(fun), "jac": compile_fn(ca.Function(f"{fun.name()}_jac", [z, p], [J.nz[:]])),
+           "jac_rows": np.array(jr, dtype=np.int64), "jac_cols": np.array(jc, dtype=np.int64)}
+    lag = ca.dot(mu, r)
+    grad = ca.gradient(lag, z)
+    H = _symmetric(ca.hessian(lag, z)[0]) if not linear else SX(z.shape[0], z.shape[0])
+    hr, hc = H.sparsity().get_triplet()
+    outs = [grad, H.nz[:]] if H.nnz() else [grad]
+    out["lag"] = compile_fn(ca.Function(f"{fun.name()}_lag", [z, p, mu], outs))
+    out["hess_rows"], out["hess_cols"] = np.array(hr, dtype=np.int64), np.array(hc, dtype=np.int64)
+    return out
+
+
+def _derive_cost(c: CostBlock, compile_fn: Callable) -> dict[str, Any]:  # noqa: ANN001
+    z, p = SX.sym("z", c.fun.size1_in(0)), SX.sym("p", c.fun.size1_in(1))
+    val = c.fun(z, p)
+    H = _symmetric(ca.hessian(val, z)[0])
+    hr, hc = H.sparsity().get_triplet()
+    outs = [ca.gradient(val, z), H.nz[:]] if H.nnz() else [ca.gradient(val, z)]
+    return {"fun": compile_fn(c.fun), "lag": compile_fn(ca.Function(f"{c.fun.name()}_lag", [z, p], outs)),
+            "grad": compile_fn(ca.Function(f"{c.fun.name()}_grad", [z, p], [ca.gradient(val, z)])),
+            "hess_rows": np.array(hr, dtype=np.int64), "hess_cols": np.array(hc, dtype=np.int64)}
+
+
+def _gather(y: MX, index: NDArray[np.int64]) -> MX:
+    return ca.reshape(y[index.flatten(order="F").tolist()], index.shape[0], index.shape[1])
+
+
+def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca.Function] = lambda f: f) -> StageFunctions:
+    """``nlp_f``, ``nlp_g``, ``nlp_grad_f`` (gradient only), ``nlp_jac_g`` (g, J),
+    ``nlp_hess_l`` (gradient of the Lagrangian, full Hessian) and ``nlp_grad`` (f, g, gradient
+    of the Lagrangian) of ``sw``, rows in stage order."""
+    ny = sw.layout.size
+    y, p0 = MX.sym("x", ny), MX.sym("p", 0)
+    pos, ng = _row_positions(sw)
+    lam_f, lam_g = MX.sym("lam_f"), MX.sym("lam_g", ng)
+    lbg, ubg = np.zeros(ng), np.zeros(ng)
+    g_parts, g_rows, j_vals, j_keys, l_vals, l_keys, h_vals, h_keys = [], [], [], [], [], [], [], []
+    cache: dict[int, dict[str, Any]] = {}
+    for b in sw.blocks:
+        K, rows = b.n_instances, pos[b.name]
+        d = cache.get(id(b.fun))
+        if d is None:
+            d = cache[id(b.fun)] = _derive_block(b.fun, b.linear, compile_fn)
+        Z, P = _gather(y, b.index), ca.DM(b.params)
+        lbg[rows.flatten(order="F")] = b.lb.flatten(order="F")
+        ubg[rows.flatten(order="F")] = b.ub.flatten(order="F")
+        g_parts.append(ca.vec(d["fun"].map(K)(Z, P)))
+        g_rows.append(rows.flatten(order="F"))
+        j_vals.append(ca.vec(d["jac"].map(K)(Z, P)))
+        j_keys.append((b.index[d["jac_cols"], :] * ng + rows[d["jac_rows"], :]).flatten(order="F"))
+        Mu = ca.reshape(lam_g[rows.flatten(order="F").tolist()], b.n_rows, K)
+        res = d["lag"].map(K)(Z, P, Mu)
+        res = res if isinstance(res, (list, tuple)) else [res]
+        l_vals.append(ca.vec(res[0]))
+        l_keys.append(b.index.flatten(order="F"))
+        if len(res) > 1:
+            h_vals.append(ca.vec(res[1]))
+            h_keys.append((b.index[d["hess_cols"], :] * ny + b.index[d["hess_rows"], :]).flatten(order="F"))
+    f = MX(0)
+    gf_vals, gl_vals, gf_keys = [], [], []
+    for c in sw.costs:
+        K = c.index.shape[1]
+        d = _derive_cost(c, compile_fn)
+        Z, P = _gather(y, c.index), ca.DM(c.params)
+        f = f + ca.sum2(d["fun"].map(K)(Z, P))
+        res = d["lag"].map(K)(Z, P)
+        res = res if isinstance(res, (list, tuple)) else [res]
+        gf_vals.append(ca.vec(d["grad"].map(K)(Z, P)))  # gradient only: nlp_grad_f is called alone
+        gl_vals.append(ca.vec(res[0]))
+        gf_keys.append(c.index.flatten(order="F"))
+        if len(res) > 1:
+            h_vals.append(lam_f * ca.vec(res[1]))
+            h_keys.append((c.index[d["hess_cols"], :] * ny + c.index[d["hess_rows"], :]).flatten(order="F"))
+    # g in stage order: a permutation of the block-major vector
+    order = np.argsort(np.concatenate(g_rows))
+    g = ca.vertcat(*g_parts)[order.tolist()]
+    sp_j, S_j = _scatter_matrix(np.concatenate(j_keys), ng, ny)
+    J = MX(sp_j, ca.mtimes(S_j, ca.vertcat(*j_vals)))
+    sp_h, S_h = _scatter_matrix(np.concatenate(h_keys), ny, ny)
+    H = MX(sp_h, ca.mtimes(S_h, ca.vertcat(*h_vals)))
+    _, S_gf = _scatter_matrix(np.concatenate(gf_keys), ny, 1)
+    grad_f = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gf_vals), ny)
+    grad_f_lag = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gl_vals), ny)
+    grad_c = _dense(_scatter_matrix(np.concatenate(l_keys), ny, 1)[1], np.concatenate(l_keys), ca.vertcat(*l_vals), ny)
+    fns = {
+        "nlp_f": ca.Function("nlp_f", [y, p0], [f], ["x", "p"], ["f"]),
+        "nlp_g": ca.Function("nlp_g", [y, p0], [g], ["x", "p"], ["g"]),
+        "nlp_grad_f": ca.Function("nlp_grad_f", [y, p0], [grad_f], ["x", "p"], ["grad_f_x"]),
+        "nlp_jac_g": ca.Function("nlp_jac_g", [y, p0], [g, J], ["x", "p"], ["g", "jac_g_x"]),
+        "nlp_hess_l": ca.Function("nlp_hess_l", [y, p0, lam_f, lam_g], [lam_f * grad_f_lag + grad_c, H],
+                                  ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
+        # CasADi's base class calls it once after the solve (f, g and the bound multipliers)
+        "nlp_grad": ca.Function("nlp_grad", [y, p0, lam_f, lam_g], [f, g, lam_f * grad_f + grad_c, MX(0, 1)],
+                                ["x", "p", "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
+    }
+    nx, nu, ngs = sw.sizes()
+    return StageFunctions(fns, lbg, ubg, nx, nu, ngs)
+
+
+def _dense(S: ca.DM, keys: NDArray[np.int64], vals: MX, n: int) -> MX:
+    """Dense length-``n`` vector summing ``vals`` into positions ``keys``."""
+    uniq = np.unique(keys)
+    out = MX.zeros(n)
+    out[uniq.tolist()] = ca.mtimes(S, vals)
+    return out
