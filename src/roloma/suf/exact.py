@@ -22,7 +22,12 @@ from typing import Protocol
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, QhullError
+
+from .inner_hull import hull_facets
+
+#: The support points span less than this fraction of their extent in some direction: P is
+#: flat (a zero capacity direction) [-].
+FLAT_REL_TOL = 1e-9
 
 
 class SupportFunction(Protocol):
@@ -38,7 +43,9 @@ class ExactSuf:
         upper: Upper bound: some force of norm <= upper (along ``direction``) is not.
         direction: Unit direction of the best upper bound.
         n_lp: Support LPs solved.
-        status: ``converged``, ``max_iter``, ``degenerate`` (flat P), ``origin_outside``
+        status: ``converged``, ``max_iter``, ``degenerate`` (flat P), ``hull_failed`` (no
+            hull of the support points passed the checks of :mod:`roloma.suf.inner_hull`;
+            ``lower`` is the last checked hull's, still a valid bound), ``origin_outside``
             (the knot violates its own limits), or the LP status that stopped it (e.g.
             ``infeasible``: P is empty).
     """
@@ -74,20 +81,20 @@ def exact_suf(poly: SupportFunction, tol_N: float = 1e-3, max_lp: int = 300) -> 
         points.append(f)
         if h < upper:
             upper, best = h, c
-    try:
-        hull = ConvexHull(np.array(points), incremental=True)
-    except QhullError:  # flat P (a zero capacity direction): only the upper bound is known
-        return ExactSuf(0.0, max(upper, 0.0), best, n_lp, "converged" if upper <= tol_N else "degenerate")
+    facets = None if _is_flat(np.array(points)) else hull_facets(np.array(points))
+    if facets is None:  # flat P (a zero capacity direction), or no checked hull: upper bound only
+        status = "degenerate" if _is_flat(np.array(points)) else "hull_failed"
+        return ExactSuf(0.0, max(upper, 0.0), best, n_lp, "converged" if upper <= tol_N else status)
     lower = 0.0
     status = "max_iter"
     while n_lp < max_lp:
-        dist = -hull.equations[:, 3]  # n . x + offset <= 0 inside; distance of the origin
+        dist = facets.offsets  # distance of the origin to each facet plane
         i = int(np.argmin(dist))
         lower = max(0.0, float(dist[i]))
         if upper - lower <= tol_N:
             status = "converged"
             break
-        c = hull.equations[i, :3]
+        c = facets.normals[i]
         h, f, lp_status = poly.support(c)
         n_lp += 1
         if lp_status != "optimal":
@@ -99,6 +106,17 @@ def exact_suf(poly: SupportFunction, tol_N: float = 1e-3, max_lp: int = 300) -> 
             lower = max(0.0, min(float(dist[i]), upper))
             status = "converged"
             break
-        hull.add_points(f[None, :])
-    hull.close()
+        points.append(f)
+        # Rebuilt from all points: qhull's incremental mode fails on the coplanar vertices
+        # of P's faces (roloma.suf.inner_hull); the last checked hull's bound stays valid.
+        facets = hull_facets(np.array(points))
+        if facets is None:
+            status = "hull_failed"
+            break
     return ExactSuf(lower, upper, best, n_lp, status)
+
+
+def _is_flat(points: NDArray[np.float64]) -> bool:
+    """Whether the points [N] lie on a plane (or a line, or a point)."""
+    sv = np.linalg.svd(points - points.mean(axis=0), compute_uv=False)
+    return bool(sv[-1] <= FLAT_REL_TOL * max(float(sv[0]), 1.0))
