@@ -11,7 +11,7 @@ from scipy.optimize import minimize
 from scipy.spatial import ConvexHull
 
 from roloma.suf import LiftedPolytope, exact_suf
-from roloma.suf.inner_hull import _checked_facets, hull_facets
+from roloma.suf.inner_hull import checked_facets, hull_facets
 
 
 def _fibonacci_sphere(n: int) -> np.ndarray:
@@ -94,6 +94,38 @@ TALOS_SUPPORT_POINTS_N = np.array([
 ])
 
 
+# The support points of the 26 first directions at a knot of a robust quarter wheel turn at
+# 5 Hz: 15 distinct points (some repeated to 1e-13 N), and a merged coplanar facet whose
+# triangulation has a sliver (area ~1e-15 of the hull's scale).
+WHEEL_SUPPORT_POINTS_N = np.array([
+    [-130.1184941493623, -75.38356861026756, -60.8152961488416],
+    [-130.1184941493623, -75.38356861026756, -60.8152961488416],
+    [-144.88086121834422, 4.286018097890165, 34.625547699829255],
+    [-130.1184941493623, -75.38356861026756, -60.8152961488416],
+    [-155.41414853950263, -6.247269223268284, 13.345093719893939],
+    [-144.88086121834422, 4.286018097890165, 34.625547699829255],
+    [-85.76605336528186, 69.64100403047112, -77.7918987484052],
+    [-124.03318093529566, 61.311738435717636, -13.549925420344014],
+    [-144.8808612183442, 4.286018097891608, 34.62554769982926],
+    [-42.64407063854936, -87.86371761008475, -59.35436765861883],
+    [-42.64407063854936, -87.86371761008475, -59.35436765861883],
+    [79.13348824768701, -43.99006621261392, 88.2041036045406],
+    [-85.76605336528186, 69.64100403047112, -77.7918987484052],
+    [79.13348824768688, -43.990066212613975, 88.2041036045406],
+    [-85.76605336528186, 69.64100403047112, -77.7918987484052],
+    [-39.10963195477987, 76.51313259968641, -25.03833297396368],
+    [63.44080051628348, 43.991933992692516, 77.90491481051251],
+    [56.018259208257994, -33.35584175231551, -65.73506942614642],
+    [120.23179439215039, -10.043816786123397, 47.69164307229948],
+    [91.83709432270389, -35.43514051893754, 87.20266246166534],
+    [51.756914603537595, 30.946417591947288, -73.26230348906533],
+    [121.27827157082405, -1.3254113699795746, 49.54013912132797],
+    [106.81036126578024, 13.52477242084293, 81.4714062327854],
+    [51.75691460353771, 30.94641759194529, -73.26230348906509],
+    [106.81036126578024, 13.52477242084293, 81.4714062327854],
+    [106.81036126578024, 13.524772420842922, 81.4714062327854],
+])
+
 class _PointHull:
     """P = the convex hull of a point set: h_P(c) = max_j c . p_j (brute force)."""
 
@@ -135,6 +167,17 @@ def test_coplanar_support_points_of_a_talos_knot():
     assert ex.lower == pytest.approx(expected, rel=1e-12) and ex.upper == pytest.approx(expected, rel=1e-12)
 
 
+def test_repeated_points_and_slivers_of_a_wheel_knot():
+    """Repeated support points and a sliver triangle: the checked hull's nearest facet, and
+    exact_suf on the hull, match the brute force over the distinct points' triples."""
+    expected = _brute_force_depth(np.unique(WHEEL_SUPPORT_POINTS_N.round(9), axis=0))
+    facets = hull_facets(WHEEL_SUPPORT_POINTS_N)
+    assert facets is not None and facets.offsets.min() == pytest.approx(expected, rel=1e-9)
+    ex = exact_suf(_PointHull(WHEEL_SUPPORT_POINTS_N), tol_N=1e-9)
+    assert ex.status == "converged" and ex.lower == pytest.approx(expected, rel=1e-9)
+    assert ex.upper == pytest.approx(expected, rel=1e-9)
+
+
 @pytest.mark.parametrize("seed", [9, 116, 272])
 def test_halfspace_polytopes_that_broke_the_incremental_hull(seed):
     """Random polytopes (the generator of the first test, some stretched along z) on which the
@@ -151,16 +194,26 @@ def test_halfspace_polytopes_that_broke_the_incremental_hull(seed):
 
 
 def test_a_hull_that_is_not_closed_or_not_supporting_is_refused():
-    """The checks behind the lower bound: a triangulation with a facet missing (the nearest
-    one, whose loss would raise the bound) or a facet cutting into the hull is refused."""
+    """The checks behind the lower bound refuse a hull with its nearest facet missing, pushed
+    out (both would raise the bound) or through a point inside."""
     points = TALOS_SUPPORT_POINTS_N
     hull = ConvexHull(points)
-    facets = _checked_facets(points, hull.simplices, hull.equations[:, :3], "")
-    assert facets is not None
-    nearest = int(np.argmin(facets.offsets))
-    keep = np.arange(len(hull.simplices)) != nearest
-    assert _checked_facets(points, hull.simplices[keep], hull.equations[keep, :3], "") is None
-    inner = np.vstack([points, points.mean(axis=0)])  # a point inside, used as a facet's vertex
+    good = checked_facets(points, hull.simplices, hull.neighbors, hull.equations)
+    assert good is not None and good.offsets.min() == pytest.approx(_brute_force_depth(points), rel=1e-12)
+    nearest = int(np.argmin(good.offsets))
+    keep = np.flatnonzero(np.arange(len(hull.simplices)) != nearest)
+    new_index = np.full(len(hull.simplices) + 1, -1)
+    new_index[keep] = np.arange(len(keep))
+    missing = (hull.simplices[keep], new_index[hull.neighbors[keep]], hull.equations[keep])
+    assert checked_facets(points, *missing) is None
+    pushed = hull.equations.copy()
+    pushed[nearest, 3] -= 1.0  # the plane 1 N further out
+    assert checked_facets(points, hull.simplices, hull.neighbors, pushed) is None
+    inner = np.vstack([points, points.mean(axis=0)])
     tri = hull.simplices.copy()
-    tri[nearest, 0] = len(points)
-    assert _checked_facets(inner, tri, hull.equations[:, :3], "") is None
+    tri[nearest, 0] = len(points)  # a point inside as a vertex of the nearest facet
+    assert checked_facets(inner, tri, hull.neighbors, hull.equations) is None
+    for k in range(len(hull.simplices)):  # a facet's orientation against its normal
+        flipped = hull.equations.copy()
+        flipped[k] *= -1.0
+        assert checked_facets(points, hull.simplices, hull.neighbors, flipped) is None
