@@ -92,3 +92,44 @@ def test_frames_and_weights_reach_problem3(tmp_path: Path, monkeypatch) -> None:
         rho_socp = check.frames[frame].rho
         assert np.all(rho_socp > 0)
         assert np.max(np.abs(rho_nlp - rho_socp) / rho_socp) < SUF_RTOL
+
+
+def test_compare_reports_every_suf_frame(tmp_path: Path) -> None:
+    """``compare`` with two SUF frames (the quarter wheel turn at 5 Hz): the table and the
+    summary give each frame's SUF of both plans, equal to the SOCPs re-computed here, to
+    Problem 3's own SUF at each frame, and below the exact worst case; one frame keeps the
+    one-frame table."""
+    from dataclasses import replace
+
+    from roloma.planning import compare
+    from roloma.robot import load_robot
+    from roloma.suf import analyze_trajectory
+    from roloma.task import load_task
+
+    path = tmp_path / "wheel.toml"
+    path.write_text('preset = "wheel"\nrate_hz = 5\n[params]\nduration_s = 1.0\nsweep_deg = 90.0\n')
+    task = load_task(path)
+    robot = load_robot(task.robot)
+    result = compare(task, robot, PlanOptions(suf_frames=((HAND, 2.0), (WRIST, 1.0))), exact=True)
+    assert result.baseline.success and result.proposed.success and result.frames == (HAND, WRIST)
+    table, summary = result.format_table().splitlines(), result.as_summary()
+    rows = {name: [line for line in table if line.strip().startswith(name)] for name in ("baseline", "proposed")}
+    for frame in (HAND, WRIST):
+        rho, exact = result.frame_suf(frame)
+        for name, res in (("baseline", result.baseline), ("proposed", result.proposed)):
+            check = analyze_trajectory(robot, res.trajectory, frames=[frame]).frames[frame].rho
+            np.testing.assert_allclose(rho[name], check, rtol=1e-9)
+            assert np.all(exact[name] >= rho[name] * (1 - 1e-6))  # linear gains are one response
+            stats = f"{check.min():>7.1f} {check.mean():>7.1f} {check.max():>7.1f}"
+            assert any(frame in line and stats in line for line in table), (frame, name, stats)
+            assert summary["plans"][name]["exact_frames"][frame]["min_N"] == pytest.approx(exact[name].min())
+        optimizer = result.proposed.trajectory.extras[f"suf/{frame}/rho_optimizer"]
+        assert np.max(np.abs(optimizer - rho["proposed"]) / rho["proposed"]) < SUF_RTOL
+        increase = 100.0 * (rho["proposed"].mean() / rho["baseline"].mean() - 1.0)
+        assert summary["frames"][frame]["mean_increase_percent"] == pytest.approx(increase)
+        assert f"mean SUF increase at {frame}: {increase:+.1f} %" in result.format_table()
+    assert len(rows["baseline"]) == len(rows["proposed"]) == 1  # the second frame's rows are indented
+    one = replace(result, frames=(HAND,)).format_table()
+    assert one == replace(result, frames=()).format_table() and WRIST not in one
+    assert one.splitlines()[1].split() == ["status", "iter", "solve", "[s]", "cert", "rho", "min/mean/max", "[N]",
+                                           "exact", "min/mean", "[N]", "paper", "rho", "[N]"]
