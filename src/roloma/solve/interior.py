@@ -71,6 +71,18 @@ class IPSettings:
     #: one gain, then restoration failures on 4 of 6 wheel cases at 10 Hz without it; all 6
     #: converged with 0.1) and vanishes with mu [-].
     proximal: float = 0.1
+    #: Damping of repeated short steps (Levenberg-Marquardt): after ``short_steps`` accepted
+    #: steps in a row with ``alpha < short_alpha`` the Hessian shift's floor becomes
+    #: ``damping_min`` and grows by ``damping_factor`` per further short step (up to
+    #: ``damping_max``); it shrinks by the same factor after each step with ``alpha >= 0.5`` and
+    #: is dropped below ``damping_min``. The filter accepts tiny steps along a poor Newton
+    #: direction for hundreds of iterations without it (gate_ramp, 10 Hz, smoothness 0.01: 380
+    #: steps of alpha = 2.4e-4 at an unchanged violation).
+    short_alpha: float = 1e-2
+    short_steps: int = 2
+    damping_min: float = 1e-4
+    damping_factor: float = 10.0
+    damping_max: float = 1e6
     # restoration (minimum-distance steps towards the linearized rows)
     max_restoration_iter: int = 100
     restoration_reduction: float = 0.9
@@ -315,6 +327,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     status, success = "Maximum_Iterations_Exceeded", False
     f = ev.f(it.y)
     k = 0
+    damp = _Damping(S)
     for k in range(S.max_iter + 1):
         g = sv.timed("eval", ev.jacobian, it.y)
         grad_f = sv.timed("eval", ev.grad_f, it.y)
@@ -342,11 +355,12 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         tau = max(S.tau_min, 1.0 - mu)
         sv.timed("eval", ev.hessian, it.y, 1.0, it.lam)
         sysn = sv.system(it, ev.H.copy())
-        delta = sysn.factorize(sv.delta_last, S, S.proximal * mu)
+        floor = max(S.proximal * mu, damp.value)
+        delta = sysn.factorize(sv.delta_last, S, floor)
         if delta is None:
             status = "Hessian_Regularization_Failed"
             break
-        if delta > S.proximal * mu:
+        if delta > floor:
             sv.delta_last = delta
         rhs = sv.rhs(it, g, grad_f, mu)
         dy, ds, lam_plus = sysn.solve(rhs, it.lam)
@@ -369,6 +383,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             log[-1].update({"alpha": -1.0, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
             continue
         alpha, y_t, s_t, f_t, _ = found
+        damp.update(alpha)
         it.y, it.s, f = y_t, s_t, f_t
         it.lam = it.lam + alpha * (lam_plus - it.lam)
         it.zl_y, it.zu_y, it.zl_s, it.zu_s = (z + z_step * d for z, d in zip((it.zl_y, it.zu_y, it.zl_s, it.zu_s), dzs))
@@ -376,6 +391,26 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         log[-1].update({"alpha": alpha, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
     sv.tm["total"] = time.perf_counter() - t_start
     return IPResult(success, status, k, it.y, it.lam, f, sv.tm, log)
+
+
+class _Damping:
+    """The short-step damping of :class:`IPSettings` (``value``: the shift floor it asks for)."""
+
+    def __init__(self, S: IPSettings) -> None:
+        self.S, self.value, self.short = S, 0.0, 0
+
+    def update(self, alpha: float) -> None:
+        S = self.S
+        if alpha < S.short_alpha:
+            self.short += 1
+            if self.short >= S.short_steps:
+                self.value = min(S.damping_max, max(S.damping_min, S.damping_factor * self.value))
+            return
+        self.short = 0
+        if alpha >= 0.5 and self.value:
+            self.value /= S.damping_factor
+            if self.value < S.damping_min:
+                self.value = 0.0
 
 
 def _clip_bound_multipliers(sv: _Solver, it: _Iterate, mu: float) -> None:
