@@ -120,10 +120,6 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym)
     ny, ng, ns = ev.ny, ev.ng, R.ineq_rows.size
     sig_y = R.yb.sigma(it.zl_y, it.zu_y, it.y, ny)
     sig_s = R.sb.sigma(it.zl_s, it.zu_s, it.s, ns)
-    # the condensed inequality block from the structural nonzeros equals the dense product
-    JI = np.take_along_axis(ev.Jp, R.in_pad[:, :, None], axis=1)
-    dense = np.einsum("kri,kr,krj->kij", JI, np.where(R.in_valid, sig_s[R.in_slots], 0.0), JI)
-    np.testing.assert_allclose(R.condensed(sig_s), dense, rtol=0, atol=1e-12 * np.abs(dense).max())
     SI = sps.csc_matrix((np.ones(ns), (R.ineq_rows, np.arange(ns))), shape=(ng, ns))
     K = sps.bmat([[H + sps.diags(sig_y + d), None, J.T], [None, sps.diags(sig_s), -SI.T], [J, -SI, None]],
                  format="lil")

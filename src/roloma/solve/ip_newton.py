@@ -111,43 +111,16 @@ class Rows:
             self.in_valid[k, :loc.size] = True
         #: The slack of each padded inequality row (0 in the padding, masked by ``in_valid``).
         self.in_slots = np.maximum(self.slot_pad[np.arange(ix.N + 1)[:, None], self.in_pad], 0)
-        self._pairs()
         self._eye = {}
 
-    def _pairs(self) -> None:
-        """The products ``J_ri J_rj`` that make up ``J_I' Sigma_s J_I`` (per stage, over the
-        inequality rows' structural nonzeros only: Problem 3 of the wheel has ~8,000 per stage
-        against 1.5 million entries of the dense product): for each product, where its weight
-        is in the padded ``(N+1, mi)`` weights, where its two factors are in the evaluator's
-        ``Jp`` and where it goes in the ``(N+1, nz, nz)`` stage Hessians."""
-        ev, ix = self.ev, self.ev.ix
-        mp, nz = ix.rows_path.shape[1], ix.nz
-        mi = self.in_pad.shape[1]
-        pat = ev.path_pattern[np.arange(ix.N + 1)[:, None], self.in_pad] & self.in_valid[:, :, None]
-        counts = pat.sum(axis=2)  # (N+1, mi) nonzeros per inequality row
-        parts: list[tuple[Array, ...]] = []
-        for n in np.unique(counts[counts > 0]):
-            k, r = np.nonzero(counts == n)
-            cols = np.nonzero(pat[k, r])[1].reshape(-1, n)  # each row's nonzero columns
-            ci, cj = np.broadcast_arrays(cols[:, :, None], cols[:, None, :])
-            kk = np.broadcast_to(k[:, None, None], ci.shape)
-            rr = np.broadcast_to(r[:, None, None], ci.shape)
-            src = (kk * mp + self.in_pad[kk, rr]) * nz
-            parts.append(((kk * mi + rr).ravel(), (src + ci).ravel(), (src + cj).ravel(),
-                          ((kk * nz + ci) * nz + cj).ravel()))
-        empty = np.zeros(0, dtype=np.int64)
-        self.pair_w, self.pair_a, self.pair_b, self.pair_dest = (
-            np.concatenate([p[i] for p in parts]) if parts else empty for i in range(4))
-
     def condensed(self, sig_s: Array) -> Array:
-        """``J_I' Sigma_s J_I`` per stage, ``(N+1, nz, nz)``, from the evaluator's last
-        Jacobian."""
-        ix = self.ev.ix
-        w = np.where(self.in_valid, sig_s[self.in_slots], 0.0).reshape(-1)
-        J = self.ev.Jp.reshape(-1)
-        prod = w[self.pair_w] * J[self.pair_a] * J[self.pair_b]
-        return np.bincount(self.pair_dest, prod, minlength=(ix.N + 1) * ix.nz * ix.nz).reshape(
-            ix.N + 1, ix.nz, ix.nz)
+        """``J_I' Sigma_s J_I`` per stage, ``(N+1, nz, nz)``, from the evaluator's last Jacobian
+        (a dense batched product: one built from the rows' structural nonzeros only, ~10,000
+        products per stage of Problem 3 against 1.5 million, took the same 17-20 ms at 25 Hz,
+        its gathers costing what the dense product's flops do)."""
+        w = np.where(self.in_valid, sig_s[self.in_slots], 0.0)
+        JI = np.take_along_axis(self.ev.Jp, self.in_pad[:, :, None], axis=1)
+        return np.einsum("kri,kr,krj->kij", JI, w, JI, optimize=True)
 
     def theta(self, g: Array, s: Array) -> float:
         """Constraint violation ``||(g_E - lb_E, g_I - s)||_1``."""

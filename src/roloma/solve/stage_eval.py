@@ -135,9 +135,6 @@ class StageEvaluator:
         self._j_gap_dest = (rs[gap] * nx + local_row[jr[gap]]) * nz + local_col[jc[gap]]
         self._j_path = np.flatnonzero(path)
         self._j_path_dest = (rs[path] * mp + local_row[jr[path]]) * nz + local_col[jc[path]]
-        #: Where :attr:`Jp` can be nonzero (the Jacobian's sparsity pattern), (N+1, mp, nz).
-        self.path_pattern = np.zeros((N + 1, mp, nz), dtype=bool)
-        self.path_pattern.reshape(-1)[self._j_path_dest] = True
         self._j_next = np.flatnonzero(nxt)
         self._j_next_ok = local_row[jr[nxt]] == local_col[jc[nxt]]
         hr, hc = (np.array(a, dtype=np.int64) for a in F["nlp_hess_l"].sparsity_out(1).get_triplet())
