@@ -35,6 +35,22 @@ SUPPORTED_JOINTS = (
 )
 
 
+#: The search for a leg's full extension (Robot.leg_reach): knee angles it starts from, L-BFGS-B's stopping rule.
+REACH_STARTS, REACH_TOLERANCES = 12, {"ftol": 1e-15, "gtol": 1e-12}
+
+
+@dataclass(frozen=True)
+class LegReach:
+    """A foot's hip (the leg's second joint from the trunk: ANYmal's HFE, a Unitree thigh, TALOS's
+    hip roll; ``hip_frame`` its JOINT frame) and ``length_m`` [m], the largest hip-foot distance
+    over the range of the joints below the hip (full extension; <= the sum of link lengths)."""
+
+    foot: str
+    hip_joint: str
+    hip_frame: str
+    length_m: float
+
+
 @dataclass
 class Robot:
     """A legged robot with point feet and one hand (the base link for a robot without an arm).
@@ -244,6 +260,28 @@ class Robot:
         data = self.model.createData()
         pin.framesForwardKinematics(self.model, data, self.layout.q_to_pinocchio(q))
         return np.array([data.oMf[self.frame_id(f)].translation for f in self.feet])
+
+    def leg_reach(self, foot: str) -> LegReach:
+        """``foot``'s :class:`LegReach`: the maximum over the limits of the joints below the hip (the
+        only ones the distance depends on) by L-BFGS-B from :data:`REACH_STARTS` knee angles."""
+        from scipy.optimize import minimize
+        model, fid = self.model, self.frame_id(self.feet[self.foot_index(foot)])
+        chain = [int(model.frames[fid].parentJoint)]  # the foot's joints, up to the free-flyer
+        while model.parents[chain[0]] > 1:
+            chain.insert(0, int(model.parents[chain[0]]))
+        if len(chain) < 3:
+            raise RolomaError(f"foot {foot!r} hangs from {len(chain)} joint(s); a reach needs a hip and a knee")
+        hip, iq = chain[1], [int(model.joints[i].idx_q) for i in chain[2:]]
+        lo, hi, data, q = model.lowerPositionLimit[iq], model.upperPositionLimit[iq], model.createData(), pin.neutral(model)
+        def minus_squared(x: NDArray[np.float64]) -> float:  # -|foot - hip|^2 [m^2]
+            q[iq] = x
+            pin.forwardKinematics(model, data, q)
+            return -float(np.sum((pin.updateFramePlacement(model, data, fid).translation - data.oMi[hip].translation) ** 2))
+        starts = np.linspace(max(lo[0], -np.pi), min(hi[0], np.pi), REACH_STARTS)
+        best = max(-minimize(minus_squared, np.clip(np.r_[a, np.zeros(len(iq) - 1)], lo, hi), method="L-BFGS-B",
+                             bounds=list(zip(lo, hi)), options=REACH_TOLERANCES).fun for a in starts)
+        frame = next(f.name for f in model.frames if f.parentJoint == hip and f.type == pin.FrameType.JOINT)
+        return LegReach(foot, model.names[hip], frame, float(np.sqrt(best)))
 
     def _feet_on_ground(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Shift the base vertically so that the mean foot height is zero."""

@@ -12,7 +12,8 @@ DEFAULT_FRAME_WEIGHT = 1.0
 
 def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     """``--suf-objective`` (sum or min of the SUF), ``--suf-frame NAME[=WEIGHT]`` (repeatable),
-    ``--smoothness W`` (acceleration cost), ``--friction-margin M``, ``--max-iter``, ``--max-time``, ``--no-compile``,
+    ``--smoothness W`` (acceleration cost), ``--friction-margin M``, ``--reach-margin M``,
+    ``--max-iter``, ``--max-time``, ``--no-compile``,
     ``--solver`` and ``--max-knots``."""
     parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
                         help="Problem 3: maximize the sum of the SUF over the knots (the paper's) or its minimum")
@@ -26,6 +27,9 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--friction-margin", type=float, default=0.0, metavar="M",
                         help="plan with the friction coefficient mu (1 - M), 0 <= M < 1 (default 0; the task "
                              "and the simulator keep mu; see roloma simulate --sweep)")
+    parser.add_argument("--reach-margin", type=float, default=0.0, metavar="M",
+                        help="keep every foot within (1 - M) of its leg's length from its hip at every knot, "
+                             "0 <= M < 1 (default 0: no reach rows; 0.1 keeps the legs off full extension)")
     parser.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP (default 500)")
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="solver wall-time limit per NLP [s] (default 600)")
@@ -77,7 +81,8 @@ def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overr
                            compiled=not args.no_compile, progress=progress, fallback=not args.no_fallback)
     smoothness = SMOOTHNESS if args.smoothness is None else args.smoothness
     values: dict[str, Any] = {"problem": problem, "suf_objective": args.suf_objective, "smoothness": smoothness,
-                              "friction_margin": args.friction_margin, "solver": solver}
+                              "friction_margin": args.friction_margin, "reach_margin": args.reach_margin,
+                              "solver": solver}
     if args.max_knots is not None:
         values["max_knots"] = args.max_knots
     values.update(_frame_options(args.suf_frame))

@@ -14,7 +14,7 @@ from ..task import HandTarget, Task
 from . import blocks
 from .guess import Guess, initial_guess
 from .problem import HandMiss, Problem
-from .scenario import Scenario, resolve
+from .scenario import Scenario, resolve, with_reach_margin
 from .variables import VariableLayout
 
 
@@ -63,16 +63,18 @@ def transcription(
     sym: SymbolicDynamics,
     guess: Guess | None = None,
     extra: tuple[tuple[str, int], ...] = (),
+    reach_margin: float = 0.0,
 ) -> Problem:
     """The system constraints shared by Problems 1 and 3 (``docs/method.md`` §2), no objective.
 
     Groups: ``integration``, ``dynamics/base``, ``dynamics/joints``, ``contact/<foot>``,
     ``friction/<foot>``, ``clearance/<foot>``, ``hand/position``, ``hand/orientation`` or
-    ``hand/axis``; variable bounds from the URDF. ``extra`` adds stage components. With
-    ``task.foot_box_m > 0`` the foot locations are a global component (``feet_xy``) boxed
-    around their given positions.
+    ``hand/axis``; with ``reach_margin > 0`` (a fraction of the leg's length) ``feet/reach/<foot>``
+    (:func:`~roloma.nlp.scenario.with_reach_margin`); variable bounds from the URDF. ``extra``
+    adds stage components. With ``task.foot_box_m > 0`` the foot locations are a global
+    component (``feet_xy``) boxed around their given positions.
     """
-    sc = resolve(task, robot)
+    sc = with_reach_margin(resolve(task, robot), reach_margin)
     guess = guess or initial_guess(sc)
     layout = trajectory_layout(robot, sc.n_intervals, extra)
     phases = sc.stance_phases()
@@ -101,6 +103,8 @@ def transcription(
     blocks.add_dynamics(p, sym, sc)
     blocks.add_contacts(p, sym, sc)
     blocks.add_hand(p, sym, sc)
+    if sc.reach:
+        blocks.add_reach(p, sym, sc)
     blocks.add_bounds(p, sc)
     return p
 
@@ -110,11 +114,13 @@ def build_problem1(
     robot: Robot,
     sym: SymbolicDynamics | None = None,
     guess: Guess | None = None,
+    reach_margin: float = 0.0,
 ) -> Problem:
-    """NLP Problem 1: :func:`transcription` plus the task's objective (``baseline``: torques,
-    contact forces and a small joint-speed regularization; ``feasibility``: none)."""
+    """NLP Problem 1: :func:`transcription` (``reach_margin``: its reach rows) plus the task's
+    objective (``baseline``: torques, contact forces and a small joint-speed regularization;
+    ``feasibility``: none)."""
     t0 = time.perf_counter()
-    p = transcription("problem1", task, robot, sym or SymbolicDynamics(robot), guess)
+    p = transcription("problem1", task, robot, sym or SymbolicDynamics(robot), guess, reach_margin=reach_margin)
     if task.objective == "baseline":
         blocks.add_baseline_cost(p, p.scenario)
     p.x0 = np.clip(p.x0, p.lbx, p.ubx)

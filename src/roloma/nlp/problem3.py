@@ -222,6 +222,7 @@ def build_problem3(
     objective: str = "sum",
     smoothness: float | None = None,
     frames: tuple[tuple[str, float], ...] | None = None,
+    reach_margin: float = 0.0,
 ) -> Problem:
     """Problem 3 for ``task``, started at ``warm`` (a certified Problem 1 solution and its SUF).
 
@@ -240,6 +241,8 @@ def build_problem3(
             size at every point, slightly conservative; ``"squared"``: the exact
             ``t^2 - |u|^2 >= 0`` (with ``t >= 0`` from Problem 1), whose gradients vanish where
             a cone is tight at zero margin.
+        reach_margin: Keep every foot within ``(1 - reach_margin)`` of its leg's length from
+            its hip at every knot (``feet/reach/<foot>``; 0: no such rows).
     """
     t0 = time.perf_counter()
     sym = sym or SymbolicDynamics(robot)
@@ -255,7 +258,7 @@ def build_problem3(
         raise ProblemError(f"cone_form must be one of {CONE_FORMS}, got {cone_form!r}")
     extra = tuple((c, n) for i in range(len(frames)) for c, n in zip(suf_components(i), (1, 9 * nf)))
     extra += (("rho_floor", 1),) if objective == "min" else ()
-    p = transcription("problem3", task, robot, sym, warm.guess, extra=extra)
+    p = transcription("problem3", task, robot, sym, warm.guess, extra=extra, reach_margin=reach_margin)
     sc = p.scenario
     p.suf_frame, p.suf_frames = frames[0][0], frames
     for place, (name, _) in enumerate(frames):

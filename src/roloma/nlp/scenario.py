@@ -53,6 +53,9 @@ class Scenario:
         hand_targets: Per-knot targets of the hand (``frame`` None) and of the other end
             effectors (:attr:`effector_frames`), in that order.
         clearances: Swing-height conditions.
+        reach: Per foot (in ``robot.feet`` order), ``(hip frame, leg length [m], largest
+            hip-foot distance [m])`` when the plan keeps a reach margin
+            (:func:`with_reach_margin`); empty (default): no reach rows.
     """
 
     task: Task
@@ -63,6 +66,7 @@ class Scenario:
     normals: NDArray[np.float64]
     hand_targets: tuple[HandTarget, ...]
     clearances: tuple[SwingClearance, ...]
+    reach: tuple[tuple[str, float, float], ...] = ()
 
     @property
     def n_knots(self) -> int:
@@ -260,3 +264,14 @@ def _resolve_hand(target: HandTarget) -> HandTarget:
     if not np.all(np.isfinite(target.position)):
         raise TaskError("hand.segments", f"target at knot {target.knot} is not finite")
     return target
+
+
+def with_reach_margin(sc: Scenario, margin: float) -> Scenario:
+    """``sc`` with every foot's distance from its hip at most ``(1 - margin) L`` (``L``: the
+    leg's length at full extension, :meth:`~roloma.robot.Robot.leg_reach`; ``margin``
+    dimensionless, a fraction of ``L``). The one place the margin becomes a distance; margin 0
+    gives ``sc`` itself (no reach rows)."""
+    if margin == 0.0:
+        return sc
+    legs = [sc.robot.leg_reach(foot) for foot in sc.robot.feet]
+    return replace(sc, reach=tuple((leg.hip_frame, leg.length_m, (1.0 - margin) * leg.length_m) for leg in legs))

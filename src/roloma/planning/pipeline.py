@@ -93,7 +93,7 @@ def as_planned(result: PlanResult, task: Task, options: PlanOptions) -> PlanResu
 
 def _problem1(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics) -> PlanResult:
     t0 = time.perf_counter()
-    prob = build_problem1(options.planning_task(task), robot, sym=sym)
+    prob = build_problem1(options.planning_task(task), robot, sym=sym, reach_margin=options.reach_margin)
     if options.fix_legs:
         fix_leg_joints(prob)
     prob.build_time_s = time.perf_counter() - t0
@@ -118,7 +118,8 @@ def _build_problem3(task: Task, robot: Robot, options: PlanOptions, sym: Symboli
                     baseline: PlanResult) -> Problem:
     prob = build_problem3(options.planning_task(task), robot, warm, sym=sym, frames=suf_frames(task, robot, options),
                           regularization=options.regularization, cone_form=options.cone_form,
-                          objective=options.suf_objective, smoothness=options.smoothness)
+                          objective=options.suf_objective, smoothness=options.smoothness,
+                          reach_margin=options.reach_margin)
     if prob.layout.has_global(FOOT_XY):  # start at the baseline's chosen foot locations
         ig = prob.layout.global_indices(FOOT_XY)
         prob.x0[ig] = baseline.solution.x[baseline.problem.layout.global_indices(FOOT_XY)]
@@ -168,6 +169,9 @@ def plan(
     if baseline is not None and baseline.trajectory.friction_margin != options.friction_margin:
         raise PlanOptionsError("friction_margin", f"{options.friction_margin:g}, but the baseline given was planned "
                                f"with {baseline.trajectory.friction_margin:g}")
+    if baseline is not None and bool(baseline.problem.scenario.reach) != bool(options.reach_margin):
+        raise PlanOptionsError("reach_margin", f"{options.reach_margin:g}, but the baseline given was planned "
+                               f"{'with' if baseline.problem.scenario.reach else 'without'} a reach margin")
     robot = robot or load_robot(task.robot)
     for frame, _ in suf_frames(task, robot, options):
         robot.frame_id(frame)  # an unknown frame lists the valid ones

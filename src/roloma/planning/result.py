@@ -151,6 +151,7 @@ def certify_solution(problem: Problem, x: NDArray[np.float64]) -> tuple[dict[str
     cert = certify(
         robot, vals["q"], vals["v"], vals["tau"], lam, sc.task.dt_s, sc.schedule, sc.foot_targets,
         sc.normals, sc.task.friction_coefficient, sc.task.hand_force, sc.hand_targets, sc.clearances,
+        reach=sc.reach,
     )
     if problem.layout.has_global(FOOT_XY):
         ig = problem.layout.global_indices(FOOT_XY)
@@ -161,7 +162,10 @@ def certify_solution(problem: Problem, x: NDArray[np.float64]) -> tuple[dict[str
 
 
 def _solver_record(solution: Solution) -> dict[str, Any]:
+    attempts = solution.stats.get("attempts")
     return {
+        "name": solution.stats.get("solver", "ipopt"),
+        **({"attempts": attempts} if attempts else {}),
         "status": solution.solver_status,
         "outcome": solution.status.value,
         "reason": solution.reason,
