@@ -93,4 +93,8 @@ def test_a_real_plan_from_the_fallback_is_certified(robot, sym, monkeypatch) -> 
     assert ref.success and ours.success and ours.certificate.passed
     assert [a["solver"] for a in ours.solution.stats["attempts"]] == ["ipopt", "ipopt+cap", "riccati"]
     assert ours.solution.stats["solver"] == "riccati"
+    record = ours.as_summary()["solver"]  # plan --json and the trajectory file say so too
+    assert record["name"] == "riccati" and [a["solver"] for a in record["attempts"]] == ["ipopt", "ipopt+cap",
+                                                                                         "riccati"]
+    assert ours.trajectory.solver["name"] == "riccati"
     assert ours.solution.objective == pytest.approx(ref.solution.objective, rel=1e-2)
