@@ -36,6 +36,7 @@ from __future__ import annotations
 
 from collections import defaultdict
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,6 +74,22 @@ def _pivots(D: Array, B: Array) -> list[tuple[Index, Index]]:
         r, first = np.unique(r[keep], return_index=True)
         out.append((r.astype(np.int64), cols[keep][first].astype(np.int64)))
     return out
+
+
+class _Reduced(NamedTuple):
+    """A stage's (or, stacked, a group's) matrices after the rows are eliminated, with ``du =
+    K0 dx + Z dw + k0``: the reduced Hessian blocks, the parts of the shift ``delta |(dx, du)|^2``
+    (``TxTx = I + K0'K0``, ``TwTx = Z'K0``, ``ZtZ = Z'Z``) and the closed-loop dynamics
+    ``dx+ = At dx + Bt dw + ...``."""
+
+    Ht_xx: Array
+    Ht_wx: Array
+    Ht_ww: Array
+    TxTx: Array
+    TwTx: Array
+    ZtZ: Array
+    At: Array
+    Bt: Array
 
 
 @dataclass
@@ -138,7 +155,7 @@ class FastRiccati:
                 by_key[key][1].append(D)
         self.groups: list[_Group] = []
         self.where = np.zeros((N, 2), dtype=np.int64)  # stage -> (group, position)
-        red: list[tuple[Array, ...]] = []
+        red: list[_Reduced] = []
         for ks, Ds, piv in by_key.values():
             ks_a = np.array(ks, dtype=np.int64)
             out = self._group(ks_a, np.stack(Ds), np.stack([Cx[k] for k in ks]), piv)
@@ -148,9 +165,7 @@ class FastRiccati:
             self.where[ks_a] = np.column_stack([np.full(ks_a.size, len(self.groups)), np.arange(ks_a.size)])
             self.groups.append(grp)
             red.append(red_g)
-        self.red = [tuple(R[j] for R in red[g]) for g, j in self.where]
-        self.At = [red[g][6][j] for g, j in self.where]
-        self.Bt = [red[g][7][j] for g, j in self.where]
+        self.red = [_Reduced(*(R[j] for R in red[g])) for g, j in self.where]
         self.X = [self.groups[g].X[j] for g, j in self.where]
         self.K0 = [self.groups[g].K0[j] for g, j in self.where]
         self.Z = [self.groups[g].Z[j] for g, j in self.where]
@@ -158,7 +173,7 @@ class FastRiccati:
         return self
 
     def _group(self, ks: Index, Du: Array, Cx: Array, pivots: tuple[Index, Index]
-               ) -> tuple[_Group, tuple[Array, ...]] | None:
+               ) -> tuple[_Group, _Reduced] | None:
         """Right inverse, null-space basis, closed-loop dynamics and reduced Hessians of one
         group of stages (``Du``, ``Cx`` stacked); None if a stage's ``Du`` is rank-deficient."""
         st = self.stages
@@ -197,8 +212,8 @@ class FastRiccati:
         HuuK0 = Huu @ K0
         Ht_xx = Hxx + _t(Hux) @ K0 + _t(K0) @ Hux + _t(K0) @ HuuK0
         ZtH = _t(Z) @ Huu
-        red = (Ht_xx, _t(Z) @ Hux + ZtH @ K0, ZtH @ Z, np.eye(nx) + _t(K0) @ K0, _t(Z) @ K0, ZtZ,
-               A + B @ K0, B @ Z)
+        red = _Reduced(Ht_xx=Ht_xx, Ht_wx=_t(Z) @ Hux + ZtH @ K0, Ht_ww=ZtH @ Z, TxTx=np.eye(nx) + _t(K0) @ K0,
+                       TwTx=_t(Z) @ K0, ZtZ=ZtZ, At=A + B @ K0, Bt=B @ Z)
         return _Group(ks, H, B, X, K0, Z), red
 
     def factorize(self, delta: float) -> "FastRiccati":
@@ -218,18 +233,18 @@ class FastRiccati:
         self.Kw = [None] * N
         self.Qwx = [None] * N
         for k in range(N - 1, -1, -1):
-            Ht_xx, Ht_wx, Ht_ww, TxTx, TwTx, ZtZ = self.red[k][:6]
-            At, Bt = self.At[k], self.Bt[k]
+            r = self.red[k]
+            At, Bt = r.At, r.Bt
             PA = P @ At
-            Qxx = Ht_xx + At.T @ PA
+            Qxx = r.Ht_xx + At.T @ PA
             if delta:
-                Qxx = Qxx + delta * TxTx
+                Qxx = Qxx + delta * r.TxTx
             if Bt.shape[1]:
-                Qwx = Ht_wx + Bt.T @ PA
-                Qww = Ht_ww + Bt.T @ (P @ Bt)
+                Qwx = r.Ht_wx + Bt.T @ PA
+                Qww = r.Ht_ww + Bt.T @ (P @ Bt)
                 if delta:
-                    Qwx = Qwx + delta * TwTx
-                    Qww = Qww + delta * ZtZ
+                    Qwx = Qwx + delta * r.TwTx
+                    Qww = Qww + delta * r.ZtZ
                 L = _chol(Qww)
                 Kw = -_cho_solve(L, Qwx)
                 Qxx = Qxx + Qwx.T @ Kw
@@ -275,9 +290,9 @@ class FastRiccati:
         kw = [None] * N
         for k in range(N - 1, -1, -1):
             pb = self.P[k + 1] @ bt[k] + p
-            qx = hx_t[k] + self.At[k].T @ pb
+            qx = hx_t[k] + self.red[k].At.T @ pb
             if self.L[k] is not None:
-                qw = hw_t[k] + self.Bt[k].T @ pb
+                qw = hw_t[k] + self.red[k].Bt.T @ pb
                 kw[k] = -_cho_solve(self.L[k], qw)
                 p = qx + self.Qwx[k].T @ kw[k]
             else:
