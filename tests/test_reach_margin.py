@@ -1,4 +1,5 @@
-"""``PlanOptions.reach_margin``: every foot stays within ``(1 - m) L`` of its hip at every knot.
+"""``PlanOptions.reach_margin``: every foot stays between ``MIN_REACH_FRACTION L`` and
+``(1 - m) L`` from its hip at every knot.
 
 The leg length ``L`` (:meth:`roloma.robot.Robot.leg_reach`, an L-BFGS-B search) is checked
 against a dense grid over the knee's range; the rows ``feet/reach/<foot>`` against Pinocchio's
@@ -15,6 +16,7 @@ import pytest
 
 from roloma.commands._problem3_options import add_problem3_arguments, plan_options
 from roloma.nlp.problem1 import build_problem1
+from roloma.nlp.scenario import MIN_REACH_FRACTION
 from roloma.planning import PlanOptions, PlanOptionsError, plan
 from roloma.task import preset_task
 
@@ -81,7 +83,7 @@ def test_leg_length_is_the_full_extension(robot):
 
 def test_rows_are_pinocchio_squared_distances(robot, sym, wheel):
     """``feet/reach/<foot>`` at random configurations is ``|foot - hip|^2 / L^2`` from Pinocchio,
-    its upper bound ``(1 - m)^2``, at every knot."""
+    its bounds ``MIN_REACH_FRACTION^2`` and ``(1 - m)^2``, at every knot."""
     prob = build_problem1(wheel, robot, sym=sym, reach_margin=MARGIN)
     blocks = {b.name: b for b in prob.blocks if b.name.startswith("feet/reach/")}
     assert sorted(blocks) == sorted(f"feet/reach/{f}" for f in robot.feet)
@@ -98,13 +100,14 @@ def test_rows_are_pinocchio_squared_distances(robot, sym, wheel):
             L = robot.leg_reach(foot).length_m
             value = float(b.fun(q, b.params[:, 0]))
             assert value == pytest.approx(d[i] ** 2 / L**2, rel=1e-12)
-            assert np.all(b.ub == pytest.approx((1 - MARGIN) ** 2)) and np.all(b.lb == -np.inf)
+            assert np.all(b.ub == pytest.approx((1 - MARGIN) ** 2))
+            assert np.all(b.lb == pytest.approx(MIN_REACH_FRACTION**2))
     assert blocks[f"feet/reach/{robot.feet[0]}"].index.shape[1] == prob.scenario.n_knots
 
 
 def test_plan_keeps_the_margin(robot, plans):
     """Without the margin the wheel stands on straight legs; with it, Problems 1 and 3 keep every
-    foot within (1 - m) L of its hip at every knot (Pinocchio), and the certificate says so."""
+    foot within its band at every knot (Pinocchio), and the certificate says so."""
     L = np.array([robot.leg_reach(f).length_m for f in robot.feet])
     free = hip_foot_distances(robot, plans[None].trajectory.q)
     assert free.max() > 0.99 * L.max()  # the margin binds
@@ -112,6 +115,7 @@ def test_plan_keeps_the_margin(robot, plans):
         result = plans[key]
         d = hip_foot_distances(robot, result.trajectory.q)
         assert np.all(d <= (1 - MARGIN) * L + PLAN_TOL_M), key
+        assert np.all(d >= MIN_REACH_FRACTION * L - PLAN_TOL_M), key
         assert d.max() > (1 - MARGIN) * L.max() - 1e-3  # at the limit somewhere
         assert "feet/reach" in result.certificate.violations
         assert result.certificate.violations["feet/reach"] <= result.certificate.tolerance
@@ -128,7 +132,7 @@ def test_margin_zero_is_todays_plan(robot, sym, wheel, plans):
     assert prob.scenario.reach == ()
 
 
-@pytest.mark.parametrize("margin", [-0.1, 1.0, True, "0.1", float("nan")])
+@pytest.mark.parametrize("margin", [-0.1, 0.5, 1.0, True, "0.1", float("nan")])
 def test_bad_margin_is_refused(margin):
     with pytest.raises(PlanOptionsError, match="plan option 'reach_margin'"):
         PlanOptions(reach_margin=margin)

@@ -78,9 +78,9 @@ def certify(
     reach: tuple = (),
 ) -> Certificate:
     """Re-check a trajectory (q, v: (M, ...); tau: (N, n_j); lam: (N, n_feet, 3)). ``reach``
-    (:attr:`roloma.nlp.scenario.Scenario.reach`, per foot ``(hip frame, leg length [m], largest
-    distance [m])``) adds the group ``feet/reach``: the largest excess [m] of a foot's distance
-    from its hip over its limit, at every knot."""
+    (:attr:`roloma.nlp.scenario.Scenario.reach`, per foot ``(hip frame, leg length [m], smallest
+    and largest distance [m])``) adds the group ``feet/reach``: the largest excess [m] of a
+    foot's distance from its hip over either limit, at every knot."""
     model, data, lay = robot.model, robot.model.createData(), robot.layout
     M, N = q.shape[0], q.shape[0] - 1
     foot_ids = [robot.frame_id(f) for f in robot.feet]
@@ -98,7 +98,7 @@ def certify(
     for t in hand_targets:
         targets.setdefault(t.knot, []).append(t)
     placements = []
-    hip_ids = [robot.frame_id(hip) for hip, _, _ in reach]
+    hip_ids = [robot.frame_id(hip) for hip, *_ in reach]
     reach_excess = 0.0
     for k in range(M):
         q_pin = lay.q_to_pinocchio(q[k])
@@ -106,8 +106,9 @@ def certify(
         pin.framesForwardKinematics(model, data, q_pin)
         feet = np.array([data.oMf[i].translation for i in foot_ids])
         placements.append(feet)
-        for i, (fid, (_, _, max_m)) in enumerate(zip(hip_ids, reach)):
-            reach_excess = max(reach_excess, float(np.linalg.norm(feet[i] - data.oMf[fid].translation)) - max_m)
+        for i, (fid, (_, _, min_m, max_m)) in enumerate(zip(hip_ids, reach)):
+            dist = float(np.linalg.norm(feet[i] - data.oMf[fid].translation))
+            reach_excess = max(reach_excess, min_m - dist, dist - max_m)
         stance = schedule[k]
         if stance.any():
             viol["contact"] = max(viol["contact"], float(np.abs(feet[stance] - foot_targets[k, stance]).max()))

@@ -28,8 +28,9 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
                         help="plan with the friction coefficient mu (1 - M), 0 <= M < 1 (default 0; the task "
                              "and the simulator keep mu; see roloma simulate --sweep)")
     parser.add_argument("--reach-margin", type=float, default=0.0, metavar="M",
-                        help="keep every foot within (1 - M) of its leg's length from its hip at every knot, "
-                             "0 <= M < 1 (default 0: no reach rows; 0.1 keeps the legs off full extension)")
+                        help="keep every foot within (1 - M) of its leg's length from its hip, and at least half "
+                             "of it, at every knot, 0 <= M < 0.5 (default 0: no reach rows; 0.1 keeps the legs "
+                             "off full extension)")
     parser.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP (default 500)")
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="solver wall-time limit per NLP [s] (default 600)")

@@ -106,15 +106,16 @@ def add_contacts(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
 
 def add_reach(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
     """``feet/reach/<foot>`` (only with :attr:`~roloma.nlp.scenario.Scenario.reach`): at every
-    knot, ``|p_foot(q) - p_hip(q)|^2 / L^2 <= (d_max / L)^2`` with the leg length ``L`` [m] a
-    parameter (dimensionless rows, smooth; one compiled function per foot for every margin)."""
+    knot, ``(d_min / L)^2 <= |p_foot(q) - p_hip(q)|^2 / L^2 <= (d_max / L)^2`` with the leg
+    length ``L`` [m] a parameter (dimensionless rows, smooth; one compiled function per foot
+    for every margin)."""
     q, length = SX.sym("q", sc.robot.nq), SX.sym("L", 1)
     knots = np.arange(sc.n_knots)
-    for i, (foot, (hip, leg_m, max_m)) in enumerate(zip(sc.robot.feet, sc.reach)):
+    for i, (foot, (hip, leg_m, min_m, max_m)) in enumerate(zip(sc.robot.feet, sc.reach)):
         d = sym.frame_placement(foot)(q)[0] - sym.frame_placement(hip)(q)[0]
         fun = ca.Function(f"reach_{i}", [q, length], [ca.sumsqr(d) / (length * length)])
         p.add(make_block(f"feet/reach/{foot}", fun, _cols(p, "q", knots), np.full((1, len(knots)), leg_m),
-                         lb=-np.inf, ub=(max_m / leg_m) ** 2, knots=knots))
+                         lb=(min_m / leg_m) ** 2, ub=(max_m / leg_m) ** 2, knots=knots))
 
 
 def add_hand(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:

@@ -26,6 +26,13 @@ SWING_CEILING_M = 0.30
 SWING_CEILING_PER_HEIGHT = 2.0
 
 
+#: With a reach margin, a foot also stays at least this fraction of the leg's length from its hip
+#: (dimensionless): with the straight leg ruled out, minimum-torque plans fold the legs instead
+#: (the bucket at 25 Hz with only the upper bound: knees at +-3 rad, the base 13 cm high; the
+#: other singular posture, the shank against the thigh, 0.06 m from the hip on ANYmal).
+MIN_REACH_FRACTION = 0.5
+
+
 @dataclass(frozen=True)
 class SwingClearance:
     """At ``knot``, foot ``foot`` is between ``height_m`` and ``max_height_m`` above the plane
@@ -53,8 +60,8 @@ class Scenario:
         hand_targets: Per-knot targets of the hand (``frame`` None) and of the other end
             effectors (:attr:`effector_frames`), in that order.
         clearances: Swing-height conditions.
-        reach: Per foot (in ``robot.feet`` order), ``(hip frame, leg length [m], largest
-            hip-foot distance [m])`` when the plan keeps a reach margin
+        reach: Per foot (in ``robot.feet`` order), ``(hip frame, leg length [m], smallest and
+            largest hip-foot distance [m])`` when the plan keeps a reach margin
             (:func:`with_reach_margin`); empty (default): no reach rows.
     """
 
@@ -66,7 +73,7 @@ class Scenario:
     normals: NDArray[np.float64]
     hand_targets: tuple[HandTarget, ...]
     clearances: tuple[SwingClearance, ...]
-    reach: tuple[tuple[str, float, float], ...] = ()
+    reach: tuple[tuple[str, float, float, float], ...] = ()
 
     @property
     def n_knots(self) -> int:
@@ -267,11 +274,12 @@ def _resolve_hand(target: HandTarget) -> HandTarget:
 
 
 def with_reach_margin(sc: Scenario, margin: float) -> Scenario:
-    """``sc`` with every foot's distance from its hip at most ``(1 - margin) L`` (``L``: the
-    leg's length at full extension, :meth:`~roloma.robot.Robot.leg_reach`; ``margin``
-    dimensionless, a fraction of ``L``). The one place the margin becomes a distance; margin 0
-    gives ``sc`` itself (no reach rows)."""
+    """``sc`` with every foot's distance from its hip between :data:`MIN_REACH_FRACTION` and
+    ``(1 - margin)`` times ``L`` (the leg's length at full extension,
+    :meth:`~roloma.robot.Robot.leg_reach`; ``margin`` dimensionless). The one place the margin
+    becomes distances; margin 0 gives ``sc`` itself (no reach rows)."""
     if margin == 0.0:
         return sc
     legs = [sc.robot.leg_reach(foot) for foot in sc.robot.feet]
-    return replace(sc, reach=tuple((leg.hip_frame, leg.length_m, (1.0 - margin) * leg.length_m) for leg in legs))
+    return replace(sc, reach=tuple((leg.hip_frame, leg.length_m, MIN_REACH_FRACTION * leg.length_m,
+                                    (1.0 - margin) * leg.length_m) for leg in legs))

@@ -9,6 +9,7 @@ from typing import Any
 
 from ..errors import RolomaError
 from ..nlp.problem3 import CONE_FORMS, OBJECTIVES, REGULARIZATION, SMOOTHNESS
+from ..nlp.scenario import MIN_REACH_FRACTION
 from ..solve import SolverOptions
 from ..task import Task
 from .size import DEFAULT_MAX_KNOTS
@@ -82,12 +83,14 @@ class PlanOptions:
             cones and the certificate see the smaller pyramid, the task (and a simulator) keep
             the true ``mu``; the trajectory records the margin
             (:func:`planned_friction_coefficient`).
-        reach_margin: Keep every foot within ``(1 - reach_margin) L`` of its hip at every knot
-            of Problems 1 and 3 (dimensionless, ``0 <= m < 1``, a fraction of the leg's length
-            ``L`` at full extension, :meth:`~roloma.robot.Robot.leg_reach`; 0: no reach rows):
-            the constraint group ``feet/reach/<foot>``, re-checked by the certificate
-            (``feet/reach``). A foothold at the edge of the leg's workspace is reachable only
-            with the leg straight, which a tracking controller cannot follow.
+        reach_margin: Keep every foot within ``(1 - reach_margin) L`` of its hip, and at least
+            ``MIN_REACH_FRACTION L`` from it (:data:`roloma.nlp.scenario.MIN_REACH_FRACTION`),
+            at every knot of Problems 1 and 3 (dimensionless, ``0 <= m < 1 - MIN_REACH_FRACTION``,
+            a fraction of the leg's length ``L`` at full extension,
+            :meth:`~roloma.robot.Robot.leg_reach`; 0: no reach rows): the constraint group
+            ``feet/reach/<foot>``, re-checked by the certificate (``feet/reach``). A foothold at
+            the edge of the leg's workspace is reachable only with the leg straight, which a
+            tracking controller cannot follow.
         solver: The NLP solver's settings.
         max_knots: The largest task :func:`~roloma.planning.plan` builds (knots); a larger one
             is refused before anything is built, with its estimated size
@@ -125,9 +128,9 @@ class PlanOptions:
             raise PlanOptionsError("friction_margin", f"must be a number with 0 <= margin < 1, got {margin!r}")
         object.__setattr__(self, "friction_margin", float(margin))
         reach = self.reach_margin
-        if isinstance(reach, bool) or not isinstance(reach, (int, float)) or not 0 <= reach < 1:
-            raise PlanOptionsError("reach_margin", f"must be a number with 0 <= margin < 1 (a fraction of the "
-                                   f"leg's length), got {reach!r}")
+        if isinstance(reach, bool) or not isinstance(reach, (int, float)) or not 0 <= reach < 1 - MIN_REACH_FRACTION:
+            raise PlanOptionsError("reach_margin", f"must be a number with 0 <= margin < {1 - MIN_REACH_FRACTION:g} "
+                                   f"(a fraction of the leg's length), got {reach!r}")
         object.__setattr__(self, "reach_margin", float(reach))
         object.__setattr__(self, "suf_frames", _frame_weights(self.suf_frames))
         if self.suf_frames and self.suf_frame is not None:
