@@ -145,3 +145,13 @@ def test_cli_option(robot, sym, wheel, plans):
     assert plan_options(parser.parse_args(["--reach-margin", "0.1"]), 3, False).reach_margin == MARGIN
     with pytest.raises(PlanOptionsError, match="reach_margin"):
         plan(wheel, robot, PlanOptions(problem=3), sym=sym, baseline=plans[MARGIN])
+
+
+def test_sweep_plans_with_the_reach_margin():
+    """``SweepSettings.reach_margin`` is validated like the plan option and names the plan files."""
+    from roloma.sim.sweep import SweepSettings, plan_tag
+
+    assert SweepSettings().reach_margin == 0.0 and plan_tag("wheel", 10.0) == "wheel_10hz"
+    assert plan_tag("bucket", 25.0, 0.2, MARGIN) == "bucket_25hz_fm0.2_rm0.1"
+    with pytest.raises(PlanOptionsError, match="reach_margin"):
+        SweepSettings(reach_margin=0.5)

@@ -104,6 +104,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     sweep.add_argument("--friction-margin", default="0", metavar="M1,M2",
                        help="with --sweep: friction margins of the plans, comma-separated (each plan pair planned "
                             "with mu (1 - M), simulated on mu; roloma plan --friction-margin); default 0")
+    sweep.add_argument("--reach-margin", type=float, default=0.0, metavar="M",
+                       help="with --sweep: the plans' reach margin (roloma plan --reach-margin); default 0")
     add_quiet_argument(parser)
     add_json_argument(parser)
 
@@ -256,7 +258,8 @@ def _sweep(args: argparse.Namespace) -> int:
         tasks=tuple(t for t in args.tasks.split(",") if t), controllers=tuple(c for c in args.controllers.split(",") if c),
         realisms=("nominal", "mismatch") if args.mismatch else ("nominal",), rate_hz=args.rate,
         directions=SWEEP_DIRECTIONS if args.directions is None else args.directions, ramp_N_s=args.ramp,
-        max_force_N=args.max_force, workers=args.workers, friction_margins=_margins(args.friction_margin))
+        max_force_N=args.max_force, workers=args.workers, friction_margins=_margins(args.friction_margin),
+        reach_margin=args.reach_margin)
     result = run_sweep(settings, args.out, progress=printer.progress, say=printer.say)
     printer.say("\n" + result.table())
     json_path, png_path = write_sweep(result, args.out)

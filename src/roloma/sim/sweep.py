@@ -56,6 +56,7 @@ class SweepSettings:
             ``0 <= m < 1``): the baseline and the robust plan of a task are planned with the same
             margin (the baseline is Problem 3's first stage, and the pair then differs only in
             the SUF objective); the margin-0 rows are the plans without one.
+        reach_margin: Every plan's reach margin (``PlanOptions.reach_margin``; 0: none).
     """
 
     tasks: tuple[str, ...] = ("wheel",)
@@ -67,8 +68,12 @@ class SweepSettings:
     max_force_N: float = 400.0
     workers: int = 2
     friction_margins: tuple[float, ...] = (0.0,)
+    reach_margin: float = 0.0
 
     def __post_init__(self) -> None:
+        from ..planning import PlanOptions
+
+        PlanOptions(reach_margin=self.reach_margin)  # its range, before any plan
         for name, values, allowed in (("controllers", self.controllers, CONTROLLERS),
                                       ("realisms", self.realisms, REALISMS)):
             bad = [v for v in values if v not in allowed]
@@ -150,15 +155,17 @@ class SweepResult:
         return "\n".join(lines)
 
 
-def plan_tag(task_name: str, rate_hz: float, friction_margin: float = 0.0) -> str:
-    """The stem of a task's plan files: ``<task>_<rate>hz``, with ``_fm<m>`` for a margin > 0
-    (margin-0 plans keep the names they had before margins existed)."""
+def plan_tag(task_name: str, rate_hz: float, friction_margin: float = 0.0, reach_margin: float = 0.0) -> str:
+    """The stem of a task's plan files: ``<task>_<rate>hz``, with ``_fm<m>`` for a friction
+    margin > 0 and ``_rm<m>`` for a reach margin > 0 (margin-0 plans keep the names they had
+    before margins existed)."""
     tag = f"{task_name}_{rate_hz:g}hz"
-    return tag if friction_margin == 0.0 else f"{tag}_fm{friction_margin:g}"
+    tag = tag if friction_margin == 0.0 else f"{tag}_fm{friction_margin:g}"
+    return tag if reach_margin == 0.0 else f"{tag}_rm{reach_margin:g}"
 
 
 def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = False,
-              friction_margin: float = 0.0) -> dict[str, Path]:
+              friction_margin: float = 0.0, reach_margin: float = 0.0) -> dict[str, Path]:
     """``{"baseline": path, "robust": path}``: the task's two plans at ``rate_hz`` with
     ``friction_margin`` in ``folder``, planned (Problem 3, whose first stage is the baseline)
     unless both files exist."""
@@ -167,7 +174,7 @@ def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = Fal
     from ..task import preset_task
     from ..trajectory import save_trajectory
 
-    tag = plan_tag(task_name, rate_hz, friction_margin)
+    tag = plan_tag(task_name, rate_hz, friction_margin, reach_margin)
     paths = {p: folder / f"{tag}_{p}.h5" for p in PLANS}
     if all(p.exists() for p in paths.values()):
         return paths
@@ -180,7 +187,7 @@ def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = Fal
     # every cell of the convergence matrix (IPOPT's defaults ran out of iterations on the 10 Hz
     # wheel; docs/perf-notes.md, session 2026-12-16 b)
     result = plan(task, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS, friction_margin=friction_margin,
-                                            solver=SolverOptions(progress=progress, warm_start_barrier=True)))
+                                            reach_margin=reach_margin, solver=SolverOptions(progress=progress, warm_start_barrier=True)))
     if result.baseline is None or not (result.success and result.baseline.success):
         raise SimError(f"planning {task_name} at {rate_hz:g} Hz (friction margin {friction_margin:g}) failed: "
                        f"{result.failure_reason()}")
@@ -231,7 +238,8 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
     result = SweepResult(settings)
     for task_name in settings.tasks:
         for margin in settings.friction_margins:
-            paths = plan_pair(task_name, settings.rate_hz, out / "plans", progress=progress, friction_margin=margin)
+            paths = plan_pair(task_name, settings.rate_hz, out / "plans", progress=progress, friction_margin=margin,
+                              reach_margin=settings.reach_margin)
             for plan_name in PLANS:
                 checked = checked_trajectory(paths[plan_name])
                 traj, robot = checked.trajectory, checked.robot
@@ -242,7 +250,8 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
                 result.plans[key] = str(paths[plan_name])
                 for realism in settings.realisms:
                     for controller in settings.controllers:
-                        label = f"{plan_tag(task_name, settings.rate_hz, margin)}_{plan_name}_{controller}_{realism}"
+                        label = (f"{plan_tag(task_name, settings.rate_hz, margin, settings.reach_margin)}_{plan_name}"
+                                 f"_{controller}_{realism}")
                         report, push = run_one(robot, traj, controller, realism, settings, progress, label)
                         row = _row(task_name, plan_name, margin, controller, realism, traj, report, push)
                         result.rows.append(row)
