@@ -43,6 +43,15 @@ def test_ipopt_then_the_cap_then_riccati_until_one_converges() -> None:
     assert [a["solver"] for a in sol.stats["attempts"]] == ["ipopt", "ipopt+cap", "riccati"]
     assert sol.iterations == 10 + 20 + 30 and sol.solve_time_s == pytest.approx(3.0)
     assert all(o.max_wall_time_s <= 100.0 for o in run.calls[1:])  # the time left, not a new budget
+    # the first attempt has a share of the limits, so a stall leaves time for the others
+    assert run.calls[0].max_iter == 250 and run.calls[0].max_wall_time_s == pytest.approx(50.0)
+    assert run.calls[1].max_iter == 500
+
+
+def test_the_first_attempts_time_limit_is_retried_a_later_ones_is_not() -> None:
+    run = _Script(SolveStatus.TIME_LIMIT, SolveStatus.TIME_LIMIT, SolveStatus.SOLVED)
+    sol = solve_with_fallback(WARM, SolverOptions(), run)
+    assert len(run.calls) == 2 and sol.status is SolveStatus.TIME_LIMIT
 
 
 def test_when_nothing_converges_the_first_failure_is_returned_with_the_others_named() -> None:
@@ -54,7 +63,6 @@ def test_when_nothing_converges_the_first_failure_is_returned_with_the_others_na
 
 
 @pytest.mark.parametrize("problem, options, first", [
-    (WARM, SolverOptions(), SolveStatus.TIME_LIMIT),  # the user's time is spent
     (WARM, SolverOptions(fallback=False), SolveStatus.MAX_ITERATIONS),  # switched off
     (COLD, SolverOptions(), SolveStatus.MAX_ITERATIONS),  # Problem 1: infeasible tasks stay infeasible
     (WARM, SolverOptions(), SolveStatus.SOLVED),
@@ -63,6 +71,7 @@ def test_no_second_attempt(problem, options, first) -> None:  # noqa: ANN001
     run = _Script(first, SolveStatus.SOLVED)
     sol = solve_with_fallback(problem, options, run)
     assert len(run.calls) == 1 and sol.status is first
+    assert run.calls[0].max_iter == options.max_iter or problem is WARM and options.fallback
 
 
 def test_riccati_after_ipopt_failed_and_a_riccati_start_falls_back_to_ipopt_with_the_cap() -> None:

@@ -7,9 +7,10 @@ cost, the Riccati interior point on the 10 Hz bucket; no cell failed for all thr
 the first solve of a warm-started problem (:func:`~roloma.solve.ipopt.warm_started`) stops
 without converging (iteration limit, restoration failure, infeasibility), the same problem is
 solved again from the same start with the next configuration of :func:`attempt_plan`, within
-what is left of the wall-time limit. A time-limit stop is not retried (the user's budget is
-spent), and nothing is retried for a cold start (Problem 1 fails when the task is infeasible,
-which another solver does not change).
+what is left of the wall-time limit. The first attempt gets :data:`FIRST_SHARE` of the iteration
+and wall-time limits, the others the full iteration limit; a later attempt's time-limit stop is
+not retried (the user's budget is spent), and nothing is retried for a cold start (Problem 1
+fails when the task is infeasible, which another solver does not change).
 
 The returned :class:`~roloma.solve.Solution` is the first converged attempt's (its
 ``iterations`` and ``solve_time_s`` the sums over all attempts), or the first attempt's failure
@@ -19,6 +20,7 @@ seconds).
 
 from __future__ import annotations
 
+import math
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -33,6 +35,14 @@ from .result import Solution, SolveStatus
 RETRY = (SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.INFEASIBLE)
 #: A second attempt needs at least this much of the wall-time limit left [s].
 MIN_ATTEMPT_S = 5.0
+#: The first attempt's share of the iteration and wall-time limits when a fallback can follow
+#: [-]. A stalled first attempt would otherwise spend the whole budget: the 10 Hz wheel with
+#: smoothness 0.01 under IPOPT's defaults took 292 iterations to the 600 s limit on the loaded
+#: 2-core machine, leaving nothing for the barrier cap that converges it in 35 iterations. On
+#: the convergence matrix IPOPT's defaults converged within 250 iterations wherever the cap did
+#: not converge faster (10 Hz: at most 221 iterations, except reach with smoothness 0.01: 401,
+#: which the cap solves in 51).
+FIRST_SHARE = 0.5
 
 
 def label(options: SolverOptions) -> str:
@@ -63,14 +73,19 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
     problem is warm-started, the last attempt failed with a :data:`RETRY` status and at least
     :data:`MIN_ATTEMPT_S` of ``options.max_wall_time_s`` is left."""
     t0 = time.perf_counter()
-    first = solve_once(problem, options)
-    if first.success or not options.fallback or not warm_started(problem):
+    if not options.fallback or not warm_started(problem):
+        return solve_once(problem, options)
+    first = solve_once(problem, replace(options, max_iter=max(1, math.ceil(FIRST_SHARE * options.max_iter)),
+                                        max_wall_time_s=FIRST_SHARE * options.max_wall_time_s))
+    if first.success:
         return first
     attempts = [_summary(options, first)]
     last = first
     for alt in attempt_plan(options):
         left = options.max_wall_time_s - (time.perf_counter() - t0)
-        if last.status not in RETRY or left < MIN_ATTEMPT_S:
+        # the first attempt's time limit was its share only
+        retry = RETRY + ((SolveStatus.TIME_LIMIT,) if last is first else ())
+        if last.status not in retry or left < MIN_ATTEMPT_S:
             break
         if options.progress:
             import sys

@@ -56,7 +56,8 @@ class SolverOptions:
     warm_start_barrier: bool = False
     #: A warm-started problem (Problem 3) whose solve stops without converging is solved again
     #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, within
-    #: the wall-time limit left (:mod:`roloma.solve.fallback`).
+    #: the wall-time limit left; the first attempt gets half of ``max_iter`` and
+    #: ``max_wall_time_s`` (:mod:`roloma.solve.fallback`).
     fallback: bool = True
     print_level: int = 0
     #: Wall-time limit of one solve [s]; the solve then ends with :attr:`SolveStatus.TIME_LIMIT`.
