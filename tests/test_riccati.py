@@ -8,8 +8,16 @@ import pytest
 from roloma.solve.riccati import InertiaError, StageData, factorize
 
 
+def _random_rhs(rng, stages):
+    """Random right-hand sides ``h``, ``e``, ``b`` of the stages' sizes."""
+    h = [rng.standard_normal(s.H.shape[0]) for s in stages]
+    e = [rng.standard_normal(s.C.shape[0]) for s in stages]
+    b = [rng.standard_normal(s.nx) for s in stages[:-1]]
+    return h, e, b
+
+
 def _random_problem(rng, N=6, nx=4, nu=3, indefinite=False):
-    stages, h, e, b = [], [], [], []
+    stages = []
     for k in range(N + 1):
         nz = nx + (nu if k < N else 0)
         M = rng.standard_normal((nz, nz))
@@ -27,11 +35,7 @@ def _random_problem(rng, N=6, nx=4, nu=3, indefinite=False):
             C = rng.standard_normal((2, nx))  # terminal rows on the state
             A, B = np.zeros((0, nx)), np.zeros((0, 0))
         stages.append(StageData(H, C, A, B, nx))
-        h.append(rng.standard_normal(nz))
-        e.append(rng.standard_normal(C.shape[0]))
-        if k < N:
-            b.append(rng.standard_normal(nx))
-    return stages, h, e, b
+    return stages, *_random_rhs(rng, stages)
 
 
 def _dense_kkt(stages, h, e, b, delta=0.0):
@@ -135,7 +139,7 @@ def test_batched_recursion_declines_rows_it_cannot_push_once():
 def _pivot_problem(rng, N=6, nx=4, npiv=3, nw=3, indefinite=False):
     """Stages whose first control rows each fix one control (a -1 there, none elsewhere, none in
     the dynamics), as the inverse-dynamics joint rows fix the torques; the other rows dense."""
-    stages, h, e, b = [], [], [], []
+    stages = []
     nu = npiv + nw
     for k in range(N + 1):
         nz = nx + (nu if k < N else 0)
@@ -157,11 +161,7 @@ def _pivot_problem(rng, N=6, nx=4, npiv=3, nw=3, indefinite=False):
             C = rng.standard_normal((1, nx))
             A, B = np.zeros((0, nx)), np.zeros((0, 0))
         stages.append(StageData(H, C, A, B, nx))
-        h.append(rng.standard_normal(nz))
-        e.append(rng.standard_normal(C.shape[0]))
-        if k < N:
-            b.append(rng.standard_normal(nx))
-    return stages, h, e, b
+    return stages, *_random_rhs(rng, stages)
 
 
 @pytest.mark.parametrize("seed", range(5))

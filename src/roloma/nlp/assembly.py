@@ -141,7 +141,7 @@ def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Funct
     return _Derived(jac, np.array(jr), np.array(jc), hess, hr, hc)
 
 
-def _scatter(keys: NDArray[np.int64], n_rows: int, n_cols: int) -> tuple[ca.Sparsity, ca.DM]:
+def scatter_pattern(keys: NDArray[np.int64], n_rows: int, n_cols: int) -> tuple[ca.Sparsity, ca.DM]:
     """Global CCS pattern of triplets ``key = col * n_rows + row`` and the 0/1 matrix that sums
     triplet values into its nonzeros."""
     uniq, inverse = np.unique(keys, return_inverse=True)
@@ -233,19 +233,19 @@ def assemble(
     g = ca.vertcat(*g_parts) if g_parts else ca.MX(0, 1)
     # Jacobian
     keys = np.concatenate(jac_keys) if jac_keys else np.zeros(0, np.int64)
-    sp_j, S_j = _scatter(keys, ng, nx)
+    sp_j, S_j = scatter_pattern(keys, ng, nx)
     jnz = ca.mtimes(S_j, ca.vertcat(*jac_vals)) if jac_vals else ca.MX(0, 1)
     jac_g = ca.Function("nlp_jac_g", [x, p_sym], [g, ca.MX(sp_j, jnz)], ["x", "p"], ["g", "jac_g_x"])
     # Hessian of the Lagrangian (upper triangle)
     keys = np.concatenate(hess_keys) if hess_keys else np.zeros(0, np.int64)
-    sp_h, S_h = _scatter(keys, nx, nx)
+    sp_h, S_h = scatter_pattern(keys, nx, nx)
     hnz = ca.mtimes(S_h, ca.vertcat(*hess_vals)) if hess_vals else ca.MX(0, 1)
     hess_lag = ca.Function(
         "nlp_hess_l", [x, p_sym, lam_f, lam_g], [ca.MX(sp_h, hnz)], ["x", "p", "lam_f", "lam_g"], ["hess_gamma_x_x"]
     )
     # gradient
     keys = np.concatenate(grad_keys) if grad_keys else np.zeros(0, np.int64)
-    sp_gr, S_g = _scatter(keys, nx, 1)
+    sp_gr, S_g = scatter_pattern(keys, nx, 1)
     gnz = ca.mtimes(S_g, ca.vertcat(*grad_vals)) if grad_vals else ca.MX(0, 1)
     grad = ca.densify(ca.MX(sp_gr, gnz)) if grad_vals else ca.MX.zeros(nx)
     grad_f = ca.Function("nlp_grad_f", [x, p_sym], [f, grad], ["x", "p"], ["f", "grad_f_x"])

@@ -17,10 +17,9 @@ from typing import Any
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sps
 from numpy.typing import NDArray
 
-from ..nlp.assembly import Block, CostBlock
+from ..nlp.assembly import Block, CostBlock, scatter_pattern
 from ..nlp.stagewise import StagewiseProblem
 
 SX, MX = ca.SX, ca.MX
@@ -54,16 +53,6 @@ def _row_positions(sw: StagewiseProblem) -> tuple[dict[str, NDArray[np.int64]], 
             cursor[s] += b.n_rows
         pos[b.name] = rows
     return pos, int(start[-1])
-
-
-def _scatter_matrix(keys: NDArray[np.int64], n_rows: int, n_cols: int) -> tuple[ca.Sparsity, ca.DM]:
-    """Pattern of triplets ``key = col * n_rows + row`` and the 0/1 matrix summing values into it."""
-    uniq, inverse = np.unique(keys, return_inverse=True)
-    cols, rows = np.divmod(uniq, n_rows)
-    colind = np.searchsorted(cols, np.arange(n_cols + 1))
-    sp = ca.Sparsity(n_rows, n_cols, colind.tolist(), rows.tolist())
-    S = sps.csc_matrix((np.ones(len(keys)), (inverse, np.arange(len(keys)))), shape=(len(uniq), len(keys)))
-    return sp, ca.DM(ca.Sparsity(S.shape[0], S.shape[1], S.indptr.tolist(), S.indices.tolist()), S.data)
 
 
 def _symmetric(H: SX) -> SX:
@@ -154,14 +143,14 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
     # g in stage order: a permutation of the block-major vector
     order = np.argsort(np.concatenate(g_rows))
     g = ca.vertcat(*g_parts)[order.tolist()]
-    sp_j, S_j = _scatter_matrix(np.concatenate(j_keys), ng, ny)
+    sp_j, S_j = scatter_pattern(np.concatenate(j_keys), ng, ny)
     J = MX(sp_j, ca.mtimes(S_j, ca.vertcat(*j_vals)))
-    sp_h, S_h = _scatter_matrix(np.concatenate(h_keys), ny, ny)
+    sp_h, S_h = scatter_pattern(np.concatenate(h_keys), ny, ny)
     H = MX(sp_h, ca.mtimes(S_h, ca.vertcat(*h_vals)))
-    _, S_gf = _scatter_matrix(np.concatenate(gf_keys), ny, 1)
+    _, S_gf = scatter_pattern(np.concatenate(gf_keys), ny, 1)
     grad_f = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gf_vals), ny)
     grad_f_lag = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gl_vals), ny)
-    grad_c = _dense(_scatter_matrix(np.concatenate(l_keys), ny, 1)[1], np.concatenate(l_keys), ca.vertcat(*l_vals), ny)
+    grad_c = _dense(scatter_pattern(np.concatenate(l_keys), ny, 1)[1], np.concatenate(l_keys), ca.vertcat(*l_vals), ny)
     fns = {
         "nlp_f": ca.Function("nlp_f", [y, p0], [f], ["x", "p"], ["f"]),
         "nlp_g": ca.Function("nlp_g", [y, p0], [g], ["x", "p"], ["g"]),
