@@ -71,7 +71,8 @@ def test_swing_paths_start_and_end_at_the_footholds_with_exact_derivatives(robot
     else:  # through the plan's foot points at its knots
         for k in range(k0 + 1, k1):
             assert np.allclose(paths.targets(t[k])[foot][0], robot.foot_positions(lift.q[k])[foot], atol=1e-9)
-    assert paths.targets(t0 - 0.01) is None and paths.targets(t1 + 0.01) is None
+    assert paths.targets(t0 - 0.01) is None  # after t1: the touch-down search (test_sim_touchdown)
+    assert SwingPaths(robot, lift, kind=kind, search_speed_m_s=0.0).targets(t1 + 0.01) is None
 
 
 def test_interval_stance_and_unloading_ramp(robot, lift):

@@ -19,6 +19,18 @@ footholds): the positions of the knots exactly, with a velocity that is the deri
 path (the whole-body reference's interpolated ``v`` lags the semi-implicit Euler's positions
 by half a knot interval, which under the foot's PD leaves the swing foot 2-4 cm behind).
 Velocities and accelerations are the exact derivatives.
+
+**Touch-down search** (either kind): the ground need not be where the plan put it (the foot's
+PD leaves it a millimetre short, MuJoCo's soft ground sinks under the stance feet), and a
+foot that stops above the ground never touches. From the planned touch-down ``t_1`` until
+the foot's next lift-off (or the end), the path therefore keeps descending along the normal,
+
+    ``p(t) = p_1 - min(v (t - t_1), d) n``,  velocity ``-v n`` while ``v (t - t_1) < d``,
+
+at :data:`TOUCHDOWN_SEARCH_SPEED_M_S` ``v`` down to :data:`TOUCHDOWN_SEARCH_DEPTH_M` ``d``
+below the foothold (then at rest), as legged controllers' touch-down searches do. Which foot
+is a contact is not decided here: the controller stops tracking a foot's path (and starts
+loading it) when it touches (:class:`roloma.sim.wbc_control.WbcController`).
 """
 
 from __future__ import annotations
@@ -32,6 +44,10 @@ from .errors import SimError
 
 #: Default apex height of a swing path above the straight line between footholds [m].
 SWING_HEIGHT_M = 0.08
+#: Speed of the touch-down search after the planned touch-down, along the ground normal [m/s].
+TOUCHDOWN_SEARCH_SPEED_M_S = 0.05
+#: Depth below the planned foothold at which the touch-down search stops [m].
+TOUCHDOWN_SEARCH_DEPTH_M = 0.03
 #: Kinds of swing paths (see the module docstring).
 SWING_KINDS = ("smooth", "plan")
 
@@ -53,15 +69,23 @@ class SwingPaths:
         traj: The trajectory.
         height_m: Apex height ``h`` [m] (``kind="smooth"``).
         kind: ``"smooth"`` or ``"plan"``.
+        search_speed_m_s: Speed ``v`` of the touch-down search [m/s] (0: none; the path
+            holds the foothold after ``t_1``).
+        search_depth_m: Depth ``d`` below the foothold where the search stops [m].
     """
 
     def __init__(self, robot: Robot, traj: Trajectory, height_m: float = SWING_HEIGHT_M,
-                 kind: str = "smooth") -> None:
+                 kind: str = "smooth", search_speed_m_s: float = TOUCHDOWN_SEARCH_SPEED_M_S,
+                 search_depth_m: float = TOUCHDOWN_SEARCH_DEPTH_M) -> None:
         if not (np.isfinite(height_m) and height_m >= 0):
             raise SimError(f"swing height must be >= 0, got {height_m}")
         if kind not in SWING_KINDS:
             raise SimError(f"swing kind must be one of {SWING_KINDS}, got {kind!r}")
+        for name, value in (("search_speed_m_s", search_speed_m_s), ("search_depth_m", search_depth_m)):
+            if not (np.isfinite(value) and value >= 0):
+                raise SimError(f"{name} must be finite and >= 0, got {value}")
         self.height_m, self.kind = float(height_m), kind
+        self.search_speed_m_s, self.search_depth_m = float(search_speed_m_s), float(search_depth_m)
         self.normals = np.asarray(traj.contact_normals, dtype=float)
         t = np.asarray(traj.t, dtype=float) - float(traj.t[0])
         sched = np.asarray(traj.contact_schedule, dtype=bool)
@@ -69,6 +93,8 @@ class SwingPaths:
         self.t, self.feet = t, feet
         #: per foot: (t_0, t_1, p_0, p_1) of each swing phase
         self.phases: list[list[tuple[float, float, NDArray[np.float64], NDArray[np.float64]]]] = []
+        #: per foot: (t_1, t_end) of each touch-down search (until the next lift-off or ``inf``)
+        self.searches: list[list[tuple[float, float]]] = []
         for i in range(sched.shape[1]):
             phases = []
             lifts = np.flatnonzero(sched[:-1, i] & ~sched[1:, i])
@@ -79,6 +105,8 @@ class SwingPaths:
                 k1 = k0 + 1 + int(after[0])
                 phases.append((float(t[k0]), float(t[k1]), feet[k0, i].copy(), feet[k1, i].copy()))
             self.phases.append(phases)
+            self.searches.append([(p[1], phases[j + 1][0] if j + 1 < len(phases) else np.inf)
+                                  for j, p in enumerate(phases)])
 
     def targets(self, t_s: float) -> NDArray[np.float64] | None:
         """(n_feet, 3, 3): per foot in a swing phase at ``t_s``, its path's position [m],
@@ -86,11 +114,23 @@ class SwingPaths:
         foot swings at ``t_s``."""
         out = np.full((len(self.phases), 3, 3), np.nan)
         for i, phases in enumerate(self.phases):
-            for t0, t1, p0, p1 in phases:
+            for (t0, t1, p0, p1), (_, t_end) in zip(phases, self.searches[i]):
                 if t0 <= t_s < t1:
                     out[i] = self.point(i, t0, t1, p0, p1, t_s)
                     break
+                if t1 <= t_s < t_end and self.search_speed_m_s > 0:
+                    out[i] = self.search_point(i, t1, p1, t_s)
+                    break
         return None if np.isnan(out).all() else out
+
+    def search_point(self, i: int, t1: float, p1: NDArray[np.float64], t_s: float) -> NDArray[np.float64]:
+        """(3, 3): position, velocity, acceleration of foot ``i``'s touch-down search after its
+        planned touch-down at ``t1`` on ``p1`` (see the module docstring)."""
+        down = -self.normals[i]
+        depth = self.search_speed_m_s * (t_s - t1)
+        if depth >= self.search_depth_m:
+            return np.array([p1 + self.search_depth_m * down, np.zeros(3), np.zeros(3)])
+        return np.array([p1 + depth * down, self.search_speed_m_s * down, np.zeros(3)])
 
     def point(self, i: int, t0: float, t1: float, p0: NDArray[np.float64], p1: NDArray[np.float64],
               t_s: float) -> NDArray[np.float64]:

@@ -29,7 +29,7 @@ from .errors import SimError, import_mujoco
 from .model import SimModel
 from .observer import ObserverSettings
 from .realism import Realism
-from .swing import SWING_HEIGHT_M, SWING_KINDS, SwingPaths
+from .swing import SWING_HEIGHT_M, SWING_KINDS, TOUCHDOWN_SEARCH_SPEED_M_S, SwingPaths
 from .wbc import WbcSettings, WholeBodyQp, WholeBodyReference
 from .wbc_reference import (  # noqa: F401 - re-exported
     FORCE_RAMP_S, WbcKnotHold, WbcPlanReference, decision_rule_force_gains, ramp_cap, robot_weight_N,
@@ -101,12 +101,15 @@ class WbcController:
         force_ramp_s: Loading ramp of a foot's normal force after its touch-down [s].
         touchdown_tolerance_m: A foot scheduled to land becomes a contact when MuJoCo reports
             its contact with the ground or its point is within this distance above its planned
-            position along the normal [m] (until then it keeps tracking its path).
+            position along the normal [m] (until then it keeps tracking its path, which after the
+            planned touch-down descends until the foot touches: the touch-down search of
+            :mod:`.swing`).
 
     The stance feet's Baumgarte anchors are their positions when the run starts (simulation
     time 0, i.e. after :meth:`SimModel.set_state`) and when a foot becomes a contact. The
     contact set (:attr:`contact_set`) is the reference's stance flags, except that a landing
-    foot joins it only when it touches (above); its normal force is then capped by the robot's
+    foot joins it only when it touches (above; a foot that lands late is not loaded before, and
+    its ramp starts when it touches); its normal force is then capped by the robot's
     weight times a ramp from 0 to 1 over ``force_ramp_s`` (the impact is not met by a force step).
     """
 
@@ -249,6 +252,9 @@ class WbcOptions:
             footholds (:mod:`roloma.sim.swing`, apex ``swing_height_m`` [m]); ``"plan"``: a
             spline through the plan's foot points at its knots.
         swing_height_m: Apex of the smooth swing paths [m].
+        touchdown_search_speed_m_s: Speed of the swing paths' touch-down search after the
+            planned touch-down [m/s] (:mod:`roloma.sim.swing`; 0: the path stops at the
+            foothold, and a foot that comes to rest above the ground never lands).
         min_normal_force_N: Smallest normal force of a stance foot in a playback [N] (its cap
             permitting; push tests have none): the QP may not unload a stance foot to serve the
             motion tasks (at a lift-off it would unload the diagonal foot and tip the robot).
@@ -268,6 +274,7 @@ class WbcOptions:
     touchdown_tolerance_m: float = TOUCHDOWN_TOLERANCE_M
     swing: str = "smooth"
     swing_height_m: float = SWING_HEIGHT_M
+    touchdown_search_speed_m_s: float = TOUCHDOWN_SEARCH_SPEED_M_S
     min_normal_force_N: float = MIN_NORMAL_FORCE_N
     stepping_com_weight: float = STEPPING_COM_WEIGHT
 
@@ -298,7 +305,8 @@ class WbcOptions:
         qp = self.qp
         if not np.all(traj.contact_schedule) and qp.weights.com == 0:
             qp = replace(qp, weights=replace(qp.weights, com=self.stepping_com_weight))
-        swing = SwingPaths(sim.robot, traj, self.swing_height_m, self.swing)
+        swing = SwingPaths(sim.robot, traj, self.swing_height_m, self.swing,
+                           search_speed_m_s=self.touchdown_search_speed_m_s)
         reference = WbcPlanReference(traj, sim.robot.layout, self.force_ramp_s, caps=True, swing=swing,
                                      min_normal_force_N=self.min_normal_force_N)
         return self.controller(sim, traj, realism, qp), reference
