@@ -159,3 +159,20 @@ def test_hind_foot_lift_is_tracked_and_the_foot_lands_on_its_foothold(robot, lif
     tangential = offset - np.outer(offset @ ground, ground)
     assert np.linalg.norm(tangential, axis=1).max() < 0.01
     assert np.abs(offset @ ground).max() < 0.01
+
+
+@pytest.mark.slow
+def test_bucket_with_the_reach_margin_is_tracked(robot):
+    """The bucket at 25 Hz (Problem 1, reach margin 0.1: four steps backward pulling a rope)
+    under the WBC (observer, nominal model; the touch-down search lands each foot, the QP's
+    pyramids at 0.8 of the plan's friction): the hand stays within 2 cm and no stance foot
+    slips or lifts 1 cm (MuJoCo's foot positions)."""
+    from roloma.planning import PlanOptions, plan
+    from roloma.task import preset_task
+
+    result = plan(preset_task("bucket").with_rate(LIFT_RATE_HZ), robot, PlanOptions(reach_margin=0.1))
+    assert result.success
+    report = play_trajectory(robot, result.trajectory, PlaybackSettings(wbc=WbcOptions()))
+    assert not report.failed, report.summary()
+    assert report.hand_error_m.max() < 0.02
+    assert report.max_slip_m.max() < 0.01 and report.max_lift_m.max() < 0.01

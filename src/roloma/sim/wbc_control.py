@@ -39,6 +39,10 @@ from .wbc_reference import (  # noqa: F401 - re-exported
 WBC_RATE_HZ = 1000.0
 #: Default weight of the CoM task in the playback of a stepping plan [1/(m/s^2)^2].
 STEPPING_COM_WEIGHT = 10.0
+#: Default fraction of the plan's friction coefficient in the QP's pyramids in the playback of
+#: a stepping plan: at the pyramid's edge MuJoCo's soft contacts creep (the bucket's three-leg
+#: phases load a foot with 20 N at the edge, and it slides 7 cm).
+STEPPING_FRICTION_SCALE = 0.8
 #: Default smallest normal force of a stance foot in a playback [N].
 MIN_NORMAL_FORCE_N = 20.0
 #: A landing foot within this distance above its planned position is a contact [m] (0: when it
@@ -263,6 +267,11 @@ class WbcOptions:
             the smooth swing paths move the legs' mass elsewhere than the plan, and the plans'
             CoM keeps only a few centimetres inside the support triangle, so the base must
             move to keep the plan's CoM, not the plan's base position.
+        stepping_friction_scale: In the playback of a plan with swing phases, the QP's
+            pyramids use this fraction of the plan's friction coefficient (unless
+            ``qp.friction_coefficient`` is set): the QP's solution in a three-leg phase is
+            nearly determined, and it puts a lightly loaded foot's tangential force at the
+            pyramid's edge, where MuJoCo's soft contacts creep (1: the plan's pyramids).
     """
 
     qp: WbcSettings = field(default_factory=WbcSettings)
@@ -277,6 +286,7 @@ class WbcOptions:
     touchdown_search_speed_m_s: float = TOUCHDOWN_SEARCH_SPEED_M_S
     min_normal_force_N: float = MIN_NORMAL_FORCE_N
     stepping_com_weight: float = STEPPING_COM_WEIGHT
+    stepping_friction_scale: float = STEPPING_FRICTION_SCALE
 
     def __post_init__(self) -> None:
         if self.estimator not in ESTIMATORS:
@@ -285,6 +295,8 @@ class WbcOptions:
             raise SimError(f"forces must be one of {FORCE_REFERENCES}, got {self.forces!r}")
         if self.swing not in SWINGS:
             raise SimError(f"swing must be one of {SWINGS}, got {self.swing!r}")
+        if not 0 < self.stepping_friction_scale <= 1:
+            raise SimError(f"stepping_friction_scale must be in (0, 1], got {self.stepping_friction_scale}")
 
     def controller(self, sim: SimModel, traj: Trajectory, realism: Realism | None = None,
                    qp: WbcSettings | None = None) -> WbcController:
@@ -303,8 +315,11 @@ class WbcOptions:
                         realism: Realism | None = None) -> tuple[WbcController, WbcPlanReference]:
         """The WBC and the plan's whole-body reference, for a playback."""
         qp = self.qp
-        if not np.all(traj.contact_schedule) and qp.weights.com == 0:
+        stepping = not np.all(traj.contact_schedule)
+        if stepping and qp.weights.com == 0:
             qp = replace(qp, weights=replace(qp.weights, com=self.stepping_com_weight))
+        if stepping and qp.friction_coefficient is None:
+            qp = replace(qp, friction_coefficient=self.stepping_friction_scale * traj.friction_coefficient)
         swing = SwingPaths(sim.robot, traj, self.swing_height_m, self.swing,
                            search_speed_m_s=self.touchdown_search_speed_m_s)
         reference = WbcPlanReference(traj, sim.robot.layout, self.force_ramp_s, caps=True, swing=swing,
