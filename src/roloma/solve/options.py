@@ -50,9 +50,10 @@ class SolverOptions:
     #: Problem 3 (warm-started): cap IPOPT's adaptive mu at the objective's scale
     #: (:data:`roloma.solve.ipopt.WARM_START_IPOPT`). Converges every cell of the 10 and 25 Hz
     #: convergence matrix with the acceleration cost (and the B1 + Z1 wheel) in ~3x fewer
-    #: iterations, but moves the demo's plan to another optimum (objective -125.013 against
-    #: -124.953) whose MuJoCo playback lifts a foot 11 mm (test limit 10 mm), so off by default
-    #: (docs/perf-notes.md, session 2026-12-16 b).
+    #: iterations, but moves the demo's plan to another optimum (measured 2026-12-16 d: 56
+    #: iterations against 71, objective -124.419 against -124.953, mean SUF 64.19 against
+    #: 64.44 N; an earlier cap plan's MuJoCo playback lifted a foot 11 mm), so off by default;
+    #: the fallback tries it after IPOPT's defaults (docs/perf-notes.md, session 2026-12-16 b).
     warm_start_barrier: bool = False
     #: A warm-started problem (Problem 3) whose solve stops without converging is solved again
     #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, within
