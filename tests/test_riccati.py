@@ -68,17 +68,22 @@ def _dense_kkt(stages, h, e, b, delta=0.0):
     return K, np.concatenate([rhs_x, rhs_c]), n, off, rows_C
 
 
+def _assert_dense_solution(solution, stages, h, e, b, delta=0.0):
+    """Step, row and dynamics multipliers ``solution`` equal the dense KKT solve's to 1e-8."""
+    dz, nu, pi = solution
+    K, rhs, n, _, rows_C = _dense_kkt(stages, h, e, b, delta=delta)
+    sol = np.linalg.solve(K, rhs)
+    nC = sum(rows_C)
+    np.testing.assert_allclose(np.concatenate(dz), sol[:n], atol=1e-8, rtol=1e-8)
+    np.testing.assert_allclose(np.concatenate(nu), sol[n:n + nC], atol=1e-8, rtol=1e-8)
+    np.testing.assert_allclose(np.concatenate(pi), sol[n + nC:], atol=1e-8, rtol=1e-8)
+
+
 @pytest.mark.parametrize("seed", range(5))
 def test_step_and_multipliers_equal_a_dense_kkt_solve(seed):
     rng = np.random.default_rng(seed)
     stages, h, e, b = _random_problem(rng)
-    dz, nu, pi = factorize(stages).solve(h, e, b)
-    K, rhs, n, off, rows_C = _dense_kkt(stages, h, e, b)
-    sol = np.linalg.solve(K, rhs)
-    np.testing.assert_allclose(np.concatenate(dz), sol[:n], atol=1e-8, rtol=1e-8)
-    nC = sum(rows_C)
-    np.testing.assert_allclose(np.concatenate(nu), sol[n:n + nC], atol=1e-8, rtol=1e-8)
-    np.testing.assert_allclose(np.concatenate(pi), sol[n + nC:], atol=1e-8, rtol=1e-8)
+    _assert_dense_solution(factorize(stages).solve(h, e, b), stages, h, e, b)
 
 
 def _inertia_ok(K, n):
@@ -115,13 +120,7 @@ def test_batched_recursion_equals_the_dense_kkt_solve(seed):
     for delta in (0.0, 0.7):
         fast = FastRiccati(stages).prepare()
         assert fast is not None
-        dz, nu, pi = fast.factorize(delta).solve(h, e, b)
-        K, rhs, n, off, rows_C = _dense_kkt(stages, h, e, b, delta=delta)
-        sol = np.linalg.solve(K, rhs)
-        nC = sum(rows_C)
-        np.testing.assert_allclose(np.concatenate(dz), sol[:n], atol=1e-8, rtol=1e-8)
-        np.testing.assert_allclose(np.concatenate(nu), sol[n:n + nC], atol=1e-8, rtol=1e-8)
-        np.testing.assert_allclose(np.concatenate(pi), sol[n + nC:], atol=1e-8, rtol=1e-8)
+        _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
 
 
 def test_batched_recursion_declines_rows_it_cannot_push_once():
@@ -177,13 +176,7 @@ def test_batched_recursion_with_pivot_rows_equals_the_dense_kkt_solve(seed):
     assert all(grp.X.shape[1] - (grp.Z.shape[2] + grp.X.shape[2]) == 0 for grp in fast.groups)
     assert any(np.count_nonzero(np.abs(grp.X) == 1.0) >= 3 for grp in fast.groups)  # pivots used
     for delta in (0.0, 0.7):
-        dz, nu, pi = fast.factorize(delta).solve(h, e, b)
-        K, rhs, n, off, rows_C = _dense_kkt(stages, h, e, b, delta=delta)
-        sol = np.linalg.solve(K, rhs)
-        nC = sum(rows_C)
-        np.testing.assert_allclose(np.concatenate(dz), sol[:n], atol=1e-8, rtol=1e-8)
-        np.testing.assert_allclose(np.concatenate(nu), sol[n:n + nC], atol=1e-8, rtol=1e-8)
-        np.testing.assert_allclose(np.concatenate(pi), sol[n + nC:], atol=1e-8, rtol=1e-8)
+        _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
 
 
 @pytest.mark.parametrize("seed", range(8))
