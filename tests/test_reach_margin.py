@@ -155,3 +155,24 @@ def test_sweep_plans_with_the_reach_margin():
     assert plan_tag("bucket", 25.0, 0.2, MARGIN) == "bucket_25hz_fm0.2_rm0.1"
     with pytest.raises(PlanOptionsError, match="reach_margin"):
         SweepSettings(reach_margin=0.5)
+
+
+def test_the_file_records_the_margin_and_its_recheck_checks_the_reach(robot, plans, tmp_path):
+    """A plan's reach margin is stored in its file and the loaded file's re-check (what analyze
+    and simulate run) checks the feet's hip distances again; a larger margin than planned fails
+    it, and a plan without a margin has no such group."""
+    from roloma.planning.recheck import recheck_trajectory
+    from roloma.trajectory import load_trajectory, save_trajectory
+
+    assert plans[MARGIN].trajectory.reach_margin == MARGIN
+    assert plans[MARGIN].as_summary()["reach_margin"] == MARGIN  # plan --json says so too
+    back = load_trajectory(save_trajectory(plans[MARGIN].trajectory, tmp_path / "margin.h5"))
+    assert back.reach_margin == MARGIN
+    cert = recheck_trajectory(back, robot).certificate
+    assert "feet/reach" in cert.violations and cert.passed, cert.worst(3)
+    back.reach_margin = 0.45  # the plan's feet are beyond 0.55 L somewhere
+    tight = recheck_trajectory(back, robot).certificate
+    assert tight.violations["feet/reach"] > tight.tolerance_of("feet/reach")
+    plain = load_trajectory(save_trajectory(plans[None].trajectory, tmp_path / "plain.h5"))
+    assert plain.reach_margin == 0.0
+    assert "feet/reach" not in recheck_trajectory(plain, robot).certificate.violations

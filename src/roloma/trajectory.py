@@ -26,7 +26,7 @@ Every dataset has a ``units`` attribute (:data:`DATASET_UNITS`; analysis groups:
 :func:`extra_units`). Root attributes: ``schema`` ("roloma-trajectory"), ``schema_version``
 (1), ``robot``,
 ``urdf_sha256``, ``friction_coefficient`` (the planned mu), ``friction_margin`` (0 if absent:
-older files), ``task`` (TOML text), ``problem`` (1, 2 or 3),
+older files), ``reach_margin`` (written only when nonzero), ``task`` (TOML text), ``problem`` (1, 2 or 3),
 ``solver`` (JSON), ``certificate`` (JSON), ``success`` (bool).
 
 Later analyses add groups (e.g. ``suf/<frame>/rho``) that older readers ignore. Rewriting a
@@ -82,6 +82,8 @@ class Trajectory:
             controllers' pyramids use it): the ground's times ``1 - friction_margin``.
         friction_margin: The plan's friction margin (``PlanOptions.friction_margin``; 0: planned
             with the ground's mu).
+        reach_margin: The plan's reach margin (``PlanOptions.reach_margin``; 0: none); the
+            re-check then checks the feet's hip distances (``feet/reach``).
         task_text: The task specification (TOML) it was planned for.
         problem: The NLP problem that produced it (1 or 3; 0 if hand-made).
         solver: Solver statistics (status, iterations, times, sizes).
@@ -106,6 +108,7 @@ class Trajectory:
     urdf_sha256: str = ""
     friction_coefficient: float = 0.7
     friction_margin: float = 0.0
+    reach_margin: float = 0.0
     task_text: str = ""
     problem: int = 0
     solver: dict[str, Any] = field(default_factory=dict)
@@ -278,6 +281,8 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
             f.attrs["urdf_sha256"] = traj.urdf_sha256
             f.attrs["friction_coefficient"] = float(traj.friction_coefficient)
             f.attrs["friction_margin"] = float(traj.friction_margin)
+            if traj.reach_margin:
+                f.attrs["reach_margin"] = float(traj.reach_margin)
             f.attrs["task"] = traj.task_text
             f.attrs["problem"] = int(traj.problem)
             f.attrs["solver"] = json.dumps(traj.solver, default=json_default)
@@ -345,6 +350,7 @@ def _read(f: Any) -> Trajectory:
         urdf_sha256=attr_text(f, "urdf_sha256"),
         friction_coefficient=attr_number(f, "friction_coefficient", float("nan")),
         friction_margin=attr_number(f, "friction_margin", 0.0),
+        reach_margin=attr_number(f, "reach_margin", 0.0),
         task_text=attr_text(f, "task"),
         problem=attr_int(f, "problem", 0, PROBLEM_NUMBERS),
         solver=attr_json(f, "solver"),
@@ -356,6 +362,8 @@ def _read(f: Any) -> Trajectory:
         raise TrajectoryFileError("attribute 'friction_coefficient' must be positive and finite")
     if not 0 <= traj.friction_margin < 1:
         raise TrajectoryFileError(f"attribute 'friction_margin' must be in [0, 1), got {traj.friction_margin}")
+    if not 0 <= traj.reach_margin < 1:
+        raise TrajectoryFileError(f"attribute 'reach_margin' must be in [0, 1), got {traj.reach_margin}")
     traj.validate()
     return traj
 

@@ -83,12 +83,14 @@ def as_planned(result: PlanResult, task: Task, options: PlanOptions) -> PlanResu
     """``result`` (planned for ``options.planning_task(task)``) with its trajectory recording
     the true task and the friction margin: ``friction_coefficient`` stays the planned ``mu``
     (what the SUF, the certificate and the controllers' pyramids use), ``friction_margin`` and
-    the task text give the ground's (:attr:`~roloma.trajectory.Trajectory.ground_friction_coefficient`).
-    At margin 0 the trajectory is left as :func:`~roloma.planning.result.finish` wrote it."""
+    the task text give the ground's (:attr:`~roloma.trajectory.Trajectory.ground_friction_coefficient`);
+    ``reach_margin`` is recorded too. At margins 0 the trajectory is left as
+    :func:`~roloma.planning.result.finish` wrote it."""
     if options.friction_margin:
         resolved = replace(result.problem.scenario.task, friction_coefficient=task.friction_coefficient)
         result.trajectory.task_text = task_to_text(resolved)
         result.trajectory.friction_margin = options.friction_margin
+    result.trajectory.reach_margin = options.reach_margin
     return result
 
 

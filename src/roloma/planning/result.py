@@ -83,7 +83,7 @@ class PlanResult:
 
     def as_summary(self) -> dict[str, Any]:
         """A JSON-ready summary (``roloma plan --json``): task, problem, verdict and reason, the
-        solver's record (status, iterations, times [s], objective, sizes), the certificate
+        plan's friction and reach margins, the solver's record (status, iterations, times [s], objective, sizes), the certificate
         (largest violation per group with units and tolerances) and, if stored, the SUF's
         min/mean/max [N] at the hand (``suf``) and at every frame the file stores a SUF for
         (``suf_frames``, by frame name; several end effectors)."""
@@ -99,6 +99,8 @@ class PlanResult:
             "success": self.success,
             "reason": None if self.success else self.failure_reason(),
             "n_knots": self.trajectory.n_knots,
+            "friction_margin": self.trajectory.friction_margin,
+            "reach_margin": self.trajectory.reach_margin,
             "duration_s": float(self.trajectory.t[-1] - self.trajectory.t[0]),
             "solver": _solver_record(self.solution),
             "certificate": self.certificate.as_dict(),
