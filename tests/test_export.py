@@ -32,6 +32,7 @@ def h5_file(robots, tmp_path_factory) -> Path:
     traj.v[:, 3:6] = [0.0, 0.01, 0.03]
     traj.hand_force[:] = [1.0, 2.0, -3.0]
     traj.extras = {"suf/hand/rho": np.linspace(1.0, 2.0, traj.n_knots)}
+    traj.friction_margin, traj.reach_margin = 0.2, 0.1  # recorded as planned, carried by the exports
     return save_trajectory(traj, tmp_path_factory.mktemp("export") / "traj.h5")
 
 
@@ -80,6 +81,7 @@ def test_npz_round_trip(h5_file: Path, raw: dict, tmp_path: Path) -> None:
         for key in ("t", "q", "v", "tau", "contact_forces", "hand_force", "contact_schedule", "suf/hand/rho"):
             assert np.array_equal(z[key], raw[key]), key
         assert list(z["joint_names"]) == raw["joint_names"] and str(z["hand_frame"]) == raw["hand_frame"]
+        assert float(z["friction_margin"]) == 0.2 and float(z["reach_margin"]) == 0.1
         units = json.loads(str(z["units"]))
     assert units["t"] == "s" and units["contact_forces"].startswith("N") and units["suf/hand/rho"] == "N"
 

@@ -8,8 +8,9 @@ and the robot it names:
   on the last knot, which ends the last interval;
 * ``npz``: NumPy arrays named like the file's datasets (``t``, ``q`` in Pinocchio's convention,
   ``q_mrp``, ``v``, ``tau``, ...), the name lists as unicode arrays (no pickle needed), the
-  numeric analysis groups (``suf/<frame>/rho``, ...) under their file paths, and ``units``: a
-  JSON object ``name -> unit``;
+  numeric analysis groups (``suf/<frame>/rho``, ...) under their file paths, the planned
+  ``friction_coefficient`` with the plan's ``friction_margin`` and ``reach_margin``, and
+  ``units``: a JSON object ``name -> unit``;
 * ``mjcf``: MuJoCo's XML of the robot, written by :func:`roloma.sim.mjcf.build_mjcf` on the
   trajectory's ground, with one ``<key>`` per knot (``time``, ``qpos``, ``qvel`` and ``ctrl`` =
   the torque of the interval that starts there, in MuJoCo's free-joint convention, see
@@ -130,6 +131,8 @@ def npz_arrays(traj: Trajectory, robot: Robot) -> dict[str, NDArray]:
         "hand_frame": np.array(traj.hand_frame, dtype=str),
         "robot": np.array(traj.robot, dtype=str),
         "friction_coefficient": np.array(traj.friction_coefficient),
+        "friction_margin": np.array(traj.friction_margin),
+        "reach_margin": np.array(traj.reach_margin),
     }
     units = {k: u for k, u in DATASET_UNITS.items() if k in arrays}
     for key, value in traj.extras.items():
