@@ -9,7 +9,6 @@ Solver failures are results (``success`` False, ``failure_reason()``), never exc
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from dataclasses import replace
@@ -94,12 +93,6 @@ def as_planned(result: PlanResult, task: Task, options: PlanOptions) -> PlanResu
     return result
 
 
-def reach_margin_of(result: PlanResult) -> float:
-    """The reach margin ``result`` was planned with (0: none), from its scenario's limits."""
-    reach = result.problem.scenario.reach
-    return 0.0 if not reach else 1.0 - reach[0][3] / reach[0][1]
-
-
 def _problem1(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics) -> PlanResult:
     t0 = time.perf_counter()
     prob = build_problem1(options.planning_task(task), robot, sym=sym, reach_margin=options.reach_margin)
@@ -175,12 +168,10 @@ def plan(
     options = options or PlanOptions()
     options.check_task(task)
     check_size(task, options.problem, options.max_knots)  # before anything is built
-    if baseline is not None and baseline.trajectory.friction_margin != options.friction_margin:
-        raise PlanOptionsError("friction_margin", f"{options.friction_margin:g}, but the baseline given was planned "
-                               f"with {baseline.trajectory.friction_margin:g}")
-    if baseline is not None and not math.isclose(reach_margin_of(baseline), options.reach_margin, abs_tol=1e-12):
-        raise PlanOptionsError("reach_margin", f"{options.reach_margin:g}, but the baseline given was planned "
-                               f"with {reach_margin_of(baseline):g}")
+    for name in ("friction_margin", "reach_margin") if baseline is not None else ():  # the file records both
+        planned, wanted = getattr(baseline.trajectory, name), getattr(options, name)
+        if planned != wanted:
+            raise PlanOptionsError(name, f"{wanted:g}, but the baseline given was planned with {planned:g}")
     robot = robot or load_robot(task.robot)
     for frame, _ in suf_frames(task, robot, options):
         robot.frame_id(frame)  # an unknown frame lists the valid ones
