@@ -71,7 +71,8 @@ def test_no_second_attempt(problem, options, first) -> None:  # noqa: ANN001
     run = _Script(first, SolveStatus.SOLVED)
     sol = solve_with_fallback(problem, options, run)
     assert len(run.calls) == 1 and sol.status is first
-    assert run.calls[0].max_iter == options.max_iter or problem is WARM and options.fallback
+    shared = problem is WARM and options.fallback  # a fallback could follow: the first attempt's share
+    assert run.calls[0].max_iter == (options.max_iter // 2 if shared else options.max_iter)
 
 
 def test_riccati_after_ipopt_failed_and_a_riccati_start_falls_back_to_ipopt_with_the_cap() -> None:

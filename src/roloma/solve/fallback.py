@@ -21,6 +21,7 @@ seconds).
 from __future__ import annotations
 
 import math
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import replace
@@ -69,9 +70,11 @@ def _summary(options: SolverOptions, sol: Solution) -> dict[str, Any]:
 
 def solve_with_fallback(problem: Problem, options: SolverOptions,
                         solve_once: Callable[[Problem, SolverOptions], Solution]) -> Solution:
-    """``solve_once(problem, options)``, then the :func:`attempt_plan` configurations while the
-    problem is warm-started, the last attempt failed with a :data:`RETRY` status and at least
-    :data:`MIN_ATTEMPT_S` of ``options.max_wall_time_s`` is left."""
+    """``solve_once(problem, options)`` (with :data:`FIRST_SHARE` of its limits when a fallback
+    can follow), then the :func:`attempt_plan` configurations while the problem is
+    warm-started, the last attempt failed with a :data:`RETRY` status (or the first one on its
+    share of the time) and at least :data:`MIN_ATTEMPT_S` of ``options.max_wall_time_s`` is
+    left."""
     t0 = time.perf_counter()
     if not options.fallback or not warm_started(problem):
         return solve_once(problem, options)
@@ -80,7 +83,7 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
     if first.success:
         return first
     attempts = [_summary(options, first)]
-    last = first
+    last, last_options = first, options
     for alt in attempt_plan(options):
         left = options.max_wall_time_s - (time.perf_counter() - t0)
         # the first attempt's time limit was its share only
@@ -88,11 +91,9 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
         if last.status not in retry or left < MIN_ATTEMPT_S:
             break
         if options.progress:
-            import sys
-
-            print(f"{problem.name}: {label(options)} did not converge ({last.solver_status}); "
+            print(f"{problem.name}: {label(last_options)} did not converge ({last.solver_status}); "
                   f"trying {label(alt)}", file=sys.stderr, flush=True)
-        last = solve_once(problem, replace(alt, max_wall_time_s=left))
+        last, last_options = solve_once(problem, replace(alt, max_wall_time_s=left)), alt
         attempts.append(_summary(alt, last))
         if last.success:
             total_it = sum(a["iterations"] for a in attempts)
