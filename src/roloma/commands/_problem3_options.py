@@ -99,11 +99,8 @@ def add_robot_argument(parser: argparse.ArgumentParser) -> None:
 
 
 def task_and_robot(task: Any, spec: str | None):  # noqa: ANN201 - (Task, Robot)
-    """``task`` and the robot ``spec`` names (default: the task's own), the task naming that
-    robot as :func:`~roloma.robot.load_robot` takes it (so its file records the robot)."""
-    from dataclasses import replace
+    """:func:`roloma.planning.robot_choice.task_and_robot` (imported when called: it loads the
+    model), the one resolution of ``--robot`` that plan, compare and simulate --sweep share."""
+    from ..planning.robot_choice import task_and_robot as resolve
 
-    from ..robot import load_robot
-
-    robot = load_robot(spec or task.robot)
-    return replace(task, robot=robot.source), robot
+    return resolve(task, spec)

@@ -22,8 +22,9 @@ on stdout instead of the text (progress on stderr).
 
 ``--sweep`` runs the whole experiment instead (:func:`roloma.sim.sweep.run_sweep`): for each of
 ``--tasks`` it plans (or loads from ``DIR/plans``) the baseline and the robust plan at
-``--rate``, plays each back and pushes its weakest knot under each of ``--controllers`` (and,
-with ``--mismatch``, again with the mismatched model), and writes ``DIR/sweep.json`` and the plot
+``--rate`` (for ``--robot`` instead of each task's own), plays each back and pushes its weakest
+knot under each of ``--controllers`` (and, with ``--mismatch``, again with the mismatched
+model), and writes ``DIR/sweep.json`` and the plot
 ``DIR/sweep.png`` (empirical worst-case push vs predicted rho, one point per plan and
 controller). """
 
@@ -33,6 +34,7 @@ import argparse
 from pathlib import Path
 
 from ._output import Printer, add_json_argument, add_quiet_argument
+from ._problem3_options import add_robot_argument
 
 #: --sweep's default push directions (plus the three pulls) and planning rate [Hz].
 SWEEP_DIRECTIONS = 8
@@ -106,6 +108,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             "with mu (1 - M), simulated on mu; roloma plan --friction-margin); default 0")
     sweep.add_argument("--reach-margin", type=float, default=0.0, metavar="M",
                        help="with --sweep: the plans' reach margin (roloma plan --reach-margin); default 0")
+    add_robot_argument(sweep)  # with --sweep: every task planned and simulated for this robot (roloma plan --robot)
     add_quiet_argument(parser)
     add_json_argument(parser)
 
@@ -118,6 +121,8 @@ def run(args: argparse.Namespace) -> int:
     import_mujoco()  # fail early with the name of the extra
     if args.sweep:
         return _sweep(args)
+    if args.robot is not None:
+        raise SimError("--robot is an option of --sweep: a trajectory file names its own robot")
     if not args.trajectories:
         raise SimError("give trajectory files, or --sweep")
     args.directions = 26 if args.directions is None else args.directions
@@ -259,7 +264,7 @@ def _sweep(args: argparse.Namespace) -> int:
         realisms=("nominal", "mismatch") if args.mismatch else ("nominal",), rate_hz=args.rate,
         directions=SWEEP_DIRECTIONS if args.directions is None else args.directions, ramp_N_s=args.ramp,
         max_force_N=args.max_force, workers=args.workers, friction_margins=_margins(args.friction_margin),
-        reach_margin=args.reach_margin)
+        reach_margin=args.reach_margin, robot=args.robot)
     result = run_sweep(settings, args.out, progress=printer.progress, say=printer.say)
     printer.say("\n" + result.table())
     json_path, png_path = write_sweep(result, args.out)

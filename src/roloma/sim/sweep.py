@@ -57,6 +57,9 @@ class SweepSettings:
             margin (the baseline is Problem 3's first stage, and the pair then differs only in
             the SUF objective); the margin-0 rows are the plans without one.
         reach_margin: Every plan's reach margin (``PlanOptions.reach_margin``; 0: none).
+        robot: The robot every task is planned and simulated for: a registry name or a robot file
+            (``roloma plan --robot``, resolved by :func:`~roloma.planning.robot_choice.task_and_robot`);
+            None: each task's own.
     """
 
     tasks: tuple[str, ...] = ("wheel",)
@@ -69,11 +72,15 @@ class SweepSettings:
     workers: int = 2
     friction_margins: tuple[float, ...] = (0.0,)
     reach_margin: float = 0.0
+    robot: str | None = None
 
     def __post_init__(self) -> None:
         from ..planning import PlanOptions
+        from ..robots import robot_description
 
         PlanOptions(reach_margin=self.reach_margin)  # its range, before any plan
+        if self.robot is not None:
+            robot_description(self.robot)  # an unknown name lists the registry's, before any plan
         for name, values, allowed in (("controllers", self.controllers, CONTROLLERS),
                                       ("realisms", self.realisms, REALISMS)):
             bad = [v for v in values if v not in allowed]
@@ -95,6 +102,7 @@ class SweepRow:
 
     Attributes:
         task, plan: Task name and ``"baseline"`` / ``"robust"``.
+        robot: The robot the plan was made for and simulated on (its file's ``robot``).
         problem: The NLP problem of the plan.
         controller, realism: See :data:`CONTROLLERS`, :data:`REALISMS`.
         friction_margin: The plan's friction margin (``PlanOptions.friction_margin``).
@@ -123,6 +131,7 @@ class SweepRow:
     worst_foot: str
     playback: dict[str, Any] | None = None
     friction_margin: float = 0.0
+    robot: str = ""
 
     def to_dict(self) -> dict[str, Any]:
         return asdict(self)
@@ -142,54 +151,68 @@ class SweepResult:
                 "rows": [r.to_dict() for r in self.rows]}
 
     def table(self) -> str:
-        """One line per row."""
+        """One line per row (the task as ``task@robot`` when the sweep names a robot)."""
         head = (f"{'task':<10} {'plan':<9} {'margin':>6} {'controller':<10} {'realism':<9} {'rho [N]':>8} {'LP [N]':>8} "
                 f"{'sim [N]':>8} {'ratio':>6}  playback; worst push")
         lines = [head, "-" * len(head)]
         for r in self.rows:
             pb = "-" if r.playback is None else ("tracked" if r.playback["tracked"] else "FAILED")
-            lines.append(f"{r.task:<10} {r.plan:<9} {r.friction_margin:6.2f} {r.controller:<10} {r.realism:<9} "
+            task = r.task if self.settings.robot is None else f"{r.task}@{r.robot}"
+            lines.append(f"{task:<10} {r.plan:<9} {r.friction_margin:6.2f} {r.controller:<10} {r.realism:<9} "
                          f"{r.predicted_suf_N:8.1f} "
                          f"{r.lp_min_N:8.1f} {r.empirical_suf_N:8.1f} {r.ratio:6.2f}  {pb}; {r.worst_direction} -> "
                          f"{r.worst_mode} {r.worst_foot}")
         return "\n".join(lines)
 
 
-def plan_tag(task_name: str, rate_hz: float, friction_margin: float = 0.0, reach_margin: float = 0.0) -> str:
-    """The stem of a task's plan files: ``<task>_<rate>hz``, with ``_fm<m>`` for a friction
-    margin > 0 and ``_rm<m>`` for a reach margin > 0 (margin-0 plans keep the names they had
-    before margins existed)."""
-    tag = f"{task_name}_{rate_hz:g}hz"
+def plan_tag(task_name: str, rate_hz: float, friction_margin: float = 0.0, reach_margin: float = 0.0,
+             robot: str | None = None) -> str:
+    """The stem of a task's plan files: ``<task>_<rate>hz``, with ``_<robot>`` after the task for
+    a robot named instead of the task's (a robot file by its stem), ``_fm<m>`` for a friction
+    margin > 0 and ``_rm<m>`` for a reach margin > 0 (margin-0 plans on the task's robot keep the
+    names they had before margins existed)."""
+    tag = task_name if robot is None else f"{task_name}_{Path(robot).stem}"
+    tag = f"{tag}_{rate_hz:g}hz"
     tag = tag if friction_margin == 0.0 else f"{tag}_fm{friction_margin:g}"
     return tag if reach_margin == 0.0 else f"{tag}_rm{reach_margin:g}"
 
 
+def sweep_task(task_name: str, rate_hz: float, robot: str | None = None) -> tuple[Any, Any]:
+    """``(task, robot)``: the preset at ``rate_hz`` with the sweep's per-task changes
+    (:data:`TASK_FOOT_BOX_M`), for ``robot`` (a registry name or robot file; None: the task's own)
+    as ``roloma plan --robot`` resolves it, the task naming that robot."""
+    from dataclasses import replace
+
+    from ..planning.robot_choice import task_and_robot
+    from ..task import preset_task
+
+    task = preset_task(task_name).with_rate(rate_hz)
+    if task_name in TASK_FOOT_BOX_M:
+        task = replace(task, foot_box_m=TASK_FOOT_BOX_M[task_name]).validate()
+    return task_and_robot(task, robot)
+
+
 def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = False,
-              friction_margin: float = 0.0, reach_margin: float = 0.0) -> dict[str, Path]:
+              friction_margin: float = 0.0, reach_margin: float = 0.0, robot: str | None = None) -> dict[str, Path]:
     """``{"baseline": path, "robust": path}``: the task's two plans at ``rate_hz`` with
-    ``friction_margin`` in ``folder``, planned (Problem 3, whose first stage is the baseline)
-    unless both files exist."""
+    ``friction_margin`` for ``robot`` (None: the task's own) in ``folder``, planned (Problem 3,
+    whose first stage is the baseline) unless both files exist."""
     from ..planning import PlanOptions, plan
     from ..solve import SolverOptions
-    from ..task import preset_task
     from ..trajectory import save_trajectory
 
-    tag = plan_tag(task_name, rate_hz, friction_margin, reach_margin)
+    tag = plan_tag(task_name, rate_hz, friction_margin, reach_margin, robot)
     paths = {p: folder / f"{tag}_{p}.h5" for p in PLANS}
     if all(p.exists() for p in paths.values()):
         return paths
-    task = preset_task(task_name).with_rate(rate_hz)
-    if task_name in TASK_FOOT_BOX_M:
-        from dataclasses import replace
-
-        task = replace(task, foot_box_m=TASK_FOOT_BOX_M[task_name]).validate()
+    task, model = sweep_task(task_name, rate_hz, robot)
     # the robust plans use the acceleration cost, where the warm-start barrier cap converges
     # every cell of the convergence matrix (IPOPT's defaults ran out of iterations on the 10 Hz
     # wheel; docs/perf-notes.md, session 2026-12-16 b)
-    result = plan(task, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS, friction_margin=friction_margin,
+    result = plan(task, model, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS, friction_margin=friction_margin,
                                             reach_margin=reach_margin, solver=SolverOptions(progress=progress, warm_start_barrier=True)))
     if result.baseline is None or not (result.success and result.baseline.success):
-        raise SimError(f"planning {task_name} at {rate_hz:g} Hz (friction margin {friction_margin:g}) failed: "
+        raise SimError(f"planning {task_name} for {task.robot} at {rate_hz:g} Hz (friction margin {friction_margin:g}) failed: "
                        f"{result.failure_reason()}")
     folder.mkdir(parents=True, exist_ok=True)
     save_trajectory(result.baseline.trajectory, paths["baseline"])
@@ -237,26 +260,31 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
     out = Path(out)
     result = SweepResult(settings)
     for task_name in settings.tasks:
+        wanted_robot = sweep_task(task_name, settings.rate_hz, settings.robot)[0].robot
         for margin in settings.friction_margins:
             paths = plan_pair(task_name, settings.rate_hz, out / "plans", progress=progress, friction_margin=margin,
-                              reach_margin=settings.reach_margin)
+                              reach_margin=settings.reach_margin, robot=settings.robot)
             for plan_name in PLANS:
                 checked = checked_trajectory(paths[plan_name])
                 traj, robot = checked.trajectory, checked.robot
                 if traj.friction_margin != margin:
                     raise SimError(f"{paths[plan_name]} was planned with friction margin {traj.friction_margin:g}, "
                                    f"not {margin:g}; remove it to plan again")
+                if traj.robot != wanted_robot:
+                    raise SimError(f"{paths[plan_name]} was planned for robot {traj.robot!r}, not {wanted_robot!r}; "
+                                   f"remove it to plan again")
                 key = f"{task_name}/{plan_name}" + ("" if margin == 0.0 else f"/fm{margin:g}")
                 result.plans[key] = str(paths[plan_name])
                 for realism in settings.realisms:
                     for controller in settings.controllers:
-                        label = (f"{plan_tag(task_name, settings.rate_hz, margin, settings.reach_margin)}_{plan_name}"
+                        label = (f"{plan_tag(task_name, settings.rate_hz, margin, settings.reach_margin, settings.robot)}"
+                                 f"_{plan_name}"
                                  f"_{controller}_{realism}")
                         report, push = run_one(robot, traj, controller, realism, settings, progress, label)
                         row = _row(task_name, plan_name, margin, controller, realism, traj, report, push)
                         result.rows.append(row)
                         if say is not None:
-                            say(_row_line(row))
+                            say(_row_line(row, settings.robot is not None))
     result.wall_s = time.perf_counter() - t0
     return result
 
@@ -265,17 +293,19 @@ def _row(task_name: str, plan_name: str, margin: float, controller: str, realism
          push: Any) -> SweepRow:
     """The row of one plan's playback ``report`` (or None) and ``push`` result."""
     w = push.worst
-    return SweepRow(task=task_name, plan=plan_name, problem=traj.problem, controller=controller, realism=realism,
+    return SweepRow(task=task_name, plan=plan_name, robot=traj.robot, problem=traj.problem, controller=controller,
+                    realism=realism,
                     knot=push.knot, predicted_suf_N=push.rho_N, lp_min_N=push.lp_min_N,
                     empirical_suf_N=push.empirical_suf_N, ratio=push.ratio, worst_direction=w.name,
                     worst_mode=w.mode, worst_foot=w.foot,
                     playback=None if report is None else _playback_summary(report), friction_margin=margin)
 
 
-def _row_line(row: SweepRow) -> str:
+def _row_line(row: SweepRow, name_robot: bool = False) -> str:
+    task = f"{row.task}@{row.robot}" if name_robot else row.task
     pb = "" if row.playback is None else ("tracked, " if row.playback["tracked"] else "playback FAILED, ")
     margin = "" if row.friction_margin == 0.0 else f" (friction margin {row.friction_margin:g})"
-    return (f"{row.task} {row.plan}{margin} {row.controller} {row.realism}: {pb}rho {row.predicted_suf_N:.1f} N, "
+    return (f"{task} {row.plan}{margin} {row.controller} {row.realism}: {pb}rho {row.predicted_suf_N:.1f} N, "
             f"push {row.empirical_suf_N:.1f} N (ratio {row.ratio:.2f}), {row.worst_direction} -> {row.worst_mode} "
             f"{row.worst_foot}")
 
