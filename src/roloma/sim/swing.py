@@ -31,6 +31,13 @@ at :data:`TOUCHDOWN_SEARCH_SPEED_M_S` ``v`` down to :data:`TOUCHDOWN_SEARCH_DEPT
 below the foothold (then at rest), as legged controllers' touch-down searches do. Which foot
 is a contact is not decided here: the controller stops tracking a foot's path (and starts
 loading it) when it touches (:class:`roloma.sim.wbc_control.WbcController`).
+
+**Early touch-down** (the other way round: the ground is higher than the plan's foothold, or
+the foot comes down ahead of its path): a swinging foot that the simulator reports in contact
+while its path descends along the normal (``v . n < 0``: the second half of the swing) has
+landed early (:func:`early_touchdowns`); the controller then holds it where it touched and
+loads it gradually instead of pushing it on along its path into the ground. A contact while
+the path rises (a foot scuffing the ground as it lifts off) is not a touch-down.
 """
 
 from __future__ import annotations
@@ -50,6 +57,23 @@ TOUCHDOWN_SEARCH_SPEED_M_S = 0.05
 TOUCHDOWN_SEARCH_DEPTH_M = 0.03
 #: Kinds of swing paths (see the module docstring).
 SWING_KINDS = ("smooth", "plan")
+
+
+def early_touchdowns(in_contact: NDArray[np.bool_], swing_targets: NDArray[np.float64] | None,
+                     normals: NDArray[np.float64]) -> NDArray[np.bool_]:
+    """(n_feet,) the feet that touch the ground before their planned touch-down: reported in
+    contact (``in_contact``, (n_feet,)) while on a swing path (``swing_targets``, as
+    :meth:`SwingPaths.targets` gives them: NaN for feet not on a path; None: no foot is) that
+    descends along the ground normal (``normals``, (n_feet, 3); path velocity ``v . n < 0``).
+    The caller applies it to the feet out of the schedule's stance (after the planned touch-down
+    the path's touch-down search descends too, and the schedule has the foot landing)."""
+    contact = np.asarray(in_contact, dtype=bool)
+    if swing_targets is None:
+        return np.zeros(contact.shape, dtype=bool)
+    v_n = np.einsum("ij,ij->i", np.asarray(swing_targets, dtype=float)[:, 1], np.asarray(normals, dtype=float))
+    with np.errstate(invalid="ignore"):
+        descending = np.isfinite(v_n) & (v_n < 0.0)
+    return contact & descending
 
 
 def profiles(tau: float) -> tuple[tuple[float, float, float], tuple[float, float, float]]:

@@ -29,7 +29,7 @@ from .errors import SimError, import_mujoco
 from .model import SimModel
 from .observer import ObserverSettings
 from .realism import Realism
-from .swing import SWING_HEIGHT_M, SWING_KINDS, TOUCHDOWN_SEARCH_SPEED_M_S, SwingPaths
+from .swing import SWING_HEIGHT_M, SWING_KINDS, TOUCHDOWN_SEARCH_SPEED_M_S, SwingPaths, early_touchdowns
 from .wbc import WbcSettings, WholeBodyQp, WholeBodyReference
 from .wbc_reference import (  # noqa: F401 - re-exported
     FORCE_RAMP_S, WbcKnotHold, WbcPlanReference, decision_rule_force_gains, ramp_cap, robot_weight_N,
@@ -108,19 +108,26 @@ class WbcController:
             position along the normal [m] (until then it keeps tracking its path, which after the
             planned touch-down descends until the foot touches: the touch-down search of
             :mod:`.swing`).
+        early_touchdown: A swinging foot that touches the ground before its planned touch-down,
+            while its swing path descends (:func:`~roloma.sim.swing.early_touchdowns`), becomes
+            a contact there and then (anchored where it touched, loaded by the ramp), and stays
+            one through its scheduled stance (False: it keeps tracking its path into the ground
+            until the schedule has it land).
 
     The stance feet's Baumgarte anchors are their positions when the run starts (simulation
     time 0, i.e. after :meth:`SimModel.set_state`) and when a foot becomes a contact. The
     contact set (:attr:`contact_set`) is the reference's stance flags, except that a landing
     foot joins it only when it touches (above; a foot that lands late is not loaded before, and
-    its ramp starts when it touches); its normal force is then capped by the robot's
+    its ramp starts when it touches), and a swinging foot that touches early joins it then
+    (``early_touchdown``); its normal force is then capped by the robot's
     weight times a ramp from 0 to 1 over ``force_ramp_s`` (the impact is not met by a force step).
     """
 
     def __init__(self, sim: SimModel, normals: NDArray[np.float64], mu: float,
                  settings: WbcSettings | None = None, rate_hz: float = WBC_RATE_HZ,
                  estimator: Estimator | None = None, realism: Realism | None = None,
-                 force_ramp_s: float = FORCE_RAMP_S, touchdown_tolerance_m: float = TOUCHDOWN_TOLERANCE_M) -> None:
+                 force_ramp_s: float = FORCE_RAMP_S, touchdown_tolerance_m: float = TOUCHDOWN_TOLERANCE_M,
+                 early_touchdown: bool = True) -> None:
         steps = 1.0 / (rate_hz * sim.timestep_s)
         if rate_hz <= 0 or abs(steps - round(steps)) > 1e-6 or round(steps) < 1:
             raise SimError(f"the WBC period 1/{rate_hz} s is not a whole number of physics steps of "
@@ -141,6 +148,9 @@ class WbcController:
         self.weight_N = robot_weight_N(sim.robot)
         self.normals = np.asarray(normals, dtype=float).reshape(nf, 3)
         self.touchdown_s = np.full(nf, -np.inf)
+        self.early_touchdown = bool(early_touchdown)
+        #: feet held as contacts since an early touch-down, until the schedule has them in stance
+        self.early = np.zeros(nf, dtype=bool)
         self._stance: NDArray[np.bool_] | None = None
         self.last_estimate = np.zeros(3)
         self.solve_times_s: list[float] = []
@@ -181,17 +191,23 @@ class WbcController:
             self.anchors[:] = sim.foot_positions()
             self._stance = scheduled.copy()
             self.touchdown_s[:] = -np.inf
+            self.early[:] = False
         landing = scheduled & ~self._stance
+        swinging = ~scheduled & ~self._stance
+        early = np.zeros_like(landing)
+        if self.early_touchdown and ref.swing_targets is not None and swinging.any():
+            early = swinging & early_touchdowns(sim.feet_in_contact(), ref.swing_targets, self.normals)
+        new = early.copy()
         if landing.any():
             feet = sim.foot_positions()
             planned = np.array([p for p, _, _ in self.qp.planned_feet(ref)])
             gap = np.einsum("ij,ij->i", feet - planned, self.normals)
-            new = landing & (sim.feet_in_contact() | (gap <= self.touchdown_tolerance_m))
-            self.anchors[new] = feet[new]
+            new |= landing & (sim.feet_in_contact() | (gap <= self.touchdown_tolerance_m))
+        if new.any():
+            self.anchors[new] = sim.foot_positions()[new]
             self.touchdown_s[new] = t_s
-        else:
-            new = landing
-        self._stance = (self._stance & scheduled) | new
+        self.early = (self.early | early) & ~scheduled  # scheduled: an ordinary stance foot from now on
+        self._stance = (self._stance & (scheduled | self.early)) | new
         loading = ramp_cap(self.weight_N, t_s - self.touchdown_s, self.force_ramp_s)
         caps = loading if ref.normal_force_cap_N is None else np.minimum(loading, ref.normal_force_cap_N)
         return self._stance.copy(), None if np.all(np.isinf(caps)) else caps
@@ -251,7 +267,7 @@ class WbcOptions:
             pyramid's corners, that slips at 0.82 rho against 1.00 rho).
         force_ramp_s: Unloading ramp of a foot's normal force before its lift-off and loading
             ramp after its touch-down [s] (:mod:`.wbc_reference`; 0: steps).
-        touchdown_tolerance_m: See :class:`WbcController`.
+        touchdown_tolerance_m, early_touchdown: See :class:`WbcController`.
         swing: ``"smooth"`` (default): the swing feet follow smooth paths between the plan's
             footholds (:mod:`roloma.sim.swing`, apex ``swing_height_m`` [m]); ``"plan"``: a
             spline through the plan's foot points at its knots.
@@ -281,6 +297,7 @@ class WbcOptions:
     forces: str = "decision_rule"
     force_ramp_s: float = FORCE_RAMP_S
     touchdown_tolerance_m: float = TOUCHDOWN_TOLERANCE_M
+    early_touchdown: bool = True
     swing: str = "smooth"
     swing_height_m: float = SWING_HEIGHT_M
     touchdown_search_speed_m_s: float = TOUCHDOWN_SEARCH_SPEED_M_S
@@ -309,7 +326,7 @@ class WbcOptions:
                      else MomentumObserver(sim.robot, traj.contact_normals, self.observer))
         return WbcController(sim, traj.contact_normals, traj.friction_coefficient, qp or self.qp, self.rate_hz,
                              estimator=estimator, realism=realism, force_ramp_s=self.force_ramp_s,
-                             touchdown_tolerance_m=self.touchdown_tolerance_m)
+                             touchdown_tolerance_m=self.touchdown_tolerance_m, early_touchdown=self.early_touchdown)
 
     def plan_controller(self, sim: SimModel, traj: Trajectory,
                         realism: Realism | None = None) -> tuple[WbcController, WbcPlanReference]:
