@@ -60,6 +60,9 @@ class SweepSettings:
         robot: The robot every task is planned and simulated for: a registry name or a robot file
             (``roloma plan --robot``, resolved by :func:`~roloma.planning.robot_choice.task_and_robot`);
             None: each task's own.
+        suf_objective: The robust plan's Problem 3 objective (``PlanOptions.suf_objective``:
+            ``"sum"``, the paper's, or ``"min"``, the smallest SUF over the trajectory); plans with
+            ``"min"`` are kept under their own names (:func:`plan_tag`).
     """
 
     tasks: tuple[str, ...] = ("wheel",)
@@ -73,12 +76,13 @@ class SweepSettings:
     friction_margins: tuple[float, ...] = (0.0,)
     reach_margin: float = 0.0
     robot: str | None = None
+    suf_objective: str = "sum"
 
     def __post_init__(self) -> None:
         from ..planning import PlanOptions
         from ..robots import robot_description
 
-        PlanOptions(reach_margin=self.reach_margin)  # its range, before any plan
+        PlanOptions(reach_margin=self.reach_margin, suf_objective=self.suf_objective)  # their values, before any plan
         if self.robot is not None:
             robot_description(self.robot)  # an unknown name lists the registry's, before any plan
         for name, values, allowed in (("controllers", self.controllers, CONTROLLERS),
@@ -166,15 +170,17 @@ class SweepResult:
 
 
 def plan_tag(task_name: str, rate_hz: float, friction_margin: float = 0.0, reach_margin: float = 0.0,
-             robot: str | None = None) -> str:
+             robot: str | None = None, suf_objective: str = "sum") -> str:
     """The stem of a task's plan files: ``<task>_<rate>hz``, with ``_<robot>`` after the task for
     a robot named instead of the task's (a robot file by its stem), ``_fm<m>`` for a friction
-    margin > 0 and ``_rm<m>`` for a reach margin > 0 (margin-0 plans on the task's robot keep the
-    names they had before margins existed)."""
+    margin > 0, ``_rm<m>`` for a reach margin > 0 and ``_suf<objective>`` for a Problem 3
+    objective other than ``"sum"`` (margin-0 plans on the task's robot with the paper's objective
+    keep the names they had before margins existed)."""
     tag = task_name if robot is None else f"{task_name}_{Path(robot).stem}"
     tag = f"{tag}_{rate_hz:g}hz"
     tag = tag if friction_margin == 0.0 else f"{tag}_fm{friction_margin:g}"
-    return tag if reach_margin == 0.0 else f"{tag}_rm{reach_margin:g}"
+    tag = tag if reach_margin == 0.0 else f"{tag}_rm{reach_margin:g}"
+    return tag if suf_objective == "sum" else f"{tag}_suf{suf_objective}"
 
 
 def sweep_task(task_name: str, rate_hz: float, robot: str | None = None) -> tuple[Any, Any]:
@@ -193,15 +199,16 @@ def sweep_task(task_name: str, rate_hz: float, robot: str | None = None) -> tupl
 
 
 def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = False,
-              friction_margin: float = 0.0, reach_margin: float = 0.0, robot: str | None = None) -> dict[str, Path]:
+              friction_margin: float = 0.0, reach_margin: float = 0.0, robot: str | None = None,
+              suf_objective: str = "sum") -> dict[str, Path]:
     """``{"baseline": path, "robust": path}``: the task's two plans at ``rate_hz`` with
-    ``friction_margin`` for ``robot`` (None: the task's own) in ``folder``, planned (Problem 3,
-    whose first stage is the baseline) unless both files exist."""
+    ``friction_margin`` for ``robot`` (None: the task's own) in ``folder``, planned (Problem 3
+    with ``suf_objective``, whose first stage is the baseline) unless both files exist."""
     from ..planning import PlanOptions, plan
     from ..solve import SolverOptions
     from ..trajectory import save_trajectory
 
-    tag = plan_tag(task_name, rate_hz, friction_margin, reach_margin, robot)
+    tag = plan_tag(task_name, rate_hz, friction_margin, reach_margin, robot, suf_objective)
     paths = {p: folder / f"{tag}_{p}.h5" for p in PLANS}
     if all(p.exists() for p in paths.values()):
         return paths
@@ -210,7 +217,7 @@ def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = Fal
     # every cell of the convergence matrix (IPOPT's defaults ran out of iterations on the 10 Hz
     # wheel; docs/perf-notes.md, session 2026-12-16 b)
     result = plan(task, model, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS, friction_margin=friction_margin,
-                                            reach_margin=reach_margin, solver=SolverOptions(progress=progress, warm_start_barrier=True)))
+                                            reach_margin=reach_margin, suf_objective=suf_objective, solver=SolverOptions(progress=progress, warm_start_barrier=True)))
     if result.baseline is None or not (result.success and result.baseline.success):
         raise SimError(f"planning {task_name} for {task.robot} at {rate_hz:g} Hz (friction margin {friction_margin:g}) failed: "
                        f"{result.failure_reason()}")
@@ -263,7 +270,8 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
         wanted_robot = sweep_task(task_name, settings.rate_hz, settings.robot)[0].robot
         for margin in settings.friction_margins:
             paths = plan_pair(task_name, settings.rate_hz, out / "plans", progress=progress, friction_margin=margin,
-                              reach_margin=settings.reach_margin, robot=settings.robot)
+                              reach_margin=settings.reach_margin, robot=settings.robot,
+                              suf_objective=settings.suf_objective)
             for plan_name in PLANS:
                 checked = checked_trajectory(paths[plan_name])
                 traj, robot = checked.trajectory, checked.robot
@@ -277,7 +285,7 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
                 result.plans[key] = str(paths[plan_name])
                 for realism in settings.realisms:
                     for controller in settings.controllers:
-                        label = (f"{plan_tag(task_name, settings.rate_hz, margin, settings.reach_margin, settings.robot)}"
+                        label = (f"{plan_tag(task_name, settings.rate_hz, margin, settings.reach_margin, settings.robot, settings.suf_objective)}"
                                  f"_{plan_name}"
                                  f"_{controller}_{realism}")
                         report, push = run_one(robot, traj, controller, realism, settings, progress, label)

@@ -1,0 +1,93 @@
+"""``roloma simulate --sweep --suf-objective min``: the robust plan's Problem 3 objective.
+
+Fast (no solve): a stand-in ``plan`` records the options it is given and returns a result whose
+two trajectories the sweep writes; the recorded file names say the objective (so kept plans of
+the two objectives are not confused), the default keeps the paper's objective and the names it
+had, and a bad objective is refused before any plan, with PlanOptions' message."""
+
+from __future__ import annotations
+
+from types import SimpleNamespace
+
+import pytest
+
+from roloma.errors import RolomaError
+from roloma.sim.errors import SimError
+from roloma.sim.sweep import SweepSettings, plan_pair, plan_tag
+
+RATE_HZ = 25.0
+FRICTION_MARGIN = 0.2
+REACH_MARGIN = 0.1
+
+
+class Stop(SimError):
+    """Raised by the stand-in planner once it has recorded its inputs."""
+
+
+def stand_in_planner(seen: dict):  # noqa: ANN201
+    """A ``plan`` that records its options and succeeds with two labelled trajectories."""
+
+    def plan(task, robot=None, options=None, **_):  # noqa: ANN001, ANN202
+        seen["options"] = options
+        baseline = SimpleNamespace(success=True, trajectory="baseline trajectory")
+        return SimpleNamespace(success=True, baseline=baseline, trajectory="robust trajectory",
+                               failure_reason=lambda: "")
+
+    return plan
+
+
+def test_plan_tag_names_the_objective() -> None:
+    """``_suf<objective>`` after the margins, only for an objective other than the paper's."""
+    assert plan_tag("bucket", RATE_HZ, FRICTION_MARGIN, REACH_MARGIN) == "bucket_25hz_fm0.2_rm0.1"
+    assert plan_tag("bucket", RATE_HZ, FRICTION_MARGIN, REACH_MARGIN, suf_objective="sum") == "bucket_25hz_fm0.2_rm0.1"
+    assert (plan_tag("bucket", RATE_HZ, FRICTION_MARGIN, REACH_MARGIN, suf_objective="min")
+            == "bucket_25hz_fm0.2_rm0.1_sufmin")
+    assert plan_tag("wheel", 10.0, suf_objective="min") == "wheel_10hz_sufmin"
+
+
+def test_bad_objective_is_refused_before_any_plan() -> None:
+    assert SweepSettings().suf_objective == "sum"
+    with pytest.raises(RolomaError, match="suf_objective"):
+        SweepSettings(suf_objective="mean")
+
+
+@pytest.mark.parametrize("objective", ["sum", "min"])
+def test_plan_pair_plans_and_names_with_the_objective(monkeypatch, tmp_path, objective) -> None:
+    """The planner gets Problem 3 with the objective and the margins; both files are written
+    under the tag with the objective (the baseline too: it is that Problem 3's first stage)."""
+    import roloma.planning
+    import roloma.trajectory
+
+    seen: dict = {}
+    written: dict = {}
+    monkeypatch.setattr(roloma.planning, "plan", stand_in_planner(seen))
+    monkeypatch.setattr(roloma.trajectory, "save_trajectory", lambda traj, path: written.__setitem__(path.name, traj))
+    paths = plan_pair("bucket", RATE_HZ, tmp_path, friction_margin=FRICTION_MARGIN, reach_margin=REACH_MARGIN,
+                      suf_objective=objective)
+    options = seen["options"]
+    assert options.problem == 3 and options.suf_objective == objective
+    assert options.friction_margin == FRICTION_MARGIN and options.reach_margin == REACH_MARGIN
+    stem = "bucket_25hz_fm0.2_rm0.1" + ("_sufmin" if objective == "min" else "")
+    assert written == {f"{stem}_baseline.h5": "baseline trajectory", f"{stem}_robust.h5": "robust trajectory"}
+    assert {k: p.name for k, p in paths.items()} == {"baseline": f"{stem}_baseline.h5", "robust": f"{stem}_robust.h5"}
+
+
+def test_cli_objective_reaches_the_planner(monkeypatch, tmp_path) -> None:
+    """``simulate --sweep --suf-objective min``: the planner is asked for the min objective;
+    without the option, for the paper's sum."""
+    pytest.importorskip("mujoco")
+    import roloma.planning
+    from roloma.__main__ import main
+
+    for argv, expected in ((["--suf-objective", "min"], "min"), ([], "sum")):
+        seen: dict = {}
+
+        def stop(task, robot=None, options=None, **_):  # noqa: ANN001, ANN202
+            seen["options"] = options
+            raise Stop("stand-in planner")
+
+        monkeypatch.setattr(roloma.planning, "plan", stop)
+        code = main(["simulate", "--sweep", "--tasks", "wheel", "--controllers", "wbc", *argv, "--quiet",
+                     "--out", str(tmp_path)])
+        assert code == 2  # the stand-in's error, a RolomaError
+        assert seen["options"].problem == 3 and seen["options"].suf_objective == expected
