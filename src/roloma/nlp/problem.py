@@ -80,6 +80,8 @@ class Problem:
         suf_frame: The frame whose SUF the problem maximizes (Problem 3), else None.
         suf_frames: Problem 3's SUF frames with their weights (the first is ``suf_frame``).
         build_time_s: Wall time [s] of building the problem (its warm start included).
+        lam_g0: Multiplier guesses of the rows at ``x0`` (CasADi's sign; NaN: unknown), or
+            None; used with ``SolverOptions.warm_start_duals`` (:mod:`roloma.solve.multipliers`).
     """
 
     name: str
@@ -97,6 +99,7 @@ class Problem:
     suf_frame: str | None = None
     suf_frames: tuple[tuple[str, float], ...] = ()
     build_time_s: float = 0.0
+    lam_g0: NDArray[np.float64] | None = None
     _assembled: Assembled | None = field(default=None, repr=False)
     _assembled_key: int | None = field(default=None, repr=False)
 

@@ -30,6 +30,7 @@ from .feet import fix_leg_joints
 from .options import PlanOptions, PlanOptionsError
 from .result import PlanResult, finish
 from .size import check_size
+from .warm_duals import cone_multipliers
 
 #: A hand target the initial guess's inverse kinematics misses by more than this [m] is
 #: reported as unreachable without running the solver.
@@ -140,6 +141,8 @@ def _problem3(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynam
     t0 = time.perf_counter()  # after the baseline: build time is the warm start and the build
     warm = warm_start(robot, baseline.trajectory, tuple(f for f, _ in suf_frames(task, robot, options)))
     prob = _build_problem3(task, robot, options, sym, warm, baseline)
+    if options.solver.warm_start_duals:  # the SUF cone rows' multipliers from the SOCPs' duals
+        prob.lam_g0 = cone_multipliers(prob, robot, baseline.trajectory)
     prob.build_time_s = time.perf_counter() - t0
     return as_planned(finish(prob, solve_or_report(prob, options), 3, baseline=baseline), task, options)
 

@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..nlp.problem import Problem
+from .multipliers import problem_multipliers
 from .options import SolverOptions
 from .result import Solution, SolveStatus, status_from_ipopt
 
@@ -36,6 +37,21 @@ PLAIN_PROGRESS_S = 10.0
 #: with the cap, the pair that was measured on the convergence matrix and the demo.
 WARM_START_IPOPT: dict[str, float] = {"mu_max": 1e-2, "mu_init": 1e-4}
 
+#: IPOPT's options for a start with multipliers (``SolverOptions.warm_start_duals``): start
+#: from the given ``lam_g0``/``lam_x0`` (:mod:`roloma.solve.multipliers`) instead of unit bound
+#: multipliers and least-squares row multipliers. IPOPT's warm-start pushes are kept (1e-3):
+#: measured on the 10 Hz wheel with smoothness 0.01 (docs/perf-notes.md, session 2026-12-16 e),
+#: ``warm_start_mult_bound_push`` 1e-5 took 59 iterations to a lower optimum against 55,
+#: ``warm_start_bound_push`` = ``warm_start_slack_bound_push`` 1e-6 did not converge in 150,
+#: ``warm_start_bound_push`` = ``_frac`` 1e-2 gave the same iterates, and the barrier cap on
+#: top 64 iterations.
+WARM_START_DUALS_IPOPT: dict[str, Any] = {"warm_start_init_point": "yes"}
+#: The barrier parameter whose central path the inactive bounds' and rows' start multipliers
+#: lie on (``mu / slack``; 0: they start at 0 and IPOPT pushes them to
+#: ``warm_start_mult_bound_push``). 1e-3 did not converge in 150 iterations on the 10 Hz wheel
+#: with smoothness 0.01 (55 with 0).
+WARM_START_DUALS_MU = 0.0
+
 
 def warm_started(problem: Problem) -> bool:
     """True for a problem built at a certified point of a related one: Problem 3 (a SUF
@@ -43,14 +59,23 @@ def warm_started(problem: Problem) -> bool:
     return problem.suf_frame is not None
 
 
+def with_duals(problem: Problem, options: SolverOptions) -> bool:
+    """True if IPOPT starts from multipliers: ``options.warm_start_duals`` and ``problem`` has
+    multiplier guesses (``lam_g0``, Problem 3's cone rows)."""
+    return options.warm_start_duals and problem.lam_g0 is not None
+
+
 def ipopt_options(problem: Problem, options: SolverOptions) -> dict[str, Any]:
     """IPOPT's option dictionary for ``problem``: :meth:`SolverOptions.ipopt`, plus
     :data:`WARM_START_IPOPT` for a :func:`warm_started` problem under the adaptive mu when
-    ``options.warm_start_barrier`` (an option the caller set, ``mu_init`` or an ``extra``
-    entry, wins)."""
+    ``options.warm_start_barrier``, and :data:`WARM_START_DUALS_IPOPT` when IPOPT starts from
+    multipliers (:func:`with_duals`); an option the caller set, ``mu_init`` or an ``extra``
+    entry, wins."""
     opts = options.ipopt()
+    user = dict(options.extra)
+    if with_duals(problem, options):
+        opts.update({key: value for key, value in WARM_START_DUALS_IPOPT.items() if key not in user})
     if options.warm_start_barrier and warm_started(problem) and options.mu_strategy == "adaptive":
-        user = dict(options.extra)
         for key, value in WARM_START_IPOPT.items():
             if key in user or (key == "mu_init" and options.mu_init is not None):
                 continue
@@ -186,9 +211,13 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
         opts["iteration_callback"] = _Progress(problem.layout.size, np.asarray(lbg).ravel(), np.asarray(ubg).ravel(),
                                                options.max_iter, label, bar)
     solver = ca.nlpsol(problem.name, "ipopt", nlp, opts)
+    start: dict[str, Any] = {}
+    if with_duals(problem, options):
+        mult = problem_multipliers(problem, asm.grad_f, asm.jac_g, WARM_START_DUALS_MU)
+        start = {"lam_g0": mult.lam_g, "lam_x0": mult.lam_x}
     setup_s = time.perf_counter() - t0
     t0 = time.perf_counter()
-    res = solver(x0=problem.x0, lbx=problem.lbx, ubx=problem.ubx, lbg=lbg, ubg=ubg)
+    res = solver(x0=problem.x0, lbx=problem.lbx, ubx=problem.ubx, lbg=lbg, ubg=ubg, **start)
     solve_s = time.perf_counter() - t0
     if bar is not None:
         bar.close()

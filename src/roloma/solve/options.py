@@ -55,6 +55,13 @@ class SolverOptions:
     #: 64.44 N; an earlier cap plan's MuJoCo playback lifted a foot 11 mm), so off by default;
     #: the fallback tries it after IPOPT's defaults (docs/perf-notes.md, session 2026-12-16 b).
     warm_start_barrier: bool = False
+    #: Problem 3 (warm-started), IPOPT: start from multipliers too, not only from the primal
+    #: point: the SUF cone rows' from the per-knot SOCPs' duals (``Problem.lam_g0``, set by the
+    #: planning pipeline when this is on), the others by least squares on the Lagrangian's
+    #: gradient (:mod:`roloma.solve.multipliers`), with IPOPT's warm-start options
+    #: (:data:`roloma.solve.ipopt.WARM_START_DUALS_IPOPT`). Off by default (docs/perf-notes.md,
+    #: session 2026-12-16 e).
+    warm_start_duals: bool = False
     #: A warm-started problem (Problem 3) whose solve stops without converging is solved again
     #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, within
     #: the wall-time limit left; the first attempt gets half of ``max_iter`` and
