@@ -59,8 +59,10 @@ class SolverOptions:
     #: point: the SUF cone rows' from the per-knot SOCPs' duals (``Problem.lam_g0``, set by the
     #: planning pipeline when this is on), the others by least squares on the Lagrangian's
     #: gradient (:mod:`roloma.solve.multipliers`), with IPOPT's warm-start options
-    #: (:data:`roloma.solve.ipopt.WARM_START_DUALS_IPOPT`). Off by default (docs/perf-notes.md,
-    #: session 2026-12-16 e).
+    #: (:data:`roloma.solve.ipopt.WARM_START_DUALS_IPOPT`). Off by default: the demo took 49
+    #: iterations against 71 (objective -124.992 against -124.953) and the 10 Hz wheel with
+    #: smoothness 0.01 converged (75; the defaults fail), but pick_up at 10 Hz and the wheel at
+    #: 50 Hz without the acceleration cost failed (docs/perf-notes.md, session 2026-12-16 e).
     warm_start_duals: bool = False
     #: A warm-started problem (Problem 3) whose solve stops without converging is solved again
     #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, within
