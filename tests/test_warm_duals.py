@@ -25,8 +25,10 @@ from roloma.task import preset_task
 
 #: Damping of the least squares for the exact stationarity check [-].
 UNDAMPED = 1e-12
-#: Relative step of the finite differences of the SOCP optimum in a cone's margin [-].
+#: Relative step of the finite differences of the SOCP optimum in a cone's margin [-], of the
+#: robot's weight for a friction cone and of :data:`TORQUE_STEP_SCALE_NM` for a torque cone.
 FD_STEP = 1e-4
+TORQUE_STEP_SCALE_NM = 10.0
 
 
 def test_casadi_sign_convention() -> None:
@@ -116,8 +118,9 @@ def test_cone_rows_are_the_socp_duals_scaled(plans, robot) -> None:
         stance = np.asarray(traj.contact_schedule[k], bool)
         knot = KnotData(js_t, je_t[robot.hand], traj.tau[k], traj.contact_forces[k], stance,
                         trajectory_friction(traj), robot.tau_max, stance.copy(), robot.hand)
-        h = FD_STEP * (scaling.weight_N if res.limiting.startswith("friction") else 10.0)
-        up = solver.problem(robot.hand, stance, stance).solve(knot, relax={res.limiting: h}).rho  # forward: a smaller margin may be infeasible
+        h = FD_STEP * (scaling.weight_N if res.limiting.startswith("friction") else TORQUE_STEP_SCALE_NM)
+        # forward differences: a smaller margin may make the knot infeasible
+        up = solver.problem(robot.hand, stance, stance).solve(knot, relax={res.limiting: h}).rho
         assert (up - res.rho) / h == pytest.approx(res.limiting_dual, rel=2e-2, abs=1e-4)
     assert checked > 0
 
