@@ -20,8 +20,8 @@ pytest.importorskip("proxsuite")
 from roloma.sim.model import SimModel  # noqa: E402
 from roloma.sim.push import ground_of  # noqa: E402
 from roloma.sim.swing import SwingPaths, early_touchdowns  # noqa: E402
+from roloma.sim.testing import one_foot_swing  # noqa: E402
 from roloma.sim.wbc_control import WbcOptions, WbcPlanReference, robot_weight_N  # noqa: E402
-from roloma.suf.testing import static_trajectory  # noqa: E402
 
 FOOT = "RH_FOOT"
 KNOT_S = 0.04
@@ -36,11 +36,8 @@ RUN_S = 0.25
 @pytest.fixture(scope="module")
 def swing(robot):
     """The standing trajectory with RH's swing, RH's index and its swing paths."""
-    traj = static_trajectory(robot, n_knots=12, dt_s=KNOT_S)
-    i = robot.feet.index(FOOT)
-    traj.contact_schedule[list(SWING_KNOTS), i] = False
-    traj.contact_forces[list(SWING_KNOTS), i] = 0.0
-    return traj, i, SwingPaths(robot, traj)
+    traj = one_foot_swing(robot, FOOT, SWING_KNOTS, n_knots=12, dt_s=KNOT_S)
+    return traj, robot.feet.index(FOOT), SwingPaths(robot, traj)
 
 
 def test_rule_needs_a_contact_on_a_descending_path(swing):

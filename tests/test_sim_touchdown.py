@@ -20,9 +20,9 @@ from roloma.sim.controller import run_loop  # noqa: E402
 from roloma.sim.model import SimModel  # noqa: E402
 from roloma.sim.push import ground_of  # noqa: E402
 from roloma.sim.swing import TOUCHDOWN_SEARCH_DEPTH_M, TOUCHDOWN_SEARCH_SPEED_M_S, SwingPaths  # noqa: E402
+from roloma.sim.testing import one_foot_swing  # noqa: E402
 from roloma.sim.wbc import WbcSettings, WbcWeights  # noqa: E402
 from roloma.sim.wbc_control import STEPPING_COM_WEIGHT, WbcOptions, WbcPlanReference, robot_weight_N  # noqa: E402
-from roloma.suf.testing import static_trajectory  # noqa: E402
 
 FOOT = "RH_FOOT"
 KNOT_S = 0.04
@@ -34,11 +34,8 @@ RUN_S = 0.45
 @pytest.fixture(scope="module")
 def touchdown(robot):
     """The standing trajectory (12 knots) with RH's swing, and RH's index."""
-    traj = static_trajectory(robot, n_knots=12, dt_s=KNOT_S)
-    i = robot.feet.index(FOOT)
-    traj.contact_schedule[list(SWING_KNOTS), i] = False
-    traj.contact_forces[list(SWING_KNOTS), i] = 0.0
-    return traj, i
+    traj = one_foot_swing(robot, FOOT, SWING_KNOTS, n_knots=12, dt_s=KNOT_S)
+    return traj, robot.feet.index(FOOT)
 
 
 def _paths(robot, traj, i, speed):

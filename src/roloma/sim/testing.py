@@ -53,6 +53,18 @@ def slow_joint_trajectory(
     return traj
 
 
+def one_foot_swing(robot: Robot, foot: str, swing_knots: tuple[int, ...], n_knots: int = 12,
+                   dt_s: float = 0.04) -> Trajectory:
+    """:func:`~roloma.suf.testing.static_trajectory` (``n_knots`` knots, ``dt_s`` [s] apart) with
+    ``foot`` out of stance and unloaded at ``swing_knots``: a single-leg swing for the swing-path
+    and touch-down tests (the other feet keep their static forces)."""
+    traj = static_trajectory(robot, n_knots=n_knots, dt_s=dt_s)
+    i = robot.feet.index(foot)
+    traj.contact_schedule[list(swing_knots), i] = False
+    traj.contact_forces[list(swing_knots), i] = 0.0
+    return traj
+
+
 def static_knot_trajectory(robot: Robot, q: NDArray[np.float64] | None = None, mu: float = 0.7) -> Trajectory:
     """Two knots standing still at ``q`` (default nominal) with static forces: a knot to push."""
     return static_trajectory(robot, n_knots=2, dt_s=0.04, q=q, mu=mu)
