@@ -285,9 +285,7 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
                 result.plans[key] = str(paths[plan_name])
                 for realism in settings.realisms:
                     for controller in settings.controllers:
-                        label = (f"{plan_tag(task_name, settings.rate_hz, margin, settings.reach_margin, settings.robot, settings.suf_objective)}"
-                                 f"_{plan_name}"
-                                 f"_{controller}_{realism}")
+                        label = f"{paths[plan_name].stem}_{controller}_{realism}"  # <plan tag>_<plan>_...
                         report, push = run_one(robot, traj, controller, realism, settings, progress, label)
                         row = _row(task_name, plan_name, margin, controller, realism, traj, report, push)
                         result.rows.append(row)
