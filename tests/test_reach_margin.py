@@ -176,3 +176,19 @@ def test_the_file_records_the_margin_and_its_recheck_checks_the_reach(robot, pla
     plain = load_trajectory(save_trajectory(plans[None].trajectory, tmp_path / "plain.h5"))
     assert plain.reach_margin == 0.0
     assert "feet/reach" not in recheck_trajectory(plain, robot).certificate.violations
+
+
+@pytest.mark.parametrize("margin", [0.5, 0.9, -0.1])
+def test_a_file_with_a_margin_the_planner_refuses_is_refused(plans, tmp_path, margin):
+    """The file reader applies the planner's range (one rule, :mod:`roloma.margins`): a reach
+    margin that ``PlanOptions`` refuses is a malformed file naming the attribute."""
+    import h5py
+
+    from roloma.errors import TrajectoryFileError
+    from roloma.trajectory import load_trajectory, save_trajectory
+
+    path = save_trajectory(plans[MARGIN].trajectory, tmp_path / "margin.h5")
+    with h5py.File(path, "r+") as f:
+        f.attrs["reach_margin"] = margin
+    with pytest.raises(TrajectoryFileError, match=r"'reach_margin' must be a number with 0 <= margin < 0\.5"):
+        load_trajectory(path)

@@ -52,6 +52,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .errors import TrajectoryFileError
+from .margins import MARGIN_RANGES, margin_problem
 from .fileio import NEW_FILE_MODE, STALE_TEMPORARY_S, atomic_write, fsync_path  # noqa: F401 - re-exported
 from .fileio import attr_bool, attr_int, attr_json, attr_number, attr_text, attr_value, flags, numbers, strings
 
@@ -360,10 +361,10 @@ def _read(f: Any) -> Trajectory:
     )
     if not np.isfinite(traj.friction_coefficient) or traj.friction_coefficient <= 0:
         raise TrajectoryFileError("attribute 'friction_coefficient' must be positive and finite")
-    if not 0 <= traj.friction_margin < 1:
-        raise TrajectoryFileError(f"attribute 'friction_margin' must be in [0, 1), got {traj.friction_margin}")
-    if not 0 <= traj.reach_margin < 1:
-        raise TrajectoryFileError(f"attribute 'reach_margin' must be in [0, 1), got {traj.reach_margin}")
+    for name in MARGIN_RANGES:
+        problem = margin_problem(name, getattr(traj, name))
+        if problem is not None:
+            raise TrajectoryFileError(f"attribute {name!r} {problem}")
     traj.validate()
     return traj
 

@@ -12,6 +12,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..errors import TaskError
+from ..margins import MIN_REACH_FRACTION  # noqa: F401 - re-exported
 from ..mrp import matrix_to_mrp, mrp_to_matrix, rotation_about
 from ..robot import Robot
 from ..task import HandTarget, Task
@@ -26,11 +27,6 @@ SWING_CEILING_M = 0.30
 SWING_CEILING_PER_HEIGHT = 2.0
 
 
-#: With a reach margin, a foot also stays at least this fraction of the leg's length from its hip
-#: (dimensionless): with the straight leg ruled out, minimum-torque plans fold the legs instead
-#: (the bucket at 25 Hz with only the upper bound: knees at +-3 rad, the base 13 cm high; the
-#: other singular posture, the shank against the thigh, 0.06 m from the hip on ANYmal).
-MIN_REACH_FRACTION = 0.5
 
 
 @dataclass(frozen=True)

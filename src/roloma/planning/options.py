@@ -9,7 +9,7 @@ from typing import Any
 
 from ..errors import RolomaError
 from ..nlp.problem3 import CONE_FORMS, OBJECTIVES, REGULARIZATION, SMOOTHNESS
-from ..nlp.scenario import MIN_REACH_FRACTION
+from ..margins import MARGIN_RANGES, margin_problem
 from ..solve import SolverOptions
 from ..task import Task
 from .size import DEFAULT_MAX_KNOTS
@@ -84,7 +84,7 @@ class PlanOptions:
             the true ``mu``; the trajectory records the margin
             (:func:`planned_friction_coefficient`).
         reach_margin: Keep every foot within ``(1 - reach_margin) L`` of its hip, and at least
-            ``MIN_REACH_FRACTION L`` from it (:data:`roloma.nlp.scenario.MIN_REACH_FRACTION`),
+            ``MIN_REACH_FRACTION L`` from it (:data:`roloma.margins.MIN_REACH_FRACTION`),
             at every knot of Problems 1 and 3 (dimensionless, ``0 <= m < 1 - MIN_REACH_FRACTION``,
             a fraction of the leg's length ``L`` at full extension,
             :meth:`~roloma.robot.Robot.leg_reach`; 0: no reach rows): the constraint group
@@ -123,15 +123,11 @@ class PlanOptions:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and value >= 0 and value < float("inf")):
                 raise PlanOptionsError(name, f"must be a finite number >= 0, got {value!r}")
-        margin = self.friction_margin
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not 0 <= margin < 1:
-            raise PlanOptionsError("friction_margin", f"must be a number with 0 <= margin < 1, got {margin!r}")
-        object.__setattr__(self, "friction_margin", float(margin))
-        reach = self.reach_margin
-        if isinstance(reach, bool) or not isinstance(reach, (int, float)) or not 0 <= reach < 1 - MIN_REACH_FRACTION:
-            raise PlanOptionsError("reach_margin", f"must be a number with 0 <= margin < {1 - MIN_REACH_FRACTION:g} "
-                                   f"(a fraction of the leg's length), got {reach!r}")
-        object.__setattr__(self, "reach_margin", float(reach))
+        for name in MARGIN_RANGES:
+            problem = margin_problem(name, getattr(self, name))
+            if problem is not None:
+                raise PlanOptionsError(name, problem)
+            object.__setattr__(self, name, float(getattr(self, name)))
         object.__setattr__(self, "suf_frames", _frame_weights(self.suf_frames))
         if self.suf_frames and self.suf_frame is not None:
             raise PlanOptionsError("suf_frames", "give suf_frame or suf_frames, not both")
