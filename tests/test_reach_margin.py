@@ -81,6 +81,30 @@ def test_leg_length_is_the_full_extension(robot):
     assert robot.leg_reach("LH_FOOT").length_m == pytest.approx(0.5932, abs=1e-4)
 
 
+def test_leg_reach_is_kept_per_joint_limits():
+    """The search runs once per leg and joint limits: a second call returns the kept result; a
+    narrower knee range (bent at least 1 rad) is searched again and matches the grid's maximum."""
+    from roloma import load_robot
+
+    robot = load_robot()
+    model, data = robot.model, robot.model.createData()
+    first = robot.leg_reach("LF_FOOT")
+    assert robot.leg_reach("LF_FOOT") is first
+    fid = robot.frame_id("LF_FOOT")
+    knee, hip = model.frames[fid].parentJoint, model.getJointId(first.hip_joint)
+    iq = model.joints[knee].idx_q
+    model.lowerPositionLimit[iq], model.upperPositionLimit[iq] = -1.8, -1.0
+    bent = robot.leg_reach("LF_FOOT")
+    best = 0.0
+    for angle in np.linspace(-1.8, -1.0, GRID):
+        q = pin.neutral(model)
+        q[iq] = angle
+        pin.framesForwardKinematics(model, data, q)
+        best = max(best, float(np.linalg.norm(data.oMf[fid].translation - data.oMi[hip].translation)))
+    assert bent.length_m < first.length_m - 0.05
+    assert best - 1e-12 <= bent.length_m <= best + GRID_TOL_M
+
+
 def test_rows_are_pinocchio_squared_distances(robot, sym, wheel):
     """``feet/reach/<foot>`` at random configurations is ``|foot - hip|^2 / L^2`` from Pinocchio,
     its bounds ``MIN_REACH_FRACTION^2`` and ``(1 - m)^2``, at every knot."""

@@ -88,6 +88,8 @@ class Robot:
     locked_joints: tuple[tuple[str, float], ...] = ()
     flat_feet: tuple[FlatFoot, ...] = ()
     source: str = ""
+    #: :meth:`leg_reach`'s results, keyed by foot and the leg's joint limits (the search takes ~0.1 s per leg).
+    _reaches: dict = field(default_factory=dict, init=False, repr=False, compare=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -273,6 +275,9 @@ class Robot:
             raise RolomaError(f"foot {foot!r} hangs from {len(chain)} joint(s); a reach needs a hip and a knee")
         hip, iq = chain[1], [int(model.joints[i].idx_q) for i in chain[2:]]
         lo, hi, data, q = model.lowerPositionLimit[iq], model.upperPositionLimit[iq], model.createData(), pin.neutral(model)
+        key = (foot, lo.tobytes(), hi.tobytes())
+        if key in self._reaches:
+            return self._reaches[key]
         def minus_squared(x: NDArray[np.float64]) -> float:  # -|foot - hip|^2 [m^2]
             q[iq] = x
             pin.forwardKinematics(model, data, q)
@@ -281,7 +286,8 @@ class Robot:
         best = max(-minimize(minus_squared, np.clip(np.r_[a, np.zeros(len(iq) - 1)], lo, hi), method="L-BFGS-B",
                              bounds=list(zip(lo, hi)), options=REACH_TOLERANCES).fun for a in starts)
         frame = next(f.name for f in model.frames if f.parentJoint == hip and f.type == pin.FrameType.JOINT)
-        return LegReach(foot, model.names[hip], frame, float(np.sqrt(best)))
+        self._reaches[key] = LegReach(foot, model.names[hip], frame, float(np.sqrt(best)))
+        return self._reaches[key]
 
     def _feet_on_ground(self, q: NDArray[np.float64]) -> NDArray[np.float64]:
         """Shift the base vertically so that the mean foot height is zero."""
