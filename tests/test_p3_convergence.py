@@ -67,3 +67,20 @@ def test_formerly_failing_cell_converges_and_is_certified(plans, robot) -> None:
     rho_opt = robust.trajectory.extras[f"suf/{robot.hand}/rho_optimizer"]
     assert np.allclose(rho_opt, rho_p, rtol=1e-3, atol=0.05)
     assert np.all(rho_opt <= rho_p + 1e-6)
+
+
+def test_with_the_defaults_the_stalled_first_attempt_is_cut_short(plans, robot, sym) -> None:
+    """The same cell with the defaults (IPOPT's defaults first, the fallback on): the first
+    attempt stalls (its multipliers blow up by iteration ~10) and the stall watch stops it
+    there, not at its 250-iteration share; the cap then converges to the cap-only plan's
+    optimum, certified."""
+    baseline, capped = plans
+    task = preset_task("wheel", rate_hz=RATE_HZ)
+    result = plan(task, robot, PlanOptions(problem=3, smoothness=SMOOTHNESS), sym=sym, baseline=baseline)
+    assert result.success, result.failure_reason()
+    first, second = result.solution.stats["attempts"]
+    assert (first["solver"], first["solver_status"]) == ("ipopt", "Stalled")
+    assert first["iterations"] <= 30, first
+    assert second["solver"] == "ipopt+cap" and second["status"] == "solved"
+    assert result.certificate.passed, result.certificate.format()
+    assert result.solution.objective == pytest.approx(capped.solution.objective, rel=1e-6)

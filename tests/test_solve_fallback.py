@@ -46,6 +46,8 @@ def test_ipopt_then_the_cap_then_riccati_until_one_converges() -> None:
     # the first attempt has a share of the limits, so a stall leaves time for the others
     assert run.calls[0].max_iter == 250 and run.calls[0].max_wall_time_s == pytest.approx(50.0)
     assert run.calls[1].max_iter == 500
+    # only the first attempt is watched for a stall (the others run to their limits)
+    assert [o.stop_on_stall for o in run.calls] == [True, False, False]
 
 
 def test_the_first_attempts_time_limit_is_retried_a_later_ones_is_not() -> None:

@@ -81,7 +81,8 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
         "status": s.status.value, "solver_status": s.solver_status, "iterations": s.iterations,
         "solve_s": s.solve_time_s, "build_s": s.build_time_s, "wall_s": time.perf_counter() - t0,
         "reason": "" if result.success else result.failure_reason(),
-        "attempts": [a["solver"] for a in s.stats.get("attempts", [])],
+        # with a fallback: every attempt's solver, status and iterations (a one-attempt cell: [])
+        "attempts": [{k: a[k] for k in ("solver", "solver_status", "iterations")} for a in s.stats.get("attempts", [])],
     }
 
 
@@ -110,6 +111,11 @@ def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ..
             "certified": sum(r["success"] for r in rows), "total": len(rows)}
 
 
+def _attempts(attempts: list[dict[str, Any]]) -> str:
+    """``ipopt Stalled 19 it -> ipopt+cap Solve_Succeeded 50 it``."""
+    return " -> ".join(f"{a['solver']} {a['solver_status']} {a['iterations']} it" for a in attempts)
+
+
 def format_convergence(res: dict[str, Any]) -> str:
     """One line per cell and the count."""
     lines = [f"Problem 3 convergence matrix, solver {res['solver'].get('name', 'ipopt')} "
@@ -120,7 +126,7 @@ def format_convergence(res: dict[str, Any]) -> str:
     for r in res["cells"]:
         lines.append(f"  {r['cell']:<58} {'yes' if r['success'] else 'NO':>4} {r['iterations']:>6} "
                      f"{r['solve_s']:>8.1f} {r['p1_iterations']:>6} {r['p1_solve_s']:>7.1f}  "
-                     f"{r['solver_status']}" + (f" (after {' -> '.join(r['attempts'])})" if r.get("attempts") else ""))
+                     f"{r['solver_status']}" + (f" ({_attempts(r['attempts'])})" if r.get("attempts") else ""))
     share = 100.0 * res["certified"] / max(res["total"], 1)
     lines.append(f"  certified: {res['certified']} of {res['total']} cells ({share:.0f} %)")
     return "\n".join(lines)

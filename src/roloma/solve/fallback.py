@@ -8,9 +8,11 @@ the first solve of a warm-started problem (:func:`~roloma.solve.ipopt.warm_start
 without converging (iteration limit, restoration failure, infeasibility), the same problem is
 solved again from the same start with the next configuration of :func:`attempt_plan`, within
 what is left of the wall-time limit. The first attempt gets :data:`FIRST_SHARE` of the iteration
-and wall-time limits, the others the full iteration limit; a later attempt's time-limit stop is
-not retried (the user's budget is spent), and nothing is retried for a cold start (Problem 1
-fails when the task is infeasible, which another solver does not change).
+and wall-time limits and is stopped earlier once it shows a stall
+(``SolverOptions.stop_on_stall``, :class:`~roloma.solve.stall.StallWatch`), the others the
+full iteration limit; a later attempt's time-limit stop is not retried (the user's budget is
+spent), and nothing is retried for a cold start (Problem 1 fails when the task is infeasible,
+which another solver does not change).
 
 The returned :class:`~roloma.solve.Solution` is the first converged attempt's (its
 ``iterations`` and ``solve_time_s`` the sums over all attempts), or the first attempt's failure
@@ -70,8 +72,8 @@ def _summary(options: SolverOptions, sol: Solution) -> dict[str, Any]:
 
 def solve_with_fallback(problem: Problem, options: SolverOptions,
                         solve_once: Callable[[Problem, SolverOptions], Solution]) -> Solution:
-    """``solve_once(problem, options)`` (with :data:`FIRST_SHARE` of its limits when a fallback
-    can follow), then the :func:`attempt_plan` configurations while the problem is
+    """``solve_once(problem, options)`` (with :data:`FIRST_SHARE` of its limits and the stall
+    watch when a fallback can follow), then the :func:`attempt_plan` configurations while the problem is
     warm-started, the last attempt failed with a :data:`RETRY` status (or the first one on its
     share of the time) and at least :data:`MIN_ATTEMPT_S` of ``options.max_wall_time_s`` is
     left."""
@@ -79,7 +81,7 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
     if not options.fallback or not warm_started(problem):
         return solve_once(problem, options)
     first = solve_once(problem, replace(options, max_iter=max(1, math.ceil(FIRST_SHARE * options.max_iter)),
-                                        max_wall_time_s=FIRST_SHARE * options.max_wall_time_s))
+                                        max_wall_time_s=FIRST_SHARE * options.max_wall_time_s, stop_on_stall=True))
     if first.success:
         return first
     attempts = [_summary(options, first)]

@@ -14,8 +14,11 @@ from ..nlp.problem import Problem
 from .multipliers import problem_multipliers
 from .options import SolverOptions
 from .result import Solution, SolveStatus, status_from_ipopt
+from .stall import StallWatch
 
 
+#: ``Solution.solver_status`` of an IPOPT run that :class:`~roloma.solve.stall.StallWatch` stopped.
+STALLED = "Stalled"
 #: Without a terminal, the progress is a plain line every this many iterations ...
 PLAIN_PROGRESS_ITERATIONS = 25
 #: ... or after this many seconds since the last line, whichever comes first [s].
@@ -87,14 +90,16 @@ class _Progress(ca.Callback):
     """IPOPT iteration callback: iteration / limit, objective and primal infeasibility (the
     largest violation of the constraint bounds at the iterate, unscaled), on a tqdm bar on a
     terminal, else as a plain line on stderr every :data:`PLAIN_PROGRESS_ITERATIONS`
-    iterations or :data:`PLAIN_PROGRESS_S` seconds. It only reads the iterate."""
+    iterations or :data:`PLAIN_PROGRESS_S` seconds (``show``); with a ``watch``, it stops IPOPT
+    (User_Requested_Stop) once the :class:`~roloma.solve.stall.StallWatch` says the solve
+    stalled. It only reads the iterate."""
 
     def __init__(self, nx: int, lbg: NDArray[np.float64], ubg: NDArray[np.float64], max_iter: int,
-                 label: str, bar: Any = None) -> None:
+                 label: str, bar: Any = None, show: bool = True, watch: StallWatch | None = None) -> None:
         ca.Callback.__init__(self)
         self.nx, self.ng = nx, int(lbg.shape[0])
         self.lbg, self.ubg = np.asarray(lbg, dtype=float), np.asarray(ubg, dtype=float)
-        self.max_iter, self.label, self.bar = max_iter, label, bar
+        self.max_iter, self.label, self.bar, self.show, self.watch = max_iter, label, bar, show, watch
         self.iteration = -1  # IPOPT calls back at iteration 0 (the start point) too
         self.last_line_s = time.perf_counter()
         self.construct("roloma_progress", {})
@@ -127,6 +132,12 @@ class _Progress(ca.Callback):
         g = np.asarray(arg[names.index("g")], dtype=float).ravel()
         infeasibility = float(np.max(np.maximum(self.lbg - g, g - self.ubg), initial=0.0))
         self.iteration += 1
+        if self.watch is not None:
+            lam_g = np.abs(np.asarray(arg[names.index("lam_g")], dtype=float))
+            if self.watch.update(objective, infeasibility, float(lam_g.max(initial=0.0))) is not None:
+                return [1]
+        if not self.show:
+            return [0]
         figures = f"objective {objective:.6g}, infeasibility {infeasibility:.1e}"
         if self.bar is not None:
             self.bar.update(self.iteration - self.bar.n)
@@ -202,14 +213,15 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
         opts["hess_lag"] = asm.hess_lag
     bar = None
     lbg, ubg = problem.lbg(), problem.ubg()
-    if options.progress:
+    watch = StallWatch() if options.stop_on_stall else None
+    if options.progress or watch is not None:
         label = f"{problem.name}: IPOPT"
-        if sys.stderr.isatty():
+        if options.progress and sys.stderr.isatty():
             from tqdm import tqdm
 
             bar = tqdm(desc=label, total=options.max_iter, unit="it", leave=False, mininterval=0.5)
         opts["iteration_callback"] = _Progress(problem.layout.size, np.asarray(lbg).ravel(), np.asarray(ubg).ravel(),
-                                               options.max_iter, label, bar)
+                                               options.max_iter, label, bar, show=options.progress, watch=watch)
     solver = ca.nlpsol(problem.name, "ipopt", nlp, opts)
     start: dict[str, Any] = {}
     if with_duals(problem, options):
@@ -225,10 +237,11 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
     x = np.array(res["x"]).ravel()
     raw = str(stats.get("return_status", "unknown"))
     status = status_from_ipopt(bool(stats.get("success", False)), raw)
+    stalled = watch is not None and watch.reason is not None and status is not SolveStatus.SOLVED
     return Solution(
-        status=status,
-        solver_status=raw,
-        reason=_reason(status, raw, options),
+        status=SolveStatus.FAILED if stalled else status,
+        solver_status=STALLED if stalled else raw,
+        reason=f"IPOPT: {watch.reason}" if stalled else _reason(status, raw, options),
         iterations=int(stats.get("iter_count", -1)),
         solve_time_s=solve_s,
         build_time_s=problem.build_time_s + setup_s,

@@ -69,6 +69,10 @@ class SolverOptions:
     #: the wall-time limit left; the first attempt gets half of ``max_iter`` and
     #: ``max_wall_time_s`` (:mod:`roloma.solve.fallback`).
     fallback: bool = True
+    #: IPOPT: stop the solve as soon as :class:`~roloma.solve.stall.StallWatch` sees it stall
+    #: (a failure with :data:`~roloma.solve.ipopt.STALLED` as its solver status). The fallback
+    #: sets it for the first attempt, which another configuration follows.
+    stop_on_stall: bool = False
     print_level: int = 0
     #: Wall-time limit of one solve [s]; the solve then ends with :attr:`SolveStatus.TIME_LIMIT`.
     max_wall_time_s: float = 600.0

@@ -1,0 +1,113 @@
+"""The stall rules of :class:`roloma.solve.stall.StallWatch` on iterate sequences shaped like the
+convergence matrix's first attempts (docs/perf-notes.md, session 2026-12-16 f): each rule fires
+at the iteration its condition first holds, counted by hand; converging sequences at the
+rules' measured margins (multipliers 4.4e5, a violation floor of 0.18, an objective range of
+4.3e-4 over the window) never fire; an IPOPT run with the watch is stopped and says why."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from roloma.solve.stall import FLAT_RELATIVE, INFEASIBLE_FLOOR, MAX_ROW_MULTIPLIER, WINDOW, StallWatch
+
+
+def run(watch: StallWatch, f, violation, lam) -> int | None:  # noqa: ANN001
+    """The first iteration at which the watch reports a stall (None: never)."""
+    for i, (fi, vi, li) in enumerate(zip(f, violation, lam)):
+        if watch.update(fi, vi, li) is not None:
+            return i
+    return None
+
+
+def converging(n: int = 250) -> tuple[list[float], list[float], list[float]]:
+    """A converging first attempt at the rules' measured margins: the objective creeping by
+    4.3e-4 (relative) per window, the violation oscillating up to 20 but back to 0.18 every 50
+    iterations, multipliers up to 4.4e5."""
+    f = [-50.0 - 50.0 * 4.3e-4 * i / WINDOW for i in range(n)]
+    violation = [0.18 if i % WINDOW == 0 else 20.0 for i in range(n)]
+    lam = [4.4e5] * n
+    return f, violation, lam
+
+
+def test_converging_iterates_never_stall() -> None:
+    assert run(StallWatch(), *converging()) is None
+
+
+def test_multipliers_rule_fires_at_the_first_multiplier_above_the_limit() -> None:
+    f, violation, lam = converging()
+    lam[12] = 3.0 * MAX_ROW_MULTIPLIER
+    watch = StallWatch()
+    assert run(watch, f, violation, lam) == 12
+    assert "largest row multiplier is 3.0e+07" in watch.reason and "iteration 12" in watch.reason
+
+
+def test_infeasible_rule_needs_a_whole_window_above_the_floor() -> None:
+    n = 200
+    f = [float(i) for i in range(n)]  # the objective moves: not flat
+    violation = [0.5] * 30 + [2.0 * INFEASIBLE_FLOOR] * (n - 30)
+    watch = StallWatch()
+    # iterations 30 .. 30 + WINDOW are the first window of WINDOW + 1 iterates above the floor
+    assert run(watch, f, violation, [1.0] * n) == 30 + WINDOW
+    assert "violated by more than 2" in watch.reason
+    violation[30 + WINDOW] = 0.9 * INFEASIBLE_FLOOR  # one iterate below the floor restarts the window
+    assert run(StallWatch(), f, violation, [1.0] * n) == 31 + 2 * WINDOW
+
+
+def test_flat_rule_needs_a_flat_objective_and_violated_rows() -> None:
+    n = 200
+    f = [-44.0 + (0.0 if i >= 40 else 1.0 / (i + 1)) for i in range(n)]
+    violation = [3e-3] * n
+    watch = StallWatch()
+    assert run(watch, f, violation, [2.0] * n) == 40 + WINDOW
+    assert "objective moved by 0.0e+00" in watch.reason
+    # at the optimum and feasible (violation below the floor of the rule): not a stall
+    assert run(StallWatch(), f, [1e-7] * n, [2.0] * n) is None
+    # an objective still moving by 2x the rule's range over the window: not a stall
+    slope = 2.0 * FLAT_RELATIVE * 44.0 / WINDOW
+    moving = [-44.0 - slope * i for i in range(n)]
+    assert run(StallWatch(), moving, violation, [2.0] * n) is None
+
+
+def test_the_reason_stays_once_given() -> None:
+    watch = StallWatch()
+    assert watch.update(0.0, 0.0, 2.0 * MAX_ROW_MULTIPLIER) is not None
+    first = watch.reason
+    assert watch.update(0.0, 0.0, 1.0) == first
+
+
+def test_ipopt_is_stopped_by_the_watch_and_reports_why(monkeypatch) -> None:  # noqa: ANN001
+    """A real IPOPT run (a small Problem 1) with a watch whose multiplier limit any iterate
+    exceeds: IPOPT stops after the first iterate that shows it and the solution is a failure
+    named ``Stalled`` with the rule's reason."""
+    from roloma import load_robot
+    from roloma.nlp.problem1 import build_problem1
+    from roloma.solve import SolverOptions, SolveStatus, solve
+    from roloma.solve import ipopt as ipopt_module
+    from roloma.symbolic import SymbolicDynamics
+    from roloma.task import preset_task
+
+    robot = load_robot()
+    problem = build_problem1(preset_task("wheel", rate_hz=5.0), robot, sym=SymbolicDynamics(robot))
+    monkeypatch.setattr(ipopt_module, "StallWatch", lambda: StallWatch(max_row_multiplier=1e-12))
+    sol = solve(problem, SolverOptions(stop_on_stall=True))
+    assert sol.status is SolveStatus.FAILED and sol.solver_status == ipopt_module.STALLED
+    assert sol.iterations <= 2 and "stalled: the largest row multiplier" in sol.reason
+    assert math.isfinite(sol.objective) and np.all(np.isfinite(sol.x))
+    free = solve(problem, SolverOptions())  # without the watch the same problem converges
+    assert free.success and free.iterations > 5
+
+
+def test_the_convergence_table_names_each_attempt_with_its_iterations() -> None:
+    """``roloma bench --convergence``'s line of a cell the fallback solved lists its attempts."""
+    from roloma.benchmarks.convergence import format_convergence
+
+    row = {"cell": "anymal_kinova/wheel @ 10 Hz, smoothness 0.01", "success": True, "iterations": 47,
+           "solve_s": 9.0, "p1_iterations": 19, "p1_solve_s": 0.6, "solver_status": "Solve_Succeeded",
+           "attempts": [{"solver": "ipopt", "solver_status": "Stalled", "iterations": 11},
+                        {"solver": "ipopt+cap", "solver_status": "Solve_Succeeded", "iterations": 36}]}
+    text = format_convergence({"solver": {"name": "ipopt", "max_iter": 500, "max_wall_time_s": 600.0, "fallback": True},
+                               "cells": [row], "certified": 1, "total": 1})
+    assert "Solve_Succeeded (ipopt Stalled 11 it -> ipopt+cap Solve_Succeeded 36 it)" in text
+    assert "certified: 1 of 1 cells (100 %)" in text
