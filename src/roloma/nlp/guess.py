@@ -1,6 +1,7 @@
-"""Initial guess for the transcription: kinematic path by inverse kinematics, velocities by
-the discrete integration scheme, contact forces by a least-squares split of the base wrench,
-torques by inverse dynamics (all numerics with Pinocchio)."""
+"""Initial guess for the transcription: kinematic path by inverse kinematics (stance feet on
+their targets, swing feet on an arc from lift-off to touch-down, the hand on its path),
+velocities by the discrete integration scheme, contact forces by a least-squares split of the
+base wrench, torques by inverse dynamics (all numerics with Pinocchio)."""
 
 from __future__ import annotations
 
@@ -25,19 +26,51 @@ class Guess:
     lam: NDArray[np.float64]
 
 
+def swing_path(sc: Scenario) -> NDArray[np.float64]:
+    """(M, n_feet, 3) positions [m] of each swing foot on the way from its lift-off to its
+    touch-down target: the straight line between them plus a parabola along the ground normal
+    over the swing's knots, at the task's swing height on the middle swing knot (the one the
+    clearance rows lift by that height). NaN at stance knots and where a swing does not land before the end.
+
+    Without it the swing foot stays where it lifted off and jumps to its touch-down target in
+    one interval: the bucket's guess at 25 Hz then had 2,092 N of friction-pyramid violation
+    (finite-difference accelerations of the jump) and Problem 1 took 375 iterations against 118
+    from this path (docs/perf-notes.md, session 2026-12-16 f)."""
+    M, nf = sc.schedule.shape
+    out = np.full((M, nf, 3), np.nan)
+    height = sc.task.swing_height_m
+    for i in range(nf):
+        flags = sc.schedule[:, i]
+        for lift in np.flatnonzero(flags[:-1] & ~flags[1:]):  # last stance knot before a swing
+            later = np.flatnonzero(flags[lift + 1:])
+            if later.size == 0:
+                continue
+            land = lift + 1 + int(later[0])
+            middle = (lift + 1 + land) // 2  # as the clearance rows (nlp.scenario) pick it
+            knots = np.arange(lift + 1, land)
+            phi = ((knots - lift) / (land - lift))[:, None]
+            arc = (knots - lift) * (land - knots) / ((middle - lift) * (land - middle))  # 1 at the middle
+            out[knots, i] = ((1 - phi) * sc.foot_targets[lift, i] + phi * sc.foot_targets[land, i]
+                             + height * arc[:, None] * sc.normals[i])
+    return out
+
+
 def _ik_step_rows(sc: Scenario, data: pin.Data, k: int, target: HandTarget | None,
-                  others: tuple[HandTarget, ...] = ()) -> tuple[list, list]:
-    """Rows and residuals of knot ``k``'s IK step: stance feet on their targets, the hand on
-    ``target`` (None: no hand target at this knot), other end effectors on ``others``."""
+                  others: tuple[HandTarget, ...] = (),
+                  swing: NDArray[np.float64] | None = None) -> tuple[list, list]:
+    """Rows and residuals of knot ``k``'s IK step: stance feet on their targets, swing feet on
+    ``swing[k]`` (:func:`swing_path`; NaN or None: free), the hand on ``target`` (None: no hand
+    target at this knot), other end effectors on ``others``."""
     robot = sc.robot
     model = robot.model
     rows, res = [], []
     for i, foot in enumerate(robot.feet):
-        if sc.schedule[k, i]:
+        goal = sc.foot_targets[k, i] if sc.schedule[k, i] else (swing[k, i] if swing is not None else None)
+        if goal is not None and not np.isnan(goal[0]):
             fid = robot.frame_id(foot)
             J = pin.getFrameJacobian(model, data, fid, pin.LOCAL_WORLD_ALIGNED)
             rows.append(J[:3])
-            res.append(data.oMf[fid].translation - sc.foot_targets[k, i])
+            res.append(data.oMf[fid].translation - goal)
     for target in ((target,) if target is not None else ()) + others:
         hid = robot.frame_id(target.frame or robot.hand)
         J = pin.getFrameJacobian(model, data, hid, pin.LOCAL_WORLD_ALIGNED)
@@ -73,12 +106,13 @@ def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) ->
             targets.setdefault(t.knot, t)
         else:
             others[t.knot] = others.get(t.knot, ()) + (t,)
+    swing = swing_path(sc)
     for k in range(sc.n_knots):
         q_ref = q_pin.copy()
         for _ in range(iterations):
             pin.computeJointJacobians(model, data, q_pin)
             pin.framesForwardKinematics(model, data, q_pin)
-            rows, res = _ik_step_rows(sc, data, k, targets.get(k), others.get(k, ()))
+            rows, res = _ik_step_rows(sc, data, k, targets.get(k), others.get(k, ()), swing)
             if not rows:
                 break
             J = np.vstack(rows)
