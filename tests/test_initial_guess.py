@@ -81,3 +81,50 @@ def test_swing_feet_follow_an_arc_from_lift_off_to_touch_down(robots) -> None:
     problem = build_problem1(task, robot, sym=SymbolicDynamics(robot))
     friction = max(v for name, v in problem.violations(problem.x0).items() if name.startswith("friction/"))
     assert friction < 300.0, friction
+
+
+def _base_rows(feet: np.ndarray) -> np.ndarray:
+    """(6, 3 n) base-wrench rows of point-foot forces at ``feet`` [m] (force sum, moment sum)."""
+    cols = []
+    for p in feet:
+        skew = np.array([[0, -p[2], p[1]], [p[2], 0, -p[0]], [-p[1], p[0], 0]])
+        cols.append(np.vstack([np.eye(3), skew]))
+    return np.hstack(cols)
+
+
+def test_the_wrench_split_keeps_the_minimum_norm_forces_when_they_are_in_the_pyramids() -> None:
+    feet = np.array([[0.3, 0.2, -0.5], [0.3, -0.2, -0.5], [-0.3, 0.2, -0.5], [-0.3, -0.2, -0.5]])
+    A, wrench = _base_rows(feet), np.array([0.0, 0.0, 400.0, 0.0, 0.0, 0.0])
+    lam = guess.contact_split(A, wrench, np.tile([0.0, 0.0, 1.0], (4, 1)), 0.6)
+    assert np.array_equal(lam, np.linalg.lstsq(A, wrench, rcond=None)[0])
+
+
+def test_the_wrench_split_moves_into_the_pyramids_with_the_least_norm() -> None:
+    """A sideways push of 150 N on 400 N of weight with the feet 0.5 m below the base: the
+    minimum-norm split spreads the sideways force evenly, also onto the feet the roll moment
+    unloads (outside their pyramids); forces in the pyramids exist (sideways in proportion to
+    the load), and the QP's meet the wrench, lie in the pyramids and have the least norm of
+    all such forces (against SciPy's SLSQP on the same problem)."""
+    from scipy.optimize import minimize
+
+    from roloma.suf.friction import friction_rows
+
+    feet = np.array([[0.3, 0.2, -0.5], [0.3, -0.2, -0.5], [-0.3, 0.2, -0.5], [-0.3, -0.2, -0.5]])
+    normals, mu = np.tile([0.0, 0.0, 1.0], (4, 1)), 0.6
+    A, wrench = _base_rows(feet), np.array([0.0, 150.0, 400.0, 0.0, 0.0, 0.0])
+    F = np.zeros((20, 12))
+    for i in range(4):
+        F[5 * i:5 * i + 5, 3 * i:3 * i + 3] = friction_rows(normals[i], mu)
+    plain = np.linalg.lstsq(A, wrench, rcond=None)[0]
+    assert np.max(F @ plain) > 1.0  # the minimum-norm split leaves the pyramids
+    lam = guess.contact_split(A, wrench, normals, mu)
+    assert np.allclose(A @ lam, wrench, atol=1e-6)
+    # in the pyramids up to the weighting's trade-off, ~|lam| / SPLIT_VIOLATION_WEIGHT [N]
+    assert np.max(F @ lam) <= 200.0 / guess.SPLIT_VIOLATION_WEIGHT
+    scale = 100.0  # SLSQP in hundreds of N
+    ref = minimize(lambda x: x @ x, plain / scale, jac=lambda x: 2 * x, method="SLSQP",
+                   constraints=[{"type": "eq", "fun": lambda x: A @ x - wrench / scale, "jac": lambda x: A},
+                                {"type": "ineq", "fun": lambda x: -F @ x, "jac": lambda x: -F}],
+                   options={"ftol": 1e-12, "maxiter": 500})
+    assert ref.success, ref.message
+    assert np.linalg.norm(lam) == pytest.approx(scale * np.linalg.norm(ref.x), rel=1e-3)

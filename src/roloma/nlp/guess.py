@@ -1,7 +1,8 @@
 """Initial guess for the transcription: kinematic path by inverse kinematics (stance feet on
 their targets, swing feet on an arc from lift-off to touch-down, the hand on its path),
-velocities by the discrete integration scheme, contact forces by a least-squares split of the
-base wrench, torques by inverse dynamics (all numerics with Pinocchio)."""
+velocities by the discrete integration scheme, contact forces by a split of the base wrench
+(minimum-norm, or nearest the friction pyramids where that leaves them), torques by inverse
+dynamics (all numerics with Pinocchio)."""
 
 from __future__ import annotations
 
@@ -11,7 +12,7 @@ import numpy as np
 import pinocchio as pin
 from numpy.typing import NDArray
 
-from ..suf.friction import tangent_basis
+from ..suf.friction import friction_rows, tangent_basis
 from ..task import HandTarget
 from .scenario import Scenario
 
@@ -34,7 +35,7 @@ def swing_path(sc: Scenario) -> NDArray[np.float64]:
 
     Without it the swing foot stays where it lifted off and jumps to its touch-down target in
     one interval: the bucket's guess at 25 Hz then had 2,092 N of friction-pyramid violation
-    (finite-difference accelerations of the jump) and Problem 1 took 375 iterations against 118
+    (finite-difference accelerations of the jump) and Problem 1 took 375 iterations against 129
     from this path (docs/perf-notes.md, session 2026-12-16 f)."""
     M, nf = sc.schedule.shape
     out = np.full((M, nf, 3), np.nan)
@@ -130,6 +131,50 @@ def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) ->
     return out
 
 
+#: :func:`contact_split`'s weight on the squared pyramid violations against the forces' squared
+#: norm [-]; a split that can lie in the pyramids then leaves them by ~|lam| / weight (0.01 N
+#: for 100 N forces).
+SPLIT_VIOLATION_WEIGHT = 1e4
+
+
+def contact_split(A: NDArray[np.float64], wrench: NDArray[np.float64], normals: NDArray[np.float64],
+                  mu: float) -> NDArray[np.float64]:
+    """Stance forces ``lam`` [N] (3 per foot) with ``A lam = wrench`` (the base rows of the
+    dynamics): the minimum-norm solution if it lies in every foot's friction pyramid (the
+    planner's rows, :func:`~roloma.suf.friction.friction_rows`), else the forces of least
+    squared pyramid violation (weight :data:`SPLIT_VIOLATION_WEIGHT`, against the squared
+    norm), by a QP (Clarabel); the minimum-norm solution if that QP fails.
+
+    The minimum-norm split ignores friction: on the B1 + Z1 wheel at 25 Hz it pulled on the
+    rear feet (72 N outside their pyramids) and Problem 1 took 312 iterations against 210 from
+    this split, to a lower optimum (docs/perf-notes.md, session 2026-12-16 f)."""
+    import clarabel
+    from scipy import sparse
+
+    plain = np.linalg.lstsq(A, wrench, rcond=None)[0]
+    n_feet = len(normals)
+    if n_feet == 0:
+        return plain
+    rows = sparse.block_diag([friction_rows(n, mu) for n in normals], format="csc")  # rows @ lam <= 0
+    if float(np.max(rows @ plain)) <= 0.0:
+        return plain
+    n_lam, n_rows = 3 * n_feet, rows.shape[0]
+    cost = sparse.block_diag([sparse.identity(n_lam), SPLIT_VIOLATION_WEIGHT * sparse.identity(n_rows)], format="csc")
+    eye = sparse.identity(n_rows, format="csc")
+    cons = sparse.vstack([sparse.hstack([sparse.csc_matrix(A), sparse.csc_matrix((A.shape[0], n_rows))]),
+                          sparse.hstack([rows, -eye]),  # rows @ lam <= s
+                          sparse.hstack([sparse.csc_matrix((n_rows, n_lam)), -eye])], format="csc")  # s >= 0
+    settings = clarabel.DefaultSettings()
+    settings.verbose = False
+    out = clarabel.DefaultSolver(sparse.triu(cost, format="csc"), np.zeros(n_lam + n_rows), cons,
+                                 np.concatenate([wrench, np.zeros(2 * n_rows)]),
+                                 [clarabel.ZeroConeT(A.shape[0]), clarabel.NonnegativeConeT(2 * n_rows)],
+                                 settings).solve()
+    if out.status != clarabel.SolverStatus.Solved:
+        return plain
+    return np.asarray(out.x)[:n_lam]
+
+
 def initial_guess(sc: Scenario) -> Guess:
     """A dynamically consistent guess (defects small where the path is smooth)."""
     robot = sc.robot
@@ -158,9 +203,8 @@ def initial_guess(sc: Scenario) -> Guess:
         Js = np.vstack(
             [pin.getFrameJacobian(model, data, robot.frame_id(robot.feet[i]), pin.LOCAL_WORLD_ALIGNED)[:3] for i in stance]
         )
-        # base rows: Js_base^T lam = tau_free_base; minimum-norm solution, vertical preferred
-        A = Js[:, :6].T
-        sol = np.linalg.lstsq(A, tau_free[:6], rcond=None)[0]
+        # base rows: Js_base^T lam = tau_free_base
+        sol = contact_split(Js[:, :6].T, tau_free[:6], sc.normals[stance], sc.task.friction_coefficient)
         lam[k, stance] = sol.reshape(-1, 3)
         tau[k] = (tau_free - Js.T @ sol)[lay.joints]
     return Guess(q=q, v=v, tau=tau, lam=lam)
