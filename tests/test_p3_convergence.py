@@ -69,15 +69,18 @@ def test_formerly_failing_cell_converges_and_is_certified(plans, robot) -> None:
     assert np.all(rho_opt <= rho_p + 1e-6)
 
 
-def test_with_the_defaults_the_stalled_first_attempt_is_cut_short(plans, robot, sym) -> None:
+def test_with_the_defaults_the_stalled_first_attempt_is_cut_short(plans, robot, sym, capsys) -> None:
     """The same cell with the defaults (IPOPT's defaults first, the fallback on): the first
     attempt stalls (its multipliers blow up by iteration ~10) and the stall watch stops it
     there, not at its 250-iteration share; the cap then converges to the cap-only plan's
     optimum, certified."""
     baseline, capped = plans
     task = preset_task("wheel", rate_hz=RATE_HZ)
-    result = plan(task, robot, PlanOptions(problem=3, smoothness=SMOOTHNESS), sym=sym, baseline=baseline)
+    options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=SolverOptions(progress=True))
+    result = plan(task, robot, options, sym=sym, baseline=baseline)
     assert result.success, result.failure_reason()
+    # the progress line says which rule stopped it
+    assert "ipopt did not converge (stalled: the largest row multiplier is" in capsys.readouterr().err
     first, second = result.solution.stats["attempts"]
     assert (first["solver"], first["solver_status"]) == ("ipopt", "Stalled")
     assert first["iterations"] <= 30, first

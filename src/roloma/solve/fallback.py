@@ -30,7 +30,7 @@ from dataclasses import replace
 from typing import Any
 
 from ..nlp.problem import Problem
-from .ipopt import warm_started
+from .ipopt import STALLED, warm_started
 from .options import SolverOptions
 from .result import Solution, SolveStatus
 
@@ -93,7 +93,8 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
         if last.status not in retry or left < MIN_ATTEMPT_S:
             break
         if options.progress:
-            print(f"{problem.name}: {label(last_options)} did not converge ({last.solver_status}); "
+            why = last.reason.removeprefix("IPOPT: ") if last.solver_status == STALLED else last.solver_status
+            print(f"{problem.name}: {label(last_options)} did not converge ({why}); "
                   f"trying {label(alt)}", file=sys.stderr, flush=True)
         last, last_options = solve_once(problem, replace(alt, max_wall_time_s=left)), alt
         attempts.append(_summary(alt, last))
