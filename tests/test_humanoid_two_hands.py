@@ -14,6 +14,7 @@ import numpy as np
 import pinocchio as pin
 import pytest
 
+from roloma.nlp.scaling import Scaling
 from roloma.planning import PlanOptions, PlanResult, plan
 from roloma.robot import Robot, load_robot
 from roloma.solve import SolverOptions
@@ -82,7 +83,10 @@ def test_robust_plan_is_certified_and_raises_the_suf_at_both_grippers(
         stored = traj.extras[f"suf/{frame}/rho"]
         np.testing.assert_allclose(check.frames[frame].rho, stored, rtol=1e-9, atol=1e-9)  # SOCP re-solved
         np.testing.assert_allclose(traj.extras[f"suf/{frame}/rho_optimizer"], stored, rtol=1e-3, atol=0.05)
-        assert np.all(traj.extras[f"suf/{frame}/rho_optimizer"] <= stored + 1e-6)  # smoothed cones: conservative
+        # smoothed cones: conservative, up to the rows' feasibility tolerance (IPOPT's
+        # constr_viol_tol on friction-cone rows scaled by the weight m g: 8.9e-6 N for TALOS)
+        slack_N = SolverOptions().constr_viol_tol * Scaling.of(talos).weight_N
+        assert np.all(traj.extras[f"suf/{frame}/rho_optimizer"] <= stored + slack_N)
         assert stored.mean() > 1.2 * before.frames[frame].rho.mean(), frame
 
 
