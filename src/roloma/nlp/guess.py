@@ -30,8 +30,9 @@ class Guess:
 def swing_path(sc: Scenario) -> NDArray[np.float64]:
     """(M, n_feet, 3) positions [m] of each swing foot on the way from its lift-off to its
     touch-down target: the straight line between them plus a parabola along the ground normal
-    over the swing's knots, at the task's swing height on the middle swing knot (the one the
-    clearance rows lift by that height). NaN at stance knots and where a swing does not land before the end.
+    over the swing's knots, at the task's swing height on the middle swing knot: the swings,
+    their middle knots and heights are those of the clearance rows (``sc.clearances``). NaN at
+    stance knots and where a swing does not land before the end (it has no clearance rows).
 
     Without it the swing foot stays where it lifted off and jumps to its touch-down target in
     one interval: the bucket's guess at 25 Hz then had 2,092 N of friction-pyramid violation
@@ -39,20 +40,20 @@ def swing_path(sc: Scenario) -> NDArray[np.float64]:
     from this path (docs/perf-notes.md, session 2026-12-16 f)."""
     M, nf = sc.schedule.shape
     out = np.full((M, nf, 3), np.nan)
-    height = sc.task.swing_height_m
-    for i in range(nf):
-        flags = sc.schedule[:, i]
-        for lift in np.flatnonzero(flags[:-1] & ~flags[1:]):  # last stance knot before a swing
-            later = np.flatnonzero(flags[lift + 1:])
-            if later.size == 0:
-                continue
-            land = lift + 1 + int(later[0])
-            middle = (lift + 1 + land) // 2  # as the clearance rows (nlp.scenario) pick it
-            knots = np.arange(lift + 1, land)
-            phi = ((knots - lift) / (land - lift))[:, None]
-            arc = (knots - lift) * (land - knots) / ((middle - lift) * (land - middle))  # 1 at the middle
-            out[knots, i] = ((1 - phi) * sc.foot_targets[lift, i] + phi * sc.foot_targets[land, i]
-                             + height * arc[:, None] * sc.normals[i])
+    # the swings that land are those with clearance rows, one row per swing knot
+    knots_of: dict[int, dict[int, float]] = {}
+    for c in sc.clearances:
+        knots_of.setdefault(c.foot, {})[c.knot] = c.height_m
+    for i, heights in knots_of.items():
+        ks = np.array(sorted(heights))
+        for run in np.split(ks, np.flatnonzero(np.diff(ks) > 1) + 1):  # one swing per run of knots
+            lift, land = int(run[0]) - 1, int(run[-1]) + 1
+            middle = max(run, key=lambda k: heights[int(k)])  # the knot lifted by the swing height
+            height = heights[int(middle)]
+            phi = ((run - lift) / (land - lift))[:, None]
+            arc = (run - lift) * (land - run) / ((middle - lift) * (land - middle))  # 1 at the middle
+            out[run, i] = ((1 - phi) * sc.foot_targets[lift, i] + phi * sc.foot_targets[land, i]
+                           + height * arc[:, None] * sc.normals[i])
     return out
 
 
