@@ -89,7 +89,8 @@ class Robot:
     flat_feet: tuple[FlatFoot, ...] = ()
     source: str = ""
     #: :meth:`leg_reach`'s results, keyed by foot and the leg's joint limits (the search takes ~0.1 s per leg).
-    _reaches: dict = field(default_factory=dict, init=False, repr=False, compare=False)
+    _reaches: dict[tuple[str, bytes, bytes], LegReach] = field(default_factory=dict, init=False, repr=False,
+                                                                 compare=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -274,10 +275,11 @@ class Robot:
         if len(chain) < 3:
             raise RolomaError(f"foot {foot!r} hangs from {len(chain)} joint(s); a reach needs a hip and a knee")
         hip, iq = chain[1], [int(model.joints[i].idx_q) for i in chain[2:]]
-        lo, hi, data, q = model.lowerPositionLimit[iq], model.upperPositionLimit[iq], model.createData(), pin.neutral(model)
+        lo, hi = model.lowerPositionLimit[iq], model.upperPositionLimit[iq]
         key = (foot, lo.tobytes(), hi.tobytes())
         if key in self._reaches:
             return self._reaches[key]
+        data, q = model.createData(), pin.neutral(model)
         def minus_squared(x: NDArray[np.float64]) -> float:  # -|foot - hip|^2 [m^2]
             q[iq] = x
             pin.forwardKinematics(model, data, q)

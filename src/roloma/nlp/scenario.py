@@ -27,8 +27,6 @@ SWING_CEILING_M = 0.30
 SWING_CEILING_PER_HEIGHT = 2.0
 
 
-
-
 @dataclass(frozen=True)
 class SwingClearance:
     """At ``knot``, foot ``foot`` is between ``height_m`` and ``max_height_m`` above the plane
