@@ -71,10 +71,13 @@ def test_flat_rule_needs_a_flat_objective_and_violated_rows() -> None:
 
 
 def test_the_reason_stays_once_given() -> None:
+    """A stall at iteration 0 is reported with its multiplier and iteration, and the same
+    reason is returned for every later iterate (however healthy) while the count goes on."""
     watch = StallWatch()
-    assert watch.update(0.0, 0.0, 2.0 * MAX_ROW_MULTIPLIER) is not None
-    first = watch.reason
-    assert watch.update(0.0, 0.0, 1.0) == first
+    first = watch.update(0.0, 0.0, 2.0 * MAX_ROW_MULTIPLIER)
+    assert first == "stalled: the largest row multiplier is 2.0e+07 (> 1e+07) at iteration 0"
+    assert watch.update(-1.0, 0.0, 1.0) == first
+    assert watch.update(-2.0, 0.0, 1.0) == first and watch.iteration == 2
 
 
 def test_ipopt_is_stopped_by_the_watch_and_reports_why(monkeypatch) -> None:  # noqa: ANN001
