@@ -128,3 +128,12 @@ def test_the_wrench_split_moves_into_the_pyramids_with_the_least_norm() -> None:
                    options={"ftol": 1e-12, "maxiter": 500})
     assert ref.success, ref.message
     assert np.linalg.norm(lam) == pytest.approx(scale * np.linalg.norm(ref.x), rel=1e-3)
+
+
+def test_ik_cross_product_is_numpys_to_the_last_bit() -> None:
+    """The IK's 3-vector cross product (written out for speed) gives ``np.cross``'s numbers
+    exactly, so the guess is the one ``np.cross`` gave."""
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        a, b = rng.normal(size=(2, 3)) * 10.0 ** rng.integers(-3, 4, size=(2, 1))
+        assert np.array_equal(guess._cross(a, b), np.cross(a, b))

@@ -106,6 +106,29 @@ def _mean_foot_height(robot: Robot, q: np.ndarray) -> float:
 
 
 # ---------------------------------------------------------------------- names and errors
+def test_frame_ids_are_the_first_frame_of_each_name_as_a_search_finds(robots: dict[str, Robot]) -> None:
+    """The cached name -> index map agrees with a search of Pinocchio's frames for every name
+    (URDF fixed joints and their child links share names: the first is taken), also after a
+    frame is added to the model."""
+    robot = robots["anymal_kinova"]
+    model = robot.model
+    names = [f.name for f in model.frames]
+    for name in set(names):
+        assert robot.frame_id(name) == names.index(name)
+    fields = robot.__dataclass_fields__
+    copy = Robot(**{f: getattr(robot, f) for f in fields if fields[f].init})
+    copy.model = pin.Model(model)  # a copy: the session's robot keeps its frames
+    assert copy.frame_id("LF_FOOT") == names.index("LF_FOOT")
+    parent = model.frames[names.index("LF_FOOT")].parentJoint
+    for name in ("probe", "LF_FOOT"):  # a new name, and a second frame of an existing name
+        copy.model.addFrame(pin.Frame(name, parent, 0, pin.SE3.Identity(), pin.FrameType.OP_FRAME))
+    assert len(copy.model.frames) == len(names) + 2
+    assert copy.frame_id("probe") == len(names)
+    assert copy.frame_id("LF_FOOT") == names.index("LF_FOOT")
+    with pytest.raises(FrameNotFound):
+        copy.frame_id("")
+
+
 def test_unknown_frame_lists_valid_frames(robots: dict[str, Robot]) -> None:
     robot = robots["anymal_kinova"]
     with pytest.raises(FrameNotFound) as info:

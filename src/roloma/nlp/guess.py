@@ -6,6 +6,7 @@ dynamics (all numerics with Pinocchio)."""
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import numpy as np
@@ -85,10 +86,23 @@ def _ik_step_rows(sc: Scenario, data: pin.Data, k: int, target: HandTarget | Non
             res.append(pin.log3(target.rotation.T @ R))
         elif target.hand_axis is not None:
             w = R @ target.hand_axis
-            for t in tangent_basis(target.direction):
-                rows.append(np.cross(w, t)[None, :] @ J[3:])
+            for t in _tangents(np.asarray(target.direction, dtype=np.float64).tobytes()):
+                rows.append(_cross(w, t)[None, :] @ J[3:])
                 res.append(np.array([t @ w]))
     return rows, res
+
+
+@functools.lru_cache(maxsize=256)
+def _tangents(direction: bytes) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """:func:`~roloma.suf.friction.tangent_basis` of a direction given as its float64 bytes,
+    computed once per direction (the IK asks for it at every step of every knot)."""
+    return tangent_basis(np.frombuffer(direction, dtype=np.float64))
+
+
+def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
+    """``a x b`` of two 3-vectors (``np.cross``'s numbers, without its axis handling, which
+    was half of a 50 Hz guess's IK time)."""
+    return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) -> NDArray[np.float64]:

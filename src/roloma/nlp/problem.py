@@ -141,7 +141,9 @@ class Problem:
 
     def sizes(self) -> ProblemSizes:
         """Table II counts. Fixed variables (lbx == ubx) are excluded from ``free_variables``."""
-        asm = self.assembled()
+        # the patterns do not depend on how the functions are compiled: any assembly will do
+        # (after an IPOPT solve, building the VM's took 0.4 s at 50 Hz)
+        asm = self._assembled if self._assembled is not None else self.assembled()
         lin_ineq = nl_eq = nl_ineq = 0
         for b in self.blocks:
             eq = int(np.sum(b.lb == b.ub))

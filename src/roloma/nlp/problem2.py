@@ -32,7 +32,7 @@ from ..robot import Robot
 from ..solve import SolverOptions
 from ..suf.analysis import check_trajectory
 from ..suf.block import suf_constraints
-from ..suf.kinematics import JacobianEvaluator, JacobianPattern, KnotData, trajectory_friction
+from ..suf.kinematics import JacobianPattern, KnotData, TrajectoryKnots
 from ..suf.socp import SocpSettings, SufSocp
 from ..trajectory import Trajectory
 
@@ -191,8 +191,7 @@ def build_suf_nlp(robot: Robot, traj: Trajectory, frame: str | None = None, marg
     feet = traj.foot_frames
     n = traj.n_knots - 1
     pattern = JacobianPattern.of(robot, feet, [frame])
-    evaluator = JacobianEvaluator(robot, feet, [frame])
-    friction = trajectory_friction(traj)
+    knots = TrajectoryKnots(robot, traj, (frame,))
     checker = SocpSettings(margin_tol=margin_tol)
     templates: dict[tuple[bool, ...], KnotTemplate] = {}
     knots_of: dict[tuple[bool, ...], list[int]] = {}
@@ -200,9 +199,7 @@ def build_suf_nlp(robot: Robot, traj: Trajectory, frame: str | None = None, marg
     dropped: dict[int, str] = {}
     for k in range(n):
         stance = tuple(bool(s) for s in traj.contact_schedule[k])
-        js_t, je_t = evaluator(traj.q[k])
-        knot = KnotData(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k], np.array(stance), friction,
-                        robot.tau_max, frame=frame)
+        knot = knots(k)[frame]
         reason = ""
         if _violates(knot, margin_tol):  # the SOCP's check names the violated limits
             reason = SufSocp(pattern, frame, stance, stance, checker).fill(knot)[2]
@@ -213,7 +210,7 @@ def build_suf_nlp(robot: Robot, traj: Trajectory, frame: str | None = None, marg
             templates[stance] = knot_template(pattern, frame, stance, traj.contact_normals,
                                               traj.friction_coefficient, robot.tau_max)
         knots_of.setdefault(stance, []).append(k)
-        params[k] = templates[stance].pack(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k])
+        params[k] = templates[stance].pack(knot.Js_T, knot.Je_T, knot.tau, knot.lam)
     # Variables grouped by pattern (contiguous per group, knot after knot) so that each group
     # is one reshape of x and one mapped call.
     rho_index = np.full(n, -1, dtype=int)

@@ -33,7 +33,7 @@ from ..nlp.scaling import Scaling
 from ..robot import Robot
 from ..suf.cones import FRICTION, TORQUE, TORQUE_SIDES, suf_cones
 from ..suf.friction import FRICTION_ROW_NAMES
-from ..suf.kinematics import JacobianEvaluator, JacobianPattern, KnotData, trajectory_friction
+from ..suf.kinematics import JacobianPattern, TrajectoryKnots
 from ..suf.socp import KnotSuf, SufSolver
 from ..trajectory import Trajectory
 
@@ -41,17 +41,9 @@ from ..trajectory import Trajectory
 def knot_sufs(robot: Robot, traj: Trajectory, frame: str) -> list[KnotSuf]:
     """The per-interval SOCP solutions (with their cone duals) of ``traj`` at ``frame``, knots
     ``0 .. N-1``, as :func:`roloma.suf.analyze_trajectory` solves them."""
-    feet = traj.foot_frames
-    evaluator = JacobianEvaluator(robot, feet, (frame,))
-    solver = SufSolver(JacobianPattern.of(robot, feet, (frame,)))
-    friction = trajectory_friction(traj)
-    out = []
-    for k in range(traj.n_knots - 1):
-        js_t, je_t = evaluator(traj.q[k])
-        stance = np.asarray(traj.contact_schedule[k], dtype=bool)
-        out.append(solver.solve(KnotData(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k], stance, friction,
-                                         robot.tau_max, stance.copy(), frame)))
-    return out
+    solver = SufSolver(JacobianPattern.of(robot, traj.foot_frames, (frame,)))
+    knots = TrajectoryKnots(robot, traj, (frame,))
+    return [solver.solve(knots(k)[frame]) for k in range(traj.n_knots - 1)]
 
 
 def _cone_row(name: str, joints: tuple[str, ...]) -> tuple[str, int]:

@@ -30,7 +30,7 @@ from ..robot import Robot
 from ..trajectory import Trajectory
 from .errors import SufError, TrajectoryRobotMismatch
 from .exact import exact_suf
-from .kinematics import JacobianEvaluator, JacobianPattern, KnotData, knot_data, trajectory_friction
+from .kinematics import JacobianPattern, TrajectoryKnots, knot_data
 from .polytope import RejectablePolytope
 from .results import FrameSuf, SufAnalysis
 from .socp import KnotSuf, SocpSettings, SufSolver
@@ -92,9 +92,8 @@ def _run(job: _Job, ks: NDArray[np.int_]) -> dict:
     """Solve knots ``ks``; returns plain arrays (cheap to send between processes)."""
     robot, traj = job.robot, job.traj
     feet, nf, nj, n = traj.foot_frames, len(traj.foot_frames), robot.n_joints, len(ks)
-    evaluator = JacobianEvaluator(robot, feet, job.frames)
+    knots = TrajectoryKnots(robot, traj, job.frames)
     solver = SufSolver(JacobianPattern.of(robot, feet, job.frames), job.settings)
-    friction = trajectory_friction(traj)
     out: dict = {"t_jac": 0.0, "t_socp": 0.0, "t_leg": 0.0, "t_exact": 0.0}
     for frame in job.frames:
         out[frame] = dict(
@@ -105,15 +104,12 @@ def _run(job: _Job, ks: NDArray[np.int_]) -> dict:
     legs = {foot: np.full(n, np.nan) for foot in feet} if job.leg_faults else {}
     for i, k in enumerate(ks):
         t0 = time.perf_counter()
-        js_t, je_t = evaluator(traj.q[k])
-        stance = np.asarray(traj.contact_schedule[k], dtype=bool)
+        data = knots(k)
+        first = data[job.frames[0]]
+        stance = first.stance
         t1 = time.perf_counter()
         out["t_jac"] += t1 - t0
-        first: KnotData | None = None
-        for frame in job.frames:
-            knot = KnotData(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k], stance, friction,
-                            robot.tau_max, stance.copy(), frame)
-            first = first or knot
+        for frame, knot in data.items():
             res = solver.solve(knot)
             rec = out[frame]
             rec["rho"][i], rec["status"][i], rec["limiting"][i] = res.rho, res.status, res.limiting

@@ -197,6 +197,27 @@ def trajectory_friction(traj: Trajectory) -> NDArray[np.float64]:
     return np.array([friction_rows(n, traj.friction_coefficient) for n in traj.contact_normals])
 
 
+class TrajectoryKnots:
+    """The :class:`KnotData` of a trajectory's knots at the SUF frames ``frames``: the Jacobians
+    at ``q_k`` (Pinocchio), the torques and foot forces of knot ``k``, its stance flags (every
+    stance foot's gains free) and the pyramid rows of the file's normals and friction
+    coefficient. One place for what the SUF analysis, NLP Problem 2 and Problem 3's multiplier
+    warm start read from a trajectory."""
+
+    def __init__(self, robot: Robot, traj: Trajectory, frames: Sequence[str]) -> None:
+        self.robot, self.traj, self.frames = robot, traj, tuple(frames)
+        self.evaluator = JacobianEvaluator(robot, traj.foot_frames, self.frames)
+        self.friction = trajectory_friction(traj)
+
+    def __call__(self, k: int) -> dict[str, KnotData]:
+        """Knot ``k``'s data, per frame of :attr:`frames`."""
+        traj = self.traj
+        js_t, je_t = self.evaluator(traj.q[k])
+        stance = np.asarray(traj.contact_schedule[k], dtype=bool)
+        return {frame: KnotData(js_t, je_t[frame], traj.tau[k], traj.contact_forces[k], stance, self.friction,
+                                self.robot.tau_max, stance.copy(), frame) for frame in self.frames}
+
+
 def _checked(value: NDArray, shape: tuple[int, ...], name: str) -> NDArray[np.float64]:
     arr = np.asarray(value, dtype=float)
     if arr.shape != shape:
