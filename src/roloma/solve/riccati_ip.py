@@ -21,7 +21,7 @@ from ..nlp.problem import Problem
 from ..nlp.stagewise import StagewiseError, build_stagewise
 from .stage_functions import stage_functions
 from .interior import IPSettings, interior_point
-from .ipopt import PLAIN_PROGRESS_ITERATIONS
+from .ipopt import PLAIN_PROGRESS_ITERATIONS, warm_started
 from .options import SolverOptions
 from .result import Solution, SolveStatus, not_run
 from .stage_eval import StageEvaluator
@@ -39,6 +39,17 @@ _STATUS = {
 WARM_MU_INIT = 1e-2
 #: IPOPT's default, for a cold start.
 COLD_MU_INIT = 0.1
+#: The barrier schedule of a cold start (Problem 1): the barrier is decreased once its
+#: problem is solved to ``COLD_KAPPA_EPS mu`` (IPOPT's monotone default: 10), by
+#: ``mu <- min(0.2 mu, mu^COLD_THETA_MU)`` (IPOPT's: 1.5). With IPOPT's values each barrier
+#: level took 4-6 iterations while the objective still fell, and Problem 1 took 25-295
+#: iterations on the matrix's tasks (wheel 50 Hz 32, 100 Hz 52; hind_foot_lift 25 Hz 153;
+#: bucket 10 Hz 295); with these 17-143 (wheel 20 and 22, hind_foot_lift 53, bucket 143), to
+#: the same optima or lower ones (docs/perf-notes.md, session 2026-12-16 g). A warm-started
+#: Problem 3 keeps IPOPT's values: with these it took 266-500 iterations at 25 Hz where it
+#: takes 75-231.
+COLD_KAPPA_EPS = 1000.0
+COLD_THETA_MU = 1.8
 
 
 
@@ -73,10 +84,11 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     sf = stage_functions(sw, compile_fn or (lambda f: f))
     ev = StageEvaluator(sw, sf)
     setup_s = time.perf_counter() - t0
-    mu_init = options.mu_init if options.mu_init is not None else (
-        WARM_MU_INIT if problem.name == "problem3" else COLD_MU_INIT)
+    warm = warm_started(problem)
+    mu_init = options.mu_init if options.mu_init is not None else (WARM_MU_INIT if warm else COLD_MU_INIT)
+    schedule = {} if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU}
     settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
-                          max_wall_time_s=options.max_wall_time_s, mu_init=mu_init)
+                          max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
     t0 = time.perf_counter()
     res = interior_point(ev, sw.y0(), sw.lby, sw.uby, settings, _progress_printer(options, problem.name))
     solve_s = time.perf_counter() - t0
