@@ -28,7 +28,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import ConvexHull, QhullError
 
 #: Qhull options tried in order: the default (facets merged where coplanar, then
 #: triangulated), then joggled input (simplicial facets, no merges).
@@ -72,6 +71,8 @@ def distinct_points(points: NDArray[np.float64]) -> NDArray[np.float64]:
 def hull_facets(points: NDArray[np.float64]) -> HullFacets | None:
     """The checked facets of the convex hull of ``points`` (n, 3) [N], or None when no qhull
     option gives a hull passing the checks (a flat or too degenerate point set)."""
+    from scipy.spatial import ConvexHull, QhullError  # 0.2 s to import: only where a hull is asked for
+
     points = distinct_points(points)
     for options in QHULL_OPTIONS:
         try:

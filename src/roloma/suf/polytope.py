@@ -18,10 +18,10 @@ bounded even at kinematic singularities.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import linprog
 
 from .cones import friction_cone_name, torque_cone_name
 from .kinematics import BASE_ROWS, KnotData
@@ -58,7 +58,7 @@ class LiftedPolytope:
         """``(h_P(c), argmax f, status)`` for a direction ``c``; ``h = NaN`` if the LP fails."""
         cost = np.zeros(N_FORCE + self.n_y)
         cost[:N_FORCE] = -np.asarray(c, dtype=float)
-        res = linprog(cost, A_ub=self.A_ub, b_ub=self.b_ub, A_eq=self.A_eq,
+        res = _linprog(cost, A_ub=self.A_ub, b_ub=self.b_ub, A_eq=self.A_eq,
                       b_eq=np.zeros(self.A_eq.shape[0]), bounds=self._bounds(), method="highs")
         if res.status != 0:
             return float("nan"), np.full(N_FORCE, np.nan), _LP_STATUS.get(res.status, str(res.status))
@@ -73,7 +73,7 @@ class LiftedPolytope:
         cost = np.zeros(1 + self.n_y)
         cost[0] = -1.0
         bound = self.force_bound_N / max(np.abs(d).max(), 1e-12)
-        res = linprog(cost, A_ub=a_ub, b_ub=self.b_ub, A_eq=a_eq, b_eq=np.zeros(a_eq.shape[0]),
+        res = _linprog(cost, A_ub=a_ub, b_ub=self.b_ub, A_eq=a_eq, b_eq=np.zeros(a_eq.shape[0]),
                       bounds=[(0.0, bound)] + [(None, None)] * self.n_y, method="highs")
         if res.status != 0:
             return float("nan"), _LP_STATUS.get(res.status, str(res.status))
@@ -82,7 +82,7 @@ class LiftedPolytope:
     def contains(self, f: NDArray[np.float64]) -> bool:
         """Whether ``f`` is in ``P`` (a feasibility LP)."""
         f = np.asarray(f, dtype=float).reshape(N_FORCE)
-        res = linprog(np.zeros(self.n_y), A_ub=self.A_ub[:, N_FORCE:], b_ub=self.b_ub - self.A_ub[:, :N_FORCE] @ f,
+        res = _linprog(np.zeros(self.n_y), A_ub=self.A_ub[:, N_FORCE:], b_ub=self.b_ub - self.A_ub[:, :N_FORCE] @ f,
                       A_eq=self.A_eq[:, N_FORCE:], b_eq=-self.A_eq[:, :N_FORCE] @ f,
                       bounds=[(None, None)] * self.n_y, method="highs")
         return res.status == 0
@@ -126,3 +126,11 @@ class RejectablePolytope(LiftedPolytope):
         rhs = np.array(rhs)
         rhs = np.where((rhs < 0) & (rhs > -margin_tol), 0.0, rhs)
         return cls(A_eq=a_eq, A_ub=np.array(rows), b_ub=rhs, row_names=tuple(names))
+
+
+def _linprog(*args: Any, **kwargs: Any) -> Any:
+    """:func:`scipy.optimize.linprog`, imported on first use (0.06 s: every CLI command imports
+    this module through ``roloma.suf``)."""
+    from scipy.optimize import linprog
+
+    return linprog(*args, **kwargs)
