@@ -42,12 +42,13 @@ COLD_MU_INIT = 0.1
 #: The barrier schedule of a cold start (Problem 1): the barrier is decreased once its
 #: problem is solved to ``COLD_KAPPA_EPS mu`` (IPOPT's monotone default: 10), by
 #: ``mu <- min(0.2 mu, mu^COLD_THETA_MU)`` (IPOPT's: 1.5). With IPOPT's values each barrier
-#: level took 4-6 iterations while the objective still fell, and Problem 1 took 25-295
-#: iterations on the matrix's tasks (wheel 50 Hz 32, 100 Hz 52; hind_foot_lift 25 Hz 153;
-#: bucket 10 Hz 295); with these 17-143 (wheel 20 and 22, hind_foot_lift 53, bucket 143), to
-#: the same optima or lower ones (docs/perf-notes.md, session 2026-12-16 g). A warm-started
-#: Problem 3 keeps IPOPT's values: with these it took 266-500 iterations at 25 Hz where it
-#: takes 75-231.
+#: level took 4-6 iterations while the objective still fell, and Problem 1 took 1,310
+#: iterations over the matrix's six fixed-foot tasks at 10, 25 and 50 Hz (wheel 50 Hz 32,
+#: 100 Hz 52; hind_foot_lift 25 Hz 153; bucket 10 Hz 295); with these 749 (wheel 20 and 22,
+#: hind_foot_lift 53, bucket 143), to the same optima or lower ones but for the 25 Hz bucket's
+#: (+0.02 %) (docs/perf-notes.md, session 2026-12-16 g). A warm-started Problem 3 keeps
+#: IPOPT's values: with these the 25 Hz wheel and lever took 266-500 iterations where they
+#: take 52-231.
 COLD_KAPPA_EPS = 1000.0
 COLD_THETA_MU = 1.8
 
