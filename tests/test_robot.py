@@ -117,7 +117,14 @@ def test_frame_ids_are_the_first_frame_of_each_name_as_a_search_finds(robots: di
         assert robot.frame_id(name) == names.index(name)
     fields = robot.__dataclass_fields__
     copy = Robot(**{f: getattr(robot, f) for f in fields if fields[f].init})
-    copy.model = pin.Model(model)  # a copy: the session's robot keeps its frames
+    assert copy.frame_id("LF_FOOT") == names.index("LF_FOOT")
+    copy.model = pin.Model(model)  # another model (a copy: the session's robot keeps its frames)
+    copy.model.frames[names.index("LF_FOOT")].name = "renamed"
+    assert copy.frame_id("renamed") == names.index("LF_FOOT")  # the map follows the model
+    with pytest.raises(FrameNotFound):
+        copy.frame_id("LF_FOOT")
+    copy.model.frames[names.index("LF_FOOT")].name = "LF_FOOT"
+    copy.model = pin.Model(copy.model)
     assert copy.frame_id("LF_FOOT") == names.index("LF_FOOT")
     parent = model.frames[names.index("LF_FOOT")].parentJoint
     for name in ("probe", "LF_FOOT"):  # a new name, and a second frame of an existing name

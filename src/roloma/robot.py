@@ -91,9 +91,11 @@ class Robot:
     #: :meth:`leg_reach`'s results, keyed by foot and the leg's joint limits (the search takes ~0.1 s per leg).
     _reaches: dict[tuple[str, bytes, bytes], LegReach] = field(default_factory=dict, init=False, repr=False,
                                                                  compare=False)
-    #: :meth:`frame_id`'s name -> index map (the first frame of each name), rebuilt when the
-    #: model's frame count changes (the IK of a 50 Hz guess looks up ~30,000 names).
-    _frame_ids: tuple[int, dict[str, int]] = field(default=(-1, {}), init=False, repr=False, compare=False)
+    #: :meth:`frame_id`'s name -> index map (the first frame of each name), keyed by the model
+    #: and its frame count, rebuilt when either changes (the IK of a 50 Hz guess looks up
+    #: ~30,000 names).
+    _frame_ids: tuple[tuple[int, int], dict[str, int]] = field(default_factory=lambda: ((0, -1), {}), init=False,
+                                                               repr=False, compare=False)
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -236,11 +238,12 @@ class Robot:
         """Pinocchio frame index of ``name``; an unknown name lists the valid ones."""
         # URDF fixed joints and their child links may share a name (same placement): take the first.
         frames = self.model.frames
-        if self._frame_ids[0] != len(frames):
+        key = (id(self.model), len(frames))
+        if self._frame_ids[0] != key:
             ids: dict[str, int] = {}
             for index, frame in enumerate(frames):
                 ids.setdefault(frame.name, index)
-            self._frame_ids = (len(frames), ids)
+            self._frame_ids = (key, ids)
         index = self._frame_ids[1].get(name)
         if index is None:
             raise FrameNotFound(name, self.frame_names)
