@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
+from .ip_barrier import AdaptiveBarrier, quality_mu
 from .ip_filter import acceptable, alpha_min, clip_multipliers, fraction_to_boundary, optimality_errors
 from .ip_newton import NewtonSystem, Rhs, Rows
 from .stage_eval import StageEvaluator
@@ -43,6 +44,8 @@ class IPSettings:
     max_iter: int = 500
     max_wall_time_s: float = 600.0
     mu_init: float = 0.1
+    #: ``monotone`` (Fiacco-McCormick) or ``adaptive`` (:mod:`roloma.solve.ip_barrier`).
+    mu_strategy: str = "monotone"
     kappa_mu: float = 0.2
     theta_mu: float = 1.5
     kappa_eps: float = 10.0
@@ -328,6 +331,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     f = ev.f(it.y)
     k = 0
     damp = _Damping(S)
+    adaptive = AdaptiveBarrier() if S.mu_strategy == "adaptive" else None
     for k in range(S.max_iter + 1):
         g = sv.timed("eval", ev.jacobian, it.y)
         grad_f = sv.timed("eval", ev.grad_f, it.y)
@@ -349,9 +353,15 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         if time.perf_counter() - t_start > S.max_wall_time_s:
             status = "Maximum_WallTime_Exceeded"
             break
-        while mu > mu_min and optimality_errors(sv, it, g, grad_f, mu, err)["e_mu"] <= S.kappa_eps * mu:
-            mu = max(mu_min, min(S.kappa_mu * mu, mu ** S.theta_mu))
-            sv.filter = []
+        if adaptive is not None:
+            mean_c = float(np.mean(err["comp"])) if err["comp"].size else 0.0
+            mu_fixed = adaptive.update_mode(err["e0"], mean_c, mu, mu_min)
+            if mu_fixed != mu:
+                mu, sv.filter = mu_fixed, []
+        if adaptive is None or not adaptive.free:
+            while mu > mu_min and optimality_errors(sv, it, g, grad_f, mu, err)["e_mu"] <= S.kappa_eps * mu:
+                mu = max(mu_min, min(S.kappa_mu * mu, mu ** S.theta_mu))
+                sv.filter = []
         tau = max(S.tau_min, 1.0 - mu)
         sv.timed("eval", ev.hessian, it.y, 1.0, it.lam)
         sysn = sv.system(it, ev.H.copy())
@@ -362,8 +372,14 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             break
         if delta > floor:
             sv.delta_last = delta
-        rhs = sv.rhs(it, g, grad_f, mu)
-        dy, ds, lam_plus = sysn.solve(rhs, it.lam)
+        if adaptive is not None and adaptive.free:
+            mu_new, rhs, (dy, ds, lam_plus) = quality_mu(sv, it, sysn, g, grad_f, err, mu_min, S.mu_init, S.tau_min)
+            if mu_new != mu:
+                mu, sv.filter = mu_new, []
+            tau = max(S.tau_min, 1.0 - mu)
+        else:
+            rhs = sv.rhs(it, g, grad_f, mu)
+            dy, ds, lam_plus = sysn.solve(rhs, it.lam)
         a_step, dzs, z_step = sv.bound_steps(it, dy, ds, mu, tau)
         t_ls = time.perf_counter()
         found = sv.line_search(it, sysn, rhs, dy, ds, a_step, f, g, mu, tau, theta_lims)

@@ -71,7 +71,9 @@ def optimality_errors(sv: Any, it: Any, g: Array, grad_f: Array, mu: float, cach
         dual_inf = max(np.max(np.abs(dual_y), initial=0.0), np.max(np.abs(dual_s), initial=0.0))
         constr_viol = float(np.max(np.abs(ce), initial=0.0))
         cached = {"dual_inf": dual_inf, "constr_viol": constr_viol, "compl": float(np.max(comp, initial=0.0)),
-                  "s_d": s_d, "s_c": s_c, "comp": comp}
+                  "s_d": s_d, "s_c": s_c, "comp": comp,
+                  "dual_sq": float(dual_y @ dual_y + dual_s @ dual_s), "n_dual": dual_y.size + dual_s.size,
+                  "primal_sq": float(ce @ ce), "n_primal": ce.size}
         cached["e0"] = max(dual_inf / s_d, constr_viol, cached["compl"] / s_c)
     c = cached
     c["e_mu"] = max(c["dual_inf"] / c["s_d"], c["constr_viol"], float(np.max(np.abs(c["comp"] - mu), initial=0.0)) / c["s_c"])

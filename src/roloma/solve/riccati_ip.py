@@ -51,6 +51,12 @@ COLD_MU_INIT = 0.1
 #: take 52-231.
 COLD_KAPPA_EPS = 1000.0
 COLD_THETA_MU = 1.8
+#: A cold start chooses its barrier by IPOPT's adaptive rule (:mod:`roloma.solve.ip_barrier`;
+#: the schedule above is its fixed mode): Problem 1 over the same 18 cells in 702 iterations
+#: (IPOPT: 629, 253 of them the bucket's; without the bucket 366 against IPOPT's 376); at
+#: 100 Hz lever / hind_foot_lift / pick_up 33 / 30 / 18 iterations against 46 / 36 / 47 with
+#: the schedule alone and IPOPT's 30 / 23 / 28 (docs/perf-notes.md, session 2026-12-16 g).
+COLD_MU_STRATEGY = "adaptive"
 
 
 
@@ -87,7 +93,8 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     setup_s = time.perf_counter() - t0
     warm = warm_started(problem)
     mu_init = options.mu_init if options.mu_init is not None else (WARM_MU_INIT if warm else COLD_MU_INIT)
-    schedule = {} if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU}
+    schedule = {} if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU,
+                                "mu_strategy": COLD_MU_STRATEGY}
     settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
                           max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
     t0 = time.perf_counter()

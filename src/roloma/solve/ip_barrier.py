@@ -1,0 +1,96 @@
+"""IPOPT's adaptive barrier for the Riccati interior point (:mod:`roloma.solve.interior`).
+
+In *free* mode the barrier parameter is chosen anew at every iteration by IPOPT's quality-
+function oracle (Nocedal, Waechter & Waltz 2009): with the Newton system factorized once, the
+step is affine in ``mu`` (two solves: ``mu = 0`` and ``mu`` = the mean complementarity), and
+``mu = sigma * mean complementarity`` takes the ``sigma`` whose step (cut by the fraction to
+the boundary) minimizes the squared dual infeasibility, primal infeasibility and
+complementarity that the linearization predicts, each divided by its length. The mode is
+safeguarded by the KKT error (IPOPT's ``adaptive_mu_globalization kkt-error``): when the overall
+error is not below ``KKT_REDUCTION`` of the largest of the last ``KKT_REFERENCES`` accepted
+ones, the barrier is fixed at ``MONOTONE_INIT_FACTOR`` times the mean complementarity and
+decreased by the monotone rule until the error makes that progress again.
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+
+Array = NDArray[np.float64]
+
+#: ``sigma`` tried by the oracle: half decades from 1e-6 to 1 [-].
+SIGMAS = 10.0 ** np.arange(-6.0, 0.25, 0.5)
+#: The free mode needs the KKT error below this fraction of the reference values [-].
+KKT_REDUCTION = 0.9999
+#: How many accepted KKT errors are kept as references.
+KKT_REFERENCES = 4
+#: The fixed mode starts at this multiple of the mean complementarity [-].
+MONOTONE_INIT_FACTOR = 0.8
+
+
+@dataclass
+class AdaptiveBarrier:
+    """The mode (``free`` or ``fixed``) and the KKT-error references."""
+
+    free: bool = True
+    refs: deque = field(default_factory=lambda: deque(maxlen=KKT_REFERENCES))
+
+    def progress(self, e0: float) -> bool:
+        """Whether ``e0`` is sufficient progress against the references."""
+        return not self.refs or e0 <= KKT_REDUCTION * max(self.refs)
+
+    def update_mode(self, e0: float, mean_compl: float, mu: float, mu_min: float) -> float:
+        """Switch modes by the KKT error ``e0``; the barrier to use in fixed mode (``mu`` in free
+        mode, where :func:`quality_mu` chooses it)."""
+        if self.free:
+            if not self.progress(e0):
+                self.free = False
+                return max(mu_min, min(mu, MONOTONE_INIT_FACTOR * mean_compl))
+            self.refs.append(e0)
+            return mu
+        if self.progress(e0):
+            self.free = True
+            self.refs.append(e0)
+        return mu
+
+
+def _quality(sv: Any, it: Any, err: dict, dy: Array, ds: Array, mu: float, tau: float) -> float:
+    """The quality function of the step ``(dy, ds)`` for the barrier ``mu``."""
+    a_p, dzs, z_step = sv.bound_steps(it, dy, ds, mu, tau)
+    R = sv.R
+    slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]
+    dslack = [dy[R.yb.il], -dy[R.yb.iu], ds[R.sb.il], -ds[R.sb.iu]]
+    zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
+    comp = np.concatenate([(a + a_p * da) * (z + z_step * dz) for a, da, z, dz in zip(slacks, dslack, zs, dzs)])
+    n_d, n_p = max(1, err["n_dual"]), max(1, err["n_primal"])
+    return ((1.0 - z_step) ** 2 * err["dual_sq"] / n_d + (1.0 - a_p) ** 2 * err["primal_sq"] / n_p
+            + float(comp @ comp) / max(1, comp.size))
+
+
+def quality_mu(sv: Any, it: Any, sysn: Any, g: Array, grad_f: Array, err: dict, mu_min: float,
+               mu_max: float, tau_min: float) -> tuple[float, Any, tuple[Array, Array, Array]]:
+    """The oracle's barrier, its right-hand side and its step ``(dy, ds, lam_plus)``."""
+    mean_c = float(np.mean(err["comp"])) if err["comp"].size else 0.0
+    r0 = sv.rhs(it, g, grad_f, 0.0)
+    s0 = sysn.solve(r0, it.lam)
+    if mean_c <= 0.0:
+        return mu_min, sv.rhs(it, g, grad_f, mu_min), sysn.solve(sv.rhs(it, g, grad_f, mu_min), it.lam)
+    s1 = sysn.solve(sv.rhs(it, g, grad_f, mean_c), it.lam)
+
+    def step(sigma: float) -> tuple[Array, Array, Array]:
+        return tuple(a + sigma * (b - a) for a, b in zip(s0, s1))  # type: ignore[return-value]
+
+    best, best_q = 1.0, np.inf
+    for sigma in SIGMAS:
+        mu = min(mu_max, max(mu_min, sigma * mean_c))
+        dy, ds, _ = step(mu / mean_c)
+        q = _quality(sv, it, err, dy, ds, mu, max(tau_min, 1.0 - mu))
+        if q < best_q:
+            best, best_q = mu, q
+    return best, sv.rhs(it, g, grad_f, best), step(best / mean_c)

@@ -1,0 +1,66 @@
+"""The Riccati interior point's adaptive barrier (roloma.solve.ip_barrier): the oracle's step
+is the Newton step of the barrier it chose (checked by solving again with that barrier), and
+the KKT-error safeguard switches modes as IPOPT's does."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from roloma.solve.ip_barrier import KKT_REDUCTION, MONOTONE_INIT_FACTOR, SIGMAS, AdaptiveBarrier, quality_mu
+
+
+def test_oracle_step_is_the_newton_step_of_its_barrier(robot, sym) -> None:
+    """At an interior iterate of a small Problem 1 (random multipliers), the oracle's step for
+    its chosen mu -- a combination of the mu = 0 and mu = mean-complementarity solves -- equals
+    the step solved directly with that mu, and the mu is on the oracle's grid within its
+    bounds."""
+    from roloma.nlp.problem1 import build_problem1
+    from roloma.nlp.stagewise import build_stagewise
+    from roloma.solve.interior import IPSettings, _Solver
+    from roloma.solve.ip_filter import optimality_errors
+    from roloma.solve.stage_eval import StageEvaluator
+    from roloma.solve.stage_functions import stage_functions
+    from roloma.task import preset_task
+
+    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
+    sw = build_stagewise(build_problem1(task, robot, sym=sym))
+    ev = StageEvaluator(sw, stage_functions(sw))
+    sv = _Solver(ev, sw.lby, sw.uby, IPSettings())
+    it = sv.start(sw.y0())
+    rng = np.random.default_rng(1)
+    it.lam = 0.1 * rng.standard_normal(ev.ng)
+    it.zl_y, it.zu_y = rng.uniform(0.01, 2, it.zl_y.size), rng.uniform(0.01, 2, it.zu_y.size)
+    it.zl_s, it.zu_s = rng.uniform(0.01, 2, it.zl_s.size), rng.uniform(0.01, 2, it.zu_s.size)
+    g, grad_f = ev.jacobian(it.y), ev.grad_f(it.y)
+    ev.hessian(it.y, 1.0, it.lam)
+    newton = sv.system(it, ev.H.copy())
+    assert newton.factorize(0.0, sv.S, 1e-3) is not None
+    err = optimality_errors(sv, it, g, grad_f, 0.1)
+    mu_min, mu_max = 1e-9, 0.1
+    mu, rhs, (dy, ds, lam) = quality_mu(sv, it, newton, g, grad_f, err, mu_min, mu_max, 0.99)
+    mean_c = float(np.mean(err["comp"]))
+    grid = np.clip(SIGMAS * mean_c, mu_min, mu_max)
+    assert np.min(np.abs(grid - mu)) <= 1e-12 * mu
+    dy2, ds2, lam2 = newton.solve(sv.rhs(it, g, grad_f, mu), it.lam)
+    scale = max(1.0, float(np.abs(dy2).max()))
+    np.testing.assert_allclose(dy, dy2, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(ds, ds2, rtol=0, atol=1e-9 * scale)
+    np.testing.assert_allclose(lam, lam2, rtol=0, atol=1e-8 * max(1.0, float(np.abs(lam2).max())))
+    np.testing.assert_allclose(rhs.grad, sv.rhs(it, g, grad_f, mu).grad, rtol=0, atol=1e-12)
+
+
+def test_kkt_error_safeguard_switches_modes() -> None:
+    """Free while the KKT error falls below KKT_REDUCTION of its last references; fixed (at
+    MONOTONE_INIT_FACTOR times the mean complementarity, never above the current mu) when it
+    does not; free again once it does."""
+    b = AdaptiveBarrier()
+    for e0 in (1.0, 0.5, 0.2):
+        assert b.update_mode(e0, mean_compl=0.01, mu=0.05, mu_min=1e-9) == 0.05 and b.free
+    assert 1.5 > KKT_REDUCTION * 1.0  # the largest reference is 1.0
+    mu = b.update_mode(1.5, mean_compl=0.01, mu=0.05, mu_min=1e-9)  # no progress
+    assert not b.free and mu == pytest.approx(MONOTONE_INIT_FACTOR * 0.01)
+    assert b.update_mode(2.0, mean_compl=0.01, mu=mu, mu_min=1e-9) == mu and not b.free  # still none
+    assert b.update_mode(0.1, mean_compl=0.01, mu=mu, mu_min=1e-9) == mu and b.free  # progress
+    fresh = AdaptiveBarrier()  # no references yet: any error is progress
+    assert fresh.update_mode(1.0, mean_compl=1.0, mu=1e-3, mu_min=1e-9) == 1e-3 and fresh.free
