@@ -31,3 +31,34 @@ def sym(robot: Robot):  # noqa: ANN201 - SymbolicDynamics
     from roloma.symbolic import SymbolicDynamics
 
     return SymbolicDynamics(robot)
+
+
+@pytest.fixture(scope="session")
+def interior_iterate():  # noqa: ANN201 - a factory
+    """``make(problem, seed, z_low)``: the Riccati interior point's solver state for
+    ``problem``'s stage-wise form at its start, with random row multipliers (0.1 N(0, 1)) and
+    bound multipliers (uniform in ``[z_low, 2]``), the Jacobian, gradient and Hessian evaluated
+    there; returns ``(sv, sf, it, g, grad_f)``: the solver (its evaluator is ``sv.ev``), the
+    stage functions it evaluates, the iterate, the rows and the objective's gradient."""
+    import numpy as np
+
+    from roloma.nlp.stagewise import build_stagewise
+    from roloma.solve.interior import IPSettings, _Solver
+    from roloma.solve.stage_eval import StageEvaluator
+    from roloma.solve.stage_functions import stage_functions
+
+    def make(problem, seed: int, z_low: float):  # noqa: ANN001, ANN202
+        sw = build_stagewise(problem)
+        sf = stage_functions(sw)
+        ev = StageEvaluator(sw, sf)
+        sv = _Solver(ev, sw.lby, sw.uby, IPSettings())
+        it = sv.start(sw.y0())
+        rng = np.random.default_rng(seed)
+        it.lam = 0.1 * rng.standard_normal(ev.ng)
+        it.zl_y, it.zu_y = rng.uniform(z_low, 2, it.zl_y.size), rng.uniform(z_low, 2, it.zu_y.size)
+        it.zl_s, it.zu_s = rng.uniform(z_low, 2, it.zl_s.size), rng.uniform(z_low, 2, it.zu_s.size)
+        g, grad_f = ev.jacobian(it.y), ev.grad_f(it.y)
+        ev.hessian(it.y, 1.0, it.lam)
+        return sv, sf, it, g, grad_f
+
+    return make

@@ -10,30 +10,18 @@ import pytest
 from roloma.solve.ip_barrier import KKT_REDUCTION, MONOTONE_INIT_FACTOR, SIGMAS, AdaptiveBarrier, quality_mu
 
 
-def test_oracle_step_is_the_newton_step_of_its_barrier(robot, sym) -> None:
+def test_oracle_step_is_the_newton_step_of_its_barrier(robot, sym, interior_iterate) -> None:
     """At an interior iterate of a small Problem 1 (random multipliers), the oracle's step for
     its chosen mu -- a combination of the mu = 0 and mu = mean-complementarity solves -- equals
     the step solved directly with that mu, and the mu is on the oracle's grid within its
     bounds."""
     from roloma.nlp.problem1 import build_problem1
-    from roloma.nlp.stagewise import build_stagewise
-    from roloma.solve.interior import IPSettings, _Solver
     from roloma.solve.ip_filter import optimality_errors
-    from roloma.solve.stage_eval import StageEvaluator
-    from roloma.solve.stage_functions import stage_functions
     from roloma.task import preset_task
 
     task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
-    sw = build_stagewise(build_problem1(task, robot, sym=sym))
-    ev = StageEvaluator(sw, stage_functions(sw))
-    sv = _Solver(ev, sw.lby, sw.uby, IPSettings())
-    it = sv.start(sw.y0())
-    rng = np.random.default_rng(1)
-    it.lam = 0.1 * rng.standard_normal(ev.ng)
-    it.zl_y, it.zu_y = rng.uniform(0.01, 2, it.zl_y.size), rng.uniform(0.01, 2, it.zu_y.size)
-    it.zl_s, it.zu_s = rng.uniform(0.01, 2, it.zl_s.size), rng.uniform(0.01, 2, it.zu_s.size)
-    g, grad_f = ev.jacobian(it.y), ev.grad_f(it.y)
-    ev.hessian(it.y, 1.0, it.lam)
+    sv, _, it, g, grad_f = interior_iterate(build_problem1(task, robot, sym=sym), seed=1, z_low=0.01)
+    ev = sv.ev
     newton = sv.system(it, ev.H.copy())
     assert newton.factorize(0.0, sv.S, 1e-3) is not None
     err = optimality_errors(sv, it, g, grad_f, 0.1)

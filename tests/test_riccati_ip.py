@@ -75,7 +75,7 @@ def test_iteration_limit_is_a_failure_not_a_plan(robot, sym) -> None:
     assert "riccati" in r.solution.reason
 
 
-def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym) -> None:
+def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym, interior_iterate) -> None:
     """The condensed, stage-wise Newton step of a small Problem 3 at a random interior iterate
     (random multipliers, a Hessian shift from the inertia correction) equals a sparse LU solve
     of the full primal-dual system in (dy, ds, lambda) built from the global Jacobian and
@@ -87,28 +87,15 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym)
     from roloma.nlp.guess import initial_guess
     from roloma.nlp.problem3 import WarmStart, build_problem3
     from roloma.nlp.scenario import resolve
-    from roloma.nlp.stagewise import build_stagewise
-    from roloma.solve.stage_functions import stage_functions
-    from roloma.solve.interior import IPSettings, _Solver
-    from roloma.solve.stage_eval import StageEvaluator
 
     task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
     guess = initial_guess(resolve(task, robot))
     N = guess.tau.shape[0]
     problem = build_problem3(task, robot, WarmStart(guess, np.full(N, 50.0), np.zeros((N, 3 * len(robot.feet), 3))),
                              sym=sym, smoothness=1e-2)
-    sw = build_stagewise(problem)
-    sf = stage_functions(sw)
-    ev = StageEvaluator(sw, sf)
-    sv = _Solver(ev, sw.lby, sw.uby, IPSettings())
-    it = sv.start(sw.y0())
-    rng = np.random.default_rng(0)
-    it.lam = 0.1 * rng.standard_normal(ev.ng)
-    it.zl_y, it.zu_y = rng.uniform(0.5, 2, it.zl_y.size), rng.uniform(0.5, 2, it.zu_y.size)
-    it.zl_s, it.zu_s = rng.uniform(0.5, 2, it.zl_s.size), rng.uniform(0.5, 2, it.zu_s.size)
+    sv, sf, it, g, grad_f = interior_iterate(problem, seed=0, z_low=0.5)
+    ev = sv.ev
     mu = 0.05
-    g, grad_f = ev.jacobian(it.y), ev.grad_f(it.y)
-    ev.hessian(it.y, 1.0, it.lam)
     newton = sv.system(it, ev.H.copy())
     d = newton.factorize(0.0, sv.S)
     assert d is not None
