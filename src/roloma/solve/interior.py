@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import NDArray
 
-from .ip_barrier import AdaptiveBarrier, quality_mu
+from .ip_barrier import AdaptiveBarrier, mean_complementarity, quality_mu
 from .ip_filter import acceptable, alpha_min, clip_multipliers, fraction_to_boundary, optimality_errors
 from .ip_newton import NewtonSystem, Rhs, Rows
 from .stage_eval import StageEvaluator
@@ -354,8 +354,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             status = "Maximum_WallTime_Exceeded"
             break
         if adaptive is not None:
-            mean_c = float(np.mean(err["comp"])) if err["comp"].size else 0.0
-            mu_fixed = adaptive.update_mode(err["e0"], mean_c, mu, mu_min)
+            mu_fixed = adaptive.update_mode(err["e0"], mean_complementarity(err), mu, mu_min)
             if mu_fixed != mu:
                 mu, sv.filter = mu_fixed, []
         if adaptive is None or not adaptive.free:

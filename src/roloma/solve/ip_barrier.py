@@ -60,11 +60,19 @@ class AdaptiveBarrier:
         return mu
 
 
-def _quality(sv: Any, it: Any, err: dict, dy: Array, ds: Array, mu: float, tau: float) -> float:
-    """The quality function of the step ``(dy, ds)`` for the barrier ``mu``."""
+def mean_complementarity(err: dict) -> float:
+    """The mean of ``slack * z`` over every bound of the iterate whose optimality errors
+    (:func:`~roloma.solve.ip_filter.optimality_errors`) are ``err`` (0 without bounds)."""
+    return float(np.mean(err["comp"])) if err["comp"].size else 0.0
+
+
+def _quality(sv: Any, it: Any, err: dict, slacks: list[Array], dy: Array, ds: Array, mu: float,
+             tau: float) -> float:
+    """The quality function of the step ``(dy, ds)`` for the barrier ``mu`` (``slacks``: the
+    iterate's distances to its bounds, in :meth:`~roloma.solve.interior._Solver.bound_steps`'
+    order)."""
     a_p, dzs, z_step = sv.bound_steps(it, dy, ds, mu, tau)
     R = sv.R
-    slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]
     dslack = [dy[R.yb.il], -dy[R.yb.iu], ds[R.sb.il], -ds[R.sb.iu]]
     zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
     comp = np.concatenate([(a + a_p * da) * (z + z_step * dz) for a, da, z, dz in zip(slacks, dslack, zs, dzs)])
@@ -76,21 +84,23 @@ def _quality(sv: Any, it: Any, err: dict, dy: Array, ds: Array, mu: float, tau: 
 def quality_mu(sv: Any, it: Any, sysn: Any, g: Array, grad_f: Array, err: dict, mu_min: float,
                mu_max: float, tau_min: float) -> tuple[float, Any, tuple[Array, Array, Array]]:
     """The oracle's barrier, its right-hand side and its step ``(dy, ds, lam_plus)``."""
-    mean_c = float(np.mean(err["comp"])) if err["comp"].size else 0.0
-    r0 = sv.rhs(it, g, grad_f, 0.0)
-    s0 = sysn.solve(r0, it.lam)
+    mean_c = mean_complementarity(err)
     if mean_c <= 0.0:
-        return mu_min, sv.rhs(it, g, grad_f, mu_min), sysn.solve(sv.rhs(it, g, grad_f, mu_min), it.lam)
+        rhs = sv.rhs(it, g, grad_f, mu_min)
+        return mu_min, rhs, sysn.solve(rhs, it.lam)
+    s0 = sysn.solve(sv.rhs(it, g, grad_f, 0.0), it.lam)
     s1 = sysn.solve(sv.rhs(it, g, grad_f, mean_c), it.lam)
 
     def step(sigma: float) -> tuple[Array, Array, Array]:
         return tuple(a + sigma * (b - a) for a, b in zip(s0, s1))  # type: ignore[return-value]
 
+    R = sv.R
+    slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]  # the same for every sigma
     best, best_q = 1.0, np.inf
     for sigma in SIGMAS:
         mu = min(mu_max, max(mu_min, sigma * mean_c))
         dy, ds, _ = step(mu / mean_c)
-        q = _quality(sv, it, err, dy, ds, mu, max(tau_min, 1.0 - mu))
+        q = _quality(sv, it, err, slacks, dy, ds, mu, max(tau_min, 1.0 - mu))
         if q < best_q:
             best, best_q = mu, q
     return best, sv.rhs(it, g, grad_f, best), step(best / mean_c)
