@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from roloma.solve.ip_barrier import KKT_REDUCTION, MONOTONE_INIT_FACTOR, SIGMAS, AdaptiveBarrier, quality_mu
+from roloma.solve.ip_barrier import KKT_REDUCTION, MONOTONE_INIT_FACTOR, SIGMAS, AdaptiveBarrier, qualities, quality_mu
 
 
 def test_oracle_step_is_the_newton_step_of_its_barrier(robot, sym, interior_iterate) -> None:
@@ -36,6 +36,40 @@ def test_oracle_step_is_the_newton_step_of_its_barrier(robot, sym, interior_iter
     np.testing.assert_allclose(ds, ds2, rtol=0, atol=1e-9 * scale)
     np.testing.assert_allclose(lam, lam2, rtol=0, atol=1e-8 * max(1.0, float(np.abs(lam2).max())))
     np.testing.assert_allclose(rhs.grad, sv.rhs(it, g, grad_f, mu).grad, rtol=0, atol=1e-12)
+
+
+def test_quality_values_match_the_step_rules_one_sigma_at_a_time(robot, sym, interior_iterate) -> None:
+    """The oracle's quality values, computed for all sigmas at once, equal the quality function
+    built one sigma at a time from the solver's own step rules (fraction to the boundary and
+    bound-multiplier steps of ``bound_steps``), bit for bit."""
+    from roloma.nlp.problem1 import build_problem1
+    from roloma.solve.ip_filter import optimality_errors
+    from roloma.task import preset_task
+
+    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
+    sv, _, it, g, grad_f = interior_iterate(build_problem1(task, robot, sym=sym), seed=2, z_low=0.01)
+    newton = sv.system(it, sv.ev.H.copy())
+    assert newton.factorize(0.0, sv.S, 1e-3) is not None
+    err = optimality_errors(sv, it, g, grad_f, 0.1)
+    mean_c = float(np.mean(err["comp"]))
+    s0 = newton.solve(sv.rhs(it, g, grad_f, 0.0), it.lam)
+    s1 = newton.solve(sv.rhs(it, g, grad_f, mean_c), it.lam)
+    mus = np.clip(SIGMAS * mean_c, 1e-9, 0.1)
+    taus = np.maximum(0.99, 1.0 - mus)
+    got = qualities(sv, it, err, s0[:2], s1[:2], mus / mean_c, mus, taus)
+    R = sv.R
+    slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]
+    zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
+    for mu, tau, q in zip(mus, taus, got):
+        t = mu / mean_c
+        dy, ds = (a + t * (b - a) for a, b in zip(s0[:2], s1[:2]))
+        a_p, dzs, z_step = sv.bound_steps(it, dy, ds, mu, tau)
+        dslack = [dy[R.yb.il], -dy[R.yb.iu], ds[R.sb.il], -ds[R.sb.iu]]
+        comp = np.concatenate([(a + a_p * da) * (z + z_step * dz) for a, da, z, dz in zip(slacks, dslack, zs, dzs)])
+        want = ((1.0 - z_step) ** 2 * err["dual_sq"] / max(1, err["n_dual"])
+                + (1.0 - a_p) ** 2 * err["primal_sq"] / max(1, err["n_primal"]) + float(comp @ comp) / comp.size)
+        assert q == want
+    assert np.ptp(got) > 0.0  # the sigmas' steps differ
 
 
 def test_kkt_error_safeguard_switches_modes() -> None:

@@ -187,3 +187,18 @@ def test_velocity_map_symbolic_and_integrate(robots: dict[str, Robot]) -> None:
         np.testing.assert_allclose(G_sym, G, atol=1e-15)
         np.testing.assert_allclose(q_next.ravel(), q + 0.01 * G @ v, atol=1e-15)
         np.testing.assert_allclose(lay.integrate(q, v, 0.01), q + 0.01 * G @ v, atol=1e-15)
+
+
+def test_variable_layout_start_positions_match_indices() -> None:
+    """The vectorized start positions are the first entries of the per-knot indices, terminal
+    knot included, and knots outside the horizon are refused."""
+    from roloma.nlp.variables import VariableLayout
+
+    layout = VariableLayout(stage=(("q", 25), ("v", 24), ("a", 24)), terminal=(("q", 25), ("v", 24)), n_stages=7,
+                            globals=(("rho", 1),))
+    ks = np.array([0, 3, 7, 6, 7, 1])
+    for name in ("q", "v"):
+        np.testing.assert_array_equal(layout.start_positions(name, ks), [layout.indices(name, int(k))[0] for k in ks])
+    np.testing.assert_array_equal(layout.start_positions("a", ks[ks < 7]), [layout.indices("a", int(k))[0] for k in ks[ks < 7]])
+    with pytest.raises(IndexError, match="outside"):
+        layout.start_positions("q", np.array([8]))

@@ -121,6 +121,11 @@ def test_batched_recursion_equals_the_dense_kkt_solve(seed):
         fast = FastRiccati(stages).prepare()
         assert fast is not None
         _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
+    # the reduced Hessians built with a shift delta0 (the first one tried), then factorized with
+    # it, with a larger one and with none
+    fast = FastRiccati(stages).prepare(delta0=0.3)
+    for delta in (0.3, 2.0, 0.0):
+        _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
 
 
 def test_batched_recursion_declines_rows_it_cannot_push_once():
@@ -176,6 +181,9 @@ def test_batched_recursion_with_pivot_rows_equals_the_dense_kkt_solve(seed):
     assert all(grp.X.shape[1] - (grp.Z.shape[2] + grp.X.shape[2]) == 0 for grp in fast.groups)
     assert any(np.count_nonzero(np.abs(grp.X) == 1.0) >= 3 for grp in fast.groups)  # pivots used
     for delta in (0.0, 0.7):
+        _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
+    fast = FastRiccati(stages).prepare(delta0=0.3)
+    for delta in (0.3, 2.0):
         _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
 
 

@@ -4,6 +4,8 @@ Problem 3, the per-knot SOCPs) that every plan goes through."""
 
 from __future__ import annotations
 
+from types import SimpleNamespace
+
 import numpy as np
 import pytest
 
@@ -43,7 +45,7 @@ def test_general_recursion_takes_the_same_steps_as_the_batched_one(robot, sym, m
     task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
     problem = build_problem1(task, robot, sym=sym)
     fast = solve(problem, SolverOptions(solver="riccati"))
-    monkeypatch.setattr(riccati_fast.FastRiccati, "prepare", lambda self: None)
+    monkeypatch.setattr(riccati_fast.FastRiccati, "prepare", lambda self, delta0=0.0: None)
     general = solve(problem, SolverOptions(solver="riccati"))
     assert fast.success and general.success
     assert general.iterations == fast.iterations
@@ -148,7 +150,7 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
         def __init__(self, stages, threshold):  # noqa: ANN001
             self.threshold = threshold
 
-        def prepare(self):  # noqa: ANN201
+        def prepare(self, delta0=0.0):  # noqa: ANN001, ANN201
             return self
 
         def factorize(self, delta):  # noqa: ANN001, ANN201
@@ -163,6 +165,7 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
         monkeypatch.setattr(ip_newton, "FastRiccati", lambda stages, *_, t=threshold: Stub(stages, t))
         newton = ip_newton.NewtonSystem.__new__(ip_newton.NewtonSystem)
         newton.stages, newton.stacked, newton.timed = [], (), lambda key, fn, *a: fn(*a)
+        newton.R = SimpleNamespace(fast_path=True)
         delta = newton.factorize(0.0, S, floor=S.delta_w_0)
         assert (delta is not None) == expect
         assert len(tried) < 40 and all(b > a for a, b in zip(tried, tried[1:]))

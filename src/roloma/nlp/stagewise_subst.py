@@ -110,7 +110,8 @@ def _torque_expr(torques: _Torques | None, sig, items, zs: SX) -> tuple[SX | Non
 
 def _y_index(Y: VariableLayout, items, stage: NDArray[np.int64], what: str) -> tuple[list, NDArray[np.int64]]:  # noqa: ANN001
     """Items sorted by their position in ``y`` and their (n_items, K) positions."""
-    idx = np.array([[Y.indices(n, int(s) + d)[e] for s in stage] for n, d, e in items], dtype=np.int64).reshape(len(items), len(stage))
+    stage = np.asarray(stage, dtype=np.int64)
+    idx = np.array([Y.start_positions(n, stage + d) + e for n, d, e in items], dtype=np.int64).reshape(len(items), len(stage))
     order = np.argsort(idx[:, 0], kind="stable")
     idx = idx[order]
     if np.any(np.diff(idx, axis=0) <= 0):

@@ -76,6 +76,22 @@ class VariableLayout:
             raise IndexError(f"knot {k} outside 0..{self.n_stages}")
         return np.arange(start, start + size)
 
+    def start_positions(self, name: str, ks: NDArray[np.int64]) -> NDArray[np.int64]:
+        """The first position of component ``name`` at each knot of ``ks``, as
+        :meth:`indices` gives it for one knot (``k == n_stages``: the terminal knot)."""
+        ks = np.asarray(ks, dtype=np.int64)
+        if np.any((ks < 0) | (ks > self.n_stages)):
+            raise IndexError(f"knots {ks[(ks < 0) | (ks > self.n_stages)].tolist()} outside 0..{self.n_stages}")
+        out = np.empty(ks.shape, dtype=np.int64)
+        term = ks == self.n_stages
+        if np.any(~term):
+            off, _ = self._offset(name, self.stage)
+            out[~term] = ks[~term] * self.stage_size + off
+        if np.any(term):
+            off, _ = self._offset(name, self.terminal)
+            out[term] = self.stage_size * self.n_stages + off
+        return out
+
     def has_global(self, name: str) -> bool:
         return any(n == name for n, _ in self.globals)
 

@@ -316,7 +316,9 @@ class _Solver:
 
 def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settings: IPSettings | None = None,
                    progress: Callable[[int, float, float], None] | None = None) -> IPResult:
-    """Solve ``min f(y) s.t. lbg <= g(y) <= ubg, lby <= y <= uby`` (the evaluator's problem)."""
+    """Solve ``min f(y) s.t. lbg <= g(y) <= ubg, lby <= y <= uby`` (the evaluator's problem, scaled
+    if :meth:`~roloma.solve.stage_eval.StageEvaluator.scale` was called; the result's objective
+    and row multipliers are those of the unscaled problem)."""
     S = settings or IPSettings()
     sv = _Solver(ev, lby, uby, S)
     R = sv.R
@@ -340,12 +342,15 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             if np.max(np.abs(it.lam), initial=0.0) > 1e3:
                 it.lam = np.zeros(ev.ng)
         err = optimality_errors(sv, it, g, grad_f, mu)
-        log.append({"iter": k, "objective": f, "inf_pr": err["constr_viol"], "inf_du": err["dual_inf"], "mu": mu,
+        # IPOPT's termination test: the scaled overall error, the unscaled violation, dual
+        # infeasibility and complementarity
+        viol = err["constr_viol_unscaled"]
+        log.append({"iter": k, "objective": f / ev.obj_scale, "inf_pr": viol, "inf_du": err["dual_inf"], "mu": mu,
                     "delta": sv.delta_last, "t": time.perf_counter() - t_start})
         if progress is not None:
-            progress(k, f, err["constr_viol"])
-        if (err["e0"] <= S.tol and err["constr_viol"] <= S.constr_viol_tol and err["dual_inf"] <= S.dual_inf_tol
-                and err["compl"] <= S.compl_inf_tol):
+            progress(k, f / ev.obj_scale, viol)
+        if (err["e0"] <= S.tol and viol <= S.constr_viol_tol and err["dual_inf_unscaled"] <= S.dual_inf_tol
+                and err["compl"] / ev.obj_scale <= S.compl_inf_tol):
             status, success = "Solve_Succeeded", True
             break
         if k == S.max_iter:
@@ -405,7 +410,8 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         _clip_bound_multipliers(sv, it, mu)
         log[-1].update({"alpha": alpha, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
     sv.tm["total"] = time.perf_counter() - t_start
-    return IPResult(success, status, k, it.y, it.lam, f, sv.tm, log)
+    lam = it.lam * ev.row_scale if ev.row_scale is not None else it.lam
+    return IPResult(success, status, k, it.y, lam / ev.obj_scale, f / ev.obj_scale, sv.tm, log)
 
 
 class _Damping:

@@ -66,19 +66,38 @@ def mean_complementarity(err: dict) -> float:
     return float(np.mean(err["comp"])) if err["comp"].size else 0.0
 
 
-def _quality(sv: Any, it: Any, err: dict, slacks: list[Array], dy: Array, ds: Array, mu: float,
-             tau: float) -> float:
-    """The quality function of the step ``(dy, ds)`` for the barrier ``mu`` (``slacks``: the
-    iterate's distances to its bounds, in :meth:`~roloma.solve.interior._Solver.bound_steps`'
-    order)."""
-    a_p, dzs, z_step = sv.bound_steps(it, dy, ds, mu, tau)
+def _min_ratio(v: Array, D: Array, tau: Array) -> Array:
+    """Per row ``i`` of ``D``, the largest step in (0, 1] keeping ``v + step D[i] >= (1 -
+    tau[i]) v`` (:func:`~roloma.solve.ip_filter.fraction_to_boundary` for several directions)."""
+    ratio = np.divide(-tau[:, None] * v[None, :], D, out=np.full(D.shape, np.inf), where=D < 0)
+    return np.minimum(1.0, ratio.min(axis=1, initial=np.inf))
+
+
+def qualities(sv: Any, it: Any, err: dict, d0: tuple[Array, Array], d1: tuple[Array, Array], ts: Array,
+              mus: Array, taus: Array) -> Array:
+    """The quality function of the steps ``d0 + t (d1 - d0)`` (``d``: ``(dy, ds)``) for every
+    ``t`` of ``ts``, with the barriers ``mus`` and fractions to the boundary ``taus``: the
+    squared dual infeasibility, primal infeasibility and complementarity the linearization
+    predicts after the step (cut by the fraction to the boundary), each divided by its
+    length."""
     R = sv.R
-    dslack = [dy[R.yb.il], -dy[R.yb.iu], ds[R.sb.il], -ds[R.sb.iu]]
+    slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]
     zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
-    comp = np.concatenate([(a + a_p * da) * (z + z_step * dz) for a, da, z, dz in zip(slacks, dslack, zs, dzs)])
+
+    def bound_dirs(dy: Array, ds: Array) -> list[Array]:
+        return [dy[R.yb.il], -dy[R.yb.iu], ds[R.sb.il], -ds[R.sb.iu]]
+
+    t = ts[:, None]
+    dslack = [a + t * (b - a) for a, b in zip(bound_dirs(*d0), bound_dirs(*d1))]  # (n_t, n_bounds)
+    # the bound multipliers' steps, as interior._Solver.bound_steps (its dz with dslack's sign)
+    dz = [mus[:, None] / a - z - (z / a) * da for a, z, da in zip(slacks, zs, dslack)]
+    a_p = np.min([_min_ratio(a, da, taus) for a, da in zip(slacks, dslack)], axis=0)
+    z_step = np.min([_min_ratio(z, d, taus) for z, d in zip(zs, dz)], axis=0)
     n_d, n_p = max(1, err["n_dual"]), max(1, err["n_primal"])
-    return ((1.0 - z_step) ** 2 * err["dual_sq"] / n_d + (1.0 - a_p) ** 2 * err["primal_sq"] / n_p
-            + float(comp @ comp) / max(1, comp.size))
+    comp = np.concatenate([(a + a_p[:, None] * da) * (z + z_step[:, None] * d)
+                           for a, da, z, d in zip(slacks, dslack, zs, dz)], axis=1)
+    return np.array([(1.0 - z_step[i]) ** 2 * err["dual_sq"] / n_d + (1.0 - a_p[i]) ** 2 * err["primal_sq"] / n_p
+                     + float(comp[i] @ comp[i]) / max(1, comp.shape[1]) for i in range(ts.size)])
 
 
 def quality_mu(sv: Any, it: Any, sysn: Any, g: Array, grad_f: Array, err: dict, mu_min: float,
@@ -91,16 +110,13 @@ def quality_mu(sv: Any, it: Any, sysn: Any, g: Array, grad_f: Array, err: dict, 
     s0 = sysn.solve(sv.rhs(it, g, grad_f, 0.0), it.lam)
     s1 = sysn.solve(sv.rhs(it, g, grad_f, mean_c), it.lam)
 
-    def step(sigma: float) -> tuple[Array, Array, Array]:
-        return tuple(a + sigma * (b - a) for a, b in zip(s0, s1))  # type: ignore[return-value]
+    def step(t: float) -> tuple[Array, Array, Array]:
+        return tuple(a + t * (b - a) for a, b in zip(s0, s1))  # type: ignore[return-value]
 
-    R = sv.R
-    slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]  # the same for every sigma
+    mus = np.minimum(mu_max, np.maximum(mu_min, SIGMAS * mean_c))
+    q = qualities(sv, it, err, s0[:2], s1[:2], mus / mean_c, mus, np.maximum(tau_min, 1.0 - mus))
     best, best_q = 1.0, np.inf
-    for sigma in SIGMAS:
-        mu = min(mu_max, max(mu_min, sigma * mean_c))
-        dy, ds, _ = step(mu / mean_c)
-        q = _quality(sv, it, err, slacks, dy, ds, mu, max(tau_min, 1.0 - mu))
-        if q < best_q:
-            best, best_q = mu, q
+    for mu, qi in zip(mus, q):  # the first smallest (never a NaN)
+        if qi < best_q:
+            best, best_q = float(mu), qi
     return best, sv.rhs(it, g, grad_f, best), step(best / mean_c)

@@ -70,7 +70,13 @@ def optimality_errors(sv: Any, it: Any, g: Array, grad_f: Array, mu: float, cach
         s_c = max(S.s_max, np.sum(np.abs(z_all)) / max(1, z_all.size)) / S.s_max
         dual_inf = max(np.max(np.abs(dual_y), initial=0.0), np.max(np.abs(dual_s), initial=0.0))
         constr_viol = float(np.max(np.abs(ce), initial=0.0))
+        if ev.row_scale is not None:  # the termination test's violation is the unscaled one
+            d = ev.row_scale
+            viol = float(np.max(np.abs(ce / np.concatenate([d[R.eq], d[R.ineq_rows]])), initial=0.0))
+        else:
+            viol = constr_viol
         cached = {"dual_inf": dual_inf, "constr_viol": constr_viol, "compl": float(np.max(comp, initial=0.0)),
+                  "constr_viol_unscaled": viol, "dual_inf_unscaled": dual_inf / ev.obj_scale,
                   "s_d": s_d, "s_c": s_c, "comp": comp,
                   "dual_sq": float(dual_y @ dual_y + dual_s @ dual_s), "n_dual": dual_y.size + dual_s.size,
                   "primal_sq": float(ce @ ce), "n_primal": ce.size}

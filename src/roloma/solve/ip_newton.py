@@ -73,6 +73,66 @@ class Bounds:
         return out
 
 
+class _CondensePlan:
+    """How ``J_I' Sigma_s J_I`` is built from the inequality rows' structural nonzeros.
+
+    The padded inequality rows (``in_pad``: per stage, the local row of each slot) are grouped
+    by their column support (the union over stages of the structural nonzeros of ``Jp``);
+    the rows of one support ``S`` contribute the dense block ``V' diag(w) V`` on ``S x S``
+    (``V``: their values on ``S``), a batched product over stages of every support with the
+    same shape, added into the stage Hessians through one sparse map of each shape's blocks
+    onto the distinct entries they touch. Problem 3 of the wheel at 25 Hz: 76 rows of ~9
+    nonzeros per stage over 139 columns, i.e. ~700 values gathered per stage instead of the
+    dense product's 1.5 million multiplications."""
+
+    def __init__(self, ev: StageEvaluator, in_pad: NDArray[np.int64], in_valid: NDArray[np.bool_]) -> None:
+        from scipy import sparse
+
+        nz = ev.ix.nz
+        pat = np.take_along_axis(ev.Jp_pattern, in_pad[:, :, None], axis=1) & in_valid[:, :, None]
+        support = pat.any(axis=0)  # (slots, nz)
+        by_support: dict[bytes, list[int]] = {}
+        for r in np.flatnonzero(support.any(axis=1)):
+            by_support.setdefault(support[r].tobytes(), []).append(int(r))
+        by_shape: dict[tuple[int, int], list[tuple[list[int], NDArray[np.int64]]]] = {}
+        for rows in by_support.values():
+            cols = np.flatnonzero(support[rows[0]])
+            by_shape.setdefault((len(rows), cols.size), []).append((rows, cols))
+        dest_all = []
+        self.groups: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]] = []
+        for (n, s), members in by_shape.items():
+            R = np.array([m[0] for m in members], dtype=np.int64)  # (P, n)
+            S = np.array([m[1] for m in members], dtype=np.int64)  # (P, s)
+            dest = (S[:, :, None] * nz + S[:, None, :]).reshape(-1)  # (P s s,) flat in nz x nz
+            self.groups.append((R, S, dest))
+            dest_all.append(dest)
+        flat = np.concatenate(dest_all) if dest_all else np.zeros(0, dtype=np.int64)
+        #: The distinct entries of the stage Hessian that some block touches.
+        self.entries, where = np.unique(flat, return_inverse=True)
+        #: Per group, the sparse sum of its blocks' values into :attr:`entries` (entries x P s s).
+        self.maps = []
+        off = 0
+        for _, _, dest in self.groups:
+            m = dest.size
+            self.maps.append(sparse.csr_matrix((np.ones(m), (where[off:off + m], np.arange(m))),
+                                               shape=(self.entries.size, m)))
+            off += m
+        self.in_pad = in_pad
+        self.stage = np.arange(in_pad.shape[0])[:, None, None, None]
+
+    def add(self, H: Array, Jp: Array, w: Array) -> Array:
+        """``H += J_I' diag(w) J_I`` per stage (``w``: (N+1, slots), 0 in the padding)."""
+        if not self.groups:
+            return H
+        acc = np.zeros((self.entries.size, H.shape[0]))
+        for (R, S, _), M in zip(self.groups, self.maps):
+            V = Jp[self.stage, self.in_pad[:, R][..., None], S[None, :, None, :]]  # (N+1, P, n, s)
+            blocks = np.swapaxes(V * w[:, R][..., None], -1, -2) @ V  # (N+1, P, s, s)
+            acc += M @ blocks.reshape(H.shape[0], -1).T
+        H.reshape(H.shape[0], -1)[:, self.entries] += acc.T
+        return H
+
+
 class Rows:
     """The evaluator's rows split into equalities and inequalities, per stage."""
 
@@ -111,16 +171,16 @@ class Rows:
             self.in_valid[k, :loc.size] = True
         #: The slack of each padded inequality row (0 in the padding, masked by ``in_valid``).
         self.in_slots = np.maximum(self.slot_pad[np.arange(ix.N + 1)[:, None], self.in_pad], 0)
+        self._condense = _CondensePlan(ev, self.in_pad, self.in_valid)
+        #: Whether the Newton steps try the batched recursion (:mod:`roloma.solve.riccati_fast`).
+        self.fast_path = True
         self._eye = {}
 
-    def condensed(self, sig_s: Array) -> Array:
-        """``J_I' Sigma_s J_I`` per stage, ``(N+1, nz, nz)``, from the evaluator's last Jacobian
-        (a dense batched product: one built from the rows' structural nonzeros only, ~10,000
-        products per stage of Problem 3 against 1.5 million, took the same 17-20 ms at 25 Hz,
-        its gathers costing what the dense product's flops do)."""
+    def add_condensed(self, H: Array, sig_s: Array) -> Array:
+        """``H + J_I' Sigma_s J_I`` per stage, in place on ``H`` ``(N+1, nz, nz)``, from the
+        evaluator's last Jacobian (see :class:`_CondensePlan`)."""
         w = np.where(self.in_valid, sig_s[self.in_slots], 0.0)
-        JI = np.take_along_axis(self.ev.Jp, self.in_pad[:, :, None], axis=1)
-        return np.einsum("kri,kr,krj->kij", JI, w, JI, optimize=True)
+        return self._condense.add(H, self.ev.Jp, w)
 
     def theta(self, g: Array, s: Array) -> float:
         """Constraint violation ``||(g_E - lb_E, g_I - s)||_1``."""
@@ -163,7 +223,7 @@ class NewtonSystem:
         ev, ix = R.ev, R.ev.ix
         self.R, self.sig_s, self.timed = R, sig_s, timed
         N, nx = ix.N, ix.nx
-        Hc = W + R.condensed(sig_s)
+        Hc = R.add_condensed(W, sig_s)
         self.stages = []
         self.A, self.B = -ev.Jg[:, :, :nx], -ev.Jg[:, :, nx:]
         self.stacked = (Hc[:N], self.A, self.B)  # the stages' H, A, B for the batched recursion
@@ -185,7 +245,12 @@ class NewtonSystem:
     def factorize(self, delta_last: float, S, floor: float = 0.0) -> float | None:  # noqa: ANN001 - IPSettings
         """Factorize with IPOPT's inertia correction, starting from the shift ``floor``; the
         shift used, or None if it failed."""
-        fast = self.timed("structure", FastRiccati(self.stages, *self.stacked).prepare)
+        fast = None
+        if self.R.fast_path:
+            fast = self.timed("structure", FastRiccati(self.stages, *self.stacked).prepare, floor)
+            # the rows' kind does not change between iterates: once declined, the general
+            # recursion is used from then on (which is always correct)
+            self.R.fast_path = fast is not None
         structure = None if fast is not None else self.timed("structure", constraint_structure, self.stages)
         delta, first = floor, True
         while math.isfinite(delta) and delta <= S.delta_w_max:

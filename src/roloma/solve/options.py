@@ -21,7 +21,8 @@ class SolverOptions:
     #: ``extra_fatrop``; measured slower than IPOPT here, see docs/perf-notes.md) or
     #: ``"riccati"`` (roloma's own interior point on the stage-wise form,
     #: :mod:`roloma.solve.interior`; uses ``tol``, ``constr_viol_tol``, ``max_iter``,
-    #: ``max_wall_time_s``, ``mu_init``, ``progress``, the compile fields; see docs/solver.md).
+    #: ``max_wall_time_s``, ``mu_init``, ``progress``, ``nlp_scaling_method``, the compile
+    #: fields; see docs/solver.md).
     solver: str = "ipopt"
     tol: float = 1e-6
     constr_viol_tol: float = 1e-8
@@ -34,7 +35,9 @@ class SolverOptions:
     #: MUMPS's extra working space [% of its estimate]; IPOPT enlarges it and refactorizes if
     #: MUMPS runs short.
     mumps_mem_percent: int = 1000
-    #: IPOPT's NLP scaling: ``gradient-based`` (IPOPT's default) or ``none``. ``none`` with
+    #: The NLP scaling of IPOPT and of the Riccati solver: ``gradient-based`` (IPOPT's default:
+    #: the objective and every row with a derivative above 100 at the start scaled down to 100)
+    #: or ``none``. For IPOPT, ``none`` with
     #: ``mumps_mem_percent = 100`` was faster on the one wheel instance it was tuned on (Problem 1
     #: at 50 Hz 16 iterations and 3.3 s CPU against 21 and 4.4 s; docs/perf-notes.md) but not on
     #: others: on the bench's randomized 50 Hz instances Problem 1 took 35-55 iterations against

@@ -40,6 +40,7 @@ from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from .riccati import RANK_RTOL, StageData, _chol, _cho_solve, _split
 
@@ -62,34 +63,56 @@ def _pivots(D: Array, B: Array) -> list[tuple[Index, Index]]:
     none in ``B``, of at least :data:`PIVOT_RTOL` of its row's largest entry; one pivot per
     row, sorted by row)."""
     nz = D != 0.0
+    g, m, nu = D.shape
     single = (nz.sum(axis=1) == 1) & ~np.any(B != 0.0, axis=1)  # (g, nu)
+    if m == 0:
+        return [(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))] * g
     rows = np.argmax(nz, axis=1)  # (g, nu): the column's row where single
-    rowmax = np.abs(D).max(axis=2) if D.shape[1] else np.zeros((D.shape[0], 0))
-    val = np.abs(np.take_along_axis(D, rows[:, None, :], axis=1)[:, 0, :]) if D.shape[1] else rowmax
+    rowmax = np.abs(D).max(axis=2)  # (g, m)
+    val = np.abs(np.take_along_axis(D, rows[:, None, :], axis=1)[:, 0, :])
+    keep = single & (val >= PIVOT_RTOL * np.take_along_axis(rowmax, rows, axis=1))  # (g, nu)
+    # per stage and row, the first column kept on that row
+    on_row = keep[:, None, :] & (rows[:, None, :] == np.arange(m)[None, :, None])  # (g, m, nu)
+    has, first = on_row.any(axis=2), np.argmax(on_row, axis=2)
     out = []
-    for j in range(D.shape[0]):
-        cols = np.flatnonzero(single[j])
-        r = rows[j, cols]
-        keep = val[j, cols] >= PIVOT_RTOL * rowmax[j, r]
-        r, first = np.unique(r[keep], return_index=True)
-        out.append((r.astype(np.int64), cols[keep][first].astype(np.int64)))
+    for j in range(g):
+        r = np.flatnonzero(has[j])
+        out.append((r, first[j, r].astype(np.int64)))
+    return out
+
+
+def _right_inverse(Lt: Array, Q1: Array) -> Array:
+    """``Q1 Lt^-T`` per stage for upper-triangular ``Lt`` (g, r, r) and ``Q1`` (g, n, r): one
+    triangular solve per stage (half the time of a batched general solve)."""
+    out = np.empty(Q1.shape)
+    for j in range(Lt.shape[0]):
+        x, info = lapack.dtrtrs(Lt[j], _t(Q1[j]), lower=0)
+        if info != 0:  # pragma: no cover - the rank test excludes a zero diagonal
+            raise ArithmeticError(f"dtrtrs failed ({info})")
+        out[j] = x.T
     return out
 
 
 class _Reduced(NamedTuple):
     """A stage's (or, stacked, a group's) matrices after the rows are eliminated, with ``du =
-    K0 dx + Z dw + k0``: the reduced Hessian blocks, the parts of the shift ``delta |(dx, du)|^2``
-    (``TxTx = I + K0'K0``, ``TwTx = Z'K0``, ``ZtZ = Z'Z``) and the closed-loop dynamics
-    ``dx+ = At dx + Bt dw + ...``."""
+    K0 dx + Z dw + k0``: the reduced Hessian blocks with the shift ``delta0 |(dx, du)|^2`` of
+    :meth:`FastRiccati.prepare` included, ``ZtZ = Z'Z`` and the closed-loop dynamics ``dx+ = At
+    dx + Bt dw + ...``."""
 
     Ht_xx: Array
     Ht_wx: Array
     Ht_ww: Array
-    TxTx: Array
-    TwTx: Array
     ZtZ: Array
     At: Array
     Bt: Array
+
+
+class _ShiftParts(NamedTuple):
+    """The rest of the shift ``delta |(dx, du)|^2`` in the reduced coordinates: ``TxTx = I +
+    K0'K0``, ``TwTx = Z'K0`` (``Z'Z`` is :attr:`_Reduced.ZtZ`)."""
+
+    TxTx: Array
+    TwTx: Array
 
 
 @dataclass
@@ -126,8 +149,12 @@ class FastRiccati:
             return full[ks[0]:ks[-1] + 1]
         return full[ks]
 
-    def prepare(self) -> "FastRiccati | None":
-        """The rows' splits and null-space bases; None if the rows are not of the common kind."""
+    def prepare(self, delta0: float = 0.0) -> "FastRiccati | None":
+        """The rows' splits, null-space bases and reduced Hessians, these with the shift
+        ``delta0`` (the first one :meth:`factorize` is expected to try; any other costs two
+        more products per stage); None if the rows are not of the common kind."""
+        self.delta0 = delta0
+        self._shift: list[_ShiftParts] | None = None
         st, N = self.stages, self.N
         nx = st[0].nx
         self.ctrl, self.state = [], []
@@ -192,7 +219,7 @@ class FastRiccati:
             diag = np.abs(np.diagonal(Lt, axis1=1, axis2=2))
             if np.any(diag.min(axis=1) <= RANK_RTOL * np.maximum(1.0, diag.max(axis=1))):
                 return None
-            X2 = _t(np.linalg.solve(Lt, _t(Q[:, :, :r2])))  # Q1 Lt^-T
+            X2 = _right_inverse(Lt, Q[:, :, :r2])  # Q1 Lt^-T
             Z2 = Q[:, :, r2:]
         else:
             X2 = np.zeros((g, W.size, 0))
@@ -209,12 +236,30 @@ class FastRiccati:
         K0 = -X @ Cx
         H, A, B = self._stack("H", ks), self._stack("A", ks), self._stack("B", ks)
         Hxx, Hux, Huu = H[:, :nx, :nx], H[:, nx:, :nx], H[:, nx:, nx:]
-        HuuK0 = Huu @ K0
-        Ht_xx = Hxx + _t(Hux) @ K0 + _t(K0) @ Hux + _t(K0) @ HuuK0
-        ZtH = _t(Z) @ Huu
-        red = _Reduced(Ht_xx=Ht_xx, Ht_wx=_t(Z) @ Hux + ZtH @ K0, Ht_ww=ZtH @ Z, TxTx=np.eye(nx) + _t(K0) @ K0,
-                       TwTx=_t(Z) @ K0, ZtZ=ZtZ, At=A + B @ K0, Bt=B @ Z)
+        # with F = Hux + (Huu + d0 I) K0: Ht_xx = Hxx + d0 I + Hux'K0 + K0'F, Ht_wx = Z'F
+        d0 = self.delta0
+        F = Huu @ K0
+        if d0:
+            F += d0 * K0
+        F += Hux
+        Ht_xx = Hxx + _t(Hux) @ K0 + _t(K0) @ F
+        Ht_ww = (_t(Z) @ Huu) @ Z
+        if d0:
+            Ht_xx = Ht_xx + d0 * np.eye(nx)
+            Ht_ww = Ht_ww + d0 * ZtZ
+        red = _Reduced(Ht_xx=Ht_xx, Ht_wx=_t(Z) @ F, Ht_ww=Ht_ww, ZtZ=ZtZ, At=A + B @ K0, Bt=B @ Z)
         return _Group(ks, H, B, X, K0, Z), red
+
+    def _shift_parts(self) -> list[_ShiftParts]:
+        """Per stage, the shift's parts beyond ``Z'Z`` (computed on the first shift other than
+        ``delta0``)."""
+        if self._shift is None:
+            parts = []
+            for grp in self.groups:
+                K0, Z = grp.K0, grp.Z
+                parts.append(_ShiftParts(TxTx=np.eye(K0.shape[2]) + _t(K0) @ K0, TwTx=_t(Z) @ K0))
+            self._shift = [_ShiftParts(*(P[j] for P in parts[g])) for g, j in self.where]
+        return self._shift
 
     def factorize(self, delta: float) -> "FastRiccati":
         """The cost-to-go recursion with ``delta`` added to every Hessian's diagonal.
@@ -224,6 +269,8 @@ class FastRiccati:
         """
         N, st = self.N, self.stages
         self.delta = delta
+        extra = delta - self.delta0  # the shift beyond the one in the reduced Hessians
+        shift = self._shift_parts() if extra else None
         H_N = st[N].H + delta * np.eye(st[N].H.shape[0]) if delta else st[N].H
         self.H_N = H_N
         P = H_N
@@ -237,14 +284,14 @@ class FastRiccati:
             At, Bt = r.At, r.Bt
             PA = P @ At
             Qxx = r.Ht_xx + At.T @ PA
-            if delta:
-                Qxx = Qxx + delta * r.TxTx
+            if extra:
+                Qxx = Qxx + extra * shift[k].TxTx
             if Bt.shape[1]:
                 Qwx = r.Ht_wx + Bt.T @ PA
                 Qww = r.Ht_ww + Bt.T @ (P @ Bt)
-                if delta:
-                    Qwx = Qwx + delta * r.TwTx
-                    Qww = Qww + delta * r.ZtZ
+                if extra:
+                    Qwx = Qwx + extra * shift[k].TwTx
+                    Qww = Qww + extra * r.ZtZ
                 L = _chol(Qww)
                 Kw = -_cho_solve(L, Qwx)
                 Qxx = Qxx + Qwx.T @ Kw
@@ -315,15 +362,21 @@ class FastRiccati:
         nu: list[Array] = [np.zeros(s.C.shape[0]) for s in st]
         nu[0][self.state[0]] = gamma0
         pi: list[Array] = [None] * N  # type: ignore[list-item]
-        for k in range(N):
-            H = st[k].H
-            grad_next = self.P[k + 1] @ dxs[k + 1] + ps[k + 1]
-            stat = H[nx:, :nx] @ dxs[k] + H[nx:, nx:] @ dus[k] + d * dus[k] + h[k][nx:] + st[k].B.T @ grad_next
-            m_c = self.ctrl[k].size
-            alpha = -self.X[k].T @ stat  # Du' alpha = -stat
-            nu[k][self.ctrl[k]] = alpha[:m_c]
-            gam = alpha[m_c:]
-            nu[k + 1][self.state[k + 1]] = gam
-            pi[k] = grad_next + self.Cs[k + 1].T @ gam
+        DX, DU = np.stack(dxs), np.stack(dus)
+        # the cost-to-go's gradient at dx_{k+1}, then per group the stationarity in du_k and
+        # the rows' multipliers alpha (Du' alpha = -stat)
+        GN = np.einsum("kij,kj->ki", np.stack(self.P[1:]), DX[1:]) + np.stack(ps[1:])
+        for grp in self.groups:
+            ks = grp.ks
+            H, du = grp.H, DU[ks]
+            stat = (np.einsum("gux,gx->gu", H[:, nx:, :nx], DX[ks]) + np.einsum("guv,gv->gu", H[:, nx:, nx:], du)
+                    + d * du + np.stack([h[k][nx:] for k in ks]) + np.einsum("gxu,gx->gu", grp.B, GN[ks]))
+            alpha = -np.einsum("gur,gu->gr", grp.X, stat)
+            for j, k in enumerate(ks):
+                m_c = self.ctrl[k].size
+                nu[k][self.ctrl[k]] = alpha[j, :m_c]
+                gam = alpha[j, m_c:]
+                nu[k + 1][self.state[k + 1]] = gam
+                pi[k] = GN[k] + self.Cs[k + 1].T @ gam
         dz = [np.concatenate([dxs[k], dus[k]]) for k in range(N)] + [dxs[N]]
         return dz, nu, pi

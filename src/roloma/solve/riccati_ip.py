@@ -3,8 +3,8 @@
 
 Interface: :func:`solve_riccati` ``(problem, options, compile_fn) -> Solution``, called by
 :func:`roloma.solve.solve` when ``options.solver == "riccati"``. It uses the options ``tol``,
-``constr_viol_tol``, ``max_iter``, ``max_wall_time_s``, ``progress``, the compile fields and
-``eliminate_torques`` of :class:`~roloma.solve.SolverOptions`. The returned ``Solution.x`` is in
+``constr_viol_tol``, ``max_iter``, ``max_wall_time_s``, ``progress``, ``nlp_scaling_method``,
+the compile fields and ``eliminate_torques`` of :class:`~roloma.solve.SolverOptions`. The returned ``Solution.x`` is in
 the problem's own vector, so the certificate and ``problem.violations`` apply unchanged; its
 ``lam_g`` is in the stage-wise form's row order (``stats["row_order"] == "stagewise"``).
 """
@@ -16,6 +16,7 @@ import time
 from collections.abc import Callable
 
 import casadi as ca
+import numpy as np
 
 from ..nlp.problem import Problem
 from ..nlp.stagewise import StagewiseError, build_stagewise
@@ -97,6 +98,11 @@ def solve_riccati(problem: Problem, options: SolverOptions,
                                 "mu_strategy": COLD_MU_STRATEGY}
     settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
                           max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
+    if options.nlp_scaling_method == "gradient-based":  # IPOPT's rule, at the start
+        # (the bucket, whose inverse-dynamics rows have derivatives up to 761: Problem 1 at 50 Hz
+        # in 95 iterations instead of 122, Problem 3 at 25 Hz converged in 412 instead of
+        # stopping at 500; docs/perf-notes.md, session 2026-12-16 h)
+        ev.scale(*ev.gradient_scaling(np.clip(sw.y0(), sw.lby, sw.uby)))
     t0 = time.perf_counter()
     res = interior_point(ev, sw.y0(), sw.lby, sw.uby, settings, _progress_printer(options, problem.name))
     solve_s = time.perf_counter() - t0

@@ -11,6 +11,11 @@ their nonzeros into padded dense arrays, one block per stage:
 
 Stage k's variables ``z_k = (x_k, u_k)`` are the slice ``cols[k]`` of the decision vector ``y``;
 the terminal stage has ``x_N`` only (its padding columns are masked).
+
+:meth:`StageEvaluator.scale` makes it present a scaled problem (an objective factor and one
+factor per row, the gap rows' staying 1): :meth:`StageEvaluator.gradient_scaling` gives
+IPOPT's gradient-based factors, with which the Riccati interior point solves
+(``SolverOptions.nlp_scaling_method``, as IPOPT does).
 """
 
 from __future__ import annotations
@@ -124,6 +129,7 @@ class StageEvaluator:
             rp = ix.rows_path[k, :ix.n_path[k]]
             kind[rp], stage_of_row[rp], local_row[rp] = 1, k, np.arange(rp.size)
         jr, jc = (np.array(a, dtype=np.int64) for a in F["nlp_jac_g"].sparsity_out(1).get_triplet())
+        self._jac_rows = jr
         rs, cs = stage_of_row[jr], stage_of_col[jc]
         same = rs == cs
         nxt = (kind[jr] == 0) & (cs == rs + 1)
@@ -134,6 +140,7 @@ class StageEvaluator:
         self._j_gap = np.flatnonzero(gap)
         self._j_gap_dest = (rs[gap] * nx + local_row[jr[gap]]) * nz + local_col[jc[gap]]
         self._j_path = np.flatnonzero(path)
+        self._j_path_rows = jr[path]
         self._j_path_dest = (rs[path] * mp + local_row[jr[path]]) * nz + local_col[jc[path]]
         self._j_next = np.flatnonzero(nxt)
         self._j_next_ok = local_row[jr[nxt]] == local_col[jc[nxt]]
@@ -144,15 +151,55 @@ class StageEvaluator:
         self.Jg = np.zeros((N, nx, nz))
         self.Jp = np.zeros((N + 1, mp, nz))
         self.H = np.zeros((N + 1, nz, nz))
+        #: Where :attr:`Jp` can be nonzero (the structural nonzeros of the path rows).
+        self.Jp_pattern = np.zeros(self.Jp.shape, dtype=bool)
+        self.Jp_pattern.reshape(-1)[self._j_path_dest] = True
+        self._lbg0, self._ubg0 = self.lbg, self.ubg
+        #: The factor of the objective and of every row in the problem solved (:meth:`scale`).
+        self.obj_scale = 1.0
+        self.row_scale: Array | None = None
+        self._j_path_scale: Array | None = None
+
+    def scale(self, obj: float, rows: Array) -> None:
+        """From now on, present the scaled problem ``min obj f(y) s.t. rows lbg <= rows g(y) <=
+        rows ubg`` (IPOPT's ``nlp_scaling_method gradient-based``): values, derivatives and
+        bounds. The gap rows keep the factor 1 (their ``x_{k+1}`` part stays the identity).
+
+        Raises:
+            ValueError: A gap row's factor is not 1, or a factor is not positive.
+        """
+        rows = np.asarray(rows, dtype=float)
+        if rows.shape != (self.ng,) or np.any(rows <= 0.0) or not obj > 0.0:
+            raise ValueError("scaling factors must be positive, one per row")
+        if np.any(rows[self.ix.rows_gap] != 1.0):
+            raise ValueError("the gap rows must keep the scaling factor 1")
+        self.obj_scale, self.row_scale = float(obj), rows
+        self.lbg, self.ubg = self._lbg0 * rows, self._ubg0 * rows
+        self._j_path_scale = rows[self._j_path_rows]
+
+    def gradient_scaling(self, y: Array, max_gradient: float = 100.0, min_value: float = 1e-8) -> tuple[float, Array]:
+        """IPOPT's gradient-based factors at ``y``: ``min(1, max_gradient / |grad|_inf)`` for the
+        objective and for every row (at least ``min_value``; the gap rows keep 1), of the
+        unscaled functions."""
+        _, vals = self._jac(y)
+        rowmax = np.zeros(self.ng)
+        np.maximum.at(rowmax, self._jac_rows, np.abs(vals))
+        rows = np.clip(max_gradient / np.maximum(rowmax, 1e-300), min_value, 1.0)
+        rows[self.ix.rows_gap] = 1.0
+        gmax = float(np.max(np.abs(self._grad(y)[0]), initial=0.0))
+        obj = float(np.clip(max_gradient / gmax, min_value, 1.0)) if gmax > 0 else 1.0
+        return obj, rows
 
     def f(self, y: Array) -> float:
-        return float(self._f(y)[0][0])
+        return self.obj_scale * float(self._f(y)[0][0])
 
     def g(self, y: Array) -> Array:
-        return self._g(y)[0].copy()
+        g = self._g(y)[0]
+        return g * self.row_scale if self.row_scale is not None else g.copy()
 
     def grad_f(self, y: Array) -> Array:
-        return self._grad(y)[0].copy()
+        grad = self._grad(y)[0]
+        return grad * self.obj_scale if self.obj_scale != 1.0 else grad.copy()
 
     def jacobian(self, y: Array) -> Array:
         """Fill :attr:`Jg` and :attr:`Jp`; returns ``g(y)``."""
@@ -160,11 +207,19 @@ class StageEvaluator:
         if not np.allclose(vals[self._j_next], np.where(self._j_next_ok, 1.0, 0.0)):
             raise ValueError("a gap row's next-state part is not the identity")
         self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
-        self.Jp.reshape(-1)[self._j_path_dest] = vals[self._j_path]
-        return g.copy()
+        if self.row_scale is None:
+            self.Jp.reshape(-1)[self._j_path_dest] = vals[self._j_path]
+            return g.copy()
+        self.Jp.reshape(-1)[self._j_path_dest] = vals[self._j_path] * self._j_path_scale
+        return g * self.row_scale
 
     def hessian(self, y: Array, lam_f: float, lam_g: Array) -> None:
-        """Fill :attr:`H` with the Hessian of ``lam_f f + lam_g' g`` at ``y``."""
+        """Fill :attr:`H` with the Hessian of ``lam_f f + lam_g' g`` at ``y`` (of the scaled
+        functions)."""
+        if self.row_scale is not None:
+            lam_f, lam_g = lam_f * self.obj_scale, lam_g * self.row_scale
+        elif self.obj_scale != 1.0:
+            lam_f = lam_f * self.obj_scale
         outs = self._hess(y, np.zeros(0), np.array([lam_f]), lam_g)
         self.H.reshape(-1)[self._h_dest] = outs[1]
 
