@@ -57,6 +57,16 @@ def _t(X: Array) -> Array:
     return np.swapaxes(X, -1, -2)
 
 
+def _mv(A: Array, x: Array) -> Array:
+    """``A_g x_g`` for stacked ``A`` (g, m, n) and ``x`` (g, n) (one BLAS product per stage)."""
+    return (A @ x[:, :, None])[:, :, 0]
+
+
+def _mtv(A: Array, x: Array) -> Array:
+    """``A_g' x_g`` for stacked ``A`` (g, m, n) and ``x`` (g, m)."""
+    return (x[:, None, :] @ A)[:, 0, :]
+
+
 def _pivots(D: Array, B: Array) -> list[tuple[Index, Index]]:
     """For stacked stages' control rows ``D`` (g, m, nu) and dynamics ``B`` (g, nx, nu): per
     stage, the rows with a pivot column and those columns (a column with one nonzero in ``D``,
@@ -315,11 +325,11 @@ class FastRiccati:
             ks = grp.ks
             E = np.stack([e_st[k] for k in ks])
             Hg = np.stack([h[k] for k in ks])
-            K = -np.einsum("gur,gr->gu", grp.X, E)
-            hu = Hg[:, nx:] + np.einsum("guv,gv->gu", grp.H[:, nx:, nx:], K) + d * K
-            hx = Hg[:, :nx] + np.einsum("gux,gu->gx", grp.H[:, nx:, :nx], K) + np.einsum("gux,gu->gx", grp.K0, hu)
-            hw = np.einsum("guw,gu->gw", grp.Z, hu)
-            bb = np.stack([b[k] for k in ks]) + np.einsum("gxu,gu->gx", grp.B, K)
+            K = -_mv(grp.X, E)
+            hu = Hg[:, nx:] + _mv(grp.H[:, nx:, nx:], K) + d * K
+            hx = Hg[:, :nx] + _mtv(grp.H[:, nx:, :nx], K) + _mtv(grp.K0, hu)
+            hw = _mtv(grp.Z, hu)
+            bb = np.stack([b[k] for k in ks]) + _mv(grp.B, K)
             for j, k in enumerate(ks):
                 k0[k], hx_t[k], hw_t[k], bt[k] = K[j], hx[j], hw[j], bb[j]
         return k0, hx_t, hw_t, bt
@@ -365,13 +375,13 @@ class FastRiccati:
         DX, DU = np.stack(dxs), np.stack(dus)
         # the cost-to-go's gradient at dx_{k+1}, then per group the stationarity in du_k and
         # the rows' multipliers alpha (Du' alpha = -stat)
-        GN = np.einsum("kij,kj->ki", np.stack(self.P[1:]), DX[1:]) + np.stack(ps[1:])
+        GN = _mv(np.stack(self.P[1:]), DX[1:]) + np.stack(ps[1:])
         for grp in self.groups:
             ks = grp.ks
             H, du = grp.H, DU[ks]
-            stat = (np.einsum("gux,gx->gu", H[:, nx:, :nx], DX[ks]) + np.einsum("guv,gv->gu", H[:, nx:, nx:], du)
-                    + d * du + np.stack([h[k][nx:] for k in ks]) + np.einsum("gxu,gx->gu", grp.B, GN[ks]))
-            alpha = -np.einsum("gur,gu->gr", grp.X, stat)
+            stat = (_mv(H[:, nx:, :nx], DX[ks]) + _mv(H[:, nx:, nx:], du) + d * du
+                    + np.stack([h[k][nx:] for k in ks]) + _mtv(grp.B, GN[ks]))
+            alpha = -_mtv(grp.X, stat)
             for j, k in enumerate(ks):
                 m_c = self.ctrl[k].size
                 nu[k][self.ctrl[k]] = alpha[j, :m_c]
