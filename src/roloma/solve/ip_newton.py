@@ -117,19 +117,23 @@ class _CondensePlan:
             self.maps.append(sparse.csr_matrix((np.ones(m), (where[off:off + m], np.arange(m))),
                                                shape=(self.entries.size, m)))
             off += m
-        self.in_pad = in_pad
-        self.stage = np.arange(in_pad.shape[0])[:, None, None, None]
+        # per group, where its rows' values on their supports are in the flat Jp: (N+1, P, n, s)
+        K, mp = in_pad.shape[0], ev.Jp.shape[1]
+        stage = np.arange(K)[:, None, None, None]
+        self.gathers = [((stage * mp + in_pad[:, R][..., None]) * nz + S[None, :, None, :]) for R, S, _ in self.groups]
 
     def add(self, H: Array, Jp: Array, w: Array) -> Array:
         """``H += J_I' diag(w) J_I`` per stage (``w``: (N+1, slots), 0 in the padding)."""
         if not self.groups:
             return H
-        acc = np.zeros((self.entries.size, H.shape[0]))
-        for (R, S, _), M in zip(self.groups, self.maps):
-            V = Jp[self.stage, self.in_pad[:, R][..., None], S[None, :, None, :]]  # (N+1, P, n, s)
-            blocks = np.swapaxes(V * w[:, R][..., None], -1, -2) @ V  # (N+1, P, s, s)
-            acc += M @ blocks.reshape(H.shape[0], -1).T
-        H.reshape(H.shape[0], -1)[:, self.entries] += acc.T
+        K = H.shape[0]
+        acc = np.zeros((self.entries.size, K))
+        flat = Jp.reshape(-1)
+        for (R, _, _), M, gather in zip(self.groups, self.maps, self.gathers):
+            V = flat[gather]  # (N+1, P, n, s)
+            blocks = np.einsum("kprs,kprt->pstk", V * w[:, R][..., None], V)  # (P, s, s, N+1)
+            acc += M @ blocks.reshape(-1, K)
+        H.reshape(K, -1)[:, self.entries] += acc.T
         return H
 
 
