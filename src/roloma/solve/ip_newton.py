@@ -224,6 +224,9 @@ class NewtonSystem:
     right-hand sides (the step, second-order corrections, least-squares multipliers)."""
 
     def __init__(self, R: Rows, W: Array, sig_y: Array, sig_s: Array, timed: Callable) -> None:
+        """``W``: the stages' Hessians ``(N+1, nz, nz)``, which become the condensed ones (in
+        place: pass a copy); ``sig_y``, ``sig_s``: the bounds' ``z / slack`` of the variables
+        and of the inequality rows' slacks."""
         ev, ix = R.ev, R.ev.ix
         self.R, self.sig_s, self.timed = R, sig_s, timed
         N, nx = ix.N, ix.nx
