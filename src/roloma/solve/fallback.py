@@ -5,7 +5,8 @@ The solvers fail on different cells of the convergence matrix (``roloma bench
 and hind_foot_lift, IPOPT with the warm-start barrier cap on pick_up without the acceleration
 cost, the Riccati interior point on the 10 Hz bucket; no cell failed for all three. So when
 the first solve of a warm-started problem (:func:`~roloma.solve.ipopt.warm_started`) stops
-without converging (iteration limit, restoration failure, infeasibility), the same problem is
+without converging (iteration limit, restoration failure, infeasibility) or is refused by
+its solver (the Riccati interior point's on free feet), the same problem is
 solved again from the same start with the next configuration of :func:`attempt_plan`, within
 what is left of the wall-time limit. The first attempt gets :data:`FIRST_SHARE` of the iteration
 and wall-time limits and is stopped earlier once it shows a stall
@@ -34,8 +35,9 @@ from .ipopt import STALLED, warm_started
 from .options import SolverOptions
 from .result import Solution, SolveStatus
 
-#: Statuses after which another configuration is tried.
-RETRY = (SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.INFEASIBLE)
+#: Statuses after which another configuration is tried (``NOT_RUN``: the solver refused the
+#: problem, as the Riccati interior point refuses free feet, which couple all stages).
+RETRY = (SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.INFEASIBLE, SolveStatus.NOT_RUN)
 #: A second attempt needs at least this much of the wall-time limit left [s].
 MIN_ATTEMPT_S = 5.0
 #: The first attempt's share of the iteration and wall-time limits when a fallback can follow
