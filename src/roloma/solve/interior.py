@@ -27,7 +27,7 @@ from numpy.typing import NDArray
 
 from .ip_barrier import AdaptiveBarrier, mean_complementarity, quality_mu
 from .ip_filter import acceptable, alpha_min, clip_multipliers, fraction_to_boundary, optimality_errors
-from .ip_newton import NewtonSystem, Rhs, Rows
+from .ip_newton import NewtonSystem, Rhs, Rows, multiplier_steps
 from .stage_eval import StageEvaluator
 
 Array = NDArray[np.float64]
@@ -138,7 +138,7 @@ class _Solver:
     def phi(self, f: float, y: Array, s: Array, mu: float) -> float:
         """The barrier objective (inf outside the bounds)."""
         R = self.R
-        parts = [*R.yb.slacks(y), *R.sb.slacks(s)]
+        parts = R.bound_slacks(y, s)
         if any(p.size and p.min() <= 0 for p in parts):
             return math.inf
         return f - mu * sum(float(np.sum(np.log(p))) for p in parts)
@@ -164,15 +164,10 @@ class _Solver:
 
     def bound_steps(self, it: _Iterate, dy: Array, ds: Array, mu: float, tau: float):  # noqa: ANN201
         R = self.R
-        a_l, a_u = R.yb.slacks(it.y)
-        c_l, c_u = R.sb.slacks(it.s)
-        a_step = min(fraction_to_boundary(a_l, dy[R.yb.il], tau), fraction_to_boundary(a_u, -dy[R.yb.iu], tau),
-                     fraction_to_boundary(c_l, ds[R.sb.il], tau), fraction_to_boundary(c_u, -ds[R.sb.iu], tau))
-        dz = (mu / a_l - it.zl_y - (it.zl_y / a_l) * dy[R.yb.il],
-              mu / a_u - it.zu_y + (it.zu_y / a_u) * dy[R.yb.iu],
-              mu / c_l - it.zl_s - (it.zl_s / c_l) * ds[R.sb.il],
-              mu / c_u - it.zu_s + (it.zu_s / c_u) * ds[R.sb.iu])
+        slacks, dslack = R.bound_slacks(it.y, it.s), R.bound_directions(dy, ds)
+        a_step = min(fraction_to_boundary(a, da, tau) for a, da in zip(slacks, dslack))
         zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
+        dz = tuple(multiplier_steps(mu, slacks, zs, dslack))
         z_step = min(fraction_to_boundary(z, d, tau) for z, d in zip(zs, dz))
         return a_step, dz, z_step
 
@@ -350,7 +345,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         if progress is not None:
             progress(k, f / ev.obj_scale, viol)
         if (err["e0"] <= S.tol and viol <= S.constr_viol_tol and err["dual_inf_unscaled"] <= S.dual_inf_tol
-                and err["compl"] / ev.obj_scale <= S.compl_inf_tol):
+                and err["compl_unscaled"] <= S.compl_inf_tol):
             status, success = "Solve_Succeeded", True
             break
         if k == S.max_iter:

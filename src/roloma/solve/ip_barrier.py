@@ -21,6 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from .ip_newton import multiplier_steps
 
 Array = NDArray[np.float64]
 
@@ -81,16 +82,11 @@ def qualities(sv: Any, it: Any, err: dict, d0: tuple[Array, Array], d1: tuple[Ar
     predicts after the step (cut by the fraction to the boundary), each divided by its
     length."""
     R = sv.R
-    slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]
+    slacks = R.bound_slacks(it.y, it.s)
     zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
-
-    def bound_dirs(dy: Array, ds: Array) -> list[Array]:
-        return [dy[R.yb.il], -dy[R.yb.iu], ds[R.sb.il], -ds[R.sb.iu]]
-
     t = ts[:, None]
-    dslack = [a + t * (b - a) for a, b in zip(bound_dirs(*d0), bound_dirs(*d1))]  # (n_t, n_bounds)
-    # the bound multipliers' steps, as interior._Solver.bound_steps (its dz with dslack's sign)
-    dz = [mus[:, None] / a - z - (z / a) * da for a, z, da in zip(slacks, zs, dslack)]
+    dslack = [a + t * (b - a) for a, b in zip(R.bound_directions(*d0), R.bound_directions(*d1))]  # (n_t, n_bounds)
+    dz = multiplier_steps(mus[:, None], slacks, zs, dslack)
     a_p = np.min([_min_ratio(a, da, taus) for a, da in zip(slacks, dslack)], axis=0)
     z_step = np.min([_min_ratio(z, d, taus) for z, d in zip(zs, dz)], axis=0)
     n_d, n_p = max(1, err["n_dual"]), max(1, err["n_primal"])

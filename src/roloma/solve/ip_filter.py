@@ -77,6 +77,7 @@ def optimality_errors(sv: Any, it: Any, g: Array, grad_f: Array, mu: float, cach
             viol = constr_viol
         cached = {"dual_inf": dual_inf, "constr_viol": constr_viol, "compl": float(np.max(comp, initial=0.0)),
                   "constr_viol_unscaled": viol, "dual_inf_unscaled": dual_inf / ev.obj_scale,
+                  "compl_unscaled": float(np.max(comp, initial=0.0)) / ev.obj_scale,
                   "s_d": s_d, "s_c": s_c, "comp": comp,
                   "dual_sq": float(dual_y @ dual_y + dual_s @ dual_s), "n_dual": dual_y.size + dual_s.size,
                   "primal_sq": float(ce @ ce), "n_primal": ce.size}

@@ -73,6 +73,14 @@ class Bounds:
         return out
 
 
+def multiplier_steps(mu: float | Array, slacks: list[Array], zs: tuple[Array, ...] | list[Array],
+                     dslack: list[Array]) -> list[Array]:
+    """The bound multipliers' Newton steps ``mu / a - z - (z / a) da`` for the distances ``a`` to
+    the bounds, their multipliers ``z`` and the distances' steps ``da`` (in the order of
+    :meth:`Rows.bound_slacks`; ``mu`` a scalar, or a column for several trial barriers)."""
+    return [mu / a - z - (z / a) * da for a, z, da in zip(slacks, zs, dslack)]
+
+
 class _CondensePlan:
     """How ``J_I' Sigma_s J_I`` is built from the inequality rows' structural nonzeros.
 
@@ -185,6 +193,15 @@ class Rows:
         evaluator's last Jacobian (see :class:`_CondensePlan`)."""
         w = np.where(self.in_valid, sig_s[self.in_slots], 0.0)
         return self._condense.add(H, self.ev.Jp, w)
+
+    def bound_slacks(self, y: Array, s: Array) -> list[Array]:
+        """The distances to the bounds: ``y``'s lower and upper, then the slacks' lower and
+        upper."""
+        return [*self.yb.slacks(y), *self.sb.slacks(s)]
+
+    def bound_directions(self, dy: Array, ds: Array) -> list[Array]:
+        """How a step ``(dy, ds)`` changes those distances (same order as :meth:`bound_slacks`)."""
+        return [dy[self.yb.il], -dy[self.yb.iu], ds[self.sb.il], -ds[self.sb.iu]]
 
     def theta(self, g: Array, s: Array) -> float:
         """Constraint violation ``||(g_E - lb_E, g_I - s)||_1``."""

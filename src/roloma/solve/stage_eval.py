@@ -216,10 +216,9 @@ class StageEvaluator:
     def hessian(self, y: Array, lam_f: float, lam_g: Array) -> None:
         """Fill :attr:`H` with the Hessian of ``lam_f f + lam_g' g`` at ``y`` (of the scaled
         functions)."""
+        lam_f = lam_f * self.obj_scale
         if self.row_scale is not None:
-            lam_f, lam_g = lam_f * self.obj_scale, lam_g * self.row_scale
-        elif self.obj_scale != 1.0:
-            lam_f = lam_f * self.obj_scale
+            lam_g = lam_g * self.row_scale
         outs = self._hess(y, np.zeros(0), np.array([lam_f]), lam_g)
         self.H.reshape(-1)[self._h_dest] = outs[1]
 
