@@ -100,7 +100,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
                           max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
     if options.nlp_scaling_method == "gradient-based":  # IPOPT's rule, at the start
         # (the inverse-dynamics rows' derivatives are 700-800 on every preset; it pays on the
-        # bucket: Problem 1 at 50 Hz in 95 iterations instead of 122, Problem 3 at 25 Hz
+        # bucket: Problem 1 at 50 Hz in 94-95 iterations instead of 122, Problem 3 at 25 Hz
         # converged in 412 instead of stopping at 500; docs/perf-notes.md, session 2026-12-16 h)
         ev.scale(*ev.gradient_scaling(np.clip(sw.y0(), sw.lby, sw.uby)))
     t0 = time.perf_counter()
