@@ -69,14 +69,13 @@ def test_formerly_failing_cell_converges_and_is_certified(plans, robot) -> None:
     assert np.all(rho_opt <= rho_p + 1e-6)
 
 
-def test_with_the_defaults_the_stalled_first_attempt_is_cut_short(plans, robot, sym, capsys) -> None:
-    """The same cell with the defaults (IPOPT's defaults first, the fallback on): the first
-    attempt stalls (its multipliers blow up by iteration ~10) and the stall watch stops it
-    there, not at its 250-iteration share; the cap then converges to the cap-only plan's
-    optimum, certified."""
+def test_with_ipopt_first_the_stalled_first_attempt_is_cut_short(plans, robot, sym, capsys) -> None:
+    """The same cell with IPOPT's defaults first (the fallback on): the first attempt stalls
+    (its multipliers blow up by iteration ~10) and the stall watch stops it there, not at its
+    250-iteration share; the cap then converges to the cap-only plan's optimum, certified."""
     baseline, capped = plans
     task = preset_task("wheel", rate_hz=RATE_HZ)
-    options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=SolverOptions(progress=True))
+    options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=SolverOptions(solver="ipopt", progress=True))
     result = plan(task, robot, options, sym=sym, baseline=baseline)
     assert result.success, result.failure_reason()
     # the progress line says which rule stopped it
@@ -87,3 +86,22 @@ def test_with_the_defaults_the_stalled_first_attempt_is_cut_short(plans, robot, 
     assert second["solver"] == "ipopt+cap" and second["status"] == "solved"
     assert result.certificate.passed, result.certificate.format()
     assert result.solution.objective == pytest.approx(capped.solution.objective, rel=1e-6)
+
+
+def test_with_the_defaults_the_riccati_solver_converges_at_the_first_attempt(plans, robot, sym) -> None:
+    """The same cell with the defaults (``auto``: the Riccati interior point for Problem 3): it
+    converges at the first attempt (60 iterations on the matrix, against IPOPT's stall and the
+    cap's 35), certified, its rho the per-knot SOCPs' (recomputed here), its objective within
+    1 % of the cap-only plan's."""
+    baseline, capped = plans
+    task = preset_task("wheel", rate_hz=RATE_HZ)
+    result = plan(task, robot, PlanOptions(problem=3, smoothness=SMOOTHNESS), sym=sym, baseline=baseline)
+    assert result.success, result.failure_reason()
+    assert result.solution.stats["solver"] == "riccati" and "attempts" not in result.solution.stats
+    assert result.solution.iterations < MAX_ITER
+    assert result.certificate.passed, result.certificate.format()
+    assert result.solution.objective == pytest.approx(capped.solution.objective, rel=1e-2)
+    rho_p = analyze_trajectory(robot, result.trajectory).frames[robot.hand].rho
+    rho_opt = result.trajectory.extras[f"suf/{robot.hand}/rho_optimizer"]
+    assert np.allclose(rho_opt, rho_p, rtol=1e-3, atol=0.05)
+    assert np.all(rho_opt <= rho_p + 1e-6)

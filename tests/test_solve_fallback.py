@@ -36,7 +36,7 @@ COLD = SimpleNamespace(name="problem1", suf_frame=None)
 
 def test_ipopt_then_the_cap_then_riccati_until_one_converges() -> None:
     run = _Script(SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.SOLVED)
-    sol = solve_with_fallback(WARM, SolverOptions(max_wall_time_s=100.0), run)
+    sol = solve_with_fallback(WARM, SolverOptions(solver="ipopt", max_wall_time_s=100.0), run)
     assert sol.success
     assert [(o.solver, o.warm_start_barrier) for o in run.calls] == [("ipopt", False), ("ipopt", True),
                                                                         ("riccati", False)]
@@ -95,23 +95,25 @@ def test_riccati_after_ipopt_failed_and_a_riccati_start_falls_back_to_ipopt_with
 
 
 def test_a_real_plan_from_the_fallback_is_certified(robot, sym, monkeypatch) -> None:
-    """Problem 3 (1 s of the wheel, 10 Hz, smoothness 0.01) with both IPOPT attempts cut to 3
-    iterations: the Riccati interior point's plan is returned, certified, its rho equal to the
-    per-knot SOCPs (the finishing step's check), its objective within 1 % of IPOPT's own."""
+    """Problem 3 (1 s of the wheel, 10 Hz, smoothness 0.01) with IPOPT first and both IPOPT
+    attempts cut to 3 iterations: the Riccati interior point's plan is returned, certified, its
+    rho equal to the per-knot SOCPs (the finishing step's check), its objective within 1 % of
+    IPOPT's own."""
     import roloma.solve as solve_module
     from roloma.planning import PlanOptions, plan
     from roloma.task import preset_task
 
     task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=10.0)
     base = plan(task, robot, PlanOptions(), sym=sym)
-    ref = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=base)
+    ipopt_first = PlanOptions(problem=3, smoothness=0.01, solver=SolverOptions(solver="ipopt"))
+    ref = plan(task, robot, ipopt_first, sym=sym, baseline=base)
     real = solve_module._solve_once
 
     def short_ipopt(problem, options, compile_fn):  # noqa: ANN001, ANN202
         return real(problem, replace(options, max_iter=3) if options.solver == "ipopt" else options, compile_fn)
 
     monkeypatch.setattr(solve_module, "_solve_once", short_ipopt)
-    ours = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=base)
+    ours = plan(task, robot, ipopt_first, sym=sym, baseline=base)
     assert ref.success and ours.success and ours.certificate.passed
     assert [a["solver"] for a in ours.solution.stats["attempts"]] == ["ipopt", "ipopt+cap", "riccati"]
     assert ours.solution.stats["solver"] == "riccati"

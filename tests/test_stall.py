@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
+import pytest
 
 from roloma.solve.stall import FLAT_RELATIVE, INFEASIBLE_FLOOR, MAX_ROW_MULTIPLIER, WINDOW, StallWatch
 
@@ -80,26 +81,58 @@ def test_the_reason_stays_once_given() -> None:
     assert watch.update(-2.0, 0.0, 1.0) == first and watch.iteration == 2
 
 
-def test_ipopt_is_stopped_by_the_watch_and_reports_why(monkeypatch) -> None:  # noqa: ANN001
-    """A real IPOPT run (a small Problem 1) with a watch whose multiplier limit any iterate
-    exceeds: IPOPT stops after the first iterate that shows it and the solution is a failure
-    named ``Stalled`` with the rule's reason."""
+@pytest.fixture(scope="module")
+def small_problem1():  # noqa: ANN201
     from roloma import load_robot
     from roloma.nlp.problem1 import build_problem1
-    from roloma.solve import SolverOptions, SolveStatus, solve
-    from roloma.solve import ipopt as ipopt_module
     from roloma.symbolic import SymbolicDynamics
     from roloma.task import preset_task
 
     robot = load_robot()
-    problem = build_problem1(preset_task("wheel", rate_hz=5.0), robot, sym=SymbolicDynamics(robot))
-    monkeypatch.setattr(ipopt_module, "StallWatch", lambda: StallWatch(max_row_multiplier=1e-12))
-    sol = solve(problem, SolverOptions(stop_on_stall=True))
-    assert sol.status is SolveStatus.FAILED and sol.solver_status == ipopt_module.STALLED
+    return build_problem1(preset_task("wheel", rate_hz=5.0), robot, sym=SymbolicDynamics(robot))
+
+
+@pytest.mark.parametrize("solver, module", [("ipopt", "roloma.solve.ipopt"), ("riccati", "roloma.solve.riccati_ip")])
+def test_the_solver_is_stopped_by_the_watch_and_reports_why(small_problem1, monkeypatch, solver, module) -> None:  # noqa: ANN001
+    """A real run (a small Problem 1) of IPOPT and of the Riccati interior point with a watch
+    whose multiplier limit any iterate exceeds: the solver stops after the first iterate that
+    shows it and the solution is a failure named ``Stalled`` with the rule's reason."""
+    import importlib
+
+    from roloma.solve import SolverOptions, SolveStatus, solve
+    from roloma.solve.stall import STALLED
+
+    monkeypatch.setattr(importlib.import_module(module), "StallWatch", lambda: StallWatch(max_row_multiplier=1e-12))
+    sol = solve(small_problem1, SolverOptions(solver=solver, stop_on_stall=True))
+    assert sol.status is SolveStatus.FAILED and sol.solver_status == STALLED
     assert sol.iterations <= 2 and "stalled: the largest row multiplier" in sol.reason
     assert math.isfinite(sol.objective) and np.all(np.isfinite(sol.x))
-    free = solve(problem, SolverOptions())  # without the watch the same problem converges
+    free = solve(small_problem1, SolverOptions(solver=solver))  # without the watch the same problem converges
     assert free.success and free.iterations > 5
+
+
+def test_the_riccati_watch_sees_the_unscaled_objective_and_multipliers(small_problem1, monkeypatch) -> None:  # noqa: ANN001
+    """The Riccati interior point scales the problem (gradient-based: the inverse-dynamics rows
+    and the objective); its watch gets what IPOPT's callback gets, the unscaled objective,
+    violation and largest row multiplier: at the last iterate of a run stopped by the
+    iteration limit they are the returned solution's objective, violation and ``max |lam_g|``."""
+    from roloma.solve import SolverOptions, solve
+    from roloma.solve import riccati_ip
+
+    seen: list[tuple[float, float, float]] = []
+
+    class Recorder(StallWatch):
+        def update(self, objective: float, violation: float, max_row_multiplier: float) -> str | None:
+            seen.append((objective, violation, max_row_multiplier))
+            return None
+
+    monkeypatch.setattr(riccati_ip, "StallWatch", Recorder)
+    sol = solve(small_problem1, SolverOptions(solver="riccati", stop_on_stall=True, max_iter=6))
+    assert len(seen) == 7 and not sol.success
+    objective, violation, lam = seen[-1]
+    assert objective == pytest.approx(sol.objective, rel=1e-12)
+    assert violation == pytest.approx(max(v for v in sol.violations.values()), rel=1e-9)
+    assert lam == pytest.approx(float(np.max(np.abs(sol.lam_g))), rel=1e-12) and lam > 1.0
 
 
 def test_the_convergence_table_names_each_attempt_with_its_iterations() -> None:

@@ -73,6 +73,7 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
     base = plan(replace(task, objective="baseline"), robot, base_options, sym=sym)
     result = plan(task, robot, options, sym=sym, baseline=base)
     s = result.solution
+    suf = result.as_summary()["suf"] or {}
     return {
         "cell": cell.label, "robot": cell.robot, "task": cell.task, "rate_hz": cell.rate_hz,
         "smoothness": cell.smoothness, "success": bool(result.success),
@@ -80,6 +81,8 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
         "p1_solve_s": base.solution.solve_time_s,
         "status": s.status.value, "solver_status": s.solver_status, "iterations": s.iterations,
         "solve_s": s.solve_time_s, "build_s": s.build_time_s, "wall_s": time.perf_counter() - t0,
+        # the plan's quality: Problem 3's objective and the certified per-knot SUF [N]
+        "objective": s.objective, "suf_min_N": suf.get("min_N"), "suf_mean_N": suf.get("mean_N"),
         "reason": "" if result.success else result.failure_reason(),
         # with a fallback: every attempt's solver, status and iterations (a one-attempt cell: [])
         "attempts": [{k: a[k] for k in ("solver", "solver_status", "iterations")} for a in s.stats.get("attempts", [])],
@@ -88,7 +91,7 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
 
 def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
-                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "ipopt",
+                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "auto",
                     warm_start_barrier: bool = False, fallback: bool = True) -> dict[str, Any]:
     """Run the matrix with ``solver_name`` for Problem 3 (Problem 1 always with IPOPT);
     ``warm_start_barrier``: :attr:`~roloma.solve.SolverOptions.warm_start_barrier` for
@@ -122,11 +125,17 @@ def format_convergence(res: dict[str, Any]) -> str:
              f"(per NLP: at most {res['solver']['max_iter']} iterations, "
              f"{res['solver']['max_wall_time_s']:g} s"
              f"{', with fallbacks' if res['solver'].get('fallback') else ''}); ok = converged and certified",
-             f"  {'cell':<58} {'ok':>4} {'P3 it':>6} {'P3 [s]':>8} {'P1 it':>6} {'P1 [s]':>7}  status"]
+             f"  {'cell':<58} {'ok':>4} {'P3 it':>6} {'P3 [s]':>8} {'P1 it':>6} {'P1 [s]':>7} "
+             f"{'P3 objective':>13} {'SUF min/mean [N]':>16}  status"]
     for r in res["cells"]:
+        suf = (f"{r['suf_min_N']:.2f}/{r['suf_mean_N']:.2f}" if r.get("success") and r.get("suf_min_N") is not None
+               else "-")
+        objective = f"{r['objective']:.6g}" if r.get("success") and r.get("objective") is not None else "-"
         lines.append(f"  {r['cell']:<58} {'yes' if r['success'] else 'NO':>4} {r['iterations']:>6} "
-                     f"{r['solve_s']:>8.1f} {r['p1_iterations']:>6} {r['p1_solve_s']:>7.1f}  "
+                     f"{r['solve_s']:>8.1f} {r['p1_iterations']:>6} {r['p1_solve_s']:>7.1f} {objective:>13} {suf:>16}  "
                      f"{r['solver_status']}" + (f" ({_attempts(r['attempts'])})" if r.get("attempts") else ""))
     share = 100.0 * res["certified"] / max(res["total"], 1)
-    lines.append(f"  certified: {res['certified']} of {res['total']} cells ({share:.0f} %)")
+    lines.append(f"  certified: {res['certified']} of {res['total']} cells ({share:.0f} %); Problem 3 in all: "
+                 f"{sum(r['solve_s'] for r in res['cells']):.1f} s, {sum(r['iterations'] for r in res['cells'])} "
+                 f"iterations")
     return "\n".join(lines)

@@ -8,8 +8,12 @@ its certificate is counted as a failure, whatever its time.
 
 Configurations:
 
-* ``ours``: exact Hessian assembled from per-knot symbolic blocks compiled to C, MUMPS (AMD);
-  Problem 2 as per-knot Clarabel SOCPs; Problem 3 warm-started from Problems 1 and 2.
+* ``ours``: IPOPT with the exact Hessian assembled from per-knot symbolic blocks compiled to C,
+  MUMPS (AMD); Problem 2 as per-knot Clarabel SOCPs; Problem 3 warm-started from Problems 1 and
+  2. The reference every speed-up is measured against (the default ``auto`` runs it for
+  Problem 1, and the candidate below for Problem 3).
+* the candidate (``riccati``: the project's Riccati interior point, what ``auto`` runs for
+  Problem 3 on fixed feet) on the same instances.
 * ``paper``: the same transcription with IPOPT's L-BFGS Hessian (the paper used Knitro with
   L-BFGS); Problem 2 as one NLP over all knots (IPOPT, exact Hessian); Problem 3 with L-BFGS
   (only with ``paper_p3``, it takes long).
@@ -112,8 +116,9 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
     robot = load_robot()
     sym = SymbolicDynamics(robot)
     # each solver alone (no fallback attempts), so the times are one solver's
-    ours = PlanOptions(solver=SolverOptions(max_iter=max_iter, fallback=False))
-    lbfgs = PlanOptions(solver=SolverOptions(max_iter=max(max_iter, 3000), hessian="limited-memory", fallback=False))
+    ours = PlanOptions(solver=SolverOptions(solver="ipopt", max_iter=max_iter, fallback=False))
+    lbfgs = PlanOptions(solver=SolverOptions(solver="ipopt", max_iter=max(max_iter, 3000), hessian="limited-memory",
+                                             fallback=False))
     out: dict[str, Any] = {"robot": robot.name, "instances": instances(n_instances, seed), "seed": seed,
                            "rates": {}, "scaling": {}}
     out["cold"] = _cold_start(_wheel(rates[0], out["instances"][0]), robot, ours, sym)
@@ -259,8 +264,9 @@ def format_nlp(res: dict[str, Any]) -> str:
 def _format_candidate(res: dict[str, Any]) -> list[str]:
     """Per instance: the candidate solver beside the default one (same machine, same run)."""
     name = res["candidate"]
-    lines = [f"candidate solver '{name}' beside the default (IPOPT) on the same instances; Problem 3 of both "
-             f"from IPOPT's Problem 1; time ratio = IPOPT / {name}; SUF [N] min / mean"]
+    lines = [f"candidate solver '{name}' beside IPOPT on the same instances (the default, auto, runs IPOPT for "
+             f"Problem 1 and riccati for Problem 3); Problem 3 of both from IPOPT's Problem 1; time ratio = "
+             f"IPOPT / {name}; SUF [N] min / mean"]
     for rate, rec in res["rates"].items():
         for i, pair in enumerate(rec.get("candidate", [])):
             o, c = pair["ours"], pair["candidate"]

@@ -1,8 +1,9 @@
 """Solving a :class:`~roloma.nlp.problem.Problem`: solver settings, the solution, :func:`solve`.
 
 :func:`solve` hands the problem's assembled functions (per-knot symbolic derivatives, compiled
-to C by default) to IPOPT (or fatrop, ``SolverOptions.solver``) and returns a :class:`Solution`: a :class:`SolveStatus`, the solver's
-own word (``solver_status``), iterations, timings, the primal point and the multipliers, and the
+to C by default) to IPOPT or to the project's Riccati interior point (or fatrop;
+``SolverOptions.solver``, :mod:`roloma.solve.choice`) and returns a :class:`Solution`: a
+:class:`SolveStatus`, the solver's own word (``solver_status``), iterations, timings, the primal point and the multipliers, and the
 largest violation of every named constraint group. It never raises on a solver failure.
 
 A solve that did not run (an unreachable hand target found before the solver starts, a failed
@@ -12,6 +13,7 @@ warm start) is a :class:`Solution` too, made by :func:`not_run`.
 from __future__ import annotations
 
 from ..nlp.problem import Problem
+from .choice import resolve
 from .fallback import solve_with_fallback
 from .fatrop import solve_fatrop
 from .ipopt import solve_ipopt
@@ -23,8 +25,9 @@ __all__ = ["SOLVERS", "Solution", "SolveStatus", "SolverOptions", "not_run", "so
 
 
 def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=None) -> Solution:  # noqa: ANN001
-    """Solve ``problem`` with ``options.solver``; never raises on solver failure
-    (``success`` False).
+    """Solve ``problem`` with ``options.solver`` (``auto``, the default: the Riccati interior
+    point for a warm-started Problem 3 on fixed feet, IPOPT otherwise; :mod:`roloma.solve.choice`);
+    never raises on solver failure (``success`` False).
 
     With ``options.hessian == "exact"`` IPOPT gets the assembled per-knot symbolic Hessian;
     with ``"limited-memory"`` (the paper's configuration) it builds an L-BFGS approximation.
@@ -32,7 +35,7 @@ def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=Non
     turns each per-knot function into the one evaluated. A warm-started problem that does not
     converge is retried with other solvers (``options.fallback``, :mod:`roloma.solve.fallback`).
     """
-    options = options or SolverOptions()
+    options = resolve(problem, options or SolverOptions())
     return solve_with_fallback(problem, options, lambda p, o: _solve_once(p, o, compile_fn))
 
 

@@ -31,9 +31,10 @@ from dataclasses import replace
 from typing import Any
 
 from ..nlp.problem import Problem
-from .ipopt import STALLED, warm_started
+from .ipopt import warm_started
 from .options import SolverOptions
 from .result import Solution, SolveStatus
+from .stall import STALLED
 
 #: Statuses after which another configuration is tried (``NOT_RUN``: the solver refused the
 #: problem, as the Riccati interior point refuses free feet, which couple all stages).
@@ -95,7 +96,7 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
         if last.status not in retry or left < MIN_ATTEMPT_S:
             break
         if options.progress:
-            why = last.reason.removeprefix("IPOPT: ") if last.solver_status == STALLED else last.solver_status
+            why = last.reason.split(": ", 1)[-1] if last.solver_status == STALLED else last.solver_status
             print(f"{problem.name}: {label(last_options)} did not converge ({why}); "
                   f"trying {label(alt)}", file=sys.stderr, flush=True)
         last, last_options = solve_once(problem, replace(alt, max_wall_time_s=left)), alt

@@ -29,6 +29,7 @@ from .ip_barrier import AdaptiveBarrier, mean_complementarity, quality_mu
 from .ip_filter import acceptable, alpha_min, clip_multipliers, fraction_to_boundary, optimality_errors
 from .ip_newton import NewtonSystem, Rhs, Rows, multiplier_steps
 from .stage_eval import StageEvaluator
+from .stall import STALLED
 
 Array = NDArray[np.float64]
 
@@ -72,7 +73,9 @@ class IPSettings:
     #: A proximal shift ``proximal * mu`` of the Hessian in every step: it limits the steps
     #: along weakly curved directions (Problem 3's decision-rule gains: a first step of 522 N in
     #: one gain, then restoration failures on 4 of 6 wheel cases at 10 Hz without it; all 6
-    #: converged with 0.1) and vanishes with mu [-].
+    #: converged with 0.1) and vanishes with mu [-]. A warm-started Problem 3 takes 0.01
+    #: (:data:`roloma.solve.riccati_ip.WARM_PROXIMAL`: over the matrix 0 failures and 8 % less
+    #: time than 0.1).
     proximal: float = 0.1
     #: Damping of repeated short steps (Levenberg-Marquardt): after ``short_steps`` accepted
     #: steps in a row with ``alpha < short_alpha`` the Hessian shift's floor becomes
@@ -310,10 +313,15 @@ class _Solver:
 
 
 def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settings: IPSettings | None = None,
-                   progress: Callable[[int, float, float], None] | None = None) -> IPResult:
+                   progress: Callable[[int, float, float], None] | None = None,
+                   watch: Callable[[float, float, float], str | None] | None = None) -> IPResult:
     """Solve ``min f(y) s.t. lbg <= g(y) <= ubg, lby <= y <= uby`` (the evaluator's problem, scaled
     if :meth:`~roloma.solve.stage_eval.StageEvaluator.scale` was called; the result's objective
-    and row multipliers are those of the unscaled problem)."""
+    and row multipliers are those of the unscaled problem).
+
+    ``watch(objective, violation, max_row_multiplier)`` (unscaled, as IPOPT's iteration callback
+    sees them; e.g. :meth:`roloma.solve.stall.StallWatch.update`) is called at every iterate that
+    has not converged; once it returns a reason, the solve stops with :data:`STALLED`."""
     S = settings or IPSettings()
     sv = _Solver(ev, lby, uby, S)
     R = sv.R
@@ -347,6 +355,9 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         if (err["e0"] <= S.tol and viol <= S.constr_viol_tol and err["dual_inf_unscaled"] <= S.dual_inf_tol
                 and err["compl_unscaled"] <= S.compl_inf_tol):
             status, success = "Solve_Succeeded", True
+            break
+        if watch is not None and watch(f / ev.obj_scale, viol, _max_row_multiplier(ev, it.lam)) is not None:
+            status = STALLED
             break
         if k == S.max_iter:
             break
@@ -405,8 +416,16 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         _clip_bound_multipliers(sv, it, mu)
         log[-1].update({"alpha": alpha, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
     sv.tm["total"] = time.perf_counter() - t_start
-    lam = it.lam * ev.row_scale if ev.row_scale is not None else it.lam
-    return IPResult(success, status, k, it.y, lam / ev.obj_scale, f / ev.obj_scale, sv.tm, log)
+    return IPResult(success, status, k, it.y, _unscaled_multipliers(ev, it.lam), f / ev.obj_scale, sv.tm, log)
+
+
+def _unscaled_multipliers(ev: StageEvaluator, lam: Array) -> Array:
+    """The row multipliers of the unscaled problem from those of the (scaled) evaluator's."""
+    return (lam * ev.row_scale if ev.row_scale is not None else lam) / ev.obj_scale
+
+
+def _max_row_multiplier(ev: StageEvaluator, lam: Array) -> float:
+    return float(np.max(np.abs(_unscaled_multipliers(ev, lam)), initial=0.0))
 
 
 class _Damping:

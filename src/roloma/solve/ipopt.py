@@ -14,11 +14,8 @@ from ..nlp.problem import Problem
 from .multipliers import problem_multipliers
 from .options import SolverOptions
 from .result import Solution, SolveStatus, status_from_ipopt
-from .stall import StallWatch
+from .stall import STALLED, StallWatch
 
-
-#: ``Solution.solver_status`` of an IPOPT run that :class:`~roloma.solve.stall.StallWatch` stopped.
-STALLED = "Stalled"
 #: Without a terminal, the progress is a plain line every this many iterations ...
 PLAIN_PROGRESS_ITERATIONS = 25
 #: ... or after this many seconds since the last line, whichever comes first [s].

@@ -7,15 +7,20 @@ from typing import Any
 
 from ..errors import RolomaError
 
-#: The NLP solvers :func:`roloma.solve.solve` dispatches to.
-SOLVERS = ("ipopt", "fatrop", "riccati")
+#: The default solver: the Riccati interior point for a warm-started Problem 3 on fixed feet,
+#: IPOPT otherwise (:func:`roloma.solve.choice.resolve`).
+AUTO = "auto"
+#: The NLP solvers :func:`roloma.solve.solve` dispatches to (``auto``: one of the others).
+SOLVERS = (AUTO, "ipopt", "fatrop", "riccati")
 
 
 @dataclass(frozen=True)
 class SolverOptions:
     """IPOPT settings. ``hessian``: ``exact`` or ``limited-memory`` (L-BFGS, the paper's)."""
 
-    #: The NLP solver: ``"ipopt"`` (one sparse KKT system, MUMPS), ``"fatrop"`` (stage-wise
+    #: The NLP solver: ``"auto"`` (the default: :func:`roloma.solve.choice.resolve` picks the
+    #: Riccati interior point for a warm-started Problem 3 on fixed feet, IPOPT otherwise),
+    #: ``"ipopt"`` (one sparse KKT system, MUMPS), ``"fatrop"`` (stage-wise
     #: Riccati on :mod:`roloma.nlp.stagewise`'s form; exact Hessians only, uses ``tol``,
     #: ``constr_viol_tol``, ``max_iter``, ``print_level``, the compile fields and
     #: ``extra_fatrop``; measured slower than IPOPT here, see docs/perf-notes.md) or
@@ -23,7 +28,7 @@ class SolverOptions:
     #: :mod:`roloma.solve.interior`; uses ``tol``, ``constr_viol_tol``, ``max_iter``,
     #: ``max_wall_time_s``, ``mu_init``, ``progress``, ``nlp_scaling_method``, the compile
     #: fields; see docs/solver.md).
-    solver: str = "ipopt"
+    solver: str = AUTO
     tol: float = 1e-6
     constr_viol_tol: float = 1e-8
     max_iter: int = 500
@@ -72,8 +77,9 @@ class SolverOptions:
     #: the wall-time limit left; the first attempt gets half of ``max_iter`` and
     #: ``max_wall_time_s`` (:mod:`roloma.solve.fallback`).
     fallback: bool = True
-    #: IPOPT: stop the solve as soon as :class:`~roloma.solve.stall.StallWatch` sees it stall
-    #: (a failure with :data:`~roloma.solve.ipopt.STALLED` as its solver status). The fallback
+    #: IPOPT and the Riccati interior point: stop the solve as soon as
+    #: :class:`~roloma.solve.stall.StallWatch` sees it stall (a failure with
+    #: :data:`~roloma.solve.stall.STALLED` as its solver status). The fallback
     #: sets it for the first attempt, which another configuration follows.
     stop_on_stall: bool = False
     print_level: int = 0

@@ -27,6 +27,9 @@ from __future__ import annotations
 from collections import deque
 from dataclasses import dataclass
 
+#: The solver status of a solve a :class:`StallWatch` stopped (IPOPT's and the Riccati
+#: interior point's).
+STALLED = "Stalled"
 #: ``multipliers``: the largest row multiplier a converging first attempt reached is 4.4e5 [-].
 MAX_ROW_MULTIPLIER = 1e7
 #: ``infeasible`` and ``flat``: the window [iterations].

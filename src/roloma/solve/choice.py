@@ -1,0 +1,35 @@
+"""Which solver ``SolverOptions.solver == "auto"`` (the default) runs on a problem: :func:`resolve`.
+
+Measured on the convergence matrix and the bench (docs/solver.md):
+
+* a warm-started Problem 3 goes to the Riccati interior point. With the stall watch on its
+  first attempt (then the fallback's IPOPT with the barrier cap) it certified 43 of 43 cells in
+  less time than IPOPT first, and on the bench it is faster on every rate's mean;
+* a cold start (Problem 1) stays with IPOPT: over the matrix's 18 fixed-foot Problem 1 cells the
+  two are at par (50.1 s against 51.5 s), and a cold start has no fallback, so the solver that
+  converged on every task in every wave keeps it;
+* so does whatever the Riccati interior point cannot take or does not read: foot locations as
+  variables (they couple all stages), the L-BFGS Hessian, IPOPT's warm-start options.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from ..nlp.problem import Problem
+from .ipopt import warm_started
+from .options import AUTO, SolverOptions
+
+
+def riccati_fits(problem: Problem, options: SolverOptions) -> bool:
+    """True if ``auto`` gives ``problem`` to the Riccati interior point (see the module)."""
+    return (warm_started(problem) and not problem.layout.globals and options.hessian == "exact"
+            and not options.warm_start_barrier and not options.warm_start_duals)
+
+
+def resolve(problem: Problem, options: SolverOptions) -> SolverOptions:
+    """``options`` with ``solver="auto"`` replaced by the solver it stands for on ``problem``
+    (others unchanged)."""
+    if options.solver != AUTO:
+        return options
+    return replace(options, solver="riccati" if riccati_fits(problem, options) else "ipopt")
