@@ -88,14 +88,15 @@ def test_with_ipopt_first_the_stalled_first_attempt_is_cut_short(plans, robot, s
     assert result.solution.objective == pytest.approx(capped.solution.objective, rel=1e-6)
 
 
-def test_with_the_defaults_the_riccati_solver_converges_at_the_first_attempt(plans, robot, sym) -> None:
-    """The same cell with the defaults (``auto``: the Riccati interior point for Problem 3): it
-    converges at the first attempt (60 iterations on the matrix, against IPOPT's stall and the
+def test_with_auto_the_riccati_solver_converges_at_the_first_attempt(plans, robot, sym) -> None:
+    """The same cell with ``--solver auto`` (the Riccati interior point for Problem 3): it
+    converges at the first attempt (49 iterations on the matrix, against IPOPT's stall and the
     cap's 35), certified, its rho the per-knot SOCPs' (recomputed here), its objective within
     1 % of the cap-only plan's."""
     baseline, capped = plans
     task = preset_task("wheel", rate_hz=RATE_HZ)
-    result = plan(task, robot, PlanOptions(problem=3, smoothness=SMOOTHNESS), sym=sym, baseline=baseline)
+    options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=SolverOptions(solver="auto"))
+    result = plan(task, robot, options, sym=sym, baseline=baseline)
     assert result.success, result.failure_reason()
     assert result.solution.stats["solver"] == "riccati" and "attempts" not in result.solution.stats
     assert result.solution.iterations < MAX_ITER

@@ -1,6 +1,6 @@
-"""The default solver, ``SolverOptions.solver == "auto"`` (:mod:`roloma.solve.choice`): IPOPT for
-Problem 1, the Riccati interior point for a warm-started Problem 3 on fixed feet, IPOPT for
-free feet and for the options only IPOPT reads; the plans it makes are certified."""
+"""``SolverOptions.solver == "auto"`` (:mod:`roloma.solve.choice`): IPOPT for Problem 1, the
+Riccati interior point for a warm-started Problem 3 on fixed feet, IPOPT for free feet and for
+the options only IPOPT reads; the plans it makes are certified. The default stays IPOPT."""
 
 from __future__ import annotations
 
@@ -19,14 +19,15 @@ RATE_HZ = 10.0
 @pytest.fixture(scope="module")
 def wheel(robot, sym):  # noqa: ANN001, ANN201
     task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
-    p1 = plan(task, robot, PlanOptions(), sym=sym)
-    p3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=p1)
+    auto = SolverOptions(solver="auto")
+    p1 = plan(task, robot, PlanOptions(solver=auto), sym=sym)
+    p3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01, solver=auto), sym=sym, baseline=p1)
     return p1, p3
 
 
 def test_auto_plans_problem1_with_ipopt_and_problem3_with_riccati(wheel) -> None:  # noqa: ANN001
     p1, p3 = wheel
-    assert SolverOptions().solver == "auto"
+    assert SolverOptions().solver == "ipopt"  # the default
     assert p1.success and p1.solution.stats["solver"] == "ipopt"
     assert p3.success and p3.solution.stats["solver"] == "riccati" and p3.certificate.passed
     assert "attempts" not in p3.solution.stats  # the first attempt converged
@@ -36,7 +37,7 @@ def test_auto_plans_problem1_with_ipopt_and_problem3_with_riccati(wheel) -> None
 
 def test_options_only_ipopt_reads_keep_problem3_on_ipopt(wheel) -> None:  # noqa: ANN001
     p1, p3 = wheel
-    auto = SolverOptions()
+    auto = SolverOptions(solver="auto")
     assert resolve(p1.problem, auto).solver == "ipopt"
     assert resolve(p3.problem, auto).solver == "riccati"
     for ipopt_only in (replace(auto, hessian="limited-memory"), replace(auto, warm_start_barrier=True),
@@ -50,8 +51,9 @@ def test_free_feet_go_to_ipopt(robot, sym) -> None:  # noqa: ANN001
     """Foot locations as variables couple every stage, which the Riccati solver refuses: auto
     gives such a Problem 3 to IPOPT's defaults (the first attempt, not a refusal)."""
     task = preset_task("reach", rate_hz=5.0, foot_box_m=0.15)
-    p1 = plan(task, robot, PlanOptions(), sym=sym)
-    p3 = plan(task, robot, PlanOptions(problem=3), sym=sym, baseline=p1)
+    auto = SolverOptions(solver="auto")
+    p1 = plan(task, robot, PlanOptions(solver=auto), sym=sym)
+    p3 = plan(task, robot, PlanOptions(problem=3, solver=auto), sym=sym, baseline=p1)
     assert p1.success and p3.success and p3.certificate.passed
     assert p3.solution.stats["solver"] == "ipopt"
     assert [a["solver"] for a in p3.solution.stats.get("attempts", [{"solver": "ipopt"}])][0] == "ipopt"

@@ -91,7 +91,7 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
 
 def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
-                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "auto",
+                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "ipopt",
                     warm_start_barrier: bool = False, fallback: bool = True) -> dict[str, Any]:
     """Run the matrix with ``solver_name`` for Problem 3 (Problem 1 always with IPOPT);
     ``warm_start_barrier``: :attr:`~roloma.solve.SolverOptions.warm_start_barrier` for

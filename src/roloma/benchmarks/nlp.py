@@ -10,8 +10,7 @@ Configurations:
 
 * ``ours``: IPOPT with the exact Hessian assembled from per-knot symbolic blocks compiled to C,
   MUMPS (AMD); Problem 2 as per-knot Clarabel SOCPs; Problem 3 warm-started from Problems 1 and
-  2. The reference every speed-up is measured against (the default ``auto`` runs it for
-  Problem 1, and the candidate below for Problem 3).
+  2. The default, and the reference every speed-up is measured against.
 * the candidate (``riccati``: the project's Riccati interior point, what ``auto`` runs for
   Problem 3 on fixed feet) on the same instances.
 * ``paper``: the same transcription with IPOPT's L-BFGS Hessian (the paper used Knitro with
@@ -264,9 +263,8 @@ def format_nlp(res: dict[str, Any]) -> str:
 def _format_candidate(res: dict[str, Any]) -> list[str]:
     """Per instance: the candidate solver beside the default one (same machine, same run)."""
     name = res["candidate"]
-    lines = [f"candidate solver '{name}' beside IPOPT on the same instances (the default, auto, runs IPOPT for "
-             f"Problem 1 and riccati for Problem 3); Problem 3 of both from IPOPT's Problem 1; time ratio = "
-             f"IPOPT / {name}; SUF [N] min / mean"]
+    lines = [f"candidate solver '{name}' beside the default (IPOPT) on the same instances; Problem 3 of both "
+             f"from IPOPT's Problem 1; time ratio = IPOPT / {name}; SUF [N] min / mean"]
     for rate, rec in res["rates"].items():
         for i, pair in enumerate(rec.get("candidate", [])):
             o, c = pair["ours"], pair["candidate"]

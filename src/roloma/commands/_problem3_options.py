@@ -35,10 +35,11 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="solver wall-time limit per NLP [s] (default 600)")
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
-    parser.add_argument("--solver", choices=("auto", "ipopt", "fatrop", "riccati"), default="auto",
-                        help="NLP solver: auto (default: roloma's own Riccati interior point for Problem 3 "
-                             "on fixed feet, IPOPT for Problem 1 and free feet), ipopt, fatrop or riccati "
-                             "(the last two on the stage-wise form; see docs/solver.md)")
+    parser.add_argument("--solver", choices=("ipopt", "auto", "fatrop", "riccati"), default="ipopt",
+                        help="NLP solver: ipopt (default), auto (roloma's own Riccati interior point for "
+                             "Problem 3 on fixed feet, IPOPT for the rest: the fastest on the convergence "
+                             "matrix), fatrop or riccati (the last two on the stage-wise form; see "
+                             "docs/solver.md)")
     parser.add_argument("--no-fallback", action="store_true",
                         help="Problem 3: do not retry a solve that did not converge (the default retries it with "
                              "IPOPT with the barrier cap, and after IPOPT with the Riccati interior point; see "

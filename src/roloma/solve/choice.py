@@ -1,15 +1,18 @@
-"""Which solver ``SolverOptions.solver == "auto"`` (the default) runs on a problem: :func:`resolve`.
+"""Which solver ``SolverOptions.solver == "auto"`` runs on a problem: :func:`resolve`.
 
-Measured on the convergence matrix and the bench (docs/solver.md):
+Measured on the convergence matrix and the bench (docs/solver.md, "auto against IPOPT first"):
 
 * a warm-started Problem 3 goes to the Riccati interior point. With the stall watch on its
   first attempt (then the fallback's IPOPT with the barrier cap) it certified 43 of 43 cells in
-  less time than IPOPT first, and on the bench it is faster on every rate's mean;
+  1,159 s against IPOPT first's 1,220 s (faster on 29 cells), and on the bench's wheel its
+  Problem 3 is 1.38x / 1.48x faster at 50 / 100 Hz;
 * a cold start (Problem 1) stays with IPOPT: over the matrix's 18 fixed-foot Problem 1 cells the
-  two are at par (50.1 s against 51.5 s), and a cold start has no fallback, so the solver that
-  converged on every task in every wave keeps it;
+  two are at par (50.1 s against 51.5 s), and a cold start has no fallback;
 * so does whatever the Riccati interior point cannot take or does not read: foot locations as
   variables (they couple all stages), the L-BFGS Hessian, IPOPT's warm-start options.
+
+It is not the default (``"ipopt"`` is): the two solvers reach different local optima, and on
+the demo's Problem 3 the Riccati solver's is 1.1 % lower in mean SUF.
 """
 
 from __future__ import annotations

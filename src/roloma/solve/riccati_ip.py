@@ -39,15 +39,6 @@ _STATUS = {
 #: failure after 31 iterations with 0.1; 53 iterations and objective -125.013 with 1e-2; 52 and
 #: -124.098, a worse optimum, with 1e-3).
 WARM_MU_INIT = 1e-2
-#: The proximal shift of a warm-started Problem 3 (``IPSettings.proximal``; a cold start keeps
-#: 0.1). Over the convergence matrix with this solver first (and the fallback): 43 of 43 cells
-#: certified in 999 s of Problem 3 solves against 1,085 s with 0.1; pick_up at 25 Hz 70 / 46
-#: iterations against 191 / 205, the bucket at 25 Hz with smoothness 0.01 converges at the first
-#: attempt (86) where 0.1 stalled; the demo's plan reaches objective -125.013 against -124.098
-#: (IPOPT: -124.953). Worse on the lever at 10 Hz without smoothness (its first attempt stops at
-#: 250 iterations; 242 with 0.1) and hind_foot_lift at 50 Hz with it (223 against 158)
-#: (docs/perf-notes.md, session 2026-12-16 i).
-WARM_PROXIMAL = 0.01
 #: IPOPT's default, for a cold start.
 COLD_MU_INIT = 0.1
 #: The barrier schedule of a cold start (Problem 1): the barrier is decreased once its
@@ -104,8 +95,8 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     setup_s = time.perf_counter() - t0
     warm = warm_started(problem)
     mu_init = options.mu_init if options.mu_init is not None else (WARM_MU_INIT if warm else COLD_MU_INIT)
-    schedule = ({"proximal": WARM_PROXIMAL} if warm else
-                {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU, "mu_strategy": COLD_MU_STRATEGY})
+    schedule = {} if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU,
+                                "mu_strategy": COLD_MU_STRATEGY}
     settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
                           max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
     if options.nlp_scaling_method == "gradient-based":  # IPOPT's rule, at the start
