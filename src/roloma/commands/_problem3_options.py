@@ -37,8 +37,8 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
     parser.add_argument("--solver", choices=("ipopt", "auto", "fatrop", "riccati"), default="ipopt",
                         help="NLP solver: ipopt (default), auto (roloma's own Riccati interior point for "
-                             "Problem 3 on fixed feet, IPOPT for the rest: the fastest on the convergence "
-                             "matrix), fatrop or riccati (the last two on the stage-wise form; see "
+                             "Problem 3 on fixed feet, IPOPT for the rest: faster on most cells of the "
+                             "convergence matrix), fatrop or riccati (the last two on the stage-wise form; see "
                              "docs/solver.md)")
     parser.add_argument("--no-fallback", action="store_true",
                         help="Problem 3: do not retry a solve that did not converge (the default retries it with "

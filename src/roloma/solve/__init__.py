@@ -3,8 +3,9 @@
 :func:`solve` hands the problem's assembled functions (per-knot symbolic derivatives, compiled
 to C by default) to IPOPT or to the project's Riccati interior point (or fatrop;
 ``SolverOptions.solver``, :mod:`roloma.solve.choice`) and returns a :class:`Solution`: a
-:class:`SolveStatus`, the solver's own word (``solver_status``), iterations, timings, the primal point and the multipliers, and the
-largest violation of every named constraint group. It never raises on a solver failure.
+:class:`SolveStatus`, the solver's own word (``solver_status``), iterations, timings, the
+primal point and the multipliers, and the largest violation of every named constraint group.
+It never raises on a solver failure.
 
 A solve that did not run (an unreachable hand target found before the solver starts, a failed
 warm start) is a :class:`Solution` too, made by :func:`not_run`.
