@@ -56,4 +56,5 @@ def test_free_feet_go_to_ipopt(robot, sym) -> None:  # noqa: ANN001
     p3 = plan(task, robot, PlanOptions(problem=3, solver=auto), sym=sym, baseline=p1)
     assert p1.success and p3.success and p3.certificate.passed
     assert p3.solution.stats["solver"] == "ipopt"
-    assert [a["solver"] for a in p3.solution.stats.get("attempts", [{"solver": "ipopt"}])][0] == "ipopt"
+    attempts = p3.solution.stats.get("attempts", [])
+    assert not attempts or attempts[0]["solver"] == "ipopt"  # no refusal first

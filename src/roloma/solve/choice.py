@@ -20,14 +20,25 @@ from __future__ import annotations
 from dataclasses import replace
 
 from ..nlp.problem import Problem
+from ..nlp.stagewise import StagewiseError, stage_layout
 from .ipopt import warm_started
 from .options import AUTO, SolverOptions
 
 
+def _has_stage_layout(problem: Problem) -> bool:
+    """The stage-wise form's layout rule (:func:`~roloma.nlp.stagewise.stage_layout`: no global
+    components such as optimized foot locations) holds for ``problem``."""
+    try:
+        stage_layout(problem.layout)
+    except StagewiseError:
+        return False
+    return True
+
+
 def riccati_fits(problem: Problem, options: SolverOptions) -> bool:
     """True if ``auto`` gives ``problem`` to the Riccati interior point (see the module)."""
-    return (warm_started(problem) and not problem.layout.globals and options.hessian == "exact"
-            and not options.warm_start_barrier and not options.warm_start_duals)
+    return (warm_started(problem) and options.hessian == "exact" and not options.warm_start_barrier
+            and not options.warm_start_duals and _has_stage_layout(problem))
 
 
 def resolve(problem: Problem, options: SolverOptions) -> SolverOptions:

@@ -417,16 +417,11 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         _clip_bound_multipliers(sv, it, mu)
         log[-1].update({"alpha": alpha, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
     sv.tm["total"] = time.perf_counter() - t_start
-    return IPResult(success, status, k, it.y, _unscaled_multipliers(ev, it.lam), f / ev.obj_scale, sv.tm, log)
-
-
-def _unscaled_multipliers(ev: StageEvaluator, lam: Array) -> Array:
-    """The row multipliers of the unscaled problem from those of the (scaled) evaluator's."""
-    return (lam * ev.row_scale if ev.row_scale is not None else lam) / ev.obj_scale
+    return IPResult(success, status, k, it.y, ev.unscaled_multipliers(it.lam), f / ev.obj_scale, sv.tm, log)
 
 
 def _max_row_multiplier(ev: StageEvaluator, lam: Array) -> float:
-    return float(np.max(np.abs(_unscaled_multipliers(ev, lam)), initial=0.0))
+    return float(np.max(np.abs(ev.unscaled_multipliers(lam)), initial=0.0))
 
 
 class _Damping:

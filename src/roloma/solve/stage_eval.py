@@ -177,6 +177,11 @@ class StageEvaluator:
         self.lbg, self.ubg = self._lbg0 * rows, self._ubg0 * rows
         self._j_path_scale = rows[self._j_path_rows]
 
+    def unscaled_multipliers(self, lam: Array) -> Array:
+        """The row multipliers of the unscaled problem from those ``lam`` of the one presented
+        (:meth:`scale`)."""
+        return (lam * self.row_scale if self.row_scale is not None else lam) / self.obj_scale
+
     def gradient_scaling(self, y: Array, max_gradient: float = 100.0, min_value: float = 1e-8) -> tuple[float, Array]:
         """IPOPT's gradient-based factors at ``y``: ``min(1, max_gradient / |grad|_inf)`` for the
         objective and for every row (at least ``min_value``; the gap rows keep 1), of the
