@@ -187,6 +187,35 @@ def test_batched_recursion_with_pivot_rows_equals_the_dense_kkt_solve(seed):
         _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
 
 
+@pytest.mark.parametrize("chunk", [1, 2, 4])
+def test_batched_recursion_in_chunks_of_stages_equals_the_dense_kkt_solve(chunk, monkeypatch):
+    """Each group of stages is processed in chunks (``CHUNK_STAGES``), which become groups of
+    their own: same step and multipliers as the dense KKT solve, with pivots and a shift."""
+    from roloma.solve import riccati_fast
+
+    monkeypatch.setattr(riccati_fast, "CHUNK_STAGES", chunk)
+    rng = np.random.default_rng(400 + chunk)
+    stages, h, e, b = _pivot_problem(rng, N=9)
+    fast = riccati_fast.FastRiccati(stages).prepare(delta0=0.3)
+    assert fast is not None
+    assert len(fast.groups) >= 9 // chunk // 2  # the odd and even stages' shapes, in chunks
+    assert all(grp.ks.size <= chunk + 1 for grp in fast.groups)
+    for delta in (0.3, 2.0):
+        _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
+
+
+@pytest.mark.parametrize("n", [0, 1, 24, 25, 37, 38, 199, 401])
+def test_stage_chunks_cover_the_stages_once_in_nearly_equal_runs(n):
+    from roloma.solve.riccati_fast import CHUNK_STAGES, stage_chunks
+
+    parts = stage_chunks(n)
+    covered = np.concatenate([np.arange(n)[p] for p in parts])
+    np.testing.assert_array_equal(covered, np.arange(n))
+    sizes = [p.stop - p.start for p in parts]
+    assert max(sizes) - min(sizes) <= 1
+    assert len(parts) == 1 or max(sizes) <= 1.5 * CHUNK_STAGES
+
+
 @pytest.mark.parametrize("seed", range(8))
 def test_pivot_elimination_keeps_the_inertia_test_exact(seed):
     from roloma.solve.riccati_fast import FastRiccati

@@ -77,14 +77,20 @@ def test_iteration_limit_is_a_failure_not_a_plan(robot, sym) -> None:
     assert "riccati" in r.solution.reason
 
 
-def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym, interior_iterate) -> None:
+@pytest.mark.parametrize("chunk", [2, 25])
+def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym, interior_iterate, chunk,
+                                                                     monkeypatch) -> None:
     """The condensed, stage-wise Newton step of a small Problem 3 at a random interior iterate
     (random multipliers, a Hessian shift from the inertia correction) equals a sparse LU solve
     of the full primal-dual system in (dy, ds, lambda) built from the global Jacobian and
     Hessian: the elimination of slacks and bound multipliers, the row splits and the recursion
-    are exact."""
+    are exact, in one batch of stages or in chunks of two (``CHUNK_STAGES``)."""
     import scipy.sparse as sps
     import scipy.sparse.linalg as spl
+
+    from roloma.solve import riccati_fast
+
+    monkeypatch.setattr(riccati_fast, "CHUNK_STAGES", chunk)
 
     from roloma.nlp.guess import initial_guess
     from roloma.nlp.problem3 import WarmStart, build_problem3

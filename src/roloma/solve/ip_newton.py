@@ -25,7 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .riccati import InertiaError, StageData, constraint_structure, factorize
-from .riccati_fast import FastRiccati
+from .riccati_fast import FastRiccati, stage_chunks
 from .stage_eval import StageEvaluator
 
 Array = NDArray[np.float64]
@@ -131,17 +131,19 @@ class _CondensePlan:
         self.gathers = [((stage * mp + in_pad[:, R][..., None]) * nz + S[None, :, None, :]) for R, S, _ in self.groups]
 
     def add(self, H: Array, Jp: Array, w: Array) -> Array:
-        """``H += J_I' diag(w) J_I`` per stage (``w``: (N+1, slots), 0 in the padding)."""
+        """``H += J_I' diag(w) J_I`` per stage (``w``: (N+1, slots), 0 in the padding), in
+        chunks of stages (:func:`~roloma.solve.riccati_fast.stage_chunks`)."""
         if not self.groups:
             return H
         K = H.shape[0]
-        acc = np.zeros((self.entries.size, K))
-        flat = Jp.reshape(-1)
-        for (R, _, _), M, gather in zip(self.groups, self.maps, self.gathers):
-            V = flat[gather]  # (N+1, P, n, s)
-            blocks = np.einsum("kprs,kprt->pstk", V * w[:, R][..., None], V)  # (P, s, s, N+1)
-            acc += M @ blocks.reshape(-1, K)
-        H.reshape(K, -1)[:, self.entries] += acc.T
+        flat, H_flat = Jp.reshape(-1), H.reshape(K, -1)
+        for ks in stage_chunks(K):
+            acc = np.zeros((self.entries.size, ks.stop - ks.start))
+            for (R, _, _), M, gather in zip(self.groups, self.maps, self.gathers):
+                V = flat[gather[ks]]  # (stages, P, n, s)
+                blocks = np.einsum("kprs,kprt->pstk", V * w[ks, R][..., None], V)  # (P, s, s, stages)
+                acc += M @ blocks.reshape(M.shape[1], -1)
+            H_flat[ks, self.entries] += acc.T
         return H
 
 

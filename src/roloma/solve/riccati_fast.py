@@ -47,6 +47,22 @@ from .riccati import RANK_RTOL, StageData, _chol, _cho_solve, _split
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
 
+#: Stages per batch: each group of stages is processed in contiguous chunks of about this many,
+#: whose batched products then stay in a core's cache. The reduced Hessians of the wheel's 199
+#: stages at 50 Hz: Problem 1 37 ms in one batch, 31 ms in chunks of 25 (50: 33, 16: 32, 8: 37);
+#: Problem 3 83 and 73 ms; ``J_I' Sigma_s J_I`` of Problem 3 21 and 17.5 ms; the same numbers
+#: bit for bit (docs/perf-notes.md, session 2026-12-17) [stages].
+CHUNK_STAGES = 25
+
+
+def stage_chunks(n: int) -> list[slice]:
+    """``range(n)`` as contiguous slices of nearly equal length, about :data:`CHUNK_STAGES`
+    each (one slice if ``n`` is smaller)."""
+    parts = max(1, round(n / CHUNK_STAGES))
+    bounds = [round(i * n / parts) for i in range(parts + 1)]
+    return [slice(a, b) for a, b in zip(bounds[:-1], bounds[1:])]
+
+
 #: A pivot's coefficient must be at least this fraction of its row's largest control
 #: coefficient (threshold pivoting: the substitution ``du_p = -(C1W du_w + ...) / d`` then
 #: amplifies no row by more than 1 / PIVOT_RTOL) [-].
@@ -193,9 +209,12 @@ class FastRiccati:
         self.groups: list[_Group] = []
         self.where = np.zeros((N, 2), dtype=np.int64)  # stage -> (group, position)
         red: list[_Reduced] = []
+        chunks = []  # each group of stages in chunks of CHUNK_STAGES, which are groups of their own
         for ks, Ds, piv in by_key.values():
-            ks_a = np.array(ks, dtype=np.int64)
-            out = self._group(ks_a, np.stack(Ds), np.stack([Cx[k] for k in ks]), piv)
+            ks_a, Du_g, Cx_g = np.array(ks, dtype=np.int64), np.stack(Ds), np.stack([Cx[k] for k in ks])
+            chunks += [(ks_a[c], Du_g[c], Cx_g[c], piv) for c in stage_chunks(ks_a.size)]
+        for ks_a, Du_c, Cx_c, piv in chunks:
+            out = self._group(ks_a, Du_c, Cx_c, piv)
             if out is None:
                 return None
             grp, red_g = out
