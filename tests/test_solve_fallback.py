@@ -94,6 +94,21 @@ def test_riccati_after_ipopt_failed_and_a_riccati_start_falls_back_to_ipopt_with
                                                                                        ("ipopt", True)]
 
 
+@pytest.mark.parametrize("first, then", [
+    (SolverOptions(solver="riccati"), [("ipopt", True), ("ipopt", False)]),
+    (SolverOptions(solver="fatrop"), [("ipopt", True), ("riccati", False), ("ipopt", False)]),
+    (SolverOptions(solver="ipopt", warm_start_barrier=True), [("riccati", True), ("ipopt", False)]),
+    (SolverOptions(solver="ipopt"), [("ipopt", True), ("riccati", False)]),
+])
+def test_every_configuration_is_tried_once_until_one_converges(first, then) -> None:  # noqa: ANN001
+    """After a Riccati (or fatrop) first attempt and the cap both stall, IPOPT's defaults still
+    run (pick_up at 10 Hz converged only with them); no configuration runs twice."""
+    run = _Script(*([SolveStatus.FAILED] * (1 + len(then))))
+    sol = solve_with_fallback(WARM, replace(first, max_wall_time_s=100.0), run)
+    assert [(o.solver, o.warm_start_barrier) for o in run.calls[1:]] == then
+    assert not sol.success and len(sol.stats["attempts"]) == 1 + len(then)
+
+
 def test_a_real_plan_from_the_fallback_is_certified(robot, sym, monkeypatch) -> None:
     """Problem 3 (1 s of the wheel, 10 Hz, smoothness 0.01) with IPOPT first and both IPOPT
     attempts cut to 3 iterations: the Riccati interior point's plan is returned, certified, its

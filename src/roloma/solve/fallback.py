@@ -57,14 +57,21 @@ def label(options: SolverOptions) -> str:
 
 
 def attempt_plan(options: SolverOptions) -> list[SolverOptions]:
-    """The configurations tried after ``options`` failed, in order: IPOPT with the warm-start
-    barrier cap (unless it already ran), the Riccati interior point (unless it already ran),
-    IPOPT with the cap after a Riccati or fatrop failure."""
+    """The configurations tried after ``options`` failed: of IPOPT with the warm-start barrier
+    cap, the Riccati interior point and IPOPT with its defaults, in that order, those that did
+    not run first. IPOPT's defaults come last after another first attempt: on the convergence
+    matrix the cap converges the cells where the Riccati solver stalls on linearly dependent
+    rows (the bucket, where IPOPT's defaults stall too), and IPOPT's defaults the one where the
+    Riccati solver and the cap both stall (pick_up at 10 Hz without the acceleration cost,
+    session 2026-12-17)."""
     out: list[SolverOptions] = []
-    if options.solver != "ipopt" or not options.warm_start_barrier:
+    first_is_ipopt = options.solver == "ipopt"
+    if not (first_is_ipopt and options.warm_start_barrier):
         out.append(replace(options, solver="ipopt", warm_start_barrier=True))
     if options.solver != "riccati":
         out.append(replace(options, solver="riccati"))
+    if not (first_is_ipopt and not options.warm_start_barrier):
+        out.append(replace(options, solver="ipopt", warm_start_barrier=False))
     return out
 
 

@@ -72,11 +72,9 @@ class IPSettings:
     kappa_w_plus_first: float = 100.0
     #: A proximal shift ``proximal * mu`` of the Hessian in every step: it limits the steps
     #: along weakly curved directions (Problem 3's decision-rule gains: a first step of 522 N in
-    #: one gain, then restoration failures on 4 of 6 wheel cases at 10 Hz without it; all 6
-    #: converged with 0.1) and vanishes with mu [-]. Problem 3 with 0.01 was 8 % faster over the
-    #: convergence matrix but reached other optima on the bench's wheel (the weakest knot's SUF
-    #: 50.8 against 60.1 N at 50 Hz, a restoration failure at 100 Hz; docs/perf-notes.md,
-    #: session 2026-12-16 i), so 0.1 stays.
+    #: one gain, then restoration failures on 4 of 6 wheel cases at 10 Hz from mu = 0.1 without
+    #: it) and vanishes with mu [-]. A warm start (Problem 3) uses 1e-3 with a smaller first
+    #: barrier (:data:`roloma.solve.riccati_ip.WARM_SCHEDULE`).
     proximal: float = 0.1
     #: Damping of repeated short steps (Levenberg-Marquardt): after ``short_steps`` accepted
     #: steps in a row with ``alpha < short_alpha`` the Hessian shift's floor becomes

@@ -75,9 +75,10 @@ class SolverOptions:
     #: 50 Hz without the acceleration cost failed (docs/perf-notes.md, session 2026-12-16 e).
     warm_start_duals: bool = False
     #: A warm-started problem (Problem 3) whose solve stops without converging is solved again
-    #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, within
-    #: the wall-time limit left; the first attempt gets half of ``max_iter`` and
-    #: ``max_wall_time_s`` (:mod:`roloma.solve.fallback`).
+    #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, then
+    #: with IPOPT's defaults (each unless it ran first), within the wall-time limit left; the
+    #: first attempt gets half of ``max_iter`` and ``max_wall_time_s``
+    #: (:mod:`roloma.solve.fallback`).
     fallback: bool = True
     #: IPOPT and the Riccati interior point: stop the solve as soon as
     #: :class:`~roloma.solve.stall.StallWatch` sees it stall (a failure with

@@ -34,11 +34,10 @@ _STATUS = {
     "Maximum_WallTime_Exceeded": SolveStatus.TIME_LIMIT,
 }
 
-#: The barrier parameter a warm-started Problem 3 starts from: IPOPT's 0.1 pulls the iterates far
-#: from the warm start (wheel, 25 Hz, smoothness 0.01, from this solver's Problem 1: restoration
-#: failure after 31 iterations with 0.1; 53 iterations and objective -125.013 with 1e-2; 52 and
-#: -124.098, a worse optimum, with 1e-3).
-WARM_MU_INIT = 1e-2
+#: The barrier parameter a warm-started Problem 3 starts from (with :data:`WARM_SCHEDULE`): IPOPT's
+#: 0.1 pulls the iterates far from the warm start (wheel, 25 Hz, smoothness 0.01, from this
+#: solver's Problem 1: restoration failure after 31 iterations with 0.1).
+WARM_MU_INIT = 1e-3
 #: IPOPT's default, for a cold start.
 COLD_MU_INIT = 0.1
 #: The barrier schedule of a cold start (Problem 1): the barrier is decreased once its
@@ -59,6 +58,23 @@ COLD_THETA_MU = 1.8
 #: 100 Hz lever / hind_foot_lift / pick_up 33 / 30 / 18 iterations against 46 / 36 / 47 with
 #: the schedule alone and IPOPT's 30 / 23 / 28 (docs/perf-notes.md, session 2026-12-16 g).
 COLD_MU_STRATEGY = "adaptive"
+#: A warm start's schedule (with :data:`WARM_MU_INIT`): the barrier problem solved to ``1 mu``
+#: (IPOPT's ``kappa_eps`` 10) before the barrier drops, and the proximal shift ``1e-3 mu``
+#: (:attr:`~roloma.solve.interior.IPSettings.proximal`; 0.1 for a cold start). With ``mu_init``
+#: 1e-2, ``kappa_eps`` 10 and 0.1, the warm start passed the tests for mu = 1e-2 and 1e-3 within
+#: 5 iterations, and the walk to the optimum (hind_foot_lift, 10 Hz: objective -33.6 -> -47) ran
+#: at mu = 3.2e-5, its steps cut by the fraction to the boundary (joint-velocity bounds, the
+#: cones' slacks); at mu = 1e-3 those bounds do not bind, but a shift 0.1 mu damped the weakly
+#: curved directions (the accelerations, without the smoothness cost) into a crawl. Measured
+#: from IPOPT's Problem 1 (docs/perf-notes.md, session 2026-12-17): the six cells of the matrix
+#: where the old schedule ran out of its 250 first-attempt iterations converge (hind_foot_lift
+#: 10 / 25 / 50 Hz in 192 / 176 / 257, lever 50 Hz 120, bucket 25 Hz 270, pick_up 50 Hz with
+#: smoothness 55); the bench's wheel instances at 50 Hz in 94 / 79 / 86 iterations (before: 106
+#: / 143 / 81; IPOPT 122 / 117 / 59) to IPOPT's optima or better ones (instance 2: objective
+#: -252.171 against IPOPT's -251.212, weakest knot 60.95 against 49.77 N); the demo's cell in 44
+#: (51) to the same optimum. Which local optimum is reached still moves with the schedule:
+#: lever at 10 Hz without smoothness lands 1.1 % lower than before (-58.670 against -59.317).
+WARM_SCHEDULE = {"kappa_eps": 1.0, "proximal": 1e-3}
 
 
 
@@ -95,8 +111,8 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     setup_s = time.perf_counter() - t0
     warm = warm_started(problem)
     mu_init = options.mu_init if options.mu_init is not None else (WARM_MU_INIT if warm else COLD_MU_INIT)
-    schedule = {} if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU,
-                                "mu_strategy": COLD_MU_STRATEGY}
+    schedule = dict(WARM_SCHEDULE) if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU,
+                                                 "mu_strategy": COLD_MU_STRATEGY}
     settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
                           max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
     if options.nlp_scaling_method == "gradient-based":  # IPOPT's rule, at the start
