@@ -35,18 +35,23 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="solver wall-time limit per NLP [s] (default 600)")
     parser.add_argument("--no-compile", action="store_true", help="evaluate in CasADi's VM instead of compiled C")
-    parser.add_argument("--solver", choices=("ipopt", "auto", "fatrop", "riccati"), default="ipopt",
-                        help="NLP solver: ipopt (default), auto (roloma's own Riccati interior point for "
-                             "Problem 3 on fixed feet, IPOPT for the rest: faster on most cells of the "
-                             "convergence matrix), fatrop or riccati (the last two on the stage-wise form; see "
-                             "docs/solver.md)")
+    add_solver_argument(parser)
     parser.add_argument("--no-fallback", action="store_true",
                         help="Problem 3: do not retry a solve that did not converge (the default retries it with "
-                             "IPOPT with the barrier cap, and after IPOPT with the Riccati interior point; see "
-                             "docs/solver.md)")
+                             "IPOPT with the barrier cap, the Riccati interior point and IPOPT's defaults, each "
+                             "unless it ran first; see docs/solver.md)")
     parser.add_argument("--max-knots", type=int, default=None, metavar="N",
                         help="refuse tasks with more knots than this before building (default 2000; "
                              "the refusal gives the estimated variables and memory)")
+
+
+def add_solver_argument(parser: argparse.ArgumentParser) -> None:
+    """``--solver`` (:data:`roloma.solve.options.SOLVERS`; default ``ipopt``)."""
+    parser.add_argument("--solver", choices=("ipopt", "auto", "fatrop", "riccati"), default="ipopt",
+                        help="NLP solver: ipopt (default), auto (roloma's own Riccati interior point for "
+                             "Problem 3 on fixed feet, IPOPT for the rest: 1.46x faster over the convergence "
+                             "matrix, other local optima), fatrop or riccati (the last two on the stage-wise "
+                             "form; see docs/solver.md)")
 
 
 def frame_weight(text: str) -> tuple[str, float]:

@@ -12,6 +12,7 @@ import argparse
 from pathlib import Path
 
 from ._output import add_quiet_argument
+from ._problem3_options import add_solver_argument
 
 NAME = "demo"
 HELP = "run the main job on the default robot (ANYmal B + Kinova) and the wheel task"
@@ -21,6 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", type=Path, default=Path("out"), metavar="DIR",
                         help="output folder (default out): wheel_baseline.h5, wheel_robust.h5 and report/index.html")
     parser.add_argument("--rate", type=float, default=25.0, help="knots per second [Hz] of the demo plan")
+    add_solver_argument(parser)
     add_quiet_argument(parser)
 
 
@@ -51,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
             print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 "
                   "and 2, with the acceleration cost that keeps it trackable by a joint-PD controller)")
 
-    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, solver=SolverOptions(progress=not args.quiet))
+    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, solver=SolverOptions(solver=args.solver, progress=not args.quiet))
     comparison = compare(task, robot, options, exact=False, leg_faults=True, on_plan=on_plan)
     paths = []
     for name, res in (("baseline", comparison.baseline), ("robust", comparison.proposed)):
