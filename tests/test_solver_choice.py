@@ -60,14 +60,15 @@ def test_free_feet_go_to_ipopt(robot, sym) -> None:  # noqa: ANN001
     assert not attempts or attempts[0]["solver"] == "ipopt"  # no refusal first
 
 
-@pytest.mark.parametrize("command", ["plan", "compare", "demo"])
+@pytest.mark.parametrize("command", ["plan", "compare", "demo", "bench"])
 def test_every_planning_command_offers_every_solver(command) -> None:  # noqa: ANN001
-    """``--solver`` on plan, compare and demo takes every solver the library knows (the
-    command modules write the names out, so they cannot drift from SOLVERS unnoticed)."""
+    """``--solver`` on plan, compare, demo and ``bench --convergence`` takes every solver the
+    library knows (the command modules write the names out, so they cannot drift from SOLVERS
+    unnoticed)."""
     from roloma.__main__ import build_parser
     from roloma.solve.options import SOLVERS
 
-    words = [command] if command == "demo" else [command, "wheel"]
+    words = {"demo": ["demo"], "bench": ["bench", "--convergence"]}.get(command, [command, "wheel"])
     parser = build_parser()
     for name in SOLVERS:
         assert parser.parse_args([*words, "--solver", name]).solver == name

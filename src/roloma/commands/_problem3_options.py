@@ -6,6 +6,9 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
+#: ``--solver``'s choices: :data:`roloma.solve.options.SOLVERS`, written out because the command
+#: modules import nothing heavy before ``run`` (a test keeps the two equal).
+SOLVER_CHOICES = ("ipopt", "auto", "fatrop", "riccati")
 #: The weight of a ``--suf-frame`` given without one (dimensionless).
 DEFAULT_FRAME_WEIGHT = 1.0
 
@@ -47,7 +50,7 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
 
 def add_solver_argument(parser: argparse.ArgumentParser) -> None:
     """``--solver`` (:data:`roloma.solve.options.SOLVERS`; default ``ipopt``)."""
-    parser.add_argument("--solver", choices=("ipopt", "auto", "fatrop", "riccati"), default="ipopt",
+    parser.add_argument("--solver", choices=SOLVER_CHOICES, default="ipopt",
                         help="NLP solver: ipopt (default), auto (roloma's own Riccati interior point for "
                              "Problem 3 on fixed feet, IPOPT for the rest: 1.46x faster over the convergence "
                              "matrix, other local optima), fatrop or riccati (the last two on the stage-wise "

@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
             print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 "
                   "and 2, with the acceleration cost that keeps it trackable by a joint-PD controller)")
 
-    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, solver=SolverOptions(solver=args.solver, progress=not args.quiet))
+    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS,
+                          solver=SolverOptions(solver=args.solver, progress=not args.quiet))
     comparison = compare(task, robot, options, exact=False, leg_faults=True, on_plan=on_plan)
     paths = []
     for name, res in (("baseline", comparison.baseline), ("robust", comparison.proposed)):

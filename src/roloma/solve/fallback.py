@@ -64,15 +64,9 @@ def attempt_plan(options: SolverOptions) -> list[SolverOptions]:
     rows (the bucket, where IPOPT's defaults stall too), and IPOPT's defaults the one where the
     Riccati solver and the cap both stall (pick_up at 10 Hz without the acceleration cost,
     session 2026-12-17)."""
-    out: list[SolverOptions] = []
-    first_is_ipopt = options.solver == "ipopt"
-    if not (first_is_ipopt and options.warm_start_barrier):
-        out.append(replace(options, solver="ipopt", warm_start_barrier=True))
-    if options.solver != "riccati":
-        out.append(replace(options, solver="riccati"))
-    if not (first_is_ipopt and not options.warm_start_barrier):
-        out.append(replace(options, solver="ipopt", warm_start_barrier=False))
-    return out
+    configurations = (replace(options, solver="ipopt", warm_start_barrier=True), replace(options, solver="riccati"),
+                      replace(options, solver="ipopt", warm_start_barrier=False))
+    return [c for c in configurations if label(c) != label(options)]
 
 
 def _summary(options: SolverOptions, sol: Solution) -> dict[str, Any]:

@@ -3,10 +3,11 @@
 
 Interface: :func:`solve_riccati` ``(problem, options, compile_fn) -> Solution``, called by
 :func:`roloma.solve.solve` when ``options.solver == "riccati"``. It uses the options ``tol``,
-``constr_viol_tol``, ``max_iter``, ``max_wall_time_s``, ``progress``, ``nlp_scaling_method``, ``stop_on_stall``,
-the compile fields and ``eliminate_torques`` of :class:`~roloma.solve.SolverOptions`. The returned ``Solution.x`` is in
-the problem's own vector, so the certificate and ``problem.violations`` apply unchanged; its
-``lam_g`` is in the stage-wise form's row order (``stats["row_order"] == "stagewise"``).
+``constr_viol_tol``, ``max_iter``, ``max_wall_time_s``, ``progress``, ``nlp_scaling_method``,
+``stop_on_stall``, the compile fields and ``eliminate_torques`` of
+:class:`~roloma.solve.SolverOptions`. The returned ``Solution.x`` is in the problem's own
+vector, so the certificate and ``problem.violations`` apply unchanged; its ``lam_g`` is in the
+stage-wise form's row order (``stats["row_order"] == "stagewise"``).
 """
 
 from __future__ import annotations
