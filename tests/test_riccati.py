@@ -230,3 +230,25 @@ def test_pivot_elimination_keeps_the_inertia_test_exact(seed):
     except InertiaError:
         ok = False
     assert ok == _inertia_ok(K, n)
+
+
+def test_batched_recursion_reuses_its_workspace_and_refuses_a_stale_one():
+    """Two problems prepared one after the other on one workspace (as in successive Newton
+    steps): each gives the dense KKT solution while current, and the older one refuses to
+    factorize or solve once the newer one has taken the buffers."""
+    from roloma.solve.riccati_fast import FastRiccati
+
+    ws: dict = {}
+    rng = np.random.default_rng(500)
+    first = _pivot_problem(rng)
+    second = _pivot_problem(rng)
+    old = FastRiccati(first[0], workspace=ws).prepare(delta0=0.3)
+    _assert_dense_solution(old.factorize(0.3).solve(*first[1:]), *first, 0.3)
+    new = FastRiccati(second[0], workspace=ws).prepare(delta0=0.3)
+    assert new.Ht_xx is old.Ht_xx  # the same buffers
+    for delta in (0.3, 2.0):
+        _assert_dense_solution(new.factorize(delta).solve(*second[1:]), *second, delta)
+    with pytest.raises(RuntimeError, match="workspace"):
+        old.factorize(0.3)
+    with pytest.raises(RuntimeError, match="workspace"):
+        old.solve(*first[1:])

@@ -130,6 +130,11 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym,
     np.testing.assert_allclose(dy, sol[:ny], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
     np.testing.assert_allclose(ds, sol[ny:ny + ns], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
     np.testing.assert_allclose(lam, sol[ny + ns:], rtol=0, atol=1e-6 * max(1.0, np.abs(sol[ny + ns:]).max()))
+    # the rows' buffer is reused by the next Newton system: the older one refuses to be used
+    later = sv.system(it, ev.H.copy())
+    with pytest.raises(RuntimeError, match="later one"):
+        newton.solve(rhs, it.lam)
+    assert later.factorize(0.0, sv.S) is not None
 
 
 def test_free_feet_are_refused_with_a_reason(robot, sym) -> None:
@@ -168,12 +173,37 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
     S = IPSettings()
     for threshold, expect in ((1e-2, True), (np.inf, False)):
         tried.clear()
-        monkeypatch.setattr(ip_newton, "FastRiccati", lambda stages, *_, t=threshold: Stub(stages, t))
+        monkeypatch.setattr(ip_newton, "FastRiccati", lambda stages, *_, t=threshold, **__: Stub(stages, t))
         newton = ip_newton.NewtonSystem.__new__(ip_newton.NewtonSystem)
         newton.stages, newton.stacked, newton.timed = [], (), lambda key, fn, *a: fn(*a)
-        newton.R = SimpleNamespace(fast_path=True)
+        newton.C_all = None
+        newton.R = SimpleNamespace(fast_path=True, workspace={}, n_rows=None, check_current=lambda g: None)
+        newton.generation = 0
         delta = newton.factorize(0.0, S, floor=S.delta_w_0)
         assert (delta is not None) == expect
         assert len(tried) < 40 and all(b > a for a, b in zip(tried, tried[1:]))
         if expect:
             assert delta >= threshold
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_condensed_inequality_rows_equal_the_dense_product(seed):
+    """``H += J_I' diag(w) J_I`` over the rows' structural nonzeros equals the dense product of
+    the padded inequality rows (the padding's weight 0), and stays exactly symmetric."""
+    from roloma.solve.ip_newton import _CondensePlan
+
+    rng = np.random.default_rng(600 + seed)
+    K, mp, nz, slots = 5, 9, 12, 6
+    pattern = rng.random((K, mp, nz)) < 0.3
+    Jp = np.where(pattern, rng.standard_normal((K, mp, nz)), 0.0)
+    in_pad = np.stack([rng.permutation(mp)[:slots] for _ in range(K)])
+    in_valid = rng.random((K, slots)) < 0.8
+    w = np.where(in_valid, rng.random((K, slots)), 0.0)
+    plan = _CondensePlan(SimpleNamespace(Jp_pattern=pattern), in_pad, in_valid)
+    M = rng.standard_normal((K, nz, nz))
+    H0 = M + np.swapaxes(M, 1, 2)
+    H = plan.add(H0.copy(), Jp, w)
+    rows = np.take_along_axis(Jp, in_pad[:, :, None], axis=1) * in_valid[:, :, None]
+    expect = H0 + np.einsum("ksi,ks,ksj->kij", rows, w, rows)
+    np.testing.assert_allclose(H, expect, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(H - H0, np.swapaxes(H - H0, 1, 2))

@@ -25,7 +25,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .riccati import InertiaError, StageData, constraint_structure, factorize
-from .riccati_fast import FastRiccati, stage_chunks
+from . import riccati_kernels as kernels
+from .riccati_fast import FastRiccati
 from .stage_eval import StageEvaluator
 
 Array = NDArray[np.float64]
@@ -82,68 +83,25 @@ def multiplier_steps(mu: float | Array, slacks: list[Array], zs: tuple[Array, ..
 
 
 class _CondensePlan:
-    """How ``J_I' Sigma_s J_I`` is built from the inequality rows' structural nonzeros.
-
-    The padded inequality rows (``in_pad``: per stage, the local row of each slot) are grouped
-    by their column support (the union over stages of the structural nonzeros of ``Jp``);
-    the rows of one support ``S`` contribute the dense block ``V' diag(w) V`` on ``S x S``
-    (``V``: their values on ``S``), a batched product over stages of every support with the
-    same shape, added into the stage Hessians through one sparse map of each shape's blocks
-    onto the distinct entries they touch. Problem 3 of the wheel at 25 Hz: 76 rows of ~9
-    nonzeros per stage over 139 columns, i.e. ~700 values gathered per stage instead of the
-    dense product's 1.5 million multiplications."""
+    """How ``J_I' Sigma_s J_I`` is added to the stage Hessians: over the structural nonzeros of
+    the inequality rows only (the friction pyramids; Problem 3's cones: ~9 of 102-139 columns
+    each), by a compiled loop (:func:`~roloma.solve.riccati_kernels.condensed_add`). Built once
+    from the rows' pattern: per stage and padded inequality row (``in_pad``: its local row),
+    its nonzero columns. Problem 3 of the wheel at 50 Hz: 4.5 ms per Newton step, against 18 ms
+    for batched dense blocks on the rows' supports (session 2026-12-16 h's form)."""
 
     def __init__(self, ev: StageEvaluator, in_pad: NDArray[np.int64], in_valid: NDArray[np.bool_]) -> None:
-        from scipy import sparse
-
-        nz = ev.ix.nz
         pat = np.take_along_axis(ev.Jp_pattern, in_pad[:, :, None], axis=1) & in_valid[:, :, None]
-        support = pat.any(axis=0)  # (slots, nz)
-        by_support: dict[bytes, list[int]] = {}
-        for r in np.flatnonzero(support.any(axis=1)):
-            by_support.setdefault(support[r].tobytes(), []).append(int(r))
-        by_shape: dict[tuple[int, int], list[tuple[list[int], NDArray[np.int64]]]] = {}
-        for rows in by_support.values():
-            cols = np.flatnonzero(support[rows[0]])
-            by_shape.setdefault((len(rows), cols.size), []).append((rows, cols))
-        dest_all = []
-        self.groups: list[tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64]]] = []
-        for (n, s), members in by_shape.items():
-            R = np.array([m[0] for m in members], dtype=np.int64)  # (P, n)
-            S = np.array([m[1] for m in members], dtype=np.int64)  # (P, s)
-            dest = (S[:, :, None] * nz + S[:, None, :]).reshape(-1)  # (P s s,) flat in nz x nz
-            self.groups.append((R, S, dest))
-            dest_all.append(dest)
-        flat = np.concatenate(dest_all) if dest_all else np.zeros(0, dtype=np.int64)
-        #: The distinct entries of the stage Hessian that some block touches.
-        self.entries, where = np.unique(flat, return_inverse=True)
-        #: Per group, the sparse sum of its blocks' values into :attr:`entries` (entries x P s s).
-        self.maps = []
-        off = 0
-        for _, _, dest in self.groups:
-            m = dest.size
-            self.maps.append(sparse.csr_matrix((np.ones(m), (where[off:off + m], np.arange(m))),
-                                               shape=(self.entries.size, m)))
-            off += m
-        # per group, where its rows' values on their supports are in the flat Jp: (N+1, P, n, s)
-        K, mp = in_pad.shape[0], ev.Jp.shape[1]
-        stage = np.arange(K)[:, None, None, None]
-        self.gathers = [((stage * mp + in_pad[:, R][..., None]) * nz + S[None, :, None, :]) for R, S, _ in self.groups]
+        self.rows = np.ascontiguousarray(in_pad, dtype=np.int64)
+        self.n_cols = pat.sum(axis=2).astype(np.int64)  # (K, S)
+        width = max(1, int(self.n_cols.max(initial=0)))
+        # the nonzero columns first, in ascending order (a stable sort of "is zero")
+        self.cols = np.ascontiguousarray(np.argsort(~pat, axis=2, kind="stable")[:, :, :width], dtype=np.int64)
 
     def add(self, H: Array, Jp: Array, w: Array) -> Array:
-        """``H += J_I' diag(w) J_I`` per stage (``w``: (N+1, slots), 0 in the padding), in
-        chunks of stages (:func:`~roloma.solve.riccati_fast.stage_chunks`)."""
-        if not self.groups:
-            return H
-        K = H.shape[0]
-        flat, H_flat = Jp.reshape(-1), H.reshape(K, -1)
-        for ks in stage_chunks(K):
-            acc = np.zeros((self.entries.size, ks.stop - ks.start))
-            for (R, _, _), M, gather in zip(self.groups, self.maps, self.gathers):
-                V = flat[gather[ks]]  # (stages, P, n, s)
-                blocks = np.einsum("kprs,kprt->pstk", V * w[ks, R][..., None], V)  # (P, s, s, stages)
-                acc += M @ blocks.reshape(M.shape[1], -1)
-            H_flat[ks, self.entries] += acc.T
+        """``H += J_I' diag(w) J_I`` per stage, in place (``w``: (N+1, slots), 0 in the
+        padding)."""
+        kernels.condensed_add(H, Jp, self.rows, self.cols, self.n_cols, np.ascontiguousarray(w))
         return H
 
 
@@ -172,6 +130,24 @@ class Rows:
             n = ix.stage_size(k)
             self.fixed_local.append(np.flatnonzero(self.yb.fixed[ix.cols[k, :n]]))
         self.in_mask = self.slot_pad >= 0
+        # every stage's equality rows, then its fixed variables, as one gather: the rows' residuals
+        # (all stages' rows, then all stages' fixed variables) permuted into stage order, split
+        self.eq_all = np.concatenate(self.eq_rows)
+        self.fixed_all = np.concatenate([ix.cols[k, fl] for k, fl in enumerate(self.fixed_local)])
+        n_eq = np.array([r.size for r in self.eq_rows])
+        n_fx = np.array([f.size for f in self.fixed_local])
+        eq_start = np.concatenate([[0], np.cumsum(n_eq)])
+        fx_start = n_eq.sum() + np.concatenate([[0], np.cumsum(n_fx)])
+        self.e_order = np.concatenate([np.r_[eq_start[k]:eq_start[k + 1], fx_start[k]:fx_start[k + 1]]
+                                       for k in range(ix.N + 1)]).astype(np.int64)
+        self.e_splits = np.cumsum(n_eq + n_fx)[:-1]
+        #: Each stage's equality rows: its path equality rows, then a unit row per fixed variable.
+        self.n_rows = n_eq + n_fx
+        k_eq = np.repeat(np.arange(ix.N + 1), n_eq)
+        self._c_eq = (k_eq, np.concatenate([np.arange(m) for m in n_eq]), np.concatenate(self.eq_local))
+        k_fx = np.repeat(np.arange(ix.N + 1), n_fx)
+        self._c_fixed = (k_fx, np.concatenate([n_eq[k] + np.arange(m) for k, m in enumerate(n_fx)]),
+                         np.concatenate(self.fixed_local))
         #: The value each row's residual is measured from: lbg for equality rows, 0 for the
         #: inequality rows (theirs is measured from the slacks).
         self.targets = np.where(self.eq, ev.lbg, 0.0)
@@ -188,7 +164,30 @@ class Rows:
         self._condense = _CondensePlan(ev, self.in_pad, self.in_valid)
         #: Whether the Newton steps try the batched recursion (:mod:`roloma.solve.riccati_fast`).
         self.fast_path = True
-        self._eye = {}
+        #: The batched recursion's buffers, reused from one Newton step to the next.
+        self.workspace: dict = {}
+        self._c_buf: Array | None = None
+        self.generation = 0
+
+    def equality_rows(self) -> tuple[Array, int]:
+        """Every stage's equality rows from the evaluator's last Jacobian, padded: (N+1, rows,
+        nz), stage k's first :attr:`n_rows` ``[k]`` rows valid, in one buffer that every call
+        overwrites; and the call's number (:meth:`check_current`)."""
+        ev = self.ev
+        if self._c_buf is None:
+            self._c_buf = np.zeros((ev.ix.N + 1, max(1, int(self.n_rows.max())), ev.ix.nz))
+            k, i, col = self._c_fixed
+            self._c_buf[k, i, col] = 1.0  # the fixed variables' unit rows never change
+        k, i, src = self._c_eq
+        self._c_buf[k, i] = ev.Jp[k, src]
+        self.generation += 1
+        return self._c_buf, self.generation
+
+    def check_current(self, generation: int) -> None:
+        """Raise if the Newton system of ``generation`` is not the last one built (its rows'
+        buffer has been overwritten since)."""
+        if generation != self.generation:
+            raise RuntimeError("a Newton system was used after a later one was built")
 
     def add_condensed(self, H: Array, sig_s: Array) -> Array:
         """``H + J_I' Sigma_s J_I`` per stage, in place on ``H`` ``(N+1, nz, nz)``, from the
@@ -210,18 +209,12 @@ class Rows:
         ev = self.ev
         return float(np.sum(np.abs(g[self.eq] - ev.lbg[self.eq])) + np.sum(np.abs(g[self.ineq_rows] - s)))
 
-    def eye_rows(self, n: int, rows: NDArray[np.int64]) -> Array:
-        key = (n, rows.tobytes())
-        if key not in self._eye:
-            self._eye[key] = np.eye(n)[rows]
-        return self._eye[key]
-
     def times_dy(self, dy: Array) -> Array:
         """``J_I dy`` from the evaluator's stage blocks."""
         ix = self.ev.ix
         Z = dy[ix.cols]
         Z[ix.N, ix.nx:] = 0.0
-        rows = np.einsum("kri,ki->kr", self.ev.Jp, Z)
+        rows = (self.ev.Jp @ Z[:, :, None])[:, :, 0]
         out = np.zeros(self.ineq_rows.size)
         out[self.slot_pad[self.in_mask]] = rows[self.in_mask]
         return out
@@ -253,27 +246,31 @@ class NewtonSystem:
         self.stages = []
         self.A, self.B = -ev.Jg[:, :, :nx], -ev.Jg[:, :, nx:]
         self.stacked = (Hc[:N], self.A, self.B)  # the stages' H, A, B for the batched recursion
+        nz = ix.nz
+        Hc[:N, np.arange(nz), np.arange(nz)] += sig_y[ix.cols[:N]]
+        Hc[N, np.arange(nx), np.arange(nx)] += sig_y[ix.cols[N, :nx]]
+        C_all, self.generation = R.equality_rows()
+        self.C_all = C_all
         for k in range(N + 1):
             n = ix.stage_size(k)
-            cols = ix.cols[k, :n]
-            H = Hc[k, :n, :n]
-            H[np.arange(n), np.arange(n)] += sig_y[cols]
-            el, fl = R.eq_local[k], R.fixed_local[k]
-            C = np.vstack([ev.Jp[k, el, :n], R.eye_rows(n, fl)]) if fl.size else ev.Jp[k, el, :n]
+            C = C_all[k, :R.n_rows[k], :n]
             if k < N:
                 A, B = self.A[k], self.B[k]
             else:
                 A, B = np.zeros((0, nx)), np.zeros((0, 0))
-            self.stages.append(StageData(H, C, A, B, nx))
+            self.stages.append(StageData(Hc[k, :n, :n], C, A, B, nx))
         self.fac = None
         self.delta = 0.0
 
     def factorize(self, delta_last: float, S, floor: float = 0.0) -> float | None:  # noqa: ANN001 - IPSettings
         """Factorize with IPOPT's inertia correction, starting from the shift ``floor``; the
         shift used, or None if it failed."""
+        self.R.check_current(self.generation)
         fast = None
         if self.R.fast_path:
-            fast = self.timed("structure", FastRiccati(self.stages, *self.stacked).prepare, floor)
+            fast = FastRiccati(self.stages, *self.stacked, workspace=self.R.workspace, C=self.C_all,
+                               n_rows=self.R.n_rows)
+            fast = self.timed("structure", fast.prepare, floor)
             # the rows' kind does not change between iterates: once declined, the general
             # recursion is used from then on (which is always correct)
             self.R.fast_path = fast is not None
@@ -298,31 +295,24 @@ class NewtonSystem:
     def solve(self, rhs: Rhs, lam: Array) -> tuple[Array, Array, Array]:
         """``(dy, ds, lam_plus)`` for the right-hand side ``rhs``."""
         R = self.R
+        R.check_current(self.generation)
         ev, ix = R.ev, R.ev.ix
         N = ix.N
         v = self.sig_s * rhs.r_I + rhs.dphi_s
         v_pad = np.where(R.in_mask, v[np.maximum(R.slot_pad, 0)], 0.0)
-        hc = np.einsum("kri,kr->ki", ev.Jp, v_pad)
-        h, e, b = [], [], []
-        for k in range(N + 1):
-            n = ix.stage_size(k)
-            cols = ix.cols[k, :n]
-            h.append(rhs.grad[cols] + hc[k, :n])
-            er = R.eq_rows[k]
-            fl = R.fixed_local[k]
-            res = rhs.g[er] - ev.lbg[er]
-            e.append(np.concatenate([res, rhs.y[cols[fl]] - R.yb.lo[cols[fl]]]) if fl.size else res)
-            if k < N:
-                b.append(-rhs.g[ix.rows_gap[k]])
+        hc = (v_pad[:, None, :] @ ev.Jp)[:, 0, :]
+        hc += rhs.grad[ix.cols]
+        h = [*hc[:N], hc[N, :ix.nx]]
+        res = np.concatenate([rhs.g[R.eq_all] - ev.lbg[R.eq_all], rhs.y[R.fixed_all] - R.yb.lo[R.fixed_all]])
+        e = np.split(res[R.e_order], R.e_splits)
+        b = list(-rhs.g[ix.rows_gap])
         dz, nu, pi = self.timed("solve", self.fac.solve, h, e, b)
         dy = np.zeros(ev.ny)
+        dy[ix.cols[:N]] = np.stack(dz[:N])
+        dy[ix.cols[N, :ix.nx]] = dz[N]
         lam_plus = lam.copy()
-        for k in range(N + 1):
-            n = ix.stage_size(k)
-            dy[ix.cols[k, :n]] = dz[k]
-            lam_plus[R.eq_rows[k]] = nu[k][:R.eq_rows[k].size]
-            if k < N:
-                lam_plus[ix.rows_gap[k]] = -pi[k]
+        lam_plus[R.eq_all] = np.concatenate([nu[k][:R.eq_rows[k].size] for k in range(N + 1)])
+        lam_plus[ix.rows_gap] = -np.stack(pi)
         ds = R.times_dy(dy) + rhs.r_I
         lam_plus[R.ineq_rows] = self.sig_s * ds + rhs.dphi_s
         return dy, ds, lam_plus

@@ -7,8 +7,9 @@ rows of stage k+1, pushed through the dynamics, together with the control rows o
 full row rank in ``du_k``. Then nothing is pushed further than one stage and every per-stage
 matrix except the cost-to-go recursion itself is computed for all stages at once: the stages
 are grouped once per Newton step by the shape of their rows, each group's blocks are stacked
-once, and the per-stage matrices are views into the group's stacked results. The sequential
-part is six small products and one Cholesky factorization per stage.
+once, and the reduced stages are written into arrays stacked over all stages. The sequential
+part, the cost-to-go recursion and the two sweeps of every solve, is compiled
+(:mod:`roloma.solve.riccati_kernels`).
 :meth:`FastRiccati.prepare` returns None when the rows do not have this structure, and the
 caller uses the general recursion.
 
@@ -34,15 +35,14 @@ with a dense KKT solve).
 
 from __future__ import annotations
 
-from collections import defaultdict
 from dataclasses import dataclass
-from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
-from .riccati import RANK_RTOL, StageData, _chol, _cho_solve, _split
+from . import riccati_kernels as kernels
+from .riccati import RANK_RTOL, InertiaError, StageData, _chol, _cho_solve, _split
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
@@ -83,6 +83,37 @@ def _mtv(A: Array, x: Array) -> Array:
     return (x[:, None, :] @ A)[:, 0, :]
 
 
+def _contiguous_chunks(ks: Index) -> list[slice]:
+    """The positions of sorted stages ``ks`` as runs of consecutive stages, each in chunks of
+    about :data:`CHUNK_STAGES` (:func:`stage_chunks`)."""
+    breaks = np.flatnonzero(np.diff(ks) != 1) + 1
+    bounds = [0, *breaks.tolist(), ks.size]
+    return [slice(a + c.start, a + c.stop) for a, b in zip(bounds[:-1], bounds[1:])
+            for c in stage_chunks(b - a)]
+
+
+def _blocks(pattern: NDArray[np.bool_]) -> list[tuple[Index, Index]]:
+    """The rows and columns of the nonzero ``pattern`` (r, n) grouped into blocks that no
+    nonzero couples (the connected components of its bipartite graph), each as (rows, columns)
+    sorted; the columns no row touches as one last block without rows."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    r, n = pattern.shape
+    i, j = np.nonzero(pattern)
+    graph = coo_matrix((np.ones(i.size), (i, r + j)), shape=(r + n, r + n))
+    _, label = connected_components(graph, directed=False)
+    free = np.flatnonzero(~pattern.any(axis=0))
+    out = []
+    for c in np.unique(label[:r]):
+        rows = np.flatnonzero(label[:r] == c)
+        cols = np.flatnonzero(label[r:] == c)
+        out.append((rows, cols))
+    if free.size:
+        out.append((np.zeros(0, dtype=np.int64), free))
+    return out
+
+
 def _pivots(D: Array, B: Array) -> list[tuple[Index, Index]]:
     """For stacked stages' control rows ``D`` (g, m, nu) and dynamics ``B`` (g, nx, nu): per
     stage, the rows with a pivot column and those columns (a column with one nonzero in ``D``,
@@ -119,35 +150,17 @@ def _right_inverse(Lt: Array, Q1: Array) -> Array:
     return out
 
 
-class _Reduced(NamedTuple):
-    """A stage's (or, stacked, a group's) matrices after the rows are eliminated, with ``du =
-    K0 dx + Z dw + k0``: the reduced Hessian blocks with the shift ``delta0 |(dx, du)|^2`` of
-    :meth:`FastRiccati.prepare` included, ``ZtZ = Z'Z`` and the closed-loop dynamics ``dx+ = At
-    dx + Bt dw + ...``."""
-
-    Ht_xx: Array
-    Ht_wx: Array
-    Ht_ww: Array
-    ZtZ: Array
-    At: Array
-    Bt: Array
-
-
-class _ShiftParts(NamedTuple):
-    """The rest of the shift ``delta |(dx, du)|^2`` in the reduced coordinates: ``TxTx = I +
-    K0'K0``, ``TwTx = Z'K0`` (``Z'Z`` is :attr:`_Reduced.ZtZ`)."""
-
-    TxTx: Array
-    TwTx: Array
-
-
 @dataclass
 class _Group:
     """Stages whose rows have the same shape and pivots, with their stacked matrices."""
 
     ks: Index  # the stages
+    ctrl: Index  # their control rows (the same for every stage of the group)
+    state_next: Index  # the next stages' state rows
+    Cn: Array  # (g, m_s, nx) the next stages' state rows' coefficients
     H: Array  # (g, nz, nz) stage Hessians
-    B: Array  # (g, nx, nu)
+    cB: Index  # the controls the dynamics depend on
+    Bc: Array  # (g, nx, cB.size) the dynamics' columns of those
     X: Array  # (g, nu, r) right inverse of Du
     K0: Array  # (g, nu, nx) du = K0 dx + Z dw + k0
     Z: Array  # (g, nu, nw) null-space basis of Du
@@ -157,13 +170,24 @@ class FastRiccati:
     """Batched structure, factorization and solves for one Newton step (see the module doc)."""
 
     def __init__(self, stages: list[StageData], H: Array | None = None, A: Array | None = None,
-                 B: Array | None = None) -> None:
-        """``stages``; optionally the same stages' ``H`` (N+1, nz, nz), ``A`` (N, nx, nx) and ``B``
-        (N, nx, nu) already stacked (views of a contiguous run of stages are then taken instead
-        of copies)."""
+                 B: Array | None = None, workspace: dict | None = None, C: Array | None = None,
+                 n_rows: Index | None = None) -> None:
+        """``stages``; optionally the same stages' ``H`` (N+1, nz, nz), ``A`` (N, nx, nx), ``B``
+        (N, nx, nu) and rows ``C`` (N+1, rows, nz; stage k's first ``n_rows[k]`` valid) already
+        stacked (views of a contiguous run of stages are then taken instead of copies), and a
+        ``workspace`` whose buffers the stacked reduced stages reuse from one
+        Newton step to the next (a recursion prepared on a workspace must not be used once
+        another one has been prepared on it)."""
         self.stages = stages
+        self.workspace = {} if workspace is None else workspace
         self.N = len(stages) - 1
         self._stacked = {"H": H, "A": A, "B": B}
+        if C is None:
+            n_rows = np.array([st.C.shape[0] for st in stages], dtype=np.int64)
+            C = np.zeros((len(stages), max(1, int(n_rows.max())), stages[0].H.shape[0]))
+            for k, st in enumerate(stages):
+                C[k, :n_rows[k], :st.C.shape[1]] = st.C
+        self.C, self.n_rows = C, n_rows
 
     def _stack(self, name: str, ks: Index) -> Array:
         """The stages ``ks``' matrices ``name`` stacked: a view if given stacked and ``ks`` is a
@@ -180,58 +204,75 @@ class FastRiccati:
         ``delta0`` (the first one :meth:`factorize` is expected to try; any other costs two
         more products per stage); None if the rows are not of the common kind."""
         self.delta0 = delta0
-        self._shift: list[_ShiftParts] | None = None
+        self._shift: tuple[Array, Array] | None = None
         st, N = self.stages, self.N
         nx = st[0].nx
-        self.ctrl, self.state = [], []
-        for k in range(N):
-            is_state = ~np.any(st[k].C[:, nx:] != 0.0, axis=1)
-            self.ctrl.append(np.flatnonzero(~is_state))
-            self.state.append(np.flatnonzero(is_state))
-        self.state.append(np.arange(st[N].C.shape[0]))
-        Cs = [st[k].C[self.state[k], :nx] for k in range(N + 1)]
-        self.Cs = Cs
-        Du = [np.vstack([st[k].C[self.ctrl[k], nx:], Cs[k + 1] @ st[k].B]) for k in range(N)]
-        if any(D.shape[0] > D.shape[1] for D in Du):
-            return None
-        Cx = [np.vstack([st[k].C[self.ctrl[k], :nx], Cs[k + 1] @ st[k].A]) for k in range(N)]
-        by_shape: dict[tuple, list[int]] = defaultdict(list)
-        for k in range(N):
-            by_shape[(Du[k].shape, self.ctrl[k].size)].append(k)
-        by_key: dict[tuple, tuple[list[int], list[Array], tuple[Index, Index]]] = {}
-        for (_, m_c), ks in by_shape.items():
-            DuS = np.stack([Du[k] for k in ks])
-            for k, D, piv in zip(ks, DuS, _pivots(DuS[:, :m_c], self._stack("B", np.array(ks)))):
-                key = (D.shape, piv[0].tobytes(), piv[1].tobytes())
-                by_key.setdefault(key, ([], [], piv))
-                by_key[key][0].append(k)
-                by_key[key][1].append(D)
-        self.groups: list[_Group] = []
-        self.where = np.zeros((N, 2), dtype=np.int64)  # stage -> (group, position)
-        red: list[_Reduced] = []
-        chunks = []  # each group of stages in chunks of CHUNK_STAGES, which are groups of their own
-        for ks, Ds, piv in by_key.values():
-            ks_a, Du_g, Cx_g = np.array(ks, dtype=np.int64), np.stack(Ds), np.stack([Cx[k] for k in ks])
-            chunks += [(ks_a[c], Du_g[c], Cx_g[c], piv) for c in stage_chunks(ks_a.size)]
-        for ks_a, Du_c, Cx_c, piv in chunks:
-            out = self._group(ks_a, Du_c, Cx_c, piv)
-            if out is None:
+        nu = st[0].H.shape[0] - nx
+        C = self.C
+        # each row's kind, per stage: 3 a control row, 1 a state row (every row of stage N), 0
+        # padding; stages of one signature share their row splits
+        valid = np.arange(C.shape[1])[None, :] < self.n_rows[:, None]
+        code = valid.astype(np.int8)
+        code[:N] += 2 * ((C[:N, :, nx:] != 0.0).any(axis=2) & valid[:N]).astype(np.int8)
+        sigs, sig = np.unique(code, axis=0, return_inverse=True)
+        sig = sig.reshape(-1)
+        ctrl_of = [np.flatnonzero(c == 3) for c in sigs]
+        state_of = [np.flatnonzero(c == 1) for c in sigs]
+        self.state0 = state_of[sig[0]]
+        pairs = sig[:N] * len(sigs) + sig[1:]
+        runs = []  # (stages, Du, Cx, pivots, control rows, next state rows, their coefficients)
+        for pair in np.unique(pairs):
+            ks = np.flatnonzero(pairs == pair)
+            ci, si = ctrl_of[sig[ks[0]]], state_of[sig[ks[0] + 1]]
+            if ci.size + si.size > nu:
                 return None
-            grp, red_g = out
-            self.where[ks_a] = np.column_stack([np.full(ks_a.size, len(self.groups)), np.arange(ks_a.size)])
+            Cn = C[(ks + 1)[:, None], si[None, :], :nx]
+            own = C[ks[:, None], ci[None, :]]
+            Bk, Ak = self._stack("B", ks), self._stack("A", ks)
+            Du = np.concatenate([own[:, :, nx:], Cn @ Bk], axis=1)
+            Cx = np.concatenate([own[:, :, :nx], Cn @ Ak], axis=1)
+            by_pivots: dict[bytes, tuple[list[int], tuple[Index, Index]]] = {}
+            for j, piv in enumerate(_pivots(Du[:, :ci.size], Bk)):
+                by_pivots.setdefault(piv[0].tobytes() + b"|" + piv[1].tobytes(), ([], piv))[0].append(j)
+            for pos, piv in by_pivots.values():
+                pos_a = np.array(pos, dtype=np.int64)
+                for c in _contiguous_chunks(ks[pos_a]):
+                    p = pos_a[c]
+                    runs.append((ks[p], Du[p], Cx[p], piv, ci, si, Cn[p]))
+        self.groups: list[_Group] = []
+        self.W = max((nu - run[1].shape[1] for run in runs), default=0)
+        self._allocate()
+        for run in runs:
+            grp = self._group(*run)
+            if grp is None:
+                return None
             self.groups.append(grp)
-            red.append(red_g)
-        self.red = [_Reduced(*(R[j] for R in red[g])) for g, j in self.where]
-        self.X = [self.groups[g].X[j] for g, j in self.where]
-        self.K0 = [self.groups[g].K0[j] for g, j in self.where]
-        self.Z = [self.groups[g].Z[j] for g, j in self.where]
-        self.split0 = _split(Cs[0])
+        self.split0 = _split(C[0, self.state0, :nx])
         return self
 
-    def _group(self, ks: Index, Du: Array, Cx: Array, pivots: tuple[Index, Index]
-               ) -> tuple[_Group, _Reduced] | None:
+    def _allocate(self) -> None:
+        """The stacked reduced stages in the kernels' layout (:mod:`roloma.solve.riccati_kernels`:
+        the free controls padded to the widest stage's ``W``), taken from the workspace."""
+        N, nx, W = self.N, self.stages[0].nx, self.W
+        ws = self.workspace
+        ws["generation"] = ws.get("generation", 0) + 1
+        self.generation = ws["generation"]
+        for name, shape in (("Ht_xx", (nx, nx)), ("At", (nx, nx)), ("Ht_wx", (W, nx)), ("Bt", (nx, W)),
+                            ("Ht_ww", (W, W)), ("ZtZ", (W, W))):
+            buf = ws.get(name)
+            if buf is None or buf.shape != (N, *shape):
+                buf = ws[name] = np.empty((N, *shape))
+            setattr(self, name, buf)
+
+    def _check_current(self) -> None:
+        if self.workspace.get("generation") != self.generation:
+            raise RuntimeError("this recursion's workspace was taken by a later one (prepare again)")
+
+    def _group(self, ks: Index, Du: Array, Cx: Array, pivots: tuple[Index, Index], ctrl: Index,
+               state_next: Index, Cn: Array) -> _Group | None:
         """Right inverse, null-space basis, closed-loop dynamics and reduced Hessians of one
-        group of stages (``Du``, ``Cx`` stacked); None if a stage's ``Du`` is rank-deficient."""
+        contiguous run of stages ``ks`` (``Du``, ``Cx`` stacked), the last two written into the
+        stacked reduced stages; None if a stage's ``Du`` is rank-deficient."""
         st = self.stages
         nx = st[0].nx
         g, r, nu = Du.shape
@@ -243,13 +284,10 @@ class FastRiccati:
         C2W = Du[:, R2[:, None], W[None, :]]
         r2 = R2.size
         if r2:
-            Q, R = np.linalg.qr(_t(C2W), mode="complete")
-            Lt = R[:, :r2, :]
-            diag = np.abs(np.diagonal(Lt, axis1=1, axis2=2))
-            if np.any(diag.min(axis=1) <= RANK_RTOL * np.maximum(1.0, diag.max(axis=1))):
+            out = self._split_blocks(C2W)
+            if out is None:
                 return None
-            X2 = _right_inverse(Lt, Q[:, :, :r2])  # Q1 Lt^-T
-            Z2 = Q[:, :, r2:]
+            X2, Z2 = out
         else:
             X2 = np.zeros((g, W.size, 0))
             Z2 = np.broadcast_to(np.eye(W.size), (g, W.size, W.size))
@@ -258,11 +296,12 @@ class FastRiccati:
         X[:, P[:, None], R2[None, :]] = -M @ X2
         X[:, W[:, None], R2[None, :]] = X2
         MZ2 = M @ Z2
-        Z = np.empty((g, nu, Z2.shape[2]))
+        nw = Z2.shape[2]
+        Z = np.empty((g, nu, nw))
         Z[:, P] = -MZ2
         Z[:, W] = Z2
-        ZtZ = np.eye(Z.shape[2]) + _t(MZ2) @ MZ2
         K0 = -X @ Cx
+        sl = slice(ks[0], ks[-1] + 1)
         H, A, B = self._stack("H", ks), self._stack("A", ks), self._stack("B", ks)
         Hxx, Hux, Huu = H[:, :nx, :nx], H[:, nx:, :nx], H[:, nx:, nx:]
         # with F = Hux + (Huu + d0 I) K0: Ht_xx = Hxx + d0 I + Hux'K0 + K0'F, Ht_wx = Z'F
@@ -271,23 +310,81 @@ class FastRiccati:
         if d0:
             F += d0 * K0
         F += Hux
-        Ht_xx = Hxx + _t(Hux) @ K0 + _t(K0) @ F
-        Ht_ww = (_t(Z) @ Huu) @ Z
+        Ht_xx, ZtZ, Ht_ww = self.Ht_xx[sl], self.ZtZ[sl], self.Ht_ww[sl]
+        np.matmul(_t(K0), F, out=Ht_xx)
+        Ht_xx += Hxx
+        Ht_xx += _t(Hux) @ K0
+        ZtZ[:] = 0.0
+        ZtZ[:, :nw, :nw] = np.eye(nw) + _t(MZ2) @ MZ2
+        Ht_ww[:] = 0.0
+        Ht_ww[:, :nw, :nw] = (_t(Z) @ Huu) @ Z
         if d0:
-            Ht_xx = Ht_xx + d0 * np.eye(nx)
-            Ht_ww = Ht_ww + d0 * ZtZ
-        red = _Reduced(Ht_xx=Ht_xx, Ht_wx=_t(Z) @ F, Ht_ww=Ht_ww, ZtZ=ZtZ, At=A + B @ K0, Bt=B @ Z)
-        return _Group(ks, H, B, X, K0, Z), red
+            Ht_xx += d0 * np.eye(nx)
+            Ht_ww[:, :nw, :nw] += d0 * ZtZ[:, :nw, :nw]
+        Ht_ww[:, nw:, nw:] = np.eye(self.W - nw)  # the padding's identity block
+        self.Ht_wx[sl, nw:] = 0.0
+        self.Ht_wx[sl, :nw] = _t(Z) @ F
+        # the dynamics depend on a few controls only (the accelerations): B's other columns are 0
+        cB = np.flatnonzero((B != 0.0).any(axis=(0, 1)))
+        Bc = np.ascontiguousarray(B[:, :, cB])
+        np.matmul(Bc, K0[:, cB], out=self.At[sl])
+        self.At[sl] += A
+        self.Bt[sl, :, nw:] = 0.0
+        self.Bt[sl, :, :nw] = Bc @ Z[:, cB]
+        return _Group(ks, ctrl, state_next, Cn, H, cB, Bc, X, K0, Z)
 
-    def _shift_parts(self) -> list[_ShiftParts]:
-        """Per stage, the shift's parts beyond ``Z'Z`` (computed on the first shift other than
-        ``delta0``)."""
+    def _split_blocks(self, C2W: Array) -> tuple[Array, Array] | None:
+        """The right inverse ``X2 = C2W^+`` (g, nw, r2) and an orthonormal null-space basis
+        ``Z2`` (g, nw, nw - r2) of the stacked rows ``C2W`` (g, r2, nw), from one complete QR
+        factorization of ``C2W'`` per block of rows and columns that no nonzero couples
+        (:func:`_blocks`); None if a stage's rows are rank-deficient.
+
+        ``X2`` is the same as from one QR of the whole (the minimum-norm right inverse is
+        unique) and ``Z2`` spans the same null space, orthonormal too, so the reduced Hessians
+        differ by an orthogonal change of basis only. Problem 3 of the wheel: the SUF's rows
+        on rho and the decision rule's gains form a block of their own, the 73 x 41 QR becomes
+        36 x 23 and 37 x 18."""
+        g, r2, nw = C2W.shape
+        pattern = (C2W != 0.0).any(axis=0)
+        key = ("blocks", pattern.shape, np.packbits(pattern).tobytes())
+        blocks = self.workspace.get(key)
+        if blocks is None:
+            blocks = self.workspace[key] = _blocks(pattern)
+        X2 = np.zeros((g, nw, r2))
+        Z2 = np.zeros((g, nw, nw - r2))
+        diags, col = [], 0
+        for rows, cols in blocks:
+            if rows.size > cols.size:
+                return None
+            if rows.size == 0:  # columns no row touches: free
+                Z2[:, cols, col + np.arange(cols.size)] = 1.0
+                col += cols.size
+                continue
+            Q, R = np.linalg.qr(_t(C2W[:, rows[:, None], cols[None, :]]), mode="complete")
+            Lt = R[:, :rows.size, :]
+            diags.append(np.abs(np.diagonal(Lt, axis1=1, axis2=2)))
+            X2[:, cols[:, None], rows[None, :]] = _right_inverse(Lt, Q[:, :, :rows.size])  # Q1 Lt^-T
+            n_null = cols.size - rows.size
+            Z2[:, cols[:, None], (col + np.arange(n_null))[None, :]] = Q[:, :, rows.size:]
+            col += n_null
+        diag = np.concatenate(diags, axis=1)
+        if np.any(diag.min(axis=1) <= RANK_RTOL * np.maximum(1.0, diag.max(axis=1))):
+            return None
+        return X2, Z2
+
+    def _shift_parts(self) -> tuple[Array, Array]:
+        """The shift's parts beyond ``Z'Z``, stacked as the reduced stages (computed on the first
+        shift other than ``delta0``): ``TxTx = I + K0'K0`` (N, nx, nx) and ``TwTx = Z'K0`` (N, W,
+        nx)."""
         if self._shift is None:
-            parts = []
+            N, nx = self.N, self.stages[0].nx
+            TxTx, TwTx = np.empty((N, nx, nx)), np.zeros((N, self.W, nx))
             for grp in self.groups:
-                K0, Z = grp.K0, grp.Z
-                parts.append(_ShiftParts(TxTx=np.eye(K0.shape[2]) + _t(K0) @ K0, TwTx=_t(Z) @ K0))
-            self._shift = [_ShiftParts(*(P[j] for P in parts[g])) for g, j in self.where]
+                sl = slice(grp.ks[0], grp.ks[-1] + 1)
+                np.matmul(_t(grp.K0), grp.K0, out=TxTx[sl])
+                TxTx[sl] += np.eye(nx)
+                TwTx[sl, :grp.Z.shape[2]] = _t(grp.Z) @ grp.K0
+            self._shift = (TxTx, TwTx)
         return self._shift
 
     def factorize(self, delta: float) -> "FastRiccati":
@@ -296,116 +393,90 @@ class FastRiccati:
         Raises:
             InertiaError: A reduced Hessian is not positive definite.
         """
+        self._check_current()
         N, st = self.N, self.stages
+        nx, W = st[0].nx, self.W
         self.delta = delta
         extra = delta - self.delta0  # the shift beyond the one in the reduced Hessians
-        shift = self._shift_parts() if extra else None
+        TxTx, TwTx = self._shift_parts() if extra else (self.At[:0], self.Ht_wx[:0])
         H_N = st[N].H + delta * np.eye(st[N].H.shape[0]) if delta else st[N].H
         self.H_N = H_N
-        P = H_N
-        self.P = [None] * (N + 1)
-        self.P[N] = H_N
-        self.L = [None] * N
-        self.Kw = [None] * N
-        self.Qwx = [None] * N
-        for k in range(N - 1, -1, -1):
-            r = self.red[k]
-            At, Bt = r.At, r.Bt
-            PA = P @ At
-            Qxx = r.Ht_xx + At.T @ PA
-            if extra:
-                Qxx = Qxx + extra * shift[k].TxTx
-            if Bt.shape[1]:
-                Qwx = r.Ht_wx + Bt.T @ PA
-                Qww = r.Ht_ww + Bt.T @ (P @ Bt)
-                if extra:
-                    Qwx = Qwx + extra * shift[k].TwTx
-                    Qww = Qww + extra * r.ZtZ
-                L = _chol(Qww)
-                Kw = -_cho_solve(L, Qwx)
-                Qxx = Qxx + Qwx.T @ Kw
-                self.L[k], self.Kw[k], self.Qwx[k] = L, Kw, Qwx
-            P = 0.5 * (Qxx + Qxx.T)
-            self.P[k] = P
+        self.P = np.empty((N + 1, nx, nx))
+        self.L, self.Kw, self.Qwx = np.zeros((N, W, W)), np.zeros((N, W, nx)), np.zeros((N, W, nx))
+        bad = kernels.factorize_stages(self.Ht_xx, self.Ht_wx, self.Ht_ww, self.ZtZ, self.At, self.Bt,
+                                       np.ascontiguousarray(H_N), float(extra), TxTx, TwTx,
+                                       self.P, self.L, self.Kw, self.Qwx)
+        if bad >= 0:
+            raise InertiaError(f"reduced Hessian of stage {bad} not positive definite")
         Q2 = self.split0.Q2
-        self.L0 = _chol(Q2.T @ P @ Q2) if Q2.shape[1] else None
+        self.L0 = _chol(Q2.T @ self.P[0] @ Q2) if Q2.shape[1] else None
         return self
 
     def _affine_parts(self, h: list[Array], e_st: list[Array], b: list[Array]
-                      ) -> tuple[list[Array], list[Array], list[Array], list[Array]]:
-        """Per stage: the particular control ``k0 = -X e``, and the right-hand sides of the
-        reduced stage (``hx_t``, ``hw_t``, ``bt``), batched over each group."""
+                      ) -> tuple[Array, Array, Array, Array]:  # e_st: per group
+        """Stacked over the stages: the particular control ``k0 = -X e`` (N, nu), and the right-
+        hand sides of the reduced stage ``hx_t`` (N, nx), ``hw_t`` (N, W), ``bt`` (N, nx),
+        batched over each group."""
         N, nx, d = self.N, self.stages[0].nx, self.delta
-        k0: list[Array] = [None] * N  # type: ignore[list-item]
-        hx_t: list[Array] = [None] * N  # type: ignore[list-item]
-        hw_t: list[Array] = [None] * N  # type: ignore[list-item]
-        bt: list[Array] = [None] * N  # type: ignore[list-item]
-        for grp in self.groups:
+        k0, hw_t = np.zeros((N, self.stages[0].H.shape[0] - nx)), np.zeros((N, self.W))
+        hx_t, bt = np.zeros((N, nx)), np.zeros((N, nx))
+        for grp, E in zip(self.groups, e_st):
             ks = grp.ks
-            E = np.stack([e_st[k] for k in ks])
             Hg = np.stack([h[k] for k in ks])
             K = -_mv(grp.X, E)
             hu = Hg[:, nx:] + _mv(grp.H[:, nx:, nx:], K) + d * K
-            hx = Hg[:, :nx] + _mtv(grp.H[:, nx:, :nx], K) + _mtv(grp.K0, hu)
-            hw = _mtv(grp.Z, hu)
-            bb = np.stack([b[k] for k in ks]) + _mv(grp.B, K)
-            for j, k in enumerate(ks):
-                k0[k], hx_t[k], hw_t[k], bt[k] = K[j], hx[j], hw[j], bb[j]
+            k0[ks] = K
+            hx_t[ks] = Hg[:, :nx] + _mtv(grp.H[:, nx:, :nx], K) + _mtv(grp.K0, hu)
+            hw_t[ks, :grp.Z.shape[2]] = _mtv(grp.Z, hu)
+            bt[ks] = np.stack([b[k] for k in ks]) + _mv(grp.Bc, K[:, grp.cB])
         return k0, hx_t, hw_t, bt
 
     def solve(self, h: list[Array], e: list[Array], b: list[Array]) -> tuple[list[Array], list[Array], list[Array]]:
         """Step, row multipliers and dynamics multipliers, as :meth:`riccati.Factorization.solve`."""
+        self._check_current()
         N, st, d = self.N, self.stages, self.delta
         nx = st[0].nx
-        e_st = [np.concatenate([e[k][self.ctrl[k]], self.Cs[k + 1] @ b[k] + e[k + 1][self.state[k + 1]]])
-                for k in range(N)]
+        e_st = []  # per group, the stacked rows of its stages (own control rows, pushed rows)
+        for grp in self.groups:
+            ks = grp.ks
+            b_g = np.stack([b[k] for k in ks])
+            e_own = np.stack([e[k] for k in ks])[:, grp.ctrl]
+            e_next = np.stack([e[k + 1] for k in ks])[:, grp.state_next]
+            e_st.append(np.concatenate([e_own, _mv(grp.Cn, b_g) + e_next], axis=1))
         k0, hx_t, hw_t, bt = self._affine_parts(h, e_st, b)
-        p = h[N]
-        ps = [None] * (N + 1)
-        ps[N] = p
-        kw = [None] * N
-        for k in range(N - 1, -1, -1):
-            pb = self.P[k + 1] @ bt[k] + p
-            qx = hx_t[k] + self.red[k].At.T @ pb
-            if self.L[k] is not None:
-                qw = hw_t[k] + self.red[k].Bt.T @ pb
-                kw[k] = -_cho_solve(self.L[k], qw)
-                p = qx + self.Qwx[k].T @ kw[k]
-            else:
-                p = qx
-            ps[k] = p
+        ps, kw = np.empty((N + 1, nx)), np.zeros((N, self.W))
+        kernels.backward_sweep(self.P, self.At, self.Bt, self.L, self.Qwx, hx_t, hw_t, bt,
+                               np.ascontiguousarray(h[N]), ps, kw)
         sp0 = self.split0
-        g0 = e[0][self.state[0]]
+        g0 = e[0][self.state0]
         dx = sp0.range_solve(g0)
         if self.L0 is not None:
             dx = dx - sp0.Q2 @ _cho_solve(self.L0, sp0.Q2.T @ (self.P[0] @ dx + ps[0]))
         gamma0 = sp0.multipliers(self.P[0] @ dx + ps[0], np.zeros(sp0.perm.size - sp0.r))
-        dxs, dus = [dx], []
-        for k in range(N):
-            du = self.K0[k] @ dx + k0[k]
-            if self.L[k] is not None:
-                du = du + self.Z[k] @ (self.Kw[k] @ dx + kw[k])
-            dus.append(du)
-            dx = st[k].A @ dx + st[k].B @ du + b[k]
-            dxs.append(dx)
-        nu: list[Array] = [np.zeros(s.C.shape[0]) for s in st]
-        nu[0][self.state[0]] = gamma0
-        pi: list[Array] = [None] * N  # type: ignore[list-item]
-        DX, DU = np.stack(dxs), np.stack(dus)
+        DX, DW = np.empty((N + 1, nx)), np.empty((N, self.W))
+        kernels.forward_sweep(np.ascontiguousarray(dx), self.At, self.Bt, bt, self.Kw, kw, DX, DW)
+        DU = np.empty(k0.shape)
+        for grp in self.groups:
+            ks = grp.ks
+            DU[ks] = _mv(grp.K0, DX[ks]) + k0[ks] + _mv(grp.Z, DW[ks, :grp.Z.shape[2]])
+        nu_pad = np.zeros(self.C.shape[:2])
+        nu_pad[0, self.state0] = gamma0
+        pi = np.empty((N, nx))
         # the cost-to-go's gradient at dx_{k+1}, then per group the stationarity in du_k and
         # the rows' multipliers alpha (Du' alpha = -stat)
-        GN = _mv(np.stack(self.P[1:]), DX[1:]) + np.stack(ps[1:])
+        GN = _mv(self.P[1:], DX[1:]) + ps[1:]
         for grp in self.groups:
             ks = grp.ks
             H, du = grp.H, DU[ks]
             stat = (_mv(H[:, nx:, :nx], DX[ks]) + _mv(H[:, nx:, nx:], du) + d * du
-                    + np.stack([h[k][nx:] for k in ks]) + _mtv(grp.B, GN[ks]))
+                    + np.stack([h[k][nx:] for k in ks]))
+            stat[:, grp.cB] += _mtv(grp.Bc, GN[ks])
             alpha = -_mtv(grp.X, stat)
-            for j, k in enumerate(ks):
-                m_c = self.ctrl[k].size
-                nu[k][self.ctrl[k]] = alpha[j, :m_c]
-                gam = alpha[j, m_c:]
-                nu[k + 1][self.state[k + 1]] = gam
-                pi[k] = GN[k] + self.Cs[k + 1].T @ gam
-        dz = [np.concatenate([dxs[k], dus[k]]) for k in range(N)] + [dxs[N]]
-        return dz, nu, pi
+            m_c = grp.ctrl.size
+            nu_pad[ks[:, None], grp.ctrl[None, :]] = alpha[:, :m_c]
+            gam = alpha[:, m_c:]
+            nu_pad[(ks + 1)[:, None], grp.state_next[None, :]] = gam
+            pi[ks] = GN[ks] + _mtv(grp.Cn, gam)
+        nu = [nu_pad[k, :self.n_rows[k]] for k in range(N + 1)]
+        dz = list(np.concatenate([DX[:N], DU], axis=1)) + [DX[N]]
+        return dz, nu, list(pi)

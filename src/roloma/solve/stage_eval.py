@@ -233,8 +233,8 @@ class StageEvaluator:
         out = np.zeros(self.ny)
         lg = lam_g[ix.rows_gap]  # (N, nx)
         lp = np.where(ix.rows_path >= 0, lam_g[np.maximum(ix.rows_path, 0)], 0.0)  # (N+1, mp)
-        contrib = np.einsum("kri,kr->ki", self.Jp, lp)
-        contrib[:ix.N] += np.einsum("kri,kr->ki", self.Jg, lg)
+        contrib = (lp[:, None, :] @ self.Jp)[:, 0, :]
+        contrib[:ix.N] += (lg[:, None, :] @ self.Jg)[:, 0, :]
         contrib[1:, :ix.nx] += lg  # the identity on x_{k+1}
         np.add.at(out, ix.cols[:ix.N].reshape(-1), contrib[:ix.N].reshape(-1))
         np.add.at(out, ix.cols[ix.N, :ix.nx], contrib[ix.N, :ix.nx])

@@ -1,0 +1,196 @@
+"""The sequential parts of the batched Riccati recursion (:mod:`roloma.solve.riccati_fast`),
+compiled with numba.
+
+What is left sequential once the row splits and reduced Hessians are batched over stages is
+the cost-to-go recursion and, for every right-hand side, one backward and one forward sweep:
+six to ten products of blocks 48 wide per stage, and a Cholesky factorization of the free
+controls' reduced Hessian (6-32 wide on the wheel). From Python each of those is a NumPy call
+of about a microsecond whatever its size, ten thousand of them per Newton step; here they are
+one compiled loop per sweep (the products of whole blocks still by BLAS, through numba).
+
+All stages share one layout: ``nx`` states, ``nu`` controls and ``W`` free controls (the
+null-space dimension) *padded* to the largest over the stages. A stage with ``nw < W`` free
+controls has zero columns in ``Bt`` and ``Z``, zero rows in ``Ht_wx``, and an identity block on
+its padding in ``Ht_ww``: the padded free controls then have the step 0 and change no other
+number of the recursion (a Cholesky factorization of ``[[Q, 0], [0, I]]`` is ``[[L, 0], [0,
+I]]``).
+
+The Cholesky factorization is the inertia test (:class:`~roloma.solve.riccati.InertiaError`):
+a pivot that is not positive (or is NaN) fails it, as LAPACK's ``dpotrf`` does.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def _cholesky(M: np.ndarray) -> bool:  # pragma: no cover - compiled
+    """``M``'s lower Cholesky factor in place (its upper triangle is left as it was); False if a
+    pivot is not positive."""
+    n = M.shape[0]
+    for j in range(n):
+        s = M[j, j]
+        for p in range(j):
+            s -= M[j, p] * M[j, p]
+        if not s > 0.0:
+            return False
+        d = np.sqrt(s)
+        M[j, j] = d
+        for i in range(j + 1, n):
+            t = M[i, j]
+            for p in range(j):
+                t -= M[i, p] * M[j, p]
+            M[i, j] = t / d
+    return True
+
+
+@njit(cache=True)
+def _cho_solve(L: np.ndarray, R: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``(L L')^-1 R`` for the lower factor ``L`` (n, n) and ``R`` (n, m), row by row (the
+    columns of ``R`` contiguous)."""
+    n, m = R.shape
+    X = R.copy()
+    for i in range(n):  # L Y = R
+        for p in range(i):
+            f = L[i, p]
+            for c in range(m):
+                X[i, c] -= f * X[p, c]
+        f = 1.0 / L[i, i]
+        for c in range(m):
+            X[i, c] *= f
+    for i in range(n - 1, -1, -1):  # L' X = Y
+        for p in range(i + 1, n):
+            f = L[p, i]
+            for c in range(m):
+                X[i, c] -= f * X[p, c]
+        f = 1.0 / L[i, i]
+        for c in range(m):
+            X[i, c] *= f
+    return X
+
+
+@njit(cache=True)
+def _cho_solve_vec(L: np.ndarray, r: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
+    """``(L L')^-1 r`` for a vector ``r``."""
+    n = r.shape[0]
+    x = r.copy()
+    for i in range(n):
+        t = x[i]
+        for p in range(i):
+            t -= L[i, p] * x[p]
+        x[i] = t / L[i, i]
+    for i in range(n - 1, -1, -1):
+        t = x[i]
+        for p in range(i + 1, n):
+            t -= L[p, i] * x[p]
+        x[i] = t / L[i, i]
+    return x
+
+
+@njit(cache=True)
+def factorize_stages(Ht_xx: np.ndarray, Ht_wx: np.ndarray, Ht_ww: np.ndarray, ZtZ: np.ndarray,
+                     At: np.ndarray, Bt: np.ndarray, H_N: np.ndarray, extra: float,
+                     TxTx: np.ndarray, TwTx: np.ndarray, P: np.ndarray, L: np.ndarray,
+                     Kw: np.ndarray, Qwx: np.ndarray) -> int:  # pragma: no cover - compiled
+    """The cost-to-go recursion over the stacked reduced stages (``Ht_xx`` (N, nx, nx), ``Ht_wx``
+    (N, W, nx), ``Ht_ww`` and ``ZtZ`` (N, W, W), ``At`` (N, nx, nx), ``Bt`` (N, nx, W)), with the
+    shift ``extra |(dx, du)|^2`` beyond the one already in them (``TxTx``, ``TwTx``: its other
+    parts; ignored if ``extra`` is 0). Writes the cost-to-go Hessians ``P`` (N+1, nx, nx), the
+    lower Cholesky factors ``L`` (N, W, W), the gains ``Kw`` (N, W, nx) and ``Qwx`` (N, W, nx);
+    returns -1, or the stage whose reduced Hessian is not positive definite."""
+    N = At.shape[0]
+    W = Bt.shape[2]
+    P[N] = H_N
+    for k in range(N - 1, -1, -1):
+        Pn = P[k + 1]
+        PA = Pn @ At[k]
+        Qxx = Ht_xx[k] + At[k].T @ PA
+        if extra != 0.0:
+            Qxx += extra * TxTx[k]
+        if W:
+            Qw = Ht_wx[k] + Bt[k].T @ PA
+            Qww = Ht_ww[k] + Bt[k].T @ (Pn @ Bt[k])
+            if extra != 0.0:
+                Qw += extra * TwTx[k]
+                Qww += extra * ZtZ[k]
+            if not _cholesky(Qww):
+                return k
+            K = -_cho_solve(Qww, Qw)
+            Qxx += Qw.T @ K
+            L[k] = Qww
+            Kw[k] = K
+            Qwx[k] = Qw
+        P[k] = 0.5 * (Qxx + Qxx.T)
+    return -1
+
+
+@njit(cache=True)
+def backward_sweep(P: np.ndarray, At: np.ndarray, Bt: np.ndarray, L: np.ndarray, Qwx: np.ndarray,
+                   hx_t: np.ndarray, hw_t: np.ndarray, bt: np.ndarray, p_N: np.ndarray,
+                   ps: np.ndarray, kw: np.ndarray) -> None:  # pragma: no cover - compiled
+    """For one right-hand side of the reduced stages (``hx_t`` (N, nx), ``hw_t`` (N, W), ``bt``
+    (N, nx)) and the terminal gradient ``p_N``: the cost-to-go gradients ``ps`` (N+1, nx) and
+    the free controls' feedforward ``kw`` (N, W), written in place."""
+    N = At.shape[0]
+    W = Bt.shape[2]
+    p = p_N.copy()
+    ps[N] = p
+    for k in range(N - 1, -1, -1):
+        pb = P[k + 1] @ bt[k] + p
+        qx = hx_t[k] + At[k].T @ pb
+        if W:
+            qw = hw_t[k] + Bt[k].T @ pb
+            kk = -_cho_solve_vec(L[k], qw)
+            kw[k] = kk
+            qx = qx + Qwx[k].T @ kk
+        p = qx
+        ps[k] = p
+
+
+@njit(cache=True)
+def forward_sweep(dx0: np.ndarray, At: np.ndarray, Bt: np.ndarray, bt: np.ndarray, Kw: np.ndarray,
+                  kw: np.ndarray, DX: np.ndarray, DW: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The rollout of the reduced stages from ``dx0``: ``dw_k = Kw dx_k + kw``, ``dx_{k+1} = At
+    dx_k + Bt dw_k + bt``, into ``DX`` (N+1, nx) and ``DW`` (N, W)."""
+    N = At.shape[0]
+    W = Bt.shape[2]
+    dx = dx0.copy()
+    DX[0] = dx
+    for k in range(N):
+        dx1 = At[k] @ dx + bt[k]
+        if W:
+            dw = Kw[k] @ dx + kw[k]
+            DW[k] = dw
+            dx1 = dx1 + Bt[k] @ dw
+        dx = dx1
+        DX[k + 1] = dx
+
+
+@njit(cache=True)
+def condensed_add(H: np.ndarray, Jp: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                  n_cols: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``H_k += J_k' diag(w_k) J_k`` in place for every stage k, over the structural nonzeros
+    only: ``J_k``'s rows are ``Jp[k, rows[k, s]]`` for the slots s, each with its ``n_cols[k,
+    s]`` nonzero columns ``cols[k, s, :n_cols[k, s]]`` (``H`` (K, nz, nz), ``Jp`` (K, m, nz),
+    ``rows`` and ``n_cols`` (K, S), ``cols`` (K, S, width), ``w`` (K, S)). Each pair of columns
+    is computed once and added to both triangles, so the sum is exactly symmetric."""
+    K, S = rows.shape
+    for k in range(K):
+        Hk = H[k]
+        for s in range(S):
+            n = n_cols[k, s]
+            if n == 0 or w[k, s] == 0.0:
+                continue
+            J = Jp[k, rows[k, s]]
+            c = cols[k, s]
+            for a in range(n):
+                ia = c[a]
+                va = w[k, s] * J[ia]
+                Hk[ia, ia] += va * J[ia]
+                for b in range(a + 1, n):
+                    ib = c[b]
+                    v = va * J[ib]
+                    Hk[ia, ib] += v
+                    Hk[ib, ia] += v
