@@ -300,37 +300,22 @@ class FastRiccati:
         Z = np.empty((g, nu, nw))
         Z[:, P] = -MZ2
         Z[:, W] = Z2
-        K0 = -X @ Cx
         sl = slice(ks[0], ks[-1] + 1)
         H, A, B = self._stack("H", ks), self._stack("A", ks), self._stack("B", ks)
-        Hxx, Hux, Huu = H[:, :nx, :nx], H[:, nx:, :nx], H[:, nx:, nx:]
-        # with F = Hux + (Huu + d0 I) K0: Ht_xx = Hxx + d0 I + Hux'K0 + K0'F, Ht_wx = Z'F
-        d0 = self.delta0
-        F = Huu @ K0
-        if d0:
-            F += d0 * K0
-        F += Hux
-        Ht_xx, ZtZ, Ht_ww = self.Ht_xx[sl], self.ZtZ[sl], self.Ht_ww[sl]
-        np.matmul(_t(K0), F, out=Ht_xx)
-        Ht_xx += Hxx
-        Ht_xx += _t(Hux) @ K0
+        ZtZ, Ht_ww = self.ZtZ[sl], self.Ht_ww[sl]
         ZtZ[:] = 0.0
         ZtZ[:, :nw, :nw] = np.eye(nw) + _t(MZ2) @ MZ2
         Ht_ww[:] = 0.0
-        Ht_ww[:, :nw, :nw] = (_t(Z) @ Huu) @ Z
-        if d0:
-            Ht_xx += d0 * np.eye(nx)
-            Ht_ww[:, :nw, :nw] += d0 * ZtZ[:, :nw, :nw]
         Ht_ww[:, nw:, nw:] = np.eye(self.W - nw)  # the padding's identity block
         self.Ht_wx[sl, nw:] = 0.0
-        self.Ht_wx[sl, :nw] = _t(Z) @ F
+        self.Bt[sl, :, nw:] = 0.0
         # the dynamics depend on a few controls only (the accelerations): B's other columns are 0
         cB = np.flatnonzero((B != 0.0).any(axis=(0, 1)))
         Bc = np.ascontiguousarray(B[:, :, cB])
-        np.matmul(Bc, K0[:, cB], out=self.At[sl])
-        self.At[sl] += A
-        self.Bt[sl, :, nw:] = 0.0
-        self.Bt[sl, :, :nw] = Bc @ Z[:, cB]
+        K0 = np.empty((g, nu, nx))
+        kernels.reduce_stages(H, np.ascontiguousarray(A), Bc, cB, X, np.ascontiguousarray(Cx), Z,
+                              np.ascontiguousarray(ZtZ[:, :nw, :nw]), float(self.delta0), K0,
+                              self.Ht_xx[sl], self.Ht_wx[sl], Ht_ww, self.At[sl], self.Bt[sl])
         return _Group(ks, ctrl, state_next, Cn, H, cB, Bc, X, K0, Z)
 
     def _split_blocks(self, C2W: Array) -> tuple[Array, Array] | None:

@@ -194,3 +194,56 @@ def condensed_add(H: np.ndarray, Jp: np.ndarray, rows: np.ndarray, cols: np.ndar
                     v = va * J[ib]
                     Hk[ia, ib] += v
                     Hk[ib, ia] += v
+
+
+@njit(cache=True)
+def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, X: np.ndarray,
+                  Cx: np.ndarray, Z: np.ndarray, ZtZ: np.ndarray, d0: float, K0: np.ndarray,
+                  Ht_xx: np.ndarray, Ht_wx: np.ndarray, Ht_ww: np.ndarray, At: np.ndarray,
+                  Bt: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The reduced stages of a run of consecutive stages, one stage at a time while its blocks
+    are in cache: ``K0 = -X Cx``; with ``F = Hux + (Huu + d0 I) K0``: ``Ht_xx = Hxx + d0 I +
+    Hux'K0 + K0'F``, ``Ht_wx = Z'F``, ``Ht_ww = Z'Huu Z + d0 Z'Z``; ``At = A + B K0``, ``Bt = B
+    Z`` (``B``'s nonzero columns ``cB`` only, ``Bc``). ``H`` (g, nz, nz), ``A`` (g, nx, nx),
+    ``X`` (g, nu, r), ``Cx`` (g, r, nx), ``Z`` (g, nu, nw), ``ZtZ`` (g, nw, nw); written: ``K0``
+    (g, nu, nx), ``Ht_xx``, ``At`` (g, nx, nx), the first ``nw`` rows of ``Ht_wx`` (g, W, nx),
+    the leading ``nw x nw`` block of ``Ht_ww`` (g, W, W) and the first ``nw`` columns of ``Bt``
+    (g, nx, W)."""
+    g = H.shape[0]
+    nx = A.shape[1]
+    nw = Z.shape[2]
+    for j in range(g):
+        Hj = H[j]
+        Hux = np.ascontiguousarray(Hj[nx:, :nx])
+        Huu = np.ascontiguousarray(Hj[nx:, nx:])
+        K = -(X[j] @ Cx[j])
+        F = Huu @ K + Hux
+        if d0 != 0.0:
+            F += d0 * K
+        T = Hux.T @ K + K.T @ F
+        for a in range(nx):
+            for b in range(nx):
+                T[a, b] += Hj[a, b]
+            T[a, a] += d0
+        Ht_xx[j] = T
+        K0[j] = K
+        Zj = Z[j]
+        if nw:
+            Ww = Zj.T @ (Huu @ Zj)
+            if d0 != 0.0:
+                Ww += d0 * ZtZ[j]
+            Ht_ww[j, :nw, :nw] = Ww
+            Ht_wx[j, :nw] = Zj.T @ F
+        Bj = Bc[j]
+        Kb = np.empty((cB.size, nx))
+        Zb = np.empty((cB.size, nw))
+        for i in range(cB.size):
+            Kb[i] = K[cB[i]]
+            Zb[i] = Zj[cB[i]]
+        if cB.size:
+            At[j] = A[j] + Bj @ Kb
+            if nw:
+                Bt[j, :, :nw] = Bj @ Zb
+        else:
+            At[j] = A[j]
+            Bt[j, :, :nw] = 0.0
