@@ -4,10 +4,10 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
 
 * a warm-started Problem 3 goes to the Riccati interior point. With its warm start's barrier
   schedule (:data:`~roloma.solve.riccati_ip.WARM_SCHEDULE`), the stall watch on its first
-  attempt and the fallback behind it, it certified 43 of 43 cells in 866 s against IPOPT
-  first's 1,267 s in the same session (faster on 32 cells; session 2026-12-17), and on the bench's wheel its
-  Problem 3 is 1.7x / 1.9x faster at 50 / 100 Hz (ratio of the mean times) to IPOPT's optima
-  or better ones;
+  attempt and the fallback behind it, it certified 43 of 43 cells in 795 s against IPOPT
+  first's 1,312 s in the same session (faster on 32 cells; session 2026-12-17 b), and on the
+  bench's wheel its Problem 3 is 2.1x faster at 50 and 100 Hz (ratio of the mean times) to
+  IPOPT's optima or better ones;
 * a cold start (Problem 1) stays with IPOPT: over the matrix's 18 fixed-foot Problem 1 cells the
   two are at par (50.1 s against 51.5 s), and a cold start has no fallback;
 * so does whatever the Riccati interior point cannot take or does not read: foot locations as
