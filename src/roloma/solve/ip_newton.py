@@ -25,8 +25,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .riccati import InertiaError, StageData, constraint_structure, factorize
-from . import riccati_kernels as kernels
-from .riccati_fast import FastRiccati
+from .riccati_fast import FastRiccati, compiled
 from .stage_eval import StageEvaluator
 
 Array = NDArray[np.float64]
@@ -101,7 +100,7 @@ class _CondensePlan:
     def add(self, H: Array, Jp: Array, w: Array) -> Array:
         """``H += J_I' diag(w) J_I`` per stage, in place (``w``: (N+1, slots), 0 in the
         padding)."""
-        kernels.condensed_add(H, Jp, self.rows, self.cols, self.n_cols, np.ascontiguousarray(w))
+        compiled().condensed_add(H, Jp, self.rows, self.cols, self.n_cols, np.ascontiguousarray(w))
         return H
 
 

@@ -41,11 +41,18 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
-from . import riccati_kernels as kernels
 from .riccati import RANK_RTOL, InertiaError, StageData, _chol, _cho_solve, _split
 
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
+
+def compiled():  # noqa: ANN201 - the module
+    """The compiled kernels (:mod:`roloma.solve.riccati_kernels`), imported on first use: numba
+    loads with the first Riccati solve, not with ``import roloma``."""
+    from . import riccati_kernels
+
+    return riccati_kernels
+
 
 #: Stages per batch: each group of stages is processed in contiguous chunks of about this many,
 #: whose batched products then stay in a core's cache. The reduced Hessians of the wheel's 199
@@ -313,7 +320,7 @@ class FastRiccati:
         cB = np.flatnonzero((B != 0.0).any(axis=(0, 1)))
         Bc = np.ascontiguousarray(B[:, :, cB])
         K0 = np.empty((g, nu, nx))
-        kernels.reduce_stages(H, np.ascontiguousarray(A), Bc, cB, X, np.ascontiguousarray(Cx), Z,
+        compiled().reduce_stages(H, np.ascontiguousarray(A), Bc, cB, X, np.ascontiguousarray(Cx), Z,
                               np.ascontiguousarray(ZtZ[:, :nw, :nw]), float(self.delta0), K0,
                               self.Ht_xx[sl], self.Ht_wx[sl], Ht_ww, self.At[sl], self.Bt[sl])
         return _Group(ks, ctrl, state_next, Cn, H, cB, Bc, X, K0, Z)
@@ -388,7 +395,7 @@ class FastRiccati:
         self.H_N = H_N
         self.P = np.empty((N + 1, nx, nx))
         self.L, self.Kw, self.Qwx = np.zeros((N, W, W)), np.zeros((N, W, nx)), np.zeros((N, W, nx))
-        bad = kernels.factorize_stages(self.Ht_xx, self.Ht_wx, self.Ht_ww, self.ZtZ, self.At, self.Bt,
+        bad = compiled().factorize_stages(self.Ht_xx, self.Ht_wx, self.Ht_ww, self.ZtZ, self.At, self.Bt,
                                        np.ascontiguousarray(H_N), float(extra), TxTx, TwTx,
                                        self.P, self.L, self.Kw, self.Qwx)
         if bad >= 0:
@@ -430,7 +437,7 @@ class FastRiccati:
             e_st.append(np.concatenate([e_own, _mv(grp.Cn, b_g) + e_next], axis=1))
         k0, hx_t, hw_t, bt = self._affine_parts(h, e_st, b)
         ps, kw = np.empty((N + 1, nx)), np.zeros((N, self.W))
-        kernels.backward_sweep(self.P, self.At, self.Bt, self.L, self.Qwx, hx_t, hw_t, bt,
+        compiled().backward_sweep(self.P, self.At, self.Bt, self.L, self.Qwx, hx_t, hw_t, bt,
                                np.ascontiguousarray(h[N]), ps, kw)
         sp0 = self.split0
         g0 = e[0][self.state0]
@@ -439,7 +446,7 @@ class FastRiccati:
             dx = dx - sp0.Q2 @ _cho_solve(self.L0, sp0.Q2.T @ (self.P[0] @ dx + ps[0]))
         gamma0 = sp0.multipliers(self.P[0] @ dx + ps[0], np.zeros(sp0.perm.size - sp0.r))
         DX, DW = np.empty((N + 1, nx)), np.empty((N, self.W))
-        kernels.forward_sweep(np.ascontiguousarray(dx), self.At, self.Bt, bt, self.Kw, kw, DX, DW)
+        compiled().forward_sweep(np.ascontiguousarray(dx), self.At, self.Bt, bt, self.Kw, kw, DX, DW)
         DU = np.empty(k0.shape)
         for grp in self.groups:
             ks = grp.ks
