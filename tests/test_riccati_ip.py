@@ -134,7 +134,10 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym,
     later = sv.system(it, ev.H.copy())
     with pytest.raises(RuntimeError, match="later one"):
         newton.solve(rhs, it.lam)
-    assert later.factorize(0.0, sv.S) is not None
+    # and the later one, built from the same iterate, takes the same step as the sparse LU solve
+    assert later.factorize(0.0, sv.S) == d
+    dy_later, _, _ = later.solve(rhs, it.lam)
+    np.testing.assert_allclose(dy_later, sol[:ny], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
 
 
 def test_free_feet_are_refused_with_a_reason(robot, sym) -> None:

@@ -46,6 +46,7 @@ from .riccati import RANK_RTOL, InertiaError, StageData, _chol, _cho_solve, _spl
 Array = NDArray[np.float64]
 Index = NDArray[np.int64]
 
+
 def compiled():  # noqa: ANN201 - the module
     """The compiled kernels (:mod:`roloma.solve.riccati_kernels`), imported on first use: numba
     loads with the first Riccati solve, not with ``import roloma``."""
@@ -309,9 +310,10 @@ class FastRiccati:
         Z[:, W] = Z2
         sl = slice(ks[0], ks[-1] + 1)
         H, A, B = self._stack("H", ks), self._stack("A", ks), self._stack("B", ks)
+        ZtZ_w = np.eye(nw) + _t(MZ2) @ MZ2
         ZtZ, Ht_ww = self.ZtZ[sl], self.Ht_ww[sl]
         ZtZ[:] = 0.0
-        ZtZ[:, :nw, :nw] = np.eye(nw) + _t(MZ2) @ MZ2
+        ZtZ[:, :nw, :nw] = ZtZ_w
         Ht_ww[:] = 0.0
         Ht_ww[:, nw:, nw:] = np.eye(self.W - nw)  # the padding's identity block
         self.Ht_wx[sl, nw:] = 0.0
@@ -320,9 +322,9 @@ class FastRiccati:
         cB = np.flatnonzero((B != 0.0).any(axis=(0, 1)))
         Bc = np.ascontiguousarray(B[:, :, cB])
         K0 = np.empty((g, nu, nx))
-        compiled().reduce_stages(H, np.ascontiguousarray(A), Bc, cB, X, np.ascontiguousarray(Cx), Z,
-                              np.ascontiguousarray(ZtZ[:, :nw, :nw]), float(self.delta0), K0,
-                              self.Ht_xx[sl], self.Ht_wx[sl], Ht_ww, self.At[sl], self.Bt[sl])
+        compiled().reduce_stages(H, np.ascontiguousarray(A), Bc, cB, X, np.ascontiguousarray(Cx), Z, ZtZ_w,
+                                 float(self.delta0), K0, self.Ht_xx[sl], self.Ht_wx[sl], Ht_ww,
+                                 self.At[sl], self.Bt[sl])
         return _Group(ks, ctrl, state_next, Cn, H, cB, Bc, X, K0, Z)
 
     def _split_blocks(self, C2W: Array) -> tuple[Array, Array] | None:
@@ -396,8 +398,8 @@ class FastRiccati:
         self.P = np.empty((N + 1, nx, nx))
         self.L, self.Kw, self.Qwx = np.zeros((N, W, W)), np.zeros((N, W, nx)), np.zeros((N, W, nx))
         bad = compiled().factorize_stages(self.Ht_xx, self.Ht_wx, self.Ht_ww, self.ZtZ, self.At, self.Bt,
-                                       np.ascontiguousarray(H_N), float(extra), TxTx, TwTx,
-                                       self.P, self.L, self.Kw, self.Qwx)
+                                          np.ascontiguousarray(H_N), float(extra), TxTx, TwTx,
+                                          self.P, self.L, self.Kw, self.Qwx)
         if bad >= 0:
             raise InertiaError(f"reduced Hessian of stage {bad} not positive definite")
         Q2 = self.split0.Q2
@@ -438,7 +440,7 @@ class FastRiccati:
         k0, hx_t, hw_t, bt = self._affine_parts(h, e_st, b)
         ps, kw = np.empty((N + 1, nx)), np.zeros((N, self.W))
         compiled().backward_sweep(self.P, self.At, self.Bt, self.L, self.Qwx, hx_t, hw_t, bt,
-                               np.ascontiguousarray(h[N]), ps, kw)
+                                  np.ascontiguousarray(h[N]), ps, kw)
         sp0 = self.split0
         g0 = e[0][self.state0]
         dx = sp0.range_solve(g0)

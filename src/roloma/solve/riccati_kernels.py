@@ -49,7 +49,7 @@ def _cholesky(M: np.ndarray) -> bool:  # pragma: no cover - compiled
 @njit(cache=True)
 def _cho_solve(L: np.ndarray, R: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
     """``(L L')^-1 R`` for the lower factor ``L`` (n, n) and ``R`` (n, m), row by row (the
-    columns of ``R`` contiguous)."""
+    columns of ``R`` contiguous; a vector as ``R`` (n, 1))."""
     n, m = R.shape
     X = R.copy()
     for i in range(n):  # L Y = R
@@ -69,24 +69,6 @@ def _cho_solve(L: np.ndarray, R: np.ndarray) -> np.ndarray:  # pragma: no cover 
         for c in range(m):
             X[i, c] *= f
     return X
-
-
-@njit(cache=True)
-def _cho_solve_vec(L: np.ndarray, r: np.ndarray) -> np.ndarray:  # pragma: no cover - compiled
-    """``(L L')^-1 r`` for a vector ``r``."""
-    n = r.shape[0]
-    x = r.copy()
-    for i in range(n):
-        t = x[i]
-        for p in range(i):
-            t -= L[i, p] * x[p]
-        x[i] = t / L[i, i]
-    for i in range(n - 1, -1, -1):
-        t = x[i]
-        for p in range(i + 1, n):
-            t -= L[p, i] * x[p]
-        x[i] = t / L[i, i]
-    return x
 
 
 @njit(cache=True)
@@ -142,7 +124,7 @@ def backward_sweep(P: np.ndarray, At: np.ndarray, Bt: np.ndarray, L: np.ndarray,
         qx = hx_t[k] + At[k].T @ pb
         if W:
             qw = hw_t[k] + Bt[k].T @ pb
-            kk = -_cho_solve_vec(L[k], qw)
+            kk = -_cho_solve(L[k], qw.reshape(-1, 1))[:, 0]
             kw[k] = kk
             qx = qx + Qwx[k].T @ kk
         p = qx
