@@ -99,3 +99,15 @@ def test_smoothness_cost_value_and_gradient(robot, sym) -> None:
         fp, _ = asm.grad_f(x + e, [])
         fm, _ = asm.grad_f(x - e, [])
         assert grad[j] == pytest.approx((float(fp) - float(fm)) / (2 * eps), rel=1e-6, abs=1e-6)
+
+
+def test_sizes_without_an_assembly_count_the_assembled_patterns(plans) -> None:
+    """The Jacobian and Hessian counts of Table II from the blocks' own patterns (what the
+    Riccati solver reports, which never assembles the global functions) against CasADi's
+    sparsity of the assembled functions, Problems 1 and 3."""
+    from roloma.nlp.assembly import pattern_nonzeros
+
+    for result in plans:
+        p = result.problem
+        asm = p.assembled()
+        assert pattern_nonzeros(p.layout.size, p.blocks, p.costs) == (asm.jac_sparsity.nnz(), asm.hess_sparsity.nnz())

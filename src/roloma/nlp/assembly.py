@@ -115,7 +115,7 @@ class CostBlock:
 
 @dataclass
 class _Derived:
-    jac: ca.Function  # (z, p) -> nonzeros of dr/dz
+    jac: ca.Function | None  # (z, p) -> nonzeros of dr/dz (None: the patterns only)
     jac_rows: NDArray[np.int64]
     jac_cols: NDArray[np.int64]
     hess: ca.Function | None  # (z, p, mu) -> nonzeros of triu d2(mu.r)/dz2
@@ -123,22 +123,101 @@ class _Derived:
     hess_cols: NDArray[np.int64]
 
 
-def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
+def _symbols(fun: ca.Function) -> tuple[SX, SX, SX]:
+    """Symbols ``z``, ``p`` of ``fun``'s inputs and its rows ``r``."""
     z = SX.sym("z", fun.size1_in(0))
     p = SX.sym("p", fun.size1_in(1)) if fun.n_in() > 1 else SX.sym("p", 0)
-    r = fun(z, p) if fun.n_in() > 1 else fun(z)
+    return z, p, fun(z, p) if fun.n_in() > 1 else fun(z)
+
+
+def _lagrangian_hessian(r: SX, z: SX) -> tuple[SX, SX]:
+    """The multipliers ``mu`` of the rows ``r`` and the upper triangle of ``d2(mu.r)/dz2``."""
+    mu = SX.sym("mu", r.shape[0])
+    return mu, ca.triu(ca.hessian(ca.dot(mu, r), z)[0])
+
+
+def _triplets(sp: ca.Sparsity) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    rows, cols = sp.get_triplet()
+    return np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64)
+
+
+def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
+    z, p, r = _symbols(fun)
     J = ca.jacobian(r, z)
-    jr, jc = J.sparsity().get_triplet()
+    jr, jc = _triplets(J.sparsity())
     jac = compile_fn(ca.Function(f"{fun.name()}_jac", [z, p], [J.nz[:]]))
     hess, hr, hc = None, np.zeros(0, np.int64), np.zeros(0, np.int64)
     if with_hessian:
-        mu = SX.sym("mu", r.shape[0])
-        H = ca.triu(ca.hessian(ca.dot(mu, r), z)[0])
+        mu, H = _lagrangian_hessian(r, z)
         if H.nnz():
-            hr_, hc_ = H.sparsity().get_triplet()
-            hr, hc = np.array(hr_), np.array(hc_)
+            hr, hc = _triplets(H.sparsity())
             hess = compile_fn(ca.Function(f"{fun.name()}_hess", [z, p, mu], [H.nz[:]]))
-    return _Derived(jac, np.array(jr), np.array(jc), hess, hr, hc)
+    return _Derived(jac, jr, jc, hess, hr, hc)
+
+
+def _patterns(fun: ca.Function, with_hessian: bool) -> _Derived:
+    """The Jacobian and Hessian patterns of ``fun`` alone (no functions built)."""
+    z, _, r = _symbols(fun)
+    jr, jc = _triplets(ca.jacobian(r, z).sparsity())
+    hr, hc = np.zeros(0, np.int64), np.zeros(0, np.int64)
+    if with_hessian:
+        hr, hc = _triplets(_lagrangian_hessian(r, z)[1].sparsity())
+    return _Derived(None, jr, jc, None, hr, hc)
+
+
+def _jac_keys(b: Block, d: _Derived, row0: int, ng: int) -> NDArray[np.int64]:
+    """Column-major keys ``col * ng + row`` of block ``b``'s Jacobian nonzeros (rows from
+    ``row0``) in the global Jacobian of ``ng`` rows."""
+    rows = row0 + d.jac_rows[:, None] + b.n_rows * np.arange(b.n_instances)[None, :]
+    return (b.index[d.jac_cols, :] * ng + rows).flatten(order="F")
+
+
+def _hess_keys(index: NDArray[np.int64], hess_rows: NDArray[np.int64], hess_cols: NDArray[np.int64],
+               n: int) -> NDArray[np.int64]:
+    """Column-major keys of a block's Hessian nonzeros in the global ``n x n`` Hessian."""
+    return (index[hess_cols, :] * n + index[hess_rows, :]).flatten(order="F")
+
+
+def _cost_hessian(c: CostBlock) -> tuple[SX, SX, SX, SX]:
+    """Symbols ``z``, ``p``, the cost's value and the upper triangle of its Hessian."""
+    z = SX.sym("z", c.fun.size1_in(0))
+    pp = SX.sym("p", c.fun.size1_in(1))
+    val = c.fun(z, pp)
+    return z, pp, val, ca.triu(ca.hessian(val, z)[0])
+
+
+def pattern_nonzeros(n: int, blocks: Sequence[Block], costs: Sequence[CostBlock]) -> tuple[int, int]:
+    """Nonzeros of the global Jacobian and of the Lagrangian Hessian's upper triangle that
+    :func:`assemble` builds, from the blocks' patterns alone (``n`` variables): no global
+    function or scatter matrix is built (what :meth:`~roloma.nlp.problem.Problem.sizes` needs)."""
+    ng = sum(b.size for b in blocks)
+    jac, hess = [], []
+    cache: dict[int, _Derived] = {}
+    row0 = 0
+    for b in blocks:
+        d = cache.get(id(b.fun))
+        if d is None:
+            d = cache[id(b.fun)] = _patterns(b.fun, not b.linear)
+        if d.jac_rows.size:
+            jac.append(_jac_keys(b, d, row0, ng))
+        if d.hess_rows.size:
+            hess.append(_hess_keys(b.index, d.hess_rows, d.hess_cols, n))
+        row0 += b.size
+    for c in costs:
+        H = _cost_hessian(c)[3]
+        if H.nnz():
+            hr, hc = _triplets(H.sparsity())
+            hess.append(_hess_keys(c.index, hr, hc, n))
+    return _distinct(jac), _distinct(hess)
+
+
+def _distinct(keys: list[NDArray[np.int64]]) -> int:
+    """How many distinct values the arrays ``keys`` hold together (sorted, not hashed: 50x
+    quicker for the half-million keys of a 50 Hz plan)."""
+    if not keys:
+        return 0
+    a = np.sort(np.concatenate(keys))
+    return int(a.size and 1 + np.count_nonzero(a[1:] != a[:-1]))
 
 
 def scatter_pattern(keys: NDArray[np.int64], n_rows: int, n_cols: int) -> tuple[ca.Sparsity, ca.DM]:
@@ -199,14 +278,11 @@ def assemble(
         nr = b.n_rows
         if d.jac_rows.size:
             jac_vals.append(ca.vec(d.jac.map(K)(Z, P)))
-            rows = row0 + d.jac_rows[:, None] + nr * np.arange(K)[None, :]
-            cols = b.index[d.jac_cols, :]
-            jac_keys.append((cols * ng + rows).flatten(order="F"))
+            jac_keys.append(_jac_keys(b, d, row0, ng))
         if d.hess is not None:
             Mu = ca.reshape(lam_g[row0 : row0 + b.size], nr, K)
             hess_vals.append(ca.vec(d.hess.map(K)(Z, P, Mu)))
-            hr, hc = b.index[d.hess_rows, :], b.index[d.hess_cols, :]
-            hess_keys.append((hc * nx + hr).flatten(order="F"))
+            hess_keys.append(_hess_keys(b.index, d.hess_rows, d.hess_cols, nx))
         row0 += b.size
     # objective
     f = ca.MX(0)
@@ -216,20 +292,15 @@ def assemble(
         Z = _gather(x, c.index)
         P = ca.DM(c.params)
         f = f + ca.sum2(c.fun.map(K)(Z, P))
-        z = SX.sym("z", c.fun.size1_in(0))
-        pp = SX.sym("p", c.fun.size1_in(1))
-        val = c.fun(z, pp)
-        gz = ca.gradient(val, z)
-        gfun = ca.Function(f"{c.name}_grad", [z, pp], [gz])
+        z, pp, val, H = _cost_hessian(c)
+        gfun = ca.Function(f"{c.name}_grad", [z, pp], [ca.gradient(val, z)])
         grad_vals.append(ca.vec(gfun.map(K)(Z, P)))
         grad_keys.append(c.index.flatten(order="F"))
-        H = ca.triu(ca.hessian(val, z)[0])
         if H.nnz():
-            hr_, hc_ = H.sparsity().get_triplet()
+            hr, hc = _triplets(H.sparsity())
             hfun = ca.Function(f"{c.name}_hess", [z, pp], [H.nz[:]])
             hess_vals.append(lam_f * ca.vec(hfun.map(K)(Z, P)))
-            hr, hc = c.index[np.array(hr_), :], c.index[np.array(hc_), :]
-            hess_keys.append((hc * nx + hr).flatten(order="F"))
+            hess_keys.append(_hess_keys(c.index, hr, hc, nx))
     g = ca.vertcat(*g_parts) if g_parts else ca.MX(0, 1)
     # Jacobian
     keys = np.concatenate(jac_keys) if jac_keys else np.zeros(0, np.int64)

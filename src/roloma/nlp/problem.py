@@ -18,7 +18,7 @@ from numpy.typing import NDArray
 
 from ..errors import ProblemError
 from ..symbolic import SymbolicDynamics
-from .assembly import Assembled, Block, CostBlock, assemble
+from .assembly import Assembled, Block, CostBlock, assemble, pattern_nonzeros
 from .scenario import Scenario
 from .variables import VariableLayout
 
@@ -141,9 +141,13 @@ class Problem:
 
     def sizes(self) -> ProblemSizes:
         """Table II counts. Fixed variables (lbx == ubx) are excluded from ``free_variables``."""
-        # the patterns do not depend on how the functions are compiled: any assembly will do
-        # (after an IPOPT solve, building the VM's took 0.4 s at 50 Hz)
-        asm = self._assembled if self._assembled is not None else self.assembled()
+        # the patterns do not depend on how the functions are compiled: an assembly's, or the
+        # blocks' own without one (building the VM's assembly for them took 0.7-1.3 s at 50 Hz)
+        if self._assembled is not None:
+            jac_nnz = int(self._assembled.jac_sparsity.nnz())
+            hess_nnz = int(self._assembled.hess_sparsity.nnz())
+        else:
+            jac_nnz, hess_nnz = pattern_nonzeros(self.layout.size, self.blocks, self.costs)
         lin_ineq = nl_eq = nl_ineq = 0
         for b in self.blocks:
             eq = int(np.sum(b.lb == b.ub))
@@ -159,8 +163,8 @@ class Problem:
             linear_inequalities=lin_ineq,
             nonlinear_equalities=nl_eq,
             nonlinear_inequalities=nl_ineq,
-            jacobian_nonzeros=int(asm.jac_sparsity.nnz()),
-            hessian_nonzeros=int(asm.hess_sparsity.nnz()),
+            jacobian_nonzeros=jac_nnz,
+            hessian_nonzeros=hess_nnz,
         )
 
     def violations(self, x: NDArray[np.float64]) -> dict[str, float]:
