@@ -210,3 +210,38 @@ def test_condensed_inequality_rows_equal_the_dense_product(seed):
     expect = H0 + np.einsum("ksi,ks,ksj->kij", rows, w, rows)
     np.testing.assert_allclose(H, expect, rtol=0, atol=1e-12)
     np.testing.assert_array_equal(H - H0, np.swapaxes(H - H0, 1, 2))
+
+
+def test_barrier_tolerance_widens_only_once_the_objective_is_flat() -> None:
+    """The rule of ``IPSettings.flat_kappa_eps``, by hand: the objective moved by less than
+    ``flat_rtol max(1, |f|)`` over the last ``flat_window`` iterates at this barrier."""
+    from roloma.solve.interior import IPSettings, _barrier_tolerance
+
+    S = IPSettings(kappa_eps=1.0, flat_kappa_eps=10.0, flat_window=3, flat_rtol=1e-4)
+    f = -250.0
+    flat = [f - 0.02, f - 0.01, f, f, f]  # 3 iterates back: 0.01 = 4e-5 |f|
+    assert _barrier_tolerance(S, flat, f) == 10.0
+    assert _barrier_tolerance(S, [f - 0.1, f - 0.05, f, f], f) == 1.0  # 3 back: 0.05 = 2e-4 |f|
+    assert _barrier_tolerance(S, [f, f, f], f) == 1.0  # not yet flat_window iterates at this barrier
+    assert _barrier_tolerance(IPSettings(kappa_eps=1.0), flat, f) == 1.0  # the rule off (the default)
+    assert _barrier_tolerance(IPSettings(kappa_eps=30.0, flat_kappa_eps=10.0), flat, f) == 30.0  # never tighter
+
+
+def test_a_barrier_ended_early_on_a_flat_objective_reaches_the_same_certified_optimum(robot, sym, monkeypatch) -> None:
+    """Problem 3 (1 s of the wheel) with the flat-objective rule forced to fire at every barrier
+    (any change counts as flat) takes another path to the same optimum: certified, the same
+    objective and SUF as with the rule off."""
+    from roloma.solve import riccati_ip
+
+    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
+    ref = plan(task, robot, PlanOptions(), sym=sym)
+    options = PlanOptions(problem=3, solver=SolverOptions(solver="riccati", fallback=False))
+    runs = []
+    for rule in ({"flat_kappa_eps": 0.0}, {"flat_kappa_eps": 10.0, "flat_rtol": 1.0, "flat_window": 1}):
+        monkeypatch.setattr(riccati_ip, "WARM_SCHEDULE", {**riccati_ip.WARM_SCHEDULE, **rule})
+        runs.append(plan(task, robot, options, sym=sym, baseline=ref))
+    off, on = runs
+    assert off.success and on.success and off.certificate.passed and on.certificate.passed
+    assert on.solution.iterations != off.solution.iterations  # the rule changed the path
+    assert on.solution.objective == pytest.approx(off.solution.objective, rel=1e-8)
+    assert on.as_summary()["suf"]["mean_N"] == pytest.approx(off.as_summary()["suf"]["mean_N"], rel=1e-8)

@@ -93,6 +93,18 @@ class IPSettings:
     restoration_reduction: float = 0.9
     #: How far inside its bounds a reset slack must be (as ``bound_push``) [-].
     restoration_slack_push: float = 1e-3
+    #: A barrier problem on which the objective has stopped moving is solved to IPOPT's
+    #: tolerance only: once the objective changed by less than ``flat_rtol`` (relative, of
+    #: ``max(1, |f|)``) over the last ``flat_window`` iterations at one barrier, the barrier falls
+    #: when its error is below ``flat_kappa_eps mu`` instead of ``kappa_eps mu`` (0: never). A
+    #: warm start solves each barrier problem to ``1 mu`` while the walk to the optimum goes on
+    #: (:data:`roloma.solve.riccati_ip.WARM_SCHEDULE`); once the objective is flat the rest of
+    #: that tolerance is spent on the weakly curved gain directions, whose full steps take the
+    #: error back and forth between 1e-3 and 1e-1 (bench instance 0 at 50 Hz: 25 of its 94
+    #: iterations at an objective flat to 1e-5).
+    flat_kappa_eps: float = 0.0
+    flat_window: int = 5
+    flat_rtol: float = 1e-4
 
 
 @dataclass
@@ -311,6 +323,17 @@ class _Solver:
         return None
 
 
+def _barrier_tolerance(S: IPSettings, at_mu: list[float], f: float) -> float:
+    """The factor of ``mu`` below which the current barrier problem counts as solved:
+    ``kappa_eps``, or ``flat_kappa_eps`` if larger once the objective ``f`` has moved by less
+    than ``flat_rtol`` over the last ``flat_window`` iterates at this barrier (``at_mu``: the
+    objective at each of them)."""
+    if S.flat_kappa_eps and len(at_mu) > S.flat_window:
+        if abs(f - at_mu[-1 - S.flat_window]) <= S.flat_rtol * max(1.0, abs(f)):
+            return max(S.kappa_eps, S.flat_kappa_eps)
+    return S.kappa_eps
+
+
 def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settings: IPSettings | None = None,
                    progress: Callable[[int, float, float], None] | None = None,
                    watch: Callable[[float, float, float], str | None] | None = None) -> IPResult:
@@ -337,6 +360,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     k = 0
     damp = _Damping(S)
     adaptive = AdaptiveBarrier() if S.mu_strategy == "adaptive" else None
+    at_mu: list[float] = []  # the objective at every iterate since the barrier last changed
     for k in range(S.max_iter + 1):
         g = sv.timed("eval", ev.jacobian, it.y)
         grad_f = sv.timed("eval", ev.grad_f, it.y)
@@ -369,9 +393,13 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             if mu_fixed != mu:
                 mu, sv.filter = mu_fixed, []
         if adaptive is None or not adaptive.free:
-            while mu > mu_min and optimality_errors(sv, it, g, grad_f, mu, err)["e_mu"] <= S.kappa_eps * mu:
+            kappa = _barrier_tolerance(S, at_mu, f)
+            while mu > mu_min and optimality_errors(sv, it, g, grad_f, mu, err)["e_mu"] <= kappa * mu:
                 mu = max(mu_min, min(S.kappa_mu * mu, mu ** S.theta_mu))
                 sv.filter = []
+                at_mu.clear()
+                kappa = S.kappa_eps
+            at_mu.append(f)
         tau = max(S.tau_min, 1.0 - mu)
         sv.timed("eval", ev.hessian, it.y, 1.0, it.lam)
         np.copyto(W_buf, ev.H)  # the Newton system's Hessians, built in place on the copy

@@ -75,7 +75,13 @@ COLD_MU_STRATEGY = "adaptive"
 #: -252.171 against IPOPT's -251.212, weakest knot 60.95 against 49.77 N); the demo's cell in 44
 #: (51) to the same optimum. Which local optimum is reached still moves with the schedule:
 #: lever at 10 Hz without smoothness lands 1.1 % lower than before (-58.670 against -59.317).
-WARM_SCHEDULE = {"kappa_eps": 1.0, "proximal": 1e-3}
+#: Once the objective is flat at a barrier (``flat_kappa_eps``), IPOPT's 10 ends that barrier
+#: problem: twelve cells (the bench's three at 50 Hz, eight of the matrix, the demo's) in 1,477
+#: iterations instead of 1,672, to the same optima (objectives equal to 4 digits, the 25 Hz
+#: bucket's 0.02 % apart), none slower; 100 instead of 10, or a flat test of 1e-3 instead of
+#: 1e-4, was slower on hind_foot_lift at 10 Hz (not converged in 400; 368 against 163)
+#: (docs/perf-notes.md, session 2026-12-17 c).
+WARM_SCHEDULE = {"kappa_eps": 1.0, "proximal": 1e-3, "flat_kappa_eps": 10.0}
 
 
 
