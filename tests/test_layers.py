@@ -30,8 +30,8 @@ ROOT = "roloma"
 # A module belongs to the layer of the longest prefix listed (``roloma.suf.block`` -> suf).
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("roloma.errors", "roloma._version"),                                       # 0 errors, version
-    ("roloma.mrp", "roloma.layout", "roloma.codegen", "roloma.robots", "roloma.fileio",
-     "roloma.margins"),                                                         # 1 basics, registry
+    ("roloma.mrp", "roloma.layout", "roloma.codegen", "roloma.derive_cache", "roloma.robots",
+     "roloma.fileio", "roloma.margins"),                                        # 1 basics, registry
     ("roloma.task",),                                                           # 2 task descriptions
     ("roloma.robot", "roloma.symbolic", "roloma.checks"),                       # 3 the model
     ("roloma.trajectory",),                                                     # 4 trajectory files

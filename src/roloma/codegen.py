@@ -20,6 +20,12 @@ Each library has its SHA-256 beside it (``<name>.so.sha256``, written before the
 renamed into place); a cached library is loaded only if its bytes hash to that value, and is
 compiled again otherwise (a truncated, damaged or replaced file, or one without its digest),
 so a cache file is never loaded on its name alone.
+
+:func:`compile_library` returns the library's path (what :func:`compile_function` loads);
+:class:`Compiler` is :func:`compile_function` with fixed settings, the ``compile_fn`` the
+solvers pass to the assembly and the stage functions, whose derivations it lets
+:mod:`roloma.derive_cache` keep (that cache skips generating the C source, which is needed
+here only for the key).
 """
 
 from __future__ import annotations
@@ -32,6 +38,7 @@ import subprocess
 import tempfile
 import time
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from pathlib import Path
 
 import casadi as ca
@@ -149,6 +156,68 @@ def _library_name(fun: ca.Function, source: str, flags: Sequence[str], compiler_
     return f"{fun.name()}-{cache_key(source, flags, compiler_path)[:32]}.so"
 
 
+def compiler_path() -> str:
+    """Full path of :data:`COMPILER` on ``PATH`` (part of every cache key).
+
+    Raises:
+        CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
+    """
+    return _find_compiler(COMPILER)
+
+
+def compile_library(
+    fun: ca.Function,
+    *,
+    cache_dir: Path | None = None,
+    flags: Sequence[str] = ("-O2",),
+    on_compile: Callable[[str, Path], None] | None = None,
+) -> Path:
+    """The cached shared library of ``fun``'s C code, compiled now if missing or damaged.
+
+    The arguments are :func:`compile_function`'s; the library is checked intact
+    (:func:`cached_library_intact`) before it is returned.
+
+    Raises:
+        CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
+        CompilationFailed: The compiler returned an error (its output is in the message).
+    """
+    global compile_count, last_compile_time_s
+    flags = tuple(flags)
+    compiler = compiler_path()
+    source = generate_c(fun)
+    folder = Path(cache_dir) if cache_dir is not None else cache_dir_default()
+    folder.mkdir(parents=True, exist_ok=True)
+    target = folder / _library_name(fun, source, flags, compiler)
+    if not cached_library_intact(target):
+        if on_compile is not None:
+            on_compile(fun.name(), folder)
+        stem = target.stem
+        fd_c, c_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".c", dir=folder)
+        fd_so, so_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".so.tmp", dir=folder)
+        os.close(fd_so)
+        try:
+            with os.fdopen(fd_c, "w") as handle:
+                handle.write(source)
+            cmd = [compiler, "-shared", "-fPIC", *flags, c_tmp, "-o", so_tmp, "-lm"]
+            start = time.perf_counter()
+            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            last_compile_time_s = time.perf_counter() - start
+            compile_count += 1
+            if proc.returncode != 0:
+                tail = (proc.stderr or proc.stdout).strip()[-2000:]
+                raise CompilationFailed(
+                    f"compiling {fun.name()!r} with {Path(compiler).name} "
+                    f"{' '.join(flags)} failed (exit {proc.returncode}):\n{tail}"
+                )
+            _write_digest(so_tmp, target)
+            os.replace(so_tmp, target)
+        finally:
+            for tmp in (c_tmp, so_tmp):
+                if os.path.exists(tmp):
+                    os.unlink(tmp)
+    return target
+
+
 def compile_function(
     fun: ca.Function,
     *,
@@ -175,41 +244,36 @@ def compile_function(
         CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
         CompilationFailed: The compiler returned an error (its output is in the message).
     """
-    global compile_count, last_compile_time_s
-    flags = tuple(flags)
-    compiler_path = _find_compiler(COMPILER)
-    source = generate_c(fun)
-    folder = Path(cache_dir) if cache_dir is not None else cache_dir_default()
-    folder.mkdir(parents=True, exist_ok=True)
-    target = folder / _library_name(fun, source, flags, compiler_path)
-    if not cached_library_intact(target):
-        if on_compile is not None:
-            on_compile(fun.name(), folder)
-        stem = target.stem
-        fd_c, c_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".c", dir=folder)
-        fd_so, so_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".so.tmp", dir=folder)
-        os.close(fd_so)
-        try:
-            with os.fdopen(fd_c, "w") as handle:
-                handle.write(source)
-            cmd = [compiler_path, "-shared", "-fPIC", *flags, c_tmp, "-o", so_tmp, "-lm"]
-            start = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
-            last_compile_time_s = time.perf_counter() - start
-            compile_count += 1
-            if proc.returncode != 0:
-                tail = (proc.stderr or proc.stdout).strip()[-2000:]
-                raise CompilationFailed(
-                    f"compiling {fun.name()!r} with {Path(compiler_path).name} "
-                    f"{' '.join(flags)} failed (exit {proc.returncode}):\n{tail}"
-                )
-            _write_digest(so_tmp, target)
-            os.replace(so_tmp, target)
-        finally:
-            for tmp in (c_tmp, so_tmp):
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-    return ca.external(fun.name(), str(target))
+    library = compile_library(fun, cache_dir=cache_dir, flags=flags, on_compile=on_compile)
+    return ca.external(fun.name(), str(library))
+
+
+@dataclass(frozen=True, eq=False)
+class Compiler:
+    """:func:`compile_function` with fixed settings, as the ``compile_fn`` of the assembly and
+    the stage functions. Passing one (not an arbitrary callable) lets them use the derivation
+    cache (:mod:`roloma.derive_cache`), which needs the settings for its key.
+
+    Attributes:
+        flags: Compiler flags (see :func:`compile_function`).
+        cache_dir: Folder of compiled libraries (None: :func:`cache_dir_default` at each call).
+        on_compile: Progress hook, called before each compiler run.
+    """
+
+    flags: tuple[str, ...] = ("-O2",)
+    cache_dir: Path | None = None
+    on_compile: Callable[[str, Path], None] | None = None
+
+    def folder(self) -> Path:
+        """The cache folder this compiler uses now."""
+        return Path(self.cache_dir) if self.cache_dir is not None else cache_dir_default()
+
+    def library(self, fun: ca.Function) -> Path:
+        """:func:`compile_library` of ``fun`` with these settings."""
+        return compile_library(fun, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)
+
+    def __call__(self, fun: ca.Function) -> ca.Function:
+        return ca.external(fun.name(), str(self.library(fun)))
 
 
 def compiled_or_vm(

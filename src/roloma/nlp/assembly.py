@@ -7,7 +7,8 @@ them for all K knots in one ``map`` call, and scatter the nonzeros into the glob
 matrices with precomputed index maps (duplicates summed by a constant 0/1 matrix). IPOPT gets
 these as custom ``jac_g``/``hess_lag``/``grad_f`` functions, so the per-knot derivatives are
 the compact symbolic ones, not AD through a large graph; the constraint blocks' derivative
-functions can be compiled to C (:mod:`roloma.codegen`).
+functions can be compiled to C (:mod:`roloma.codegen`), and compiled, a block's derivation is
+kept by the derivation cache (:mod:`roloma.derive_cache`: an unchanged block derives nothing).
 
 What is compiled holds no task data: time step, hand force, targets, ground normals and
 friction coefficient are a block's ``params``, so another task or another ``mu`` reuses the
@@ -29,6 +30,7 @@ import numpy as np
 import scipy.sparse as sps
 from numpy.typing import NDArray
 
+from .. import derive_cache
 from ..errors import ProblemError
 
 SX = ca.SX
@@ -141,18 +143,29 @@ def _triplets(sp: ca.Sparsity) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
     return np.array(rows, dtype=np.int64), np.array(cols, dtype=np.int64)
 
 
-def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
+def _derivatives(fun: ca.Function, with_hessian: bool) -> tuple[derive_cache.Functions, derive_cache.Arrays]:
+    """``fun``'s Jacobian nonzeros ``(z, p) -> nz(dr/dz)`` and, if ``with_hessian`` and it is
+    not zero, its Lagrangian Hessian's upper triangle ``(z, p, mu) -> nz(triu d2(mu.r)/dz2)``
+    (else None), with both patterns."""
     z, p, r = _symbols(fun)
     J = ca.jacobian(r, z)
     jr, jc = _triplets(J.sparsity())
-    jac = compile_fn(ca.Function(f"{fun.name()}_jac", [z, p], [J.nz[:]]))
-    hess, hr, hc = None, np.zeros(0, np.int64), np.zeros(0, np.int64)
+    functions: derive_cache.Functions = {"jac": ca.Function(f"{fun.name()}_jac", [z, p], [J.nz[:]]), "hess": None}
+    hr, hc = np.zeros(0, np.int64), np.zeros(0, np.int64)
     if with_hessian:
         mu, H = _lagrangian_hessian(r, z)
         if H.nnz():
             hr, hc = _triplets(H.sparsity())
-            hess = compile_fn(ca.Function(f"{fun.name()}_hess", [z, p, mu], [H.nz[:]]))
-    return _Derived(jac, jr, jc, hess, hr, hc)
+            functions["hess"] = ca.Function(f"{fun.name()}_hess", [z, p, mu], [H.nz[:]])
+    return functions, {"jac_rows": jr, "jac_cols": jc, "hess_rows": hr, "hess_cols": hc}
+
+
+def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
+    """:func:`_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
+    d = derive_cache.derive(fun, lambda f: _derivatives(f, with_hessian), f"assembly with_hessian={with_hessian}",
+                            compile_fn)
+    a = d.arrays
+    return _Derived(d.functions["jac"], a["jac_rows"], a["jac_cols"], d.functions["hess"], a["hess_rows"], a["hess_cols"])
 
 
 def _patterns(fun: ca.Function, with_hessian: bool) -> _Derived:

@@ -61,10 +61,9 @@ def solve_fatrop(problem, options, compile_fn=None):  # noqa: ANN001, ANN201 - P
     failure (``success=False``). Timings of fatrop's own profile are in ``stats``."""
     t0 = time.perf_counter()
     if compile_fn is None and options.compiled:
-        from ..codegen import compile_function
+        from ..codegen import Compiler
 
-        def compile_fn(fun: ca.Function) -> ca.Function:
-            return compile_function(fun, flags=options.compile_flags)
+        compile_fn = Compiler(flags=options.compile_flags)
 
     eliminate = options.eliminate_torques
     sw = build_stagewise(problem, eliminate_torques=_torques_pay(problem) if eliminate is None else bool(eliminate))

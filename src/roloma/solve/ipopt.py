@@ -191,10 +191,9 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
     t0 = time.perf_counter()
     compiles = _CompileProgress(problem.name) if options.progress else None
     if compile_fn is None and options.compiled:
-        from ..codegen import compile_function
+        from ..codegen import Compiler
 
-        def compile_fn(fun: ca.Function) -> ca.Function:
-            return compile_function(fun, flags=options.compile_flags, on_compile=compiles)
+        compile_fn = Compiler(flags=options.compile_flags, on_compile=compiles)
 
     asm = problem.assembled(compile_fn)
     if compiles is not None:

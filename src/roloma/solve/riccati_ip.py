@@ -97,10 +97,9 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     """Solve ``problem`` with the Riccati interior point; never raises on solver failure."""
     t0 = time.perf_counter()
     if compile_fn is None and options.compiled:
-        from ..codegen import compile_function
+        from ..codegen import Compiler
 
-        def compile_fn(fun: ca.Function) -> ca.Function:
-            return compile_function(fun, flags=options.compile_flags)
+        compile_fn = Compiler(flags=options.compile_flags)
 
     eliminate = bool(options.eliminate_torques) if options.eliminate_torques is not None else False
     try:

@@ -6,7 +6,8 @@ stage-wise solvers (fatrop, :mod:`roloma.solve.fatrop`; the Riccati interior poi
 ``nlp_jac_g``, ``nlp_hess_l`` from ``map``\\ ped per-block compiled functions. Row order: stage by
 stage, ``[gap_k, path_k]`` for k < N and ``path_N`` last; the decision vector
 ``[x_0, u_0, ..., x_N]`` is the stage layout's. The Lagrangian Hessian is full (both triangles)
-and block-diagonal per stage by construction.
+and block-diagonal per stage by construction. The per-block derivations go through the
+derivation cache (:mod:`roloma.derive_cache`) when compiled.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
+from .. import derive_cache
 from ..nlp.assembly import Block, CostBlock, scatter_pattern
 from ..nlp.stagewise import StagewiseProblem
 
@@ -61,33 +63,51 @@ def _symmetric(H: SX) -> SX:
     return Hu + ca.triu(Hu, False).T
 
 
-def _derive_block(fun: ca.Function, linear: bool, compile_fn: Callable) -> dict[str, Any]:  # noqa: ANN001
+def _block_derivatives(fun: ca.Function, linear: bool) -> tuple[derive_cache.Functions, derive_cache.Arrays]:
+    """``fun`` itself, its Jacobian's nonzeros ``(z, p) -> nz(dr/dz)`` and its Lagrangian's
+    gradient and full Hessian ``(z, p, mu) -> (d(mu.r)/dz, nz(d2(mu.r)/dz2))`` (the gradient
+    alone if ``linear`` or the Hessian is zero), with both patterns."""
     z, p = SX.sym("z", fun.size1_in(0)), SX.sym("p", fun.size1_in(1))
     r = fun(z, p)
     mu = SX.sym("mu", r.shape[0])
     J = ca.jacobian(r, z)
     jr, jc = J.sparsity().get_triplet()
-    out = {"fun": compile_fn(fun), "jac": compile_fn(ca.Function(f"{fun.name()}_jac", [z, p], [J.nz[:]])),
-           "jac_rows": np.array(jr, dtype=np.int64), "jac_cols": np.array(jc, dtype=np.int64)}
     lag = ca.dot(mu, r)
     grad = ca.gradient(lag, z)
     H = _symmetric(ca.hessian(lag, z)[0]) if not linear else SX(z.shape[0], z.shape[0])
     hr, hc = H.sparsity().get_triplet()
     outs = [grad, H.nz[:]] if H.nnz() else [grad]
-    out["lag"] = compile_fn(ca.Function(f"{fun.name()}_lag", [z, p, mu], outs))
-    out["hess_rows"], out["hess_cols"] = np.array(hr, dtype=np.int64), np.array(hc, dtype=np.int64)
-    return out
+    functions = {"fun": fun, "jac": ca.Function(f"{fun.name()}_jac", [z, p], [J.nz[:]]),
+                 "lag": ca.Function(f"{fun.name()}_lag", [z, p, mu], outs)}
+    return functions, {"jac_rows": np.array(jr, dtype=np.int64), "jac_cols": np.array(jc, dtype=np.int64),
+                       "hess_rows": np.array(hr, dtype=np.int64), "hess_cols": np.array(hc, dtype=np.int64)}
 
 
-def _derive_cost(c: CostBlock, compile_fn: Callable) -> dict[str, Any]:  # noqa: ANN001
-    z, p = SX.sym("z", c.fun.size1_in(0)), SX.sym("p", c.fun.size1_in(1))
-    val = c.fun(z, p)
+def _derive_block(fun: ca.Function, linear: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
+    """:func:`_block_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
+    d = derive_cache.derive(fun, lambda f: _block_derivatives(f, linear), f"stage_functions block linear={linear}",
+                            compile_fn)
+    return {**d.functions, **d.arrays}
+
+
+def _cost_derivatives(fun: ca.Function) -> tuple[derive_cache.Functions, derive_cache.Arrays]:
+    """The scalar cost ``fun`` itself, its gradient and full Hessian ``(z, p) -> (grad,
+    nz(H))`` (the gradient alone if the Hessian is zero), its gradient alone, and the Hessian's
+    pattern."""
+    z, p = SX.sym("z", fun.size1_in(0)), SX.sym("p", fun.size1_in(1))
+    val = fun(z, p)
     H = _symmetric(ca.hessian(val, z)[0])
     hr, hc = H.sparsity().get_triplet()
     outs = [ca.gradient(val, z), H.nz[:]] if H.nnz() else [ca.gradient(val, z)]
-    return {"fun": compile_fn(c.fun), "lag": compile_fn(ca.Function(f"{c.fun.name()}_lag", [z, p], outs)),
-            "grad": compile_fn(ca.Function(f"{c.fun.name()}_grad", [z, p], [ca.gradient(val, z)])),
-            "hess_rows": np.array(hr, dtype=np.int64), "hess_cols": np.array(hc, dtype=np.int64)}
+    functions = {"fun": fun, "lag": ca.Function(f"{fun.name()}_lag", [z, p], outs),
+                 "grad": ca.Function(f"{fun.name()}_grad", [z, p], [ca.gradient(val, z)])}
+    return functions, {"hess_rows": np.array(hr, dtype=np.int64), "hess_cols": np.array(hc, dtype=np.int64)}
+
+
+def _derive_cost(c: CostBlock, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
+    """:func:`_cost_derivatives` of ``c.fun`` compiled by ``compile_fn`` (through the derivation cache)."""
+    d = derive_cache.derive(c.fun, _cost_derivatives, "stage_functions cost", compile_fn)
+    return {**d.functions, **d.arrays}
 
 
 def _gather(y: MX, index: NDArray[np.int64]) -> MX:

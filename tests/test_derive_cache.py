@@ -1,0 +1,239 @@
+"""The derivation cache: a hit gives the functions and patterns of a fresh derivation without
+deriving or compiling; a changed function misses; a damaged library or manifest falls back to a
+fresh derivation; the manifest appears whole or not at all; the VM path is not cached."""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from roloma import codegen, derive_cache
+from roloma.nlp.assembly import _derive, assemble, make_block
+from roloma.solve.stage_functions import _derive_block
+
+SX = ca.SX
+FLAGS = ("-O0",)  # quick to compile; the cache does not depend on the level
+PATTERNS = ("jac_rows", "jac_cols", "hess_rows", "hess_cols")
+
+
+@pytest.fixture
+def cache(monkeypatch: pytest.MonkeyPatch, tmp_path: Path) -> Path:
+    """An empty cache folder as ``$ROLOMA_CACHE``, and an empty in-process memo."""
+    folder = tmp_path / "cache"
+    monkeypatch.setenv(codegen.CACHE_ENV, str(folder))
+    derive_cache.clear_memo()
+    yield folder
+    derive_cache.clear_memo()
+
+
+def _block(body: str = "sin") -> ca.Function:
+    """A small nonlinear block ``r(z, p)``: 3 rows of 4 variables and 2 constants."""
+    z, p = SX.sym("z", 4), SX.sym("p", 2)
+    first = ca.sin(z[0]) if body == "sin" else ca.cos(z[0])
+    r = ca.vertcat(first * z[1] * p[0], z[2] ** 2 - p[1] * z[3], ca.exp(0.3 * z[0] * z[3]) + z[1])
+    return ca.Function("tiny", [z, p], [r])
+
+
+def _stage(fun: ca.Function, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
+    return _derive_block(fun, False, compile_fn)
+
+
+def _assembly(fun: ca.Function, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
+    d = _derive(fun, True, compile_fn)
+    return {"jac": d.jac, "hess": d.hess, **{k: getattr(d, k) for k in PATTERNS}}
+
+
+DERIVATIONS = {"stage_functions": _stage, "assembly": _assembly}
+
+
+def _assert_same(derived: dict[str, Any], fresh: dict[str, Any], seed: int = 0) -> None:
+    """Outputs equal on random inputs (1e-12) and identical patterns."""
+    rng = np.random.default_rng(seed)
+    for key in PATTERNS:
+        np.testing.assert_array_equal(derived[key], fresh[key])
+    roles = [k for k, f in fresh.items() if isinstance(f, ca.Function)]
+    assert roles and sorted(roles) == sorted(k for k, f in derived.items() if isinstance(f, ca.Function))
+    for role in roles:
+        f, g = derived[role], fresh[role]
+        assert "External" in str(f) and "External" not in str(g)
+        for _ in range(5):
+            args = [rng.normal(size=g.size_in(i)) for i in range(g.n_in())]
+            for a, b in zip(f.call(args), g.call(args)):
+                b = np.array(b)
+                assert np.abs(b).max() > 1e-3  # not a trivially zero output
+                np.testing.assert_allclose(np.array(a), b, rtol=0, atol=1e-12 * max(1.0, np.abs(b).max()))
+
+
+def _manifests(folder: Path) -> list[Path]:
+    return sorted(folder.glob(f"*{derive_cache.MANIFEST_SUFFIX}"))
+
+
+@pytest.mark.parametrize("derive", DERIVATIONS.values(), ids=DERIVATIONS.keys())
+def test_hit_equals_a_fresh_derivation_and_runs_neither_derivation_nor_compiler(cache: Path, derive) -> None:  # noqa: ANN001
+    compiler = codegen.Compiler(flags=FLAGS)
+    fresh = derive(_block(), lambda f: f)  # CasADi's VM
+    compiles = codegen.compile_count
+    first = derive(_block(), compiler)  # a miss: derived and compiled, manifest written
+    assert codegen.compile_count > compiles
+    assert len(_manifests(cache)) == 1
+    _assert_same(first, fresh)
+
+    derive_cache.clear_memo()  # as a new process: from the manifest on disk
+    compiles, derivations = codegen.compile_count, derive_cache.derivation_count
+    hit = derive(_block(), compiler)  # the function rebuilt: same serialization
+    assert (codegen.compile_count, derive_cache.derivation_count) == (compiles, derivations)
+    _assert_same(hit, fresh, seed=1)
+    assert all(not v.flags.writeable for k, v in hit.items() if k in PATTERNS)  # shared entry
+
+
+def test_memo_serves_a_second_call_without_files(cache: Path) -> None:
+    compiler = codegen.Compiler(flags=FLAGS)
+    first = _stage(_block(), compiler)
+    for path in cache.iterdir():  # the memo needs neither the manifest nor the libraries
+        path.unlink()
+    again = _stage(_block(), compiler)
+    assert all(again[k] is first[k] for k in ("fun", "jac", "lag"))
+    assert not list(cache.iterdir())  # nothing read, nothing written
+    another_folder = _stage(_block(), codegen.Compiler(flags=FLAGS, cache_dir=cache / "other"))
+    assert another_folder["jac"] is not first["jac"]  # the memo is per folder
+
+
+def test_a_changed_function_or_derivation_misses(cache: Path) -> None:
+    compiler = codegen.Compiler(flags=FLAGS)
+    _stage(_block(), compiler)
+    derivations = derive_cache.derivation_count
+    other = _stage(_block("cos"), compiler)  # same name, other body
+    assert derive_cache.derivation_count == derivations + 1
+    _assert_same(other, _stage(_block("cos"), lambda f: f))
+    # the same function under another derivation option, another flag or the other derivation
+    _derive_block(_block(), True, compiler)
+    _stage(_block(), codegen.Compiler(flags=("-O1",)))
+    _assembly(_block(), compiler)
+    assert derive_cache.derivation_count == derivations + 5  # + the VM derivation above
+    assert len(_manifests(cache)) == 5
+
+
+def test_a_damaged_library_is_recompiled(cache: Path) -> None:
+    compiler = codegen.Compiler(flags=FLAGS)
+    _stage(_block(), compiler)
+    derive_cache.clear_memo()  # no loaded copy left (truncating a loaded library in place is unsafe)
+    (manifest,) = _manifests(cache)
+    library = cache / json.loads(manifest.read_text())["functions"]["lag"]["library"]
+    library.write_bytes(library.read_bytes()[:100])  # truncated
+    compiles, derivations = codegen.compile_count, derive_cache.derivation_count
+    again = _stage(_block(), compiler)
+    assert codegen.compile_count == compiles + 1 and derive_cache.derivation_count == derivations + 1
+    assert codegen.cached_library_intact(library)
+    _assert_same(again, _stage(_block(), lambda f: f))
+
+
+def _truncated(text: str) -> str:
+    return text[: len(text) // 2]
+
+
+def _garbage(text: str) -> str:
+    return "\x00\xff not json"
+
+
+def _other_pattern(text: str) -> str:  # valid JSON, but not what was written
+    content = json.loads(text)
+    content["arrays"]["jac_rows"][0] += 1
+    return json.dumps(content)
+
+
+def _other_library(text: str) -> str:  # a library outside the cache folder
+    content = json.loads(text)
+    content["functions"]["jac"]["library"] = "../" + content["functions"]["jac"]["library"]
+    return json.dumps(content)
+
+
+@pytest.mark.parametrize("damage", [_truncated, _garbage, _other_pattern, _other_library, None],
+                         ids=["truncated", "garbage", "other_pattern", "other_library", "missing"])
+def test_a_damaged_or_missing_manifest_derives_afresh(cache: Path, damage) -> None:  # noqa: ANN001
+    compiler = codegen.Compiler(flags=FLAGS)
+    _stage(_block(), compiler)
+    (manifest,) = _manifests(cache)
+    written = manifest.read_text()
+    if damage is None:
+        manifest.unlink()
+    else:
+        manifest.write_text(damage(written))
+    derive_cache.clear_memo()
+    compiles, derivations = codegen.compile_count, derive_cache.derivation_count
+    again = _stage(_block(), compiler)
+    assert derive_cache.derivation_count == derivations + 1
+    assert codegen.compile_count == compiles  # the libraries were intact
+    _assert_same(again, _stage(_block(), lambda f: f))
+    assert manifest.read_text() == written  # written again, whole
+
+
+def test_the_manifest_appears_whole_or_not_at_all(cache: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    real = derive_cache.atomic_write
+    seen: list[bool] = []
+
+    def watched(path: Path, write: Callable[[Path], None]) -> Path:
+        def checked(tmp: Path) -> None:
+            write(tmp)
+            seen.append(Path(path).exists())  # written in full, not yet visible
+        return real(path, checked)
+
+    monkeypatch.setattr(derive_cache, "atomic_write", watched)
+    compiler = codegen.Compiler(flags=FLAGS)
+    _stage(_block(), compiler)
+    assert seen == [False]
+    (manifest,) = _manifests(cache)
+    assert json.loads(manifest.read_text())["format"] == derive_cache.FORMAT_VERSION
+
+    # a writer interrupted half-way leaves no manifest and no temporary
+    def interrupted(path: Path, write: Callable[[Path], None]) -> Path:
+        def half(tmp: Path) -> None:
+            write(tmp)
+            tmp.write_text(_truncated(tmp.read_text()))
+            raise KeyboardInterrupt
+        return real(path, half)
+
+    monkeypatch.setattr(derive_cache, "atomic_write", interrupted)
+    derive_cache.clear_memo()
+    with pytest.raises(KeyboardInterrupt):
+        _stage(_block("cos"), compiler)
+    assert _manifests(cache) == [manifest]
+    assert not [p for p in cache.iterdir() if p.name.startswith(".")]
+
+
+def test_the_vm_path_is_not_cached(cache: Path) -> None:
+    derivations = derive_cache.derivation_count
+    first, second = _stage(_block(), lambda f: f), _stage(_block(), lambda f: f)
+    assert derive_cache.derivation_count == derivations + 2
+    assert "External" not in str(first["jac"]) and first["jac"] is not second["jac"]
+    assert not cache.exists() or not list(cache.iterdir())
+
+
+def test_assembled_functions_from_the_cache_equal_the_vm(cache: Path) -> None:
+    """Two blocks on shared variables and a cost: the global Jacobian and Hessian assembled from
+    cached compiled functions (after a miss, then from disk) equal CasADi's VM assembly's."""
+    n, K = 9, 3
+    x = ca.MX.sym("x", n)
+    rng = np.random.default_rng(3)
+    index = np.array([[0, 1, 2], [2, 3, 4], [4, 5, 6], [6, 7, 8]])  # (4, K), overlapping columns
+    z = SX.sym("z", 2)
+    blocks = [make_block("tiny", _block(), index, rng.normal(size=(2, K))),
+              make_block("pair", ca.Function("pair", [z, SX.sym("p", 0)], [z[0] * z[1] ** 2]), index[1:3], ub=1.0)]
+    vm = assemble(x, blocks, [])
+    compiler = codegen.Compiler(flags=FLAGS)
+    assemble(x, blocks, [], compiler)
+    derive_cache.clear_memo()
+    compiles = codegen.compile_count
+    cached = assemble(x, blocks, [], compiler)
+    assert codegen.compile_count == compiles
+    assert cached.jac_sparsity == vm.jac_sparsity and cached.hess_sparsity == vm.hess_sparsity
+    for _ in range(5):
+        point, lam = rng.normal(size=n), rng.normal(size=sum(b.size for b in blocks))
+        for a, b in ((cached.jac_g(point, [])[1], vm.jac_g(point, [])[1]),
+                     (cached.hess_lag(point, [], 1.0, lam), vm.hess_lag(point, [], 1.0, lam))):
+            np.testing.assert_allclose(np.array(a.nonzeros()), np.array(b.nonzeros()), rtol=0, atol=1e-12)
