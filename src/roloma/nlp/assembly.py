@@ -27,7 +27,6 @@ from dataclasses import dataclass, field
 
 import casadi as ca
 import numpy as np
-import scipy.sparse as sps
 from numpy.typing import NDArray
 
 from .. import derive_cache
@@ -240,8 +239,10 @@ def scatter_pattern(keys: NDArray[np.int64], n_rows: int, n_cols: int) -> tuple[
     cols, rows = np.divmod(uniq, n_rows)
     colind = np.searchsorted(cols, np.arange(n_cols + 1))
     sp = ca.Sparsity(n_rows, n_cols, colind.tolist(), rows.tolist())
-    S = sps.csc_matrix((np.ones(len(keys)), (inverse, np.arange(len(keys)))), shape=(len(uniq), len(keys)))
-    return sp, ca.DM(ca.Sparsity(S.shape[0], S.shape[1], S.indptr.tolist(), S.indices.tolist()), S.data)
+    # column j of the 0/1 matrix holds one 1, in row inverse[j]: its CCS arrays directly, all
+    # values one (Python lists: CasADi converts NumPy arrays element by element, 10-40x slower)
+    S = ca.Sparsity(len(uniq), len(keys), list(range(len(keys) + 1)), inverse.ravel().tolist())
+    return sp, ca.DM.ones(S)
 
 
 @dataclass
