@@ -392,6 +392,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             mu_fixed = adaptive.update_mode(err["e0"], mean_complementarity(err), mu, mu_min)
             if mu_fixed != mu:
                 mu, sv.filter = mu_fixed, []
+                at_mu.clear()
         if adaptive is None or not adaptive.free:
             kappa = _barrier_tolerance(S, at_mu, f)
             while mu > mu_min and optimality_errors(sv, it, g, grad_f, mu, err)["e_mu"] <= kappa * mu:
@@ -415,6 +416,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             mu_new, rhs, (dy, ds, lam_plus) = quality_mu(sv, it, sysn, g, grad_f, err, mu_min, S.mu_init, S.tau_min)
             if mu_new != mu:
                 mu, sv.filter = mu_new, []
+                at_mu.clear()
             tau = max(S.tau_min, 1.0 - mu)
         else:
             rhs = sv.rhs(it, g, grad_f, mu)
