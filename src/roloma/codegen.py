@@ -273,7 +273,7 @@ class Compiler:
         return compile_library(fun, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)
 
     def __call__(self, fun: ca.Function) -> ca.Function:
-        return ca.external(fun.name(), str(self.library(fun)))
+        return compile_function(fun, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)
 
 
 def compiled_or_vm(

@@ -116,7 +116,7 @@ class CostBlock:
 
 @dataclass
 class _Derived:
-    jac: ca.Function | None  # (z, p) -> nonzeros of dr/dz (None: the patterns only)
+    jac: ca.Function  # (z, p) -> nonzeros of dr/dz
     jac_rows: NDArray[np.int64]
     jac_cols: NDArray[np.int64]
     hess: ca.Function | None  # (z, p, mu) -> nonzeros of triu d2(mu.r)/dz2
@@ -167,21 +167,12 @@ def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Funct
     return _Derived(d.functions["jac"], a["jac_rows"], a["jac_cols"], d.functions["hess"], a["hess_rows"], a["hess_cols"])
 
 
-def _patterns(fun: ca.Function, with_hessian: bool) -> _Derived:
-    """The Jacobian and Hessian patterns of ``fun`` alone (no functions built)."""
-    z, _, r = _symbols(fun)
-    jr, jc = _triplets(ca.jacobian(r, z).sparsity())
-    hr, hc = np.zeros(0, np.int64), np.zeros(0, np.int64)
-    if with_hessian:
-        hr, hc = _triplets(_lagrangian_hessian(r, z)[1].sparsity())
-    return _Derived(None, jr, jc, None, hr, hc)
-
-
-def _jac_keys(b: Block, d: _Derived, row0: int, ng: int) -> NDArray[np.int64]:
+def _jac_keys(b: Block, jac_rows: NDArray[np.int64], jac_cols: NDArray[np.int64], row0: int,
+              ng: int) -> NDArray[np.int64]:
     """Column-major keys ``col * ng + row`` of block ``b``'s Jacobian nonzeros (rows from
     ``row0``) in the global Jacobian of ``ng`` rows."""
-    rows = row0 + d.jac_rows[:, None] + b.n_rows * np.arange(b.n_instances)[None, :]
-    return (b.index[d.jac_cols, :] * ng + rows).flatten(order="F")
+    rows = row0 + jac_rows[:, None] + b.n_rows * np.arange(b.n_instances)[None, :]
+    return (b.index[jac_cols, :] * ng + rows).flatten(order="F")
 
 
 def _hess_keys(index: NDArray[np.int64], hess_rows: NDArray[np.int64], hess_cols: NDArray[np.int64],
@@ -204,16 +195,16 @@ def pattern_nonzeros(n: int, blocks: Sequence[Block], costs: Sequence[CostBlock]
     function or scatter matrix is built (what :meth:`~roloma.nlp.problem.Problem.sizes` needs)."""
     ng = sum(b.size for b in blocks)
     jac, hess = [], []
-    cache: dict[int, _Derived] = {}
+    cache: dict[int, derive_cache.Arrays] = {}
     row0 = 0
     for b in blocks:
-        d = cache.get(id(b.fun))
-        if d is None:
-            d = cache[id(b.fun)] = _patterns(b.fun, not b.linear)
-        if d.jac_rows.size:
-            jac.append(_jac_keys(b, d, row0, ng))
-        if d.hess_rows.size:
-            hess.append(_hess_keys(b.index, d.hess_rows, d.hess_cols, n))
+        a = cache.get(id(b.fun))
+        if a is None:
+            a = cache[id(b.fun)] = _derivatives(b.fun, not b.linear)[1]
+        if a["jac_rows"].size:
+            jac.append(_jac_keys(b, a["jac_rows"], a["jac_cols"], row0, ng))
+        if a["hess_rows"].size:
+            hess.append(_hess_keys(b.index, a["hess_rows"], a["hess_cols"], n))
         row0 += b.size
     for c in costs:
         H = _cost_hessian(c)[3]
@@ -292,7 +283,7 @@ def assemble(
         nr = b.n_rows
         if d.jac_rows.size:
             jac_vals.append(ca.vec(d.jac.map(K)(Z, P)))
-            jac_keys.append(_jac_keys(b, d, row0, ng))
+            jac_keys.append(_jac_keys(b, d.jac_rows, d.jac_cols, row0, ng))
         if d.hess is not None:
             Mu = ca.reshape(lam_g[row0 : row0 + b.size], nr, K)
             hess_vals.append(ca.vec(d.hess.map(K)(Z, P, Mu)))
