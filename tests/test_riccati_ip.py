@@ -52,12 +52,18 @@ def test_general_recursion_takes_the_same_steps_as_the_batched_one(robot, sym, m
     np.testing.assert_allclose(general.x, fast.x, rtol=0, atol=1e-6)
 
 
-def test_problem3_certified_and_its_suf_rechecked(robot, sym) -> None:
+@pytest.fixture(scope="module")
+def short_wheel(robot, sym):  # noqa: ANN001, ANN201
+    """1 s of the wheel and IPOPT's Problem 1 of it (the baseline of the Problem 3 tests)."""
+    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
+    return task, plan(task, robot, PlanOptions(), sym=sym)
+
+
+def test_problem3_certified_and_its_suf_rechecked(robot, sym, short_wheel) -> None:
     """Problem 3 (1 s of the wheel, acceleration cost 0.01) from IPOPT's baseline: certified,
     rho equal to the per-knot SOCPs (checked in the finishing step), objective and SUF within
     1 % of IPOPT's Problem 3 from the same baseline."""
-    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
-    ref = plan(task, robot, PlanOptions(), sym=sym)
+    task, ref = short_wheel
     ref3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=ref)
     ours3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01, solver=SolverOptions(solver="riccati")),
                  sym=sym, baseline=ref)
@@ -227,14 +233,14 @@ def test_barrier_tolerance_widens_only_once_the_objective_is_flat() -> None:
     assert _barrier_tolerance(IPSettings(kappa_eps=30.0, flat_kappa_eps=10.0), flat, f) == 30.0  # never tighter
 
 
-def test_a_barrier_ended_early_on_a_flat_objective_reaches_the_same_certified_optimum(robot, sym, monkeypatch) -> None:
+def test_a_barrier_ended_early_on_a_flat_objective_reaches_the_same_certified_optimum(robot, sym, short_wheel,
+                                                                                     monkeypatch) -> None:
     """Problem 3 (1 s of the wheel) with the flat-objective rule forced to fire at every barrier
     (any change counts as flat) takes another path to the same optimum: certified, the same
     objective and SUF as with the rule off."""
     from roloma.solve import riccati_ip
 
-    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
-    ref = plan(task, robot, PlanOptions(), sym=sym)
+    task, ref = short_wheel
     options = PlanOptions(problem=3, solver=SolverOptions(solver="riccati", fallback=False))
     runs = []
     for rule in ({"flat_kappa_eps": 0.0}, {"flat_kappa_eps": 10.0, "flat_rtol": 1.0, "flat_window": 1}):
