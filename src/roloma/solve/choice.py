@@ -4,17 +4,18 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
 
 * a warm-started Problem 3 goes to the Riccati interior point. With its warm start's barrier
   schedule (:data:`~roloma.solve.riccati_ip.WARM_SCHEDULE`), the stall watch on its first
-  attempt and the fallback behind it, it certified 43 of 43 cells in 795 s against IPOPT
-  first's 1,312 s in the same session (faster on 32 cells; session 2026-12-17 b), and on the
-  bench's wheel its Problem 3 is 2.1x faster at 50 and 100 Hz (ratio of the mean times) to
-  IPOPT's optima or better ones;
+  attempt and the fallback behind it, it certified 43 of 43 cells in 1,050 s and 4,133
+  iterations against IPOPT first's 1,756 s and 5,954 on the same machine (faster on 33 cells;
+  session 2026-12-17 c), and on the bench's wheel its Problem 3 is 1.9x / 2.4x faster at 50 /
+  100 Hz (ratio of the mean times) to IPOPT's optima or better ones;
 * a cold start (Problem 1) stays with IPOPT: over the matrix's 18 fixed-foot Problem 1 cells the
   two are at par (50.1 s against 51.5 s), and a cold start has no fallback;
 * so does whatever the Riccati interior point cannot take or does not read: foot locations as
   variables (they couple all stages), the L-BFGS Hessian, IPOPT's warm-start options.
 
 It is not the default (``"ipopt"`` is): the two solvers reach different local optima, and on
-the demo's Problem 3 the Riccati solver's is 1.1 % lower in mean SUF.
+the demo's Problem 3 the Riccati solver's is 0.7-1.1 % lower in mean SUF (by machine: IPOPT's
+optimum there moves with the processor's rounding).
 """
 
 from __future__ import annotations
