@@ -1,6 +1,8 @@
-"""The wheel plans in closed loop: the baseline (Problem 1) and robust (Problem 3,
-with the acceleration cost for tracking) plans of the 4 s wheel turn at 25 Hz are tracked by the paper's controller, and with the
-SUF's decision-rule response a push at 0.9 rho never fails.
+"""The wheel plans in closed loop: the baseline (Problem 1) and robust (Problem 3, with the
+acceleration cost for tracking) plans of the 4 s wheel turn at 25 Hz, both with the stance
+feet's tilt bounded (:data:`~roloma.margins.TRACKING_FOOT_TILT_DEG`) as ``roloma demo`` plans
+them, are tracked by the paper's controller, and with the SUF's decision-rule response a push
+at 0.9 rho never fails.
 
 Independent sources: the plans' own knots (tracking errors, measured in MuJoCo) and the
 per-knot SOCP (rho).
@@ -13,6 +15,7 @@ import pytest
 
 pytest.importorskip("mujoco")
 
+from roloma.margins import TRACKING_FOOT_TILT_DEG  # noqa: E402
 from roloma.nlp.problem3 import TRACKING_SMOOTHNESS  # noqa: E402
 from roloma.planning import PlanOptions, plan  # noqa: E402
 from roloma.task import preset_task  # noqa: E402
@@ -20,15 +23,16 @@ from roloma.sim.experiment import predicted_suf, push_directions, static_capacit
 from roloma.sim.playback import play_trajectory  # noqa: E402
 from roloma.sim.push import KnotPush, PushSettings, run_pushes  # noqa: E402
 
-#: Stated playback bound for the wheel plans [m] (measured: 3.3 mm baseline, 7.3 mm robust).
+#: Stated playback bound for the wheel plans [m] (measured: 3.9 mm baseline, 5.0 mm robust).
 HAND_TRACKING_M = 0.015
 
 
 @pytest.fixture(scope="module")
 def wheel_plans(robot, sym):
     task = preset_task("wheel", rate_hz=25)
-    baseline = plan(task, robot, PlanOptions(problem=1), sym=sym)
-    robust = plan(task, robot, PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS), sym=sym, baseline=baseline)
+    baseline = plan(task, robot, PlanOptions(problem=1, foot_tilt_deg=TRACKING_FOOT_TILT_DEG), sym=sym)
+    robust = plan(task, robot, PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, foot_tilt_deg=TRACKING_FOOT_TILT_DEG),
+                  sym=sym, baseline=baseline)
     assert baseline.success, baseline.failure_reason()
     assert robust.success, robust.failure_reason()
     return {"baseline": baseline.trajectory, "robust": robust.trajectory}

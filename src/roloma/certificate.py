@@ -76,11 +76,16 @@ def certify(
     clearances: tuple = (),
     tolerance: float = DEFAULT_TOLERANCE,
     reach: tuple = (),
+    tilt: tuple = (),
 ) -> Certificate:
     """Re-check a trajectory (q, v: (M, ...); tau: (N, n_j); lam: (N, n_feet, 3)). ``reach``
     (:attr:`roloma.nlp.scenario.Scenario.reach`, per foot ``(hip frame, leg length [m], smallest
     and largest distance [m])``) adds the group ``feet/reach``: the largest excess [m] of a
-    foot's distance from its hip over either limit, at every knot."""
+    foot's distance from its hip over either limit, at every knot. ``tilt``
+    (:attr:`roloma.nlp.scenario.Scenario.tilt`, per foot the smallest cosine of its tilt) adds
+    ``feet/tilt``: the largest excess [rad] of a stance foot's tilt from its orientation at
+    knot 0 (the angle between the ground normal ``n`` and ``R_foot(q_k) R_foot(q_0)^T n``)
+    over its limit."""
     model, data, lay = robot.model, robot.model.createData(), robot.layout
     M, N = q.shape[0], q.shape[0] - 1
     foot_ids = [robot.frame_id(f) for f in robot.feet]
@@ -100,6 +105,7 @@ def certify(
     placements = []
     hip_ids = [robot.frame_id(hip) for hip, *_ in reach]
     reach_excess = 0.0
+    tilt_excess, axes = 0.0, []
     for k in range(M):
         q_pin = lay.q_to_pinocchio(q[k])
         pin.computeJointJacobians(model, data, q_pin)
@@ -110,6 +116,13 @@ def certify(
             dist = float(np.linalg.norm(feet[i] - data.oMf[fid].translation))
             reach_excess = max(reach_excess, min_m - dist, dist - max_m)
         stance = schedule[k]
+        for i, smallest in enumerate(tilt):
+            n = normals[i] / np.linalg.norm(normals[i])
+            if k == 0:
+                axes.append(data.oMf[foot_ids[i]].rotation.T @ n)
+            elif stance[i]:
+                angle = float(np.arccos(np.clip(n @ data.oMf[foot_ids[i]].rotation @ axes[i], -1.0, 1.0)))
+                tilt_excess = max(tilt_excess, angle - float(np.arccos(smallest)))
         if stance.any():
             viol["contact"] = max(viol["contact"], float(np.abs(feet[stance] - foot_targets[k, stance]).max()))
         for tgt in targets.get(k, ()):
@@ -151,5 +164,7 @@ def certify(
         viol["clearance"] = max(viol["clearance"], c.height_m - height, height - c.max_height_m)
     if reach:
         viol["feet/reach"], units["feet/reach"] = reach_excess, "[m]"
+    if tilt:
+        viol["feet/tilt"], units["feet/tilt"] = tilt_excess, "[rad]"
     viol = {k: max(0.0, val) for k, val in viol.items()}
     return Certificate(viol, tolerance, units)

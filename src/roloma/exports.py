@@ -9,7 +9,7 @@ and the robot it names:
 * ``npz``: NumPy arrays named like the file's datasets (``t``, ``q`` in Pinocchio's convention,
   ``q_mrp``, ``v``, ``tau``, ...), the name lists as unicode arrays (no pickle needed), the
   numeric analysis groups (``suf/<frame>/rho``, ...) under their file paths, the planned
-  ``friction_coefficient`` with the plan's ``friction_margin`` and ``reach_margin``, and
+  ``friction_coefficient`` with the plan's ``friction_margin``, ``reach_margin`` and ``foot_tilt_deg``, and
   ``units``: a JSON object ``name -> unit``;
 * ``mjcf``: MuJoCo's XML of the robot, written by :func:`roloma.sim.mjcf.build_mjcf` on the
   trajectory's ground, with one ``<key>`` per knot (``time``, ``qpos``, ``qvel`` and ``ctrl`` =
@@ -133,6 +133,7 @@ def npz_arrays(traj: Trajectory, robot: Robot) -> dict[str, NDArray]:
         "friction_coefficient": np.array(traj.friction_coefficient),
         "friction_margin": np.array(traj.friction_margin),
         "reach_margin": np.array(traj.reach_margin),
+        "foot_tilt_deg": np.array(traj.foot_tilt_deg),
     }
     units = {k: u for k, u in DATASET_UNITS.items() if k in arrays}
     for key, value in traj.extras.items():

@@ -26,7 +26,7 @@ Every dataset has a ``units`` attribute (:data:`DATASET_UNITS`; analysis groups:
 :func:`extra_units`). Root attributes: ``schema`` ("roloma-trajectory"), ``schema_version``
 (1), ``robot``,
 ``urdf_sha256``, ``friction_coefficient`` (the planned mu), ``friction_margin`` (0 if absent:
-older files), ``reach_margin`` (written only when nonzero), ``task`` (TOML text), ``problem`` (1, 2 or 3),
+older files), ``reach_margin`` and ``foot_tilt_deg`` (written only when nonzero), ``task`` (TOML text), ``problem`` (1, 2 or 3),
 ``solver`` (JSON), ``certificate`` (JSON), ``success`` (bool).
 
 Later analyses add groups (e.g. ``suf/<frame>/rho``) that older readers ignore. Rewriting a
@@ -85,6 +85,8 @@ class Trajectory:
             with the ground's mu).
         reach_margin: The plan's reach margin (``PlanOptions.reach_margin``; 0: none); the
             re-check then checks the feet's hip distances (``feet/reach``).
+        foot_tilt_deg: The plan's stance-foot tilt bound [deg] (``PlanOptions.foot_tilt_deg``;
+            0: none); the re-check then checks the stance feet's tilt (``feet/tilt``).
         task_text: The task specification (TOML) it was planned for.
         problem: The NLP problem that produced it (1 or 3; 0 if hand-made).
         solver: Solver statistics (status, iterations, times, sizes).
@@ -110,6 +112,7 @@ class Trajectory:
     friction_coefficient: float = 0.7
     friction_margin: float = 0.0
     reach_margin: float = 0.0
+    foot_tilt_deg: float = 0.0
     task_text: str = ""
     problem: int = 0
     solver: dict[str, Any] = field(default_factory=dict)
@@ -284,6 +287,8 @@ def save_trajectory(traj: Trajectory, path: str | os.PathLike) -> Path:
             f.attrs["friction_margin"] = float(traj.friction_margin)
             if traj.reach_margin:
                 f.attrs["reach_margin"] = float(traj.reach_margin)
+            if traj.foot_tilt_deg:
+                f.attrs["foot_tilt_deg"] = float(traj.foot_tilt_deg)
             f.attrs["task"] = traj.task_text
             f.attrs["problem"] = int(traj.problem)
             f.attrs["solver"] = json.dumps(traj.solver, default=json_default)
@@ -352,6 +357,7 @@ def _read(f: Any) -> Trajectory:
         friction_coefficient=attr_number(f, "friction_coefficient", float("nan")),
         friction_margin=attr_number(f, "friction_margin", 0.0),
         reach_margin=attr_number(f, "reach_margin", 0.0),
+        foot_tilt_deg=attr_number(f, "foot_tilt_deg", 0.0),
         task_text=attr_text(f, "task"),
         problem=attr_int(f, "problem", 0, PROBLEM_NUMBERS),
         solver=attr_json(f, "solver"),

@@ -16,6 +16,7 @@ DEFAULT_FRAME_WEIGHT = 1.0
 def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
     """``--suf-objective`` (sum or min of the SUF), ``--suf-frame NAME[=WEIGHT]`` (repeatable),
     ``--smoothness W`` (acceleration cost), ``--friction-margin M``, ``--reach-margin M``,
+    ``--foot-tilt DEG``,
     ``--max-iter``, ``--max-time``, ``--no-compile``,
     ``--solver`` and ``--max-knots``."""
     parser.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
@@ -34,6 +35,10 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
                         help="keep every foot within (1 - M) of its leg's length from its hip, and at least half "
                              "of it, at every knot, 0 <= M < 0.5 (default 0: no reach rows; 0.1 keeps the legs "
                              "off full extension)")
+    parser.add_argument("--foot-tilt", type=float, default=0.0, metavar="DEG",
+                        help="tilt no stance foot by more than DEG degrees from its orientation at the first "
+                             "knot, 0 <= DEG < 90 (default 0: no tilt rows; 40 for plans a joint-PD tracker "
+                             "must follow on sphere feet, as roloma demo plans)")
     parser.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP (default 500)")
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
                         help="solver wall-time limit per NLP [s] (default 600)")
@@ -94,7 +99,7 @@ def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overr
     smoothness = SMOOTHNESS if args.smoothness is None else args.smoothness
     values: dict[str, Any] = {"problem": problem, "suf_objective": args.suf_objective, "smoothness": smoothness,
                               "friction_margin": args.friction_margin, "reach_margin": args.reach_margin,
-                              "solver": solver}
+                              "foot_tilt_deg": args.foot_tilt, "solver": solver}
     if args.max_knots is not None:
         values["max_knots"] = args.max_knots
     values.update(_frame_options(args.suf_frame))

@@ -28,6 +28,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from ..checks import check_symbolic_dynamics
+    from ..margins import TRACKING_FOOT_TILT_DEG
     from ..nlp.problem3 import TRACKING_SMOOTHNESS
     from ..planning import PlanOptions, PlanResult, compare
     from ..robot import load_robot
@@ -51,9 +52,10 @@ def run(args: argparse.Namespace) -> int:
         print(result.summary())
         if name == "baseline" and result.success:
             print("\nplanning the robust version (NLP Problem 3: maximize the SUF, warm-started from Problems 1 "
-                  "and 2, with the acceleration cost that keeps it trackable by a joint-PD controller)")
+                  f"and 2, with the acceleration cost and a {TRACKING_FOOT_TILT_DEG:g} deg bound on the stance "
+                  "feet's tilt that keep it trackable by a joint-PD controller)")
 
-    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS,
+    options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, foot_tilt_deg=TRACKING_FOOT_TILT_DEG,
                           solver=SolverOptions(solver=args.solver, progress=not args.quiet))
     comparison = compare(task, robot, options, exact=False, leg_faults=True, on_plan=on_plan)
     paths = []

@@ -25,6 +25,9 @@ SX = ca.SX
 #: Name of the stage-independent component holding the optimized foot locations: the xy [m]
 #: of each stance phase (numbered by :meth:`~roloma.nlp.scenario.Scenario.stance_phases`).
 FOOT_XY = "feet_xy"
+#: Name of the stage-independent component holding each foot's axis at knot 0 (the ground
+#: normal in the foot frame, 3 per foot) when stance-foot tilts are bounded.
+FOOT_AXES = "foot_axes"
 
 
 def _cols(p: Problem, name: str, knots, rows: slice | None = None) -> np.ndarray:  # noqa: ANN001
@@ -116,6 +119,32 @@ def add_reach(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
         fun = ca.Function(f"reach_{i}", [q, length], [ca.sumsqr(d) / (length * length)])
         p.add(make_block(f"feet/reach/{foot}", fun, _cols(p, "q", knots), np.full((1, len(knots)), leg_m),
                          lb=(min_m / leg_m) ** 2, ub=(max_m / leg_m) ** 2, knots=knots))
+
+
+def add_foot_tilt(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:
+    """(only with :attr:`~roloma.nlp.scenario.Scenario.tilt`) ``feet/tilt/axis/<foot>``: the
+    :data:`FOOT_AXES` component holds each foot's axis ``a = R_foot(q_0)^T n`` (the ground
+    normal ``n`` in the foot frame at knot 0; 3 rows at knot 0); ``feet/tilt/<foot>``: at every
+    later stance knot, ``n . R_foot(q) a >= cos(max tilt)`` (dimensionless rows; ``n`` a
+    parameter, one compiled function per foot for every limit). The axes start at the guess's."""
+    q, axis, normal = SX.sym("q", sc.robot.nq), SX.sym("a", 3), SX.sym("n", 3)
+    columns = p.layout.global_indices(FOOT_AXES).reshape(-1, 3)
+    q0 = p.x0[p.layout.indices("q", 0)]
+    for i, (foot, smallest) in enumerate(zip(sc.robot.feet, sc.tilt)):
+        n = np.asarray(sc.normals[i], dtype=float) / np.linalg.norm(sc.normals[i])
+        p.x0[columns[i]] = sc.robot.frame_placement(q0, foot).rotation.T @ n
+        rotation = sym.frame_placement(foot)(q)[1]
+        z = ca.vertcat(q, axis)
+        afun = ca.Function(f"foot_axis_{i}", [z, normal], [ca.mtimes(rotation.T, normal) - axis])
+        index0 = np.concatenate([p.layout.indices("q", 0), columns[i]])
+        p.add(make_block(f"feet/tilt/axis/{foot}", afun, index0, n[:, None], knots=[0]))
+        knots = np.flatnonzero(sc.schedule[1:, i]) + 1
+        if knots.size == 0:
+            continue
+        tfun = ca.Function(f"foot_tilt_{i}", [z, normal], [ca.dot(normal, ca.mtimes(rotation, axis))])
+        index = np.vstack([_cols(p, "q", knots), np.tile(columns[i][:, None], (1, knots.size))])
+        p.add(make_block(f"feet/tilt/{foot}", tfun, index, np.tile(n[:, None], (1, knots.size)),
+                         lb=smallest, ub=np.inf, knots=knots))
 
 
 def add_hand(p: Problem, sym: SymbolicDynamics, sc: Scenario) -> None:

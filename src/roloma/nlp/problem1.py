@@ -14,7 +14,7 @@ from ..task import HandTarget, Task
 from . import blocks
 from .guess import Guess, initial_guess
 from .problem import HandMiss, Problem
-from .scenario import Scenario, resolve, with_reach_margin
+from .scenario import Scenario, resolve, with_foot_tilt, with_reach_margin
 from .variables import VariableLayout
 
 
@@ -64,22 +64,26 @@ def transcription(
     guess: Guess | None = None,
     extra: tuple[tuple[str, int], ...] = (),
     reach_margin: float = 0.0,
+    foot_tilt_deg: float = 0.0,
 ) -> Problem:
     """The system constraints shared by Problems 1 and 3 (``docs/method.md`` §2), no objective.
 
     Groups: ``integration``, ``dynamics/base``, ``dynamics/joints``, ``contact/<foot>``,
     ``friction/<foot>``, ``clearance/<foot>``, ``hand/position``, ``hand/orientation`` or
     ``hand/axis``; with ``reach_margin > 0`` (a fraction of the leg's length) ``feet/reach/<foot>``
-    (:func:`~roloma.nlp.scenario.with_reach_margin`); variable bounds from the URDF. ``extra``
+    (:func:`~roloma.nlp.scenario.with_reach_margin`); with ``foot_tilt_deg > 0`` [deg]
+    ``feet/tilt/<foot>`` (:func:`~roloma.nlp.scenario.with_foot_tilt`); variable bounds from the URDF. ``extra``
     adds stage components. With ``task.foot_box_m > 0`` the foot locations are a global
     component (``feet_xy``) boxed around their given positions.
     """
-    sc = with_reach_margin(resolve(task, robot), reach_margin)
+    sc = with_foot_tilt(with_reach_margin(resolve(task, robot), reach_margin), foot_tilt_deg)
     guess = guess or initial_guess(sc)
     layout = trajectory_layout(robot, sc.n_intervals, extra)
     phases = sc.stance_phases()
-    if task.foot_box_m > 0:
-        layout = replace(layout, globals=((blocks.FOOT_XY, 2 * (int(phases.max()) + 1)),))
+    globals_ = ((blocks.FOOT_XY, 2 * (int(phases.max()) + 1)),) if task.foot_box_m > 0 else ()
+    globals_ += ((blocks.FOOT_AXES, 3 * len(robot.feet)),) if sc.tilt else ()
+    if globals_:
+        layout = replace(layout, globals=globals_)
     x = ca.MX.sym("x", layout.size)
     values = {"q": guess.q, "v": guess.v, "tau": guess.tau, "lam": guess.lam.reshape(guess.lam.shape[0], -1)}
     values.update({n: np.zeros((sc.n_intervals, size)) for n, size in extra})
@@ -105,6 +109,8 @@ def transcription(
     blocks.add_hand(p, sym, sc)
     if sc.reach:
         blocks.add_reach(p, sym, sc)
+    if sc.tilt:
+        blocks.add_foot_tilt(p, sym, sc)
     blocks.add_bounds(p, sc)
     return p
 
@@ -115,12 +121,15 @@ def build_problem1(
     sym: SymbolicDynamics | None = None,
     guess: Guess | None = None,
     reach_margin: float = 0.0,
+    foot_tilt_deg: float = 0.0,
 ) -> Problem:
-    """NLP Problem 1: :func:`transcription` (``reach_margin``: its reach rows) plus the task's
+    """NLP Problem 1: :func:`transcription` (``reach_margin``, ``foot_tilt_deg``: its reach and
+    tilt rows) plus the task's
     objective (``baseline``: torques, contact forces and a small joint-speed regularization;
     ``feasibility``: none)."""
     t0 = time.perf_counter()
-    p = transcription("problem1", task, robot, sym or SymbolicDynamics(robot), guess, reach_margin=reach_margin)
+    p = transcription("problem1", task, robot, sym or SymbolicDynamics(robot), guess, reach_margin=reach_margin,
+                      foot_tilt_deg=foot_tilt_deg)
     if task.objective == "baseline":
         blocks.add_baseline_cost(p, p.scenario)
     p.x0 = np.clip(p.x0, p.lbx, p.ubx)

@@ -223,6 +223,7 @@ def build_problem3(
     smoothness: float | None = None,
     frames: tuple[tuple[str, float], ...] | None = None,
     reach_margin: float = 0.0,
+    foot_tilt_deg: float = 0.0,
 ) -> Problem:
     """Problem 3 for ``task``, started at ``warm`` (a certified Problem 1 solution and its SUF).
 
@@ -243,6 +244,8 @@ def build_problem3(
             a cone is tight at zero margin.
         reach_margin: Keep every foot within ``(1 - reach_margin)`` of its leg's length from
             its hip at every knot (``feet/reach/<foot>``; 0: no such rows).
+        foot_tilt_deg: Tilt no stance foot by more than this [deg] from its orientation at the
+            initial configuration (``feet/tilt/<foot>``; 0: no such rows).
     """
     t0 = time.perf_counter()
     sym = sym or SymbolicDynamics(robot)
@@ -258,7 +261,8 @@ def build_problem3(
         raise ProblemError(f"cone_form must be one of {CONE_FORMS}, got {cone_form!r}")
     extra = tuple((c, n) for i in range(len(frames)) for c, n in zip(suf_components(i), (1, 9 * nf)))
     extra += (("rho_floor", 1),) if objective == "min" else ()
-    p = transcription("problem3", task, robot, sym, warm.guess, extra=extra, reach_margin=reach_margin)
+    p = transcription("problem3", task, robot, sym, warm.guess, extra=extra, reach_margin=reach_margin,
+                      foot_tilt_deg=foot_tilt_deg)
     sc = p.scenario
     p.suf_frame, p.suf_frames = frames[0][0], frames
     for place, (name, _) in enumerate(frames):

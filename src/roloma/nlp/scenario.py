@@ -57,6 +57,10 @@ class Scenario:
         reach: Per foot (in ``robot.feet`` order), ``(hip frame, leg length [m], smallest and
             largest hip-foot distance [m])`` when the plan keeps a reach margin
             (:func:`with_reach_margin`); empty (default): no reach rows.
+        tilt: Per foot (in ``robot.feet`` order), the smallest cosine of its tilt when the plan
+            bounds the tilt of its stance feet (:func:`with_foot_tilt`): at every stance knot
+            ``n . R_foot(q_k) R_foot(q_0)^T n >= smallest cosine`` (``q_0`` the plan's first
+            knot); empty (default): no tilt rows.
     """
 
     task: Task
@@ -68,6 +72,7 @@ class Scenario:
     hand_targets: tuple[HandTarget, ...]
     clearances: tuple[SwingClearance, ...]
     reach: tuple[tuple[str, float, float, float], ...] = ()
+    tilt: tuple[float, ...] = ()
 
     @property
     def n_knots(self) -> int:
@@ -277,3 +282,18 @@ def with_reach_margin(sc: Scenario, margin: float) -> Scenario:
     legs = [sc.robot.leg_reach(foot) for foot in sc.robot.feet]
     return replace(sc, reach=tuple((leg.hip_frame, leg.length_m, MIN_REACH_FRACTION * leg.length_m,
                                     (1.0 - margin) * leg.length_m) for leg in legs))
+
+
+def with_foot_tilt(sc: Scenario, max_deg: float) -> Scenario:
+    """``sc`` with every stance foot's frame tilted by at most ``max_deg`` [deg] from its
+    orientation at the plan's first knot (the angle between the ground normal and the foot
+    axis that lay along it at knot 0; a spin about the normal is free). The one place the
+    degrees become cosines; 0 gives ``sc`` itself (no tilt rows).
+
+    A point foot may turn freely about its contact; a real foot, and the simulator's, is a sphere
+    of radius ``r`` whose point at the ground at knot 0 rises by ``r (1 - cos tilt)`` as the
+    shank turns (the wheel's robust plan at 25 Hz turned one shank by 63 deg from knot 0: 11 mm
+    of lift in playback)."""
+    if max_deg == 0.0:
+        return sc
+    return replace(sc, tilt=(float(np.cos(np.radians(max_deg))),) * len(sc.robot.feet))

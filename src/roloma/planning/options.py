@@ -91,6 +91,12 @@ class PlanOptions:
             ``feet/reach/<foot>``, re-checked by the certificate (``feet/reach``). A foothold at
             the edge of the leg's workspace is reachable only with the leg straight, which a
             tracking controller cannot follow.
+        foot_tilt_deg: Tilt no stance foot's frame by more than this [deg] from its orientation
+            at the first knot, at every stance knot of Problems 1 and 3 (``0 <= deg < 90``; 0:
+            no tilt rows): the constraint group ``feet/tilt/<foot>``, re-checked by the
+            certificate (``feet/tilt``). A point foot may turn freely about its contact, a real
+            (sphere) foot rolls; :data:`roloma.margins.TRACKING_FOOT_TILT_DEG` for plans a
+            joint-PD tracker must follow.
         solver: The NLP solver's settings.
         max_knots: The largest task :func:`~roloma.planning.plan` builds (knots); a larger one
             is refused before anything is built, with its estimated size
@@ -107,6 +113,7 @@ class PlanOptions:
     fix_legs: bool = False
     friction_margin: float = 0.0
     reach_margin: float = 0.0
+    foot_tilt_deg: float = 0.0
     solver: SolverOptions = field(default_factory=SolverOptions)
     max_knots: int = DEFAULT_MAX_KNOTS
 

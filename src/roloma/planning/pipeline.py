@@ -15,6 +15,7 @@ from dataclasses import replace
 
 import numpy as np
 
+from ..margins import MARGIN_RANGES
 from ..nlp.blocks import FOOT_XY
 from ..nlp.guess import Guess
 from ..nlp.problem import Problem
@@ -84,19 +85,21 @@ def as_planned(result: PlanResult, task: Task, options: PlanOptions) -> PlanResu
     the true task and the friction margin: ``friction_coefficient`` stays the planned ``mu``
     (what the SUF, the certificate and the controllers' pyramids use), ``friction_margin`` and
     the task text give the ground's (:attr:`~roloma.trajectory.Trajectory.ground_friction_coefficient`);
-    ``reach_margin`` is recorded too. At margins 0 the trajectory is left as
+    ``reach_margin`` and ``foot_tilt_deg`` are recorded too. At margins 0 the trajectory is left as
     :func:`~roloma.planning.result.finish` wrote it."""
     if options.friction_margin:
         resolved = replace(result.problem.scenario.task, friction_coefficient=task.friction_coefficient)
         result.trajectory.task_text = task_to_text(resolved)
         result.trajectory.friction_margin = options.friction_margin
     result.trajectory.reach_margin = options.reach_margin
+    result.trajectory.foot_tilt_deg = options.foot_tilt_deg
     return result
 
 
 def _problem1(task: Task, robot: Robot, options: PlanOptions, sym: SymbolicDynamics) -> PlanResult:
     t0 = time.perf_counter()
-    prob = build_problem1(options.planning_task(task), robot, sym=sym, reach_margin=options.reach_margin)
+    prob = build_problem1(options.planning_task(task), robot, sym=sym, reach_margin=options.reach_margin,
+                          foot_tilt_deg=options.foot_tilt_deg)
     if options.fix_legs:
         fix_leg_joints(prob)
     prob.build_time_s = time.perf_counter() - t0
@@ -122,7 +125,7 @@ def _build_problem3(task: Task, robot: Robot, options: PlanOptions, sym: Symboli
     prob = build_problem3(options.planning_task(task), robot, warm, sym=sym, frames=suf_frames(task, robot, options),
                           regularization=options.regularization, cone_form=options.cone_form,
                           objective=options.suf_objective, smoothness=options.smoothness,
-                          reach_margin=options.reach_margin)
+                          reach_margin=options.reach_margin, foot_tilt_deg=options.foot_tilt_deg)
     if prob.layout.has_global(FOOT_XY):  # start at the baseline's chosen foot locations
         ig = prob.layout.global_indices(FOOT_XY)
         prob.x0[ig] = baseline.solution.x[baseline.problem.layout.global_indices(FOOT_XY)]
@@ -171,7 +174,7 @@ def plan(
     options = options or PlanOptions()
     options.check_task(task)
     check_size(task, options.problem, options.max_knots)  # before anything is built
-    for name in ("friction_margin", "reach_margin") if baseline is not None else ():  # the file records both
+    for name in MARGIN_RANGES if baseline is not None else ():  # the file records every margin
         planned, wanted = getattr(baseline.trajectory, name), getattr(options, name)
         if planned != wanted:
             raise PlanOptionsError(name, f"{wanted:g}, but the baseline given was planned with {planned:g}")

@@ -100,15 +100,15 @@ def _first_stance_targets(robot: Robot, traj: Trajectory) -> NDArray[np.float64]
 
 def _task_groups(traj: Trajectory, robot: Robot, cert: Certificate) -> tuple | None:
     """Resolve the file's task and add the ``task/...`` groups; returns (foot targets, hand
-    targets, clearances, reach limits) to certify against, or None when the task cannot be
+    targets, clearances, reach limits, tilt limits) to certify against, or None when the task cannot be
     used."""
-    from ..nlp.scenario import resolve, with_reach_margin
+    from ..nlp.scenario import resolve, with_foot_tilt, with_reach_margin
     from ..task import task_from_text
     from .options import planned_friction_coefficient
     from .result import stance_targets
 
     task = task_from_text(traj.task_text, "the file's task attribute")
-    sc = with_reach_margin(resolve(task, robot), traj.reach_margin)
+    sc = with_foot_tilt(with_reach_margin(resolve(task, robot), traj.reach_margin), traj.foot_tilt_deg)
     cert.add("task/knots", abs(sc.n_knots - traj.n_knots), COUNT_TOL, "[knots]")
     if sc.n_knots != traj.n_knots:
         return None
@@ -127,7 +127,7 @@ def _task_groups(traj: Trajectory, robot: Robot, cert: Certificate) -> tuple | N
         if not ok:
             return None
         targets = stance_targets(sc, xy.reshape(-1, 2).astype(float))
-    return targets, sc.hand_targets, sc.clearances, sc.reach
+    return targets, sc.hand_targets, sc.clearances, sc.reach, sc.tilt
 
 
 def recheck_trajectory(traj: Trajectory, robot: Robot, tolerance: float = DEFAULT_TOLERANCE) -> Recheck:
@@ -150,14 +150,14 @@ def recheck_trajectory(traj: Trajectory, robot: Robot, tolerance: float = DEFAUL
             notes.append(f"the file's task cannot be used: {exc}")
             extra.add("task", math.inf, COUNT_TOL, "[-]")
     if resolved is None:
-        resolved = (_first_stance_targets(robot, traj), (), (), ())
-    foot_targets, hand_targets, clearances, reach = resolved
+        resolved = (_first_stance_targets(robot, traj), (), (), (), ())
+    foot_targets, hand_targets, clearances, reach, tilt = resolved
     dt_s = traj.dt_s
     hand_force = traj.hand_force[0]
     with np.errstate(all="ignore"):  # absurd data overflow; their groups fail below
         cert = certify(robot, traj.q, traj.v, traj.tau, traj.contact_forces, dt_s, traj.contact_schedule,
                        foot_targets, traj.contact_normals, traj.friction_coefficient, hand_force, hand_targets,
-                       clearances, tolerance, reach=reach)
+                       clearances, tolerance, reach=reach, tilt=tilt)
     cert.add("time/steps", float(np.abs(np.diff(traj.t) - dt_s).max()), TIME_STEP_TOL_S, "[s]")
     cert.add("hand force/constant", float(np.abs(traj.hand_force - hand_force).max()), TASK_MATCH_TOL, "[N]")
     for name, value in extra.violations.items():

@@ -101,6 +101,7 @@ class PlanResult:
             "n_knots": self.trajectory.n_knots,
             "friction_margin": self.trajectory.friction_margin,
             "reach_margin": self.trajectory.reach_margin,
+            "foot_tilt_deg": self.trajectory.foot_tilt_deg,
             "duration_s": float(self.trajectory.t[-1] - self.trajectory.t[0]),
             "solver": _solver_record(self.solution),
             "certificate": self.certificate.as_dict(),
@@ -153,7 +154,7 @@ def certify_solution(problem: Problem, x: NDArray[np.float64]) -> tuple[dict[str
     cert = certify(
         robot, vals["q"], vals["v"], vals["tau"], lam, sc.task.dt_s, sc.schedule, sc.foot_targets,
         sc.normals, sc.task.friction_coefficient, sc.task.hand_force, sc.hand_targets, sc.clearances,
-        reach=sc.reach,
+        reach=sc.reach, tilt=sc.tilt,
     )
     if problem.layout.has_global(FOOT_XY):
         ig = problem.layout.global_indices(FOOT_XY)
