@@ -1,4 +1,5 @@
-"""``roloma simulate --sweep --suf-objective min``: the robust plan's Problem 3 objective.
+"""``roloma simulate --sweep --suf-objective min``: the robust plan's Problem 3 objective (and
+``--foot-tilt DEG``: the plans' bound on the stance feet's tilt).
 
 Fast (no solve): a stand-in ``plan`` records the options it is given and returns a result whose
 two trajectories the sweep writes; the recorded file names say the objective (so kept plans of
@@ -91,3 +92,36 @@ def test_cli_objective_reaches_the_planner(monkeypatch, tmp_path) -> None:
                      "--out", str(tmp_path)])
         assert code == 2  # the stand-in's error, a RolomaError
         assert seen["options"].problem == 3 and seen["options"].suf_objective == expected
+
+
+def test_the_foot_tilt_bound_reaches_the_planner_and_names_the_plans(monkeypatch, tmp_path) -> None:
+    """``SweepSettings.foot_tilt_deg`` is validated like the plan option; ``plan_pair`` plans
+    both with it and tags the files ``_ft<deg>``; ``simulate --sweep --foot-tilt 30`` asks the
+    planner for it (without the option: none, the names as before)."""
+    pytest.importorskip("mujoco")
+    import roloma.planning
+    import roloma.trajectory
+    from roloma.__main__ import main
+
+    with pytest.raises(RolomaError, match="foot_tilt_deg"):
+        SweepSettings(foot_tilt_deg=90.0)
+    assert plan_tag("wheel", 10.0, foot_tilt_deg=30.0) == "wheel_10hz_ft30"
+    seen: dict = {}
+    written: dict = {}
+    monkeypatch.setattr(roloma.planning, "plan", stand_in_planner(seen))
+    monkeypatch.setattr(roloma.trajectory, "save_trajectory", lambda traj, path: written.__setitem__(path.name, traj))
+    plan_pair("wheel", 10.0, tmp_path, foot_tilt_deg=30.0)
+    assert seen["options"].foot_tilt_deg == 30.0
+    assert sorted(written) == ["wheel_10hz_ft30_baseline.h5", "wheel_10hz_ft30_robust.h5"]
+    for argv, expected in ((["--foot-tilt", "30"], 30.0), ([], 0.0)):
+        asked: dict = {}
+
+        def stop(task, robot=None, options=None, **_):  # noqa: ANN001, ANN202
+            asked["options"] = options
+            raise Stop("stand-in planner")
+
+        monkeypatch.setattr(roloma.planning, "plan", stop)
+        code = main(["simulate", "--sweep", "--tasks", "wheel", "--controllers", "wbc", *argv, "--quiet",
+                     "--out", str(tmp_path / "sweep")])
+        assert code == 2  # the stand-in's error, a RolomaError
+        assert asked["options"].foot_tilt_deg == expected

@@ -108,6 +108,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                             "with mu (1 - M), simulated on mu; roloma plan --friction-margin); default 0")
     sweep.add_argument("--reach-margin", type=float, default=0.0, metavar="M",
                        help="with --sweep: the plans' reach margin (roloma plan --reach-margin); default 0")
+    sweep.add_argument("--foot-tilt", type=float, default=0.0, metavar="DEG",
+                       help="with --sweep: the plans' bound on the stance feet's tilt [deg] (roloma plan "
+                            "--foot-tilt; 30 as roloma demo plans); default 0")
     sweep.add_argument("--suf-objective", choices=("sum", "min"), default="sum",
                        help="with --sweep: the robust plan's Problem 3 objective (roloma plan --suf-objective); "
                             "plans with min are kept as DIR/plans/<tag>_sufmin_<plan>.h5; default sum")
@@ -267,7 +270,8 @@ def _sweep(args: argparse.Namespace) -> int:
         realisms=("nominal", "mismatch") if args.mismatch else ("nominal",), rate_hz=args.rate,
         directions=SWEEP_DIRECTIONS if args.directions is None else args.directions, ramp_N_s=args.ramp,
         max_force_N=args.max_force, workers=args.workers, friction_margins=_margins(args.friction_margin),
-        reach_margin=args.reach_margin, robot=args.robot, suf_objective=args.suf_objective)
+        reach_margin=args.reach_margin, robot=args.robot, suf_objective=args.suf_objective,
+        foot_tilt_deg=args.foot_tilt)
     result = run_sweep(settings, args.out, progress=printer.progress, say=printer.say)
     printer.say("\n" + result.table())
     json_path, png_path = write_sweep(result, args.out)

@@ -57,6 +57,8 @@ class SweepSettings:
             margin (the baseline is Problem 3's first stage, and the pair then differs only in
             the SUF objective); the margin-0 rows are the plans without one.
         reach_margin: Every plan's reach margin (``PlanOptions.reach_margin``; 0: none).
+        foot_tilt_deg: Every plan's bound on the stance feet's tilt [deg]
+            (``PlanOptions.foot_tilt_deg``; 0: none).
         robot: The robot every task is planned and simulated for: a registry name or a robot file
             (``roloma plan --robot``, resolved by :func:`~roloma.planning.robot_choice.task_and_robot`);
             None: each task's own.
@@ -77,12 +79,14 @@ class SweepSettings:
     reach_margin: float = 0.0
     robot: str | None = None
     suf_objective: str = "sum"
+    foot_tilt_deg: float = 0.0
 
     def __post_init__(self) -> None:
         from ..planning import PlanOptions
         from ..robots import robot_description
 
-        PlanOptions(reach_margin=self.reach_margin, suf_objective=self.suf_objective)  # their values, before any plan
+        PlanOptions(reach_margin=self.reach_margin, suf_objective=self.suf_objective,
+                    foot_tilt_deg=self.foot_tilt_deg)  # their values, before any plan
         if self.robot is not None:
             robot_description(self.robot)  # an unknown name lists the registry's, before any plan
         for name, values, allowed in (("controllers", self.controllers, CONTROLLERS),
@@ -170,16 +174,18 @@ class SweepResult:
 
 
 def plan_tag(task_name: str, rate_hz: float, friction_margin: float = 0.0, reach_margin: float = 0.0,
-             robot: str | None = None, suf_objective: str = "sum") -> str:
+             robot: str | None = None, suf_objective: str = "sum", foot_tilt_deg: float = 0.0) -> str:
     """The stem of a task's plan files: ``<task>_<rate>hz``, with ``_<robot>`` after the task for
     a robot named instead of the task's (a robot file by its stem), ``_fm<m>`` for a friction
-    margin > 0, ``_rm<m>`` for a reach margin > 0 and ``_suf<objective>`` for a Problem 3
+    margin > 0, ``_rm<m>`` for a reach margin > 0, ``_ft<deg>`` for a foot tilt bound > 0 and
+    ``_suf<objective>`` for a Problem 3
     objective other than ``"sum"`` (margin-0 plans on the task's robot with the paper's objective
     keep the names they had before margins existed)."""
     tag = task_name if robot is None else f"{task_name}_{Path(robot).stem}"
     tag = f"{tag}_{rate_hz:g}hz"
     tag = tag if friction_margin == 0.0 else f"{tag}_fm{friction_margin:g}"
     tag = tag if reach_margin == 0.0 else f"{tag}_rm{reach_margin:g}"
+    tag = tag if foot_tilt_deg == 0.0 else f"{tag}_ft{foot_tilt_deg:g}"
     return tag if suf_objective == "sum" else f"{tag}_suf{suf_objective}"
 
 
@@ -200,7 +206,7 @@ def sweep_task(task_name: str, rate_hz: float, robot: str | None = None) -> tupl
 
 def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = False,
               friction_margin: float = 0.0, reach_margin: float = 0.0, robot: str | None = None,
-              suf_objective: str = "sum") -> dict[str, Path]:
+              suf_objective: str = "sum", foot_tilt_deg: float = 0.0) -> dict[str, Path]:
     """``{"baseline": path, "robust": path}``: the task's two plans at ``rate_hz`` with
     ``friction_margin`` for ``robot`` (None: the task's own) in ``folder``, planned (Problem 3
     with ``suf_objective``, whose first stage is the baseline) unless both files exist."""
@@ -208,7 +214,7 @@ def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = Fal
     from ..solve import SolverOptions
     from ..trajectory import save_trajectory
 
-    tag = plan_tag(task_name, rate_hz, friction_margin, reach_margin, robot, suf_objective)
+    tag = plan_tag(task_name, rate_hz, friction_margin, reach_margin, robot, suf_objective, foot_tilt_deg)
     paths = {p: folder / f"{tag}_{p}.h5" for p in PLANS}
     if all(p.exists() for p in paths.values()):
         return paths
@@ -217,7 +223,8 @@ def plan_pair(task_name: str, rate_hz: float, folder: Path, progress: bool = Fal
     # every cell of the convergence matrix (IPOPT's defaults ran out of iterations on the 10 Hz
     # wheel; docs/perf-notes.md, session 2026-12-16 b)
     result = plan(task, model, options=PlanOptions(problem=3, smoothness=ROBUST_SMOOTHNESS, friction_margin=friction_margin,
-                                            reach_margin=reach_margin, suf_objective=suf_objective, solver=SolverOptions(progress=progress, warm_start_barrier=True)))
+                                            reach_margin=reach_margin, suf_objective=suf_objective,
+                                            foot_tilt_deg=foot_tilt_deg, solver=SolverOptions(progress=progress, warm_start_barrier=True)))
     if result.baseline is None or not (result.success and result.baseline.success):
         raise SimError(f"planning {task_name} for {task.robot} at {rate_hz:g} Hz (friction margin {friction_margin:g}) failed: "
                        f"{result.failure_reason()}")
@@ -271,7 +278,7 @@ def run_sweep(settings: SweepSettings, out: str | Path, progress: bool = False, 
         for margin in settings.friction_margins:
             paths = plan_pair(task_name, settings.rate_hz, out / "plans", progress=progress, friction_margin=margin,
                               reach_margin=settings.reach_margin, robot=settings.robot,
-                              suf_objective=settings.suf_objective)
+                              suf_objective=settings.suf_objective, foot_tilt_deg=settings.foot_tilt_deg)
             for plan_name in PLANS:
                 checked = checked_trajectory(paths[plan_name])
                 traj, robot = checked.trajectory, checked.robot
