@@ -83,7 +83,7 @@ class PlanResult:
 
     def as_summary(self) -> dict[str, Any]:
         """A JSON-ready summary (``roloma plan --json``): task, problem, verdict and reason, the
-        plan's friction and reach margins, the solver's record (status, iterations, times [s], objective, sizes), the certificate
+        plan's friction and reach margins and foot tilt bound, the solver's record (status, iterations, times [s], objective, sizes), the certificate
         (largest violation per group with units and tolerances) and, if stored, the SUF's
         min/mean/max [N] at the hand (``suf``) and at every frame the file stores a SUF for
         (``suf_frames``, by frame name; several end effectors)."""
