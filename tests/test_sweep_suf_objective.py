@@ -37,6 +37,24 @@ def stand_in_planner(seen: dict):  # noqa: ANN201
     return plan
 
 
+def sweep_options(monkeypatch, out, argv: list[str]):  # noqa: ANN001, ANN201 - PlanOptions
+    """The options ``simulate --sweep --tasks wheel --controllers wbc *argv`` asks the planner
+    for (a stand-in planner records them and stops the sweep with a RolomaError)."""
+    import roloma.planning
+    from roloma.__main__ import main
+
+    seen: dict = {}
+
+    def stop(task, robot=None, options=None, **_):  # noqa: ANN001, ANN202
+        seen["options"] = options
+        raise Stop("stand-in planner")
+
+    monkeypatch.setattr(roloma.planning, "plan", stop)
+    code = main(["simulate", "--sweep", "--tasks", "wheel", "--controllers", "wbc", *argv, "--quiet", "--out", str(out)])
+    assert code == 2  # the stand-in's error, a RolomaError
+    return seen["options"]
+
+
 def test_plan_tag_names_the_objective() -> None:
     """``_suf<objective>`` after the margins, only for an objective other than the paper's."""
     assert plan_tag("bucket", RATE_HZ, FRICTION_MARGIN, REACH_MARGIN) == "bucket_25hz_fm0.2_rm0.1"
@@ -77,21 +95,9 @@ def test_cli_objective_reaches_the_planner(monkeypatch, tmp_path) -> None:
     """``simulate --sweep --suf-objective min``: the planner is asked for the min objective;
     without the option, for the paper's sum."""
     pytest.importorskip("mujoco")
-    import roloma.planning
-    from roloma.__main__ import main
-
     for argv, expected in ((["--suf-objective", "min"], "min"), ([], "sum")):
-        seen: dict = {}
-
-        def stop(task, robot=None, options=None, **_):  # noqa: ANN001, ANN202
-            seen["options"] = options
-            raise Stop("stand-in planner")
-
-        monkeypatch.setattr(roloma.planning, "plan", stop)
-        code = main(["simulate", "--sweep", "--tasks", "wheel", "--controllers", "wbc", *argv, "--quiet",
-                     "--out", str(tmp_path)])
-        assert code == 2  # the stand-in's error, a RolomaError
-        assert seen["options"].problem == 3 and seen["options"].suf_objective == expected
+        options = sweep_options(monkeypatch, tmp_path, argv)
+        assert options.problem == 3 and options.suf_objective == expected
 
 
 def test_the_foot_tilt_bound_reaches_the_planner_and_names_the_plans(monkeypatch, tmp_path) -> None:
@@ -101,7 +107,6 @@ def test_the_foot_tilt_bound_reaches_the_planner_and_names_the_plans(monkeypatch
     pytest.importorskip("mujoco")
     import roloma.planning
     import roloma.trajectory
-    from roloma.__main__ import main
 
     with pytest.raises(RolomaError, match="foot_tilt_deg"):
         SweepSettings(foot_tilt_deg=90.0)
@@ -114,14 +119,4 @@ def test_the_foot_tilt_bound_reaches_the_planner_and_names_the_plans(monkeypatch
     assert seen["options"].foot_tilt_deg == 30.0
     assert sorted(written) == ["wheel_10hz_ft30_baseline.h5", "wheel_10hz_ft30_robust.h5"]
     for argv, expected in ((["--foot-tilt", "30"], 30.0), ([], 0.0)):
-        asked: dict = {}
-
-        def stop(task, robot=None, options=None, **_):  # noqa: ANN001, ANN202
-            asked["options"] = options
-            raise Stop("stand-in planner")
-
-        monkeypatch.setattr(roloma.planning, "plan", stop)
-        code = main(["simulate", "--sweep", "--tasks", "wheel", "--controllers", "wbc", *argv, "--quiet",
-                     "--out", str(tmp_path / "sweep")])
-        assert code == 2  # the stand-in's error, a RolomaError
-        assert asked["options"].foot_tilt_deg == expected
+        assert sweep_options(monkeypatch, tmp_path / "sweep", argv).foot_tilt_deg == expected
