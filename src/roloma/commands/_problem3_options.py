@@ -37,7 +37,7 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
                              "off full extension)")
     parser.add_argument("--foot-tilt", type=float, default=0.0, metavar="DEG",
                         help="tilt no stance foot by more than DEG degrees from its orientation at the first "
-                             "knot, 0 <= DEG < 90 (default 0: no tilt rows; 40 for plans a joint-PD tracker "
+                             "knot, 0 <= DEG < 90 (default 0: no tilt rows; 30 for plans a joint-PD tracker "
                              "must follow on sphere feet, as roloma demo plans)")
     parser.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP (default 500)")
     parser.add_argument("--max-time", type=float, default=600.0, metavar="S",
