@@ -62,3 +62,22 @@ def interior_iterate():  # noqa: ANN201 - a factory
         return sv, sf, it, g, grad_f
 
     return make
+
+
+@pytest.fixture(scope="session")
+def stage_violation():  # noqa: ANN201 - a function
+    """``f(sw, x) -> (violation, objective)``: the largest violation of a stage-wise problem's rows
+    and bounds at the original problem's vector ``x``, and its objective there."""
+    import numpy as np
+
+    from roloma.solve.fatrop import stage_functions
+
+    def violation(sw, x):  # noqa: ANN001, ANN202
+        sf = stage_functions(sw)
+        y = sw.to_y(x)
+        g = np.array(sf.functions["nlp_g"](y, [])).ravel()
+        rows = float(np.max(np.maximum(sf.lbg - g, g - sf.ubg)))
+        bounds = float(np.max(np.maximum(sw.lby - y, y - sw.uby)))
+        return max(rows, bounds), float(sf.functions["nlp_f"](y, []))
+
+    return violation

@@ -7,7 +7,6 @@ import numpy as np
 import pytest
 
 from roloma.errors import RolomaError
-from roloma.solve.fatrop import stage_functions
 from roloma.solve import SolverOptions, solve
 from roloma.nlp.problem1 import build_problem1
 from roloma.nlp.stagewise import build_stagewise
@@ -25,17 +24,7 @@ def wheel(robot, sym):  # noqa: ANN001, ANN201
     return task, problem, solve(problem, SolverOptions())
 
 
-def _stage_violation(sw, x):  # noqa: ANN001, ANN202
-    """Largest bound violation of the stage-wise rows and bounds at the problem's vector ``x``."""
-    sf = stage_functions(sw)
-    y = sw.to_y(x)
-    g = np.array(sf.functions["nlp_g"](y, [])).ravel()
-    rows = float(np.max(np.maximum(sf.lbg - g, g - sf.ubg)))
-    bounds = float(np.max(np.maximum(sw.lby - y, y - sw.uby)))
-    return max(rows, bounds), float(sf.functions["nlp_f"](y, []))
-
-
-def test_stagewise_form_holds_at_ipopt_solution(wheel) -> None:
+def test_stagewise_form_holds_at_ipopt_solution(wheel, stage_violation) -> None:
     """An independent check that the stage-wise form is the same transcription: IPOPT's solution
     of the original problem satisfies every stage-wise row and has the same objective."""
     _, problem, ref = wheel
@@ -45,14 +34,14 @@ def test_stagewise_form_holds_at_ipopt_solution(wheel) -> None:
     assert nx[0] == problem.layout.component_size("q") + problem.layout.component_size("v")
     assert nu[-1] == 0 and len(ng) == sw.n_stages + 1
     assert np.allclose(sw.to_x(sw.to_y(ref.x)), ref.x, rtol=0, atol=1e-12)
-    viol, f = _stage_violation(sw, ref.x)
+    viol, f = stage_violation(sw, ref.x)
     assert viol < 1e-6
     assert f == pytest.approx(ref.objective, rel=1e-10)
     # the terminal contact and hand rows repeat knot N-1's (v_N = 0 gives q_N = q_{N-1})
     assert {k for _, k in sw.dropped} == {sw.n_stages}
 
 
-def test_stagewise_form_with_eliminated_torques(wheel) -> None:
+def test_stagewise_form_with_eliminated_torques(wheel, stage_violation) -> None:
     """With ``tau = ID_joints(q, v, a, lambda)`` substituted, the form still holds at IPOPT's
     solution, the torques are recovered from it, and the stage has 18 controls fewer."""
     _, problem, ref = wheel
@@ -60,12 +49,12 @@ def test_stagewise_form_with_eliminated_torques(wheel) -> None:
     full = build_stagewise(problem)
     assert sw.sizes()[1][0] == full.sizes()[1][0] - problem.layout.component_size("tau")
     assert np.allclose(sw.to_x(sw.to_y(ref.x)), ref.x, rtol=0, atol=1e-6)  # tau from ID [N m]
-    viol, f = _stage_violation(sw, ref.x)
+    viol, f = stage_violation(sw, ref.x)
     assert viol < 1e-6
     assert f == pytest.approx(ref.objective, rel=1e-8)
 
 
-def test_stagewise_form_with_swing_and_fixed_start(robot, sym) -> None:
+def test_stagewise_form_with_swing_and_fixed_start(robot, sym, stage_violation) -> None:
     """Swing feet (forces fixed to zero, clearance rows) and a fixed initial configuration: the
     rows of knot 0 over fixed variables are dropped, and the form holds at IPOPT's solution."""
     from dataclasses import replace
@@ -76,7 +65,7 @@ def test_stagewise_form_with_swing_and_fixed_start(robot, sym) -> None:
     assert 0 in {k for _, k in sw.dropped}
     ref = solve(problem, SolverOptions())
     assert ref.success
-    viol, f = _stage_violation(sw, ref.x)
+    viol, f = stage_violation(sw, ref.x)
     assert viol < 1e-6
     assert f == pytest.approx(ref.objective, rel=1e-10)
 
@@ -109,7 +98,7 @@ def test_unknown_solver_is_rejected(wheel) -> None:
         solve(problem, SolverOptions(solver="knitro"))
 
 
-def test_problem3_stagewise_costs_and_rows(robot, sym) -> None:
+def test_problem3_stagewise_costs_and_rows(robot, sym, stage_violation) -> None:
     """Problem 3 (SUF rows, rho and gains as controls, the acceleration cost across two knots):
     at any point the stage-wise objective equals the original one, and the path rows are
     the original rows (checked by their largest violation); torques stay (the SUF rows use
@@ -128,7 +117,7 @@ def test_problem3_stagewise_costs_and_rows(robot, sym) -> None:
     sw = build_stagewise(problem)
     x = problem.x0 + 1e-3 * np.random.default_rng(1).normal(size=problem.x0.size)
     f_orig = float(problem.assembled().grad_f(x, [])[0])
-    viol, f = _stage_violation(sw, x)
+    viol, f = stage_violation(sw, x)
     assert f == pytest.approx(f_orig, rel=1e-10)
     orig = max(v for name, v in problem.violations(x).items() if name != "bounds")
     assert viol == pytest.approx(max(orig, float(np.max(np.maximum(problem.lbx - x, x - problem.ubx)))), rel=1e-9)

@@ -87,16 +87,13 @@ def test_rows_are_pinocchio_foot_axes(robot, sym, wheel):
             assert np.allclose(axes0[i], robot.frame_placement(q_guess, foot).rotation.T @ n, atol=1e-12)
 
 
-def test_the_axes_are_global_so_auto_solves_with_ipopt(robot, sym, wheel):
-    """The axes couple knot 0 with every stance knot: the stage-wise solver refuses the problem
-    as it does optimized foot locations, and ``auto`` chooses IPOPT."""
-    from roloma.nlp.stagewise import StagewiseError, build_stagewise
+def test_auto_solves_the_global_axes_with_ipopt(robot, sym, wheel):
+    """The axes are a global component: ``auto`` keeps such problems with IPOPT (the stage-wise
+    form carries them as a state, tests/test_stagewise_globals.py)."""
     from roloma.solve import SolverOptions
     from roloma.solve.choice import resolve
 
     prob = build_problem1(wheel, robot, sym=sym, foot_tilt_deg=TILT_DEG)
-    with pytest.raises(StagewiseError, match="foot_axes"):
-        build_stagewise(prob)
     assert resolve(prob, SolverOptions(solver="auto")).solver == "ipopt"
 
 

@@ -146,16 +146,6 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym,
     np.testing.assert_allclose(dy_later, sol[:ny], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
 
 
-def test_free_feet_are_refused_with_a_reason(robot, sym) -> None:
-    """Optimized foot locations couple every stage: the stage-wise solver says so and fails
-    (the plan is not written as a success) instead of raising."""
-    task = preset_task("reach", rate_hz=5.0, foot_box_m=0.15)
-    r = plan(task, robot, PlanOptions(solver=SolverOptions(solver="riccati")), sym=sym)
-    assert not r.success
-    assert r.solution.solver_status == "Not_Stagewise"
-    assert "ipopt" in r.solution.reason
-
-
 def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkeypatch) -> None:
     """The shift grows past a floor equal to IPOPT's first trial shift (a loop that reset the
     shift to the floor once hung a solve at mu = 1e-3, where 0.1 mu = 1e-4), and gives up at the

@@ -4,7 +4,7 @@ Interface with the rest of the package (kept narrow on purpose):
 
 * input: a :class:`~roloma.nlp.problem.Problem` as built by ``build_problem1`` /
   ``build_problem3`` -- its ``layout`` (stage components ``q, v, tau, lam, *extra``, terminal
-  ``q, v``, no global components), ``blocks``, ``costs``, ``lbx``, ``ubx``, ``x0`` and the
+  ``q, v``, any global components), ``blocks``, ``costs``, ``lbx``, ``ubx``, ``x0`` and the
   scenario (``problem.scenario``, only for ``task.dt_s``);
 * output: :class:`StagewiseProblem` -- blocks and costs over a new decision vector ``y``, the
   per-stage sizes ``nx, nu, ng`` and the maps :meth:`StagewiseProblem.to_y` /
@@ -25,9 +25,13 @@ variables are dropped, because they make the constraint Jacobian rank-deficient:
 * with ``v_N = 0`` fixed, ``q_N = q_{N-1}`` exactly, so rows at knot N that depend on ``q_N``
   only and repeat a row of knot N-1 (same function, parameters and bounds) are dropped.
 
-Not supported (:class:`StagewiseError`): global components (optimized foot locations) and
-blocks coupling non-neighbouring stages or controls of two stages (Problem 3's ``min``
-objective).
+Global components (optimized foot locations, the feet's axes of a tilt bound) become a state
+``g_k`` carried by every stage (:data:`GLOBAL_STATE`, after ``v``): the gap rows ``g_{k+1} -
+g_k`` keep the copies equal, and each block's global columns are those of its stage's copy
+(the elements may differ between instances: each stance phase's foot location).
+
+Not supported (:class:`StagewiseError`): blocks coupling non-neighbouring stages or controls of
+two stages (Problem 3's ``min`` objective), and blocks on global components only.
 """
 
 from __future__ import annotations
@@ -40,11 +44,11 @@ from numpy.typing import NDArray
 
 from .assembly import Block, CostBlock, make_block
 from .problem import Problem
-from .stagewise_subst import (StagewiseError, _Classifier, _drop_implied, _items, _rows_depending_on_q1,
-                              _substitute, _torque_expr, _Torques, _y_index)
+from .stagewise_subst import (GLOBAL_STATE, StagewiseError, _Classifier, _drop_implied, _items,
+                              _rows_depending_on_q1, _substitute, _torque_expr, _Torques, _y_index)
 from .variables import VariableLayout
 
-__all__ = ["StagewiseError", "StagewiseProblem", "build_stagewise", "stage_layout"]
+__all__ = ["GLOBAL_STATE", "StagewiseError", "StagewiseProblem", "build_stagewise", "stage_layout"]
 
 SX = ca.SX
 
@@ -98,12 +102,18 @@ class StagewiseProblem:
         """The stage-wise vector of the problem's vector ``x`` (``a_k`` from the velocities)."""
         vals = self.source.layout.unpack(x)
         vals["a"] = np.diff(vals["v"], axis=0) / self.dt_s
+        _carry_globals(self.source.layout, vals)
         return self.layout.pack(vals)
 
     def to_x(self, y: NDArray[np.float64]) -> NDArray[np.float64]:
         """The problem's vector of a stage-wise vector ``y`` (``a`` is dropped: at a feasible
-        ``y`` it equals ``(v_{k+1} - v_k) / h``)."""
+        ``y`` it equals ``(v_{k+1} - v_k) / h``; the globals are stage 0's copy, which every
+        stage's equals at a feasible ``y``)."""
         vals = self.layout.unpack(y)
+        off = 0
+        for name, size in self.source.layout.globals:
+            vals[name] = vals[GLOBAL_STATE][0, off:off + size]
+            off += size
         tb = self.torque_block
         if tb is not None:
             y = np.asarray(y, dtype=float)
@@ -121,22 +131,33 @@ def _scenario_dt(problem: Problem) -> float:
 
 def stage_layout(layout: VariableLayout, eliminate_torques: bool = False) -> VariableLayout:
     """``y``'s layout: the problem's stage components with ``a`` (size of ``v``) after ``v``
-    (and without ``tau`` if ``eliminate_torques``)."""
+    (and without ``tau`` if ``eliminate_torques``); the global components, if any, as the state
+    component :data:`GLOBAL_STATE` after ``v`` at every stage and the terminal knot."""
     names = [n for n, _ in layout.stage]
     if names[:2] != ["q", "v"] or [n for n, _ in layout.terminal] != ["q", "v"]:
         raise StagewiseError(f"expected stage components q, v first and terminal q, v; got {names}")
-    if layout.globals:
-        raise StagewiseError(f"global components {[n for n, _ in layout.globals]} couple all stages")
+    carried = ((GLOBAL_STATE, layout.globals_size),) if layout.globals else ()
     rest = [c for c in layout.stage[2:] if not (eliminate_torques and c[0] == "tau")]
-    stage = (*layout.stage[:2], ("a", layout.component_size("v")), *rest)
-    return VariableLayout(stage=stage, terminal=layout.terminal, n_stages=layout.n_stages)
+    stage = (*layout.stage[:2], *carried, ("a", layout.component_size("v")), *rest)
+    return VariableLayout(stage=stage, terminal=(*layout.terminal, *carried), n_stages=layout.n_stages)
+
+
+def _globals_of(layout: VariableLayout, values: dict[str, NDArray[np.float64]]) -> NDArray[np.float64]:
+    """The global components of unpacked ``values`` concatenated in layout order."""
+    return np.concatenate([np.asarray(values[n], dtype=float).reshape(size) for n, size in layout.globals])
+
+
+def _carry_globals(layout: VariableLayout, values: dict[str, NDArray[np.float64]]) -> None:
+    """Add the state component :data:`GLOBAL_STATE` (the globals at every knot) to ``values``."""
+    if layout.globals:
+        values[GLOBAL_STATE] = np.tile(_globals_of(layout, values), (layout.n_stages + 1, 1))
 
 
 def _transform_block(b: Block, C: _Classifier, Y: VariableLayout, h: float, torques: _Torques | None = None,
                      drop_rows: NDArray[np.bool_] | None = None) -> tuple[list[tuple[Block, NDArray]], tuple | None]:
     """Path blocks (with their stages) and, for a block with integration rows, the pieces of
     the gap: (function of items and q1 -> F_q, items, y positions, params, stage)."""
-    sig, stage = C.signature(b.index, f"block {b.name}")
+    sig, stage, varying = C.signature(b.index, f"block {b.name}")
     n_p = int(b.fun.size1_in(1)) if b.fun.n_in() > 1 else 0
     p = SX.sym("p", n_p)
     h_sym = SX.sym("h")
@@ -148,7 +169,7 @@ def _transform_block(b: Block, C: _Classifier, Y: VariableLayout, h: float, torq
     p_all = ca.vertcat(p, h_sym) if has_v1 else p
     out = []
     if path_rows.size:
-        items, yidx = _y_index(Y, _items(sig, False, torques), stage, f"block {b.name}")
+        items, yidx = _y_index(Y, _items(sig, False, torques), stage, f"block {b.name}", varying)
         zs = SX.sym("z", len(items))
         T, pt = _torque_expr(torques, sig, items, zs)
         r = b.fun(_substitute(sig, items, zs, h_sym, None, T), p)[path_rows.tolist()]
@@ -162,7 +183,7 @@ def _transform_block(b: Block, C: _Classifier, Y: VariableLayout, h: float, torq
     gap = None
     if gap_rows.any():
         items = [it for it in _items(sig, False) if torques is None or it[0] != "tau"]
-        items, yidx = _y_index(Y, items, stage, f"block {b.name} (gap)")
+        items, yidx = _y_index(Y, items, stage, f"block {b.name} (gap)", varying)
         zs = SX.sym("z", len(items))
         q1 = SX.sym("q1", Y.component_size("q"))
         tau0 = None if torques is None else SX.zeros(torques.fun.size1_out(0))
@@ -180,7 +201,7 @@ def _transform_block(b: Block, C: _Classifier, Y: VariableLayout, h: float, torq
 def _torques(b: Block, C: _Classifier, Y: VariableLayout, h: float) -> tuple[_Torques, NDArray[np.bool_], NDArray]:
     """``tau = ID_joints`` from the dynamics block's rows ``ID_joints - tau`` (their Jacobian
     with respect to ``tau`` must be ``-I``); the rows' mask and the items' y positions."""
-    sig, stage = C.signature(b.index, f"block {b.name}")
+    sig, stage, varying = C.signature(b.index, f"block {b.name}")
     tau_cols = [i for i, (n, _, _) in enumerate(sig) if n == "tau"]
     z, p = SX.sym("z", b.fun.size1_in(0)), SX.sym("p", b.fun.size1_in(1))
     J = ca.jacobian(b.fun(z, p), z)[:, tau_cols]
@@ -189,7 +210,7 @@ def _torques(b: Block, C: _Classifier, Y: VariableLayout, h: float) -> tuple[_To
     if not (Jt.is_constant() and np.array_equal(np.array(ca.evalf(Jt)), -np.eye(len(tau_cols)))):
         raise StagewiseError(f"block {b.name}: torques do not enter as ID(...) - tau")
     items = [it for it in _items(sig, False) if it[0] != "tau"]
-    items, yidx = _y_index(Y, items, stage, f"block {b.name} (torques)")
+    items, yidx = _y_index(Y, items, stage, f"block {b.name} (torques)", varying)
     zs, h_sym = SX.sym("z", len(items)), SX.sym("h")
     r = b.fun(_substitute(sig, items, zs, h_sym, None, SX.zeros(len(tau_cols))), p)[np.flatnonzero(rows).tolist()]
     params = np.vstack([b.params, np.full((1, b.n_instances), h)])
@@ -207,40 +228,46 @@ def _restrict_names(b: Block, rows: NDArray[np.int64]) -> list[tuple[str, slice]
 
 
 def _gap_block(gap: tuple, Y: VariableLayout) -> Block:
-    """``x_{k+1} - [F_q(items_k); v_k + h a_k]`` for every interval k."""
+    """``x_{k+1} - [F_q(items_k); v_k + h a_k; g_k]`` for every interval k (``g``: the carried
+    globals, :data:`GLOBAL_STATE`, if any)."""
     Fq, items, yidx, params, stage = gap
     nq, nv = Y.component_size("q"), Y.component_size("v")
+    ng = Y.component_size(GLOBAL_STATE) if any(n == GLOBAL_STATE for n, _ in Y.stage) else 0
     N = Y.n_stages
     if not np.array_equal(stage, np.arange(N)):
         raise StagewiseError("the integration rows must have one instance per interval")
-    extra = [("v", 0, e) for e in range(nv)] + [("a", 0, e) for e in range(nv)]
+    extra = ([("v", 0, e) for e in range(nv)] + [(GLOBAL_STATE, 0, e) for e in range(ng)]
+             + [("a", 0, e) for e in range(nv)])
     all_items = list(dict.fromkeys([*items, *extra]))
     all_items, idx_k = _y_index(Y, all_items, stage, "gap")
     nxt = np.vstack([np.array([Y.indices("q", k + 1) for k in range(N)]).T,
-                     np.array([Y.indices("v", k + 1) for k in range(N)]).T])
+                     np.array([Y.indices("v", k + 1) for k in range(N)]).T]
+                    + ([np.array([Y.indices(GLOBAL_STATE, k + 1) for k in range(N)]).T] if ng else []))
     pos = {it: i for i, it in enumerate(all_items)}
     zs = SX.sym("z", len(all_items))
-    x1 = SX.sym("x1", nq + nv)
+    x1 = SX.sym("x1", nq + nv + ng)
     p = SX.sym("p", Fq.size1_in(1))
     Fq_val = Fq(ca.vertcat(*[zs[pos[it]] for it in items]), p)
     v = ca.vertcat(*[zs[pos[("v", 0, e)]] for e in range(nv)])
     a = ca.vertcat(*[zs[pos[("a", 0, e)]] for e in range(nv)])
+    g = ca.vertcat(*[zs[pos[(GLOBAL_STATE, 0, e)]] for e in range(ng)]) if ng else SX(0, 1)
     h = p[-1]
-    r = x1 - ca.vertcat(Fq_val, v + h * a)
+    r = x1 - ca.vertcat(Fq_val, v + h * a, g)
     fun = ca.Function("gap", [ca.vertcat(zs, x1), p], [r])
-    names = (("gap/q", slice(0, nq)), ("gap/v", slice(nq, nq + nv)))
+    names = (("gap/q", slice(0, nq)), ("gap/v", slice(nq, nq + nv)),
+             *((("gap/globals", slice(nq + nv, nq + nv + ng)),) if ng else ()))
     return make_block("gap", fun, np.vstack([idx_k, nxt]), params, 0.0, 0.0, False, names, knots=stage)
 
 
 def _transform_cost(c: CostBlock, C: _Classifier, Y: VariableLayout, h: float,
                     torques: _Torques | None = None) -> CostBlock:
-    sig, stage = C.signature(c.index, f"cost {c.name}")
+    sig, stage, varying = C.signature(c.index, f"cost {c.name}")
     if any(n == "q" and d == 1 for n, d, _ in sig):
         raise StagewiseError(f"cost {c.name}: depends on q of the next stage")
     has_v1 = any(n == "v" and d == 1 for n, d, _ in sig)
     p = SX.sym("p", c.fun.size1_in(1))
     h_sym = SX.sym("h")
-    items, yidx = _y_index(Y, _items(sig, False, torques), stage, f"cost {c.name}")
+    items, yidx = _y_index(Y, _items(sig, False, torques), stage, f"cost {c.name}", varying)
     zs = SX.sym("z", len(items))
     T, pt = _torque_expr(torques, sig, items, zs)
     val = c.fun(_substitute(sig, items, zs, h_sym, None, T), p)
@@ -291,6 +318,7 @@ def build_stagewise(problem: Problem, eliminate_torques: bool = False) -> Stagew
     gap_block = _gap_block(gaps[0], Y)
     costs = [_transform_cost(c, C, Y, h, torques) for c in problem.costs]
     lo, hi = L.unpack(problem.lbx), L.unpack(problem.ubx)
+    _carry_globals(L, lo), _carry_globals(L, hi)
     nv = L.component_size("v")
     lo["a"] = np.full((L.n_stages, nv), -np.inf)
     hi["a"] = np.full((L.n_stages, nv), np.inf)

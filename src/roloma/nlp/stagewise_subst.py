@@ -18,6 +18,9 @@ SX = ca.SX
 
 #: A row of stage 0 over fixed variables is dropped only if it holds there to this [row units].
 DROP_RESIDUAL_TOL = 1e-8
+#: Name of the stage-wise state component that carries the problem's global components (their
+#: concatenation, in layout order) at every stage, constant over the stages.
+GLOBAL_STATE = "globals"
 
 
 class StagewiseError(RolomaError):
@@ -25,7 +28,8 @@ class StagewiseError(RolomaError):
 
 
 class _Classifier:
-    """(component, knot, element) of every position of the problem's vector."""
+    """(component, knot, element) of every position of the problem's vector; the global
+    components' positions are elements of :data:`GLOBAL_STATE` at no knot (-1)."""
 
     def __init__(self, layout: VariableLayout) -> None:
         n = layout.size
@@ -37,24 +41,38 @@ class _Classifier:
             for name, _ in parts:
                 idx = layout.indices(name, k)
                 self.name[idx], self.knot[idx], self.elem[idx] = name, k, np.arange(len(idx))
+        off = 0
+        for name, size in layout.globals:
+            idx = layout.global_indices(name)
+            self.name[idx], self.elem[idx] = GLOBAL_STATE, off + np.arange(size)
+            off += size
 
-    def signature(self, index: NDArray[np.int64], what: str) -> tuple[list[tuple[str, int, int]], NDArray[np.int64]]:
+    def signature(self, index: NDArray[np.int64], what: str
+                  ) -> tuple[list[tuple[str, int, int]], NDArray[np.int64], dict[int, NDArray[np.int64]]]:
         """Per row of ``index`` (nz, K): ``(name, knot - stage, element)``, equal for all
-        instances, and the stage (smallest knot) of every instance."""
-        knots = self.knot[index]
-        if np.any(knots < 0):
-            raise StagewiseError(f"{what}: uses global components")
+        instances, the stage (smallest knot) of every instance, and for the rows on global
+        components (``(GLOBAL_STATE, 0, element at instance 0)``, taken at the instance's stage)
+        their elements at every instance, which may differ (a foot location per stance phase)."""
+        is_global = self.name[index[:, 0]] == GLOBAL_STATE
+        if np.any((self.name[index] == GLOBAL_STATE) != is_global[:, None]):
+            raise StagewiseError(f"{what}: instances do not share one stage pattern")
+        if is_global.all():
+            raise StagewiseError(f"{what}: uses global components only")
+        knots = self.knot[index[~is_global]]
         stage = knots.min(axis=0)
-        dk = knots - stage[None, :]
+        dk = np.zeros(index.shape, dtype=np.int64)
+        dk[~is_global] = knots - stage[None, :]
         sig = [(self.name[index[i, 0]], int(dk[i, 0]), int(self.elem[index[i, 0]])) for i in range(index.shape[0])]
-        same = (np.all(dk == dk[:, :1]) and np.all(self.elem[index] == self.elem[index[:, :1]])
+        local = index[~is_global]
+        same = (np.all(dk == dk[:, :1]) and np.all(self.elem[local] == self.elem[local[:, :1]])
                 and all(np.all(self.name[index[i]] == sig[i][0]) for i in range(index.shape[0])))
         if not same:
             raise StagewiseError(f"{what}: instances do not share one stage pattern")
         for name, d, _ in sig:
             if d > 1 or (d == 1 and name not in ("q", "v")):
                 raise StagewiseError(f"{what}: couples {name} of stage k + {d} to stage k")
-        return sig, stage
+        varying = {int(self.elem[index[i, 0]]): self.elem[index[i]] for i in np.flatnonzero(is_global)}
+        return sig, stage, varying
 
 
 @dataclass
@@ -108,10 +126,18 @@ def _torque_expr(torques: _Torques | None, sig, items, zs: SX) -> tuple[SX | Non
     return torques.fun(ca.vertcat(*[zs[pos[it]] for it in torques.items]), pt), pt
 
 
-def _y_index(Y: VariableLayout, items, stage: NDArray[np.int64], what: str) -> tuple[list, NDArray[np.int64]]:  # noqa: ANN001
-    """Items sorted by their position in ``y`` and their (n_items, K) positions."""
+def _y_index(Y: VariableLayout, items, stage: NDArray[np.int64], what: str,  # noqa: ANN001
+             varying: dict[int, NDArray[np.int64]] | None = None) -> tuple[list, NDArray[np.int64]]:
+    """Items sorted by their position in ``y`` and their (n_items, K) positions; the global
+    items' elements per instance from ``varying`` (:meth:`_Classifier.signature`)."""
     stage = np.asarray(stage, dtype=np.int64)
-    idx = np.array([Y.start_positions(n, stage + d) + e for n, d, e in items], dtype=np.int64).reshape(len(items), len(stage))
+    varying = varying or {}
+
+    def element(n: str, e: int):  # noqa: ANN202
+        return varying.get(e, e) if n == GLOBAL_STATE else e
+
+    idx = np.array([Y.start_positions(n, stage + d) + element(n, e) for n, d, e in items],
+                   dtype=np.int64).reshape(len(items), len(stage))
     order = np.argsort(idx[:, 0], kind="stable")
     idx = idx[order]
     if np.any(np.diff(idx, axis=0) <= 0):
@@ -141,7 +167,10 @@ def _drop_implied(blocks: list[Block], Y: VariableLayout, lby: NDArray, uby: NDA
     fixed = lby == uby
     vN = Y.indices("v", N)
     terminal_rest = bool(np.all(fixed[vN]) and np.all(lby[vN] == 0.0))
+    # at rest at the end q_N = q_(N-1), and the globals are the same at every stage
     qN = set(Y.indices("q", N).tolist())
+    if any(n == GLOBAL_STATE for n, _ in Y.terminal):
+        qN |= set(Y.indices(GLOBAL_STATE, N).tolist())
     out, dropped = [], []
     for b in blocks:
         if b.name == gap:

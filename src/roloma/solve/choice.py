@@ -10,8 +10,10 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
   100 Hz (ratio of the mean times) to IPOPT's optima or better ones;
 * a cold start (Problem 1) stays with IPOPT: over the matrix's 18 fixed-foot Problem 1 cells the
   two are at par (50.1 s against 51.5 s), and a cold start has no fallback;
-* so does whatever the Riccati interior point cannot take or does not read: foot locations as
-  variables (they couple all stages), the L-BFGS Hessian, IPOPT's warm-start options.
+* so does whatever the Riccati interior point cannot take or does not read (the L-BFGS Hessian,
+  IPOPT's warm-start options) and problems with global components (foot locations as variables,
+  the feet's axes of a tilt bound): the stage-wise form carries them as a state and
+  ``--solver riccati`` solves them, but the matrix has not measured them.
 
 It is not the default (``"ipopt"`` is): the two solvers reach different local optima, and on
 the demo's Problem 3 the Riccati solver's is 0.7-1.1 % lower in mean SUF (by machine: IPOPT's
@@ -29,13 +31,13 @@ from .options import AUTO, SolverOptions
 
 
 def _has_stage_layout(problem: Problem) -> bool:
-    """The stage-wise form's layout rule (:func:`~roloma.nlp.stagewise.stage_layout`: no global
-    components such as optimized foot locations) holds for ``problem``."""
+    """The stage-wise form's layout rule (:func:`~roloma.nlp.stagewise.stage_layout`) holds for
+    ``problem`` and it has no global components (see the module docstring)."""
     try:
         stage_layout(problem.layout)
     except StagewiseError:
         return False
-    return True
+    return not problem.layout.globals
 
 
 def riccati_fits(problem: Problem, options: SolverOptions) -> bool:

@@ -37,7 +37,7 @@ from .result import Solution, SolveStatus
 from .stall import STALLED
 
 #: Statuses after which another configuration is tried (``NOT_RUN``: the solver refused the
-#: problem, as the Riccati interior point refuses free feet, which couple all stages).
+#: problem, as the Riccati interior point refuses rows that couple non-neighbouring stages).
 RETRY = (SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.INFEASIBLE, SolveStatus.NOT_RUN)
 #: A second attempt needs at least this much of the wall-time limit left [s].
 MIN_ATTEMPT_S = 5.0

@@ -110,7 +110,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     eliminate = bool(options.eliminate_torques) if options.eliminate_torques is not None else False
     try:
         sw = build_stagewise(problem, eliminate_torques=eliminate)
-    except StagewiseError as err:  # e.g. optimized foot locations couple all stages
+    except StagewiseError as err:  # e.g. rows coupling non-neighbouring stages
         return not_run(problem, "Not_Stagewise", f"riccati: {err}; use the ipopt solver for this problem")
     sf = stage_functions(sw, compile_fn or (lambda f: f))
     ev = StageEvaluator(sw, sf)
