@@ -87,14 +87,16 @@ def test_rows_are_pinocchio_foot_axes(robot, sym, wheel):
             assert np.allclose(axes0[i], robot.frame_placement(q_guess, foot).rotation.T @ n, atol=1e-12)
 
 
-def test_auto_solves_the_global_axes_with_ipopt(robot, sym, wheel):
-    """The axes are a global component: ``auto`` keeps such problems with IPOPT (the stage-wise
-    form carries them as a state, tests/test_stagewise_globals.py)."""
+def test_auto_gives_problem3_with_the_axes_to_riccati(robot, plans):
+    """The axes are a global component, which the stage-wise form carries as a state
+    (tests/test_stagewise_globals.py): ``auto`` gives Problem 3 with the bound to the Riccati
+    solver, as on fixed feet, and Problem 1 to IPOPT."""
     from roloma.solve import SolverOptions
     from roloma.solve.choice import resolve
 
-    prob = build_problem1(wheel, robot, sym=sym, foot_tilt_deg=TILT_DEG)
-    assert resolve(prob, SolverOptions(solver="auto")).solver == "ipopt"
+    auto = SolverOptions(solver="auto")
+    assert resolve(plans[TILT_DEG].problem, auto).solver == "ipopt"
+    assert resolve(plans["p3"].problem, auto).solver == "riccati"
 
 
 def test_plan_keeps_the_bound(robot, plans, wheel):

@@ -65,8 +65,8 @@ def test_when_nothing_converges_the_first_failure_is_returned_with_the_others_na
 
 
 def test_a_problem_the_first_solver_refuses_goes_to_the_next() -> None:
-    """The Riccati solver refuses free feet (not stage-wise): with the fallback on, IPOPT with
-    the cap solves the problem instead of the refusal being the answer."""
+    """The Riccati solver refuses a problem that is not stage-wise: with the fallback on, IPOPT
+    with the cap solves the problem instead of the refusal being the answer."""
     run = _Script(SolveStatus.NOT_RUN, SolveStatus.SOLVED)
     sol = solve_with_fallback(WARM, SolverOptions(solver="riccati"), run)
     assert sol.success and [(o.solver, o.warm_start_barrier) for o in run.calls] == [("riccati", False),

@@ -1,6 +1,6 @@
 """``SolverOptions.solver == "auto"`` (:mod:`roloma.solve.choice`): IPOPT for Problem 1, the
-Riccati interior point for a warm-started Problem 3 on fixed feet, IPOPT for free feet and for
-the options only IPOPT reads; the plans it makes are certified. The default stays IPOPT."""
+Riccati interior point for a warm-started Problem 3 (free feet included), IPOPT for the options
+only IPOPT reads; the plans it makes are certified. The default stays IPOPT."""
 
 from __future__ import annotations
 
@@ -47,17 +47,17 @@ def test_options_only_ipopt_reads_keep_problem3_on_ipopt(wheel) -> None:  # noqa
         assert resolve(p1.problem, replace(auto, solver=named)).solver == named
 
 
-def test_free_feet_go_to_ipopt(robot, sym) -> None:  # noqa: ANN001
-    """Foot locations as variables couple every stage, which the Riccati solver refuses: auto
-    gives such a Problem 3 to IPOPT's defaults (the first attempt, not a refusal)."""
+def test_free_feet_go_to_riccati(robot, sym) -> None:  # noqa: ANN001
+    """Foot locations as variables are a global component, which the stage-wise form carries as
+    a state: auto gives such a Problem 3 to the Riccati solver, whose plan is certified with its
+    feet in their boxes (Problem 1 stays with IPOPT)."""
     task = preset_task("reach", rate_hz=5.0, foot_box_m=0.15)
     auto = SolverOptions(solver="auto")
     p1 = plan(task, robot, PlanOptions(solver=auto), sym=sym)
     p3 = plan(task, robot, PlanOptions(problem=3, solver=auto), sym=sym, baseline=p1)
-    assert p1.success and p3.success and p3.certificate.passed
-    assert p3.solution.stats["solver"] == "ipopt"
-    attempts = p3.solution.stats.get("attempts", [])
-    assert not attempts or attempts[0]["solver"] == "ipopt"  # no refusal first
+    assert p1.success and p1.solution.stats["solver"] == "ipopt"
+    assert p3.success and p3.certificate.passed and p3.solution.stats["solver"] == "riccati"
+    assert p3.certificate.violations["feet/box"] <= p3.certificate.tolerance_of("feet/box")
 
 
 @pytest.mark.parametrize("command", ["plan", "compare", "demo", "bench"])

@@ -12,7 +12,7 @@ Configurations:
   MUMPS (AMD); Problem 2 as per-knot Clarabel SOCPs; Problem 3 warm-started from Problems 1 and
   2. The default, and the reference every speed-up is measured against.
 * the candidate (``riccati``: the project's Riccati interior point, what ``auto`` runs for
-  Problem 3 on fixed feet) on the same instances.
+  Problem 3) on the same instances.
 * ``paper``: the same transcription with IPOPT's L-BFGS Hessian (the paper used Knitro with
   L-BFGS); Problem 2 as one NLP over all knots (IPOPT, exact Hessian); Problem 3 with L-BFGS
   (only with ``paper_p3``, it takes long).

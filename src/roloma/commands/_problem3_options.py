@@ -57,8 +57,8 @@ def add_solver_argument(parser: argparse.ArgumentParser) -> None:
     """``--solver`` (:data:`roloma.solve.options.SOLVERS`; default ``ipopt``)."""
     parser.add_argument("--solver", choices=SOLVER_CHOICES, default="ipopt",
                         help="NLP solver: ipopt (default), auto (roloma's own Riccati interior point for "
-                             "Problem 3 on fixed feet, IPOPT for the rest: 1.46x faster over the convergence "
-                             "matrix, other local optima), fatrop or riccati (the last two on the stage-wise "
+                             "Problem 3, IPOPT for the rest: 1.67x faster over the convergence matrix, other "
+                             "local optima), fatrop or riccati (the last two on the stage-wise "
                              "form; see docs/solver.md)")
 
 

@@ -168,8 +168,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     conv.add_argument("--no-extra", action="store_true", help="leave out the B1 + Z1 wheel cell")
     conv.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP")
     conv.add_argument("--solver", default="ipopt", choices=SOLVER_CHOICES,
-                      help="Problem 3's solver (auto: the Riccati interior point on fixed feet, IPOPT on free "
-                           "feet; Problem 1, the common start, always with IPOPT)")
+                      help="Problem 3's solver (auto: the Riccati interior point; Problem 1, the common start, "
+                           "always with IPOPT)")
     conv.add_argument("--max-time", type=float, default=600.0, metavar="S", help="solver wall-time limit per NLP [s]")
     conv.add_argument("--no-fallback", action="store_true",
                       help="Problem 3 with the chosen solver alone (default: retried with the other solvers "

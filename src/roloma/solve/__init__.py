@@ -27,7 +27,7 @@ __all__ = ["SOLVERS", "Solution", "SolveStatus", "SolverOptions", "not_run", "so
 
 def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=None) -> Solution:  # noqa: ANN001
     """Solve ``problem`` with ``options.solver`` (``auto``: the Riccati interior point for a
-    warm-started Problem 3 on fixed feet, IPOPT otherwise; :mod:`roloma.solve.choice`); never
+    warm-started Problem 3, IPOPT otherwise; :mod:`roloma.solve.choice`); never
     raises on solver failure (``success`` False).
 
     With ``options.hessian == "exact"`` IPOPT gets the assembled per-knot symbolic Hessian;

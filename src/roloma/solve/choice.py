@@ -11,9 +11,15 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
 * a cold start (Problem 1) stays with IPOPT: over the matrix's 18 fixed-foot Problem 1 cells the
   two are at par (50.1 s against 51.5 s), and a cold start has no fallback;
 * so does whatever the Riccati interior point cannot take or does not read (the L-BFGS Hessian,
-  IPOPT's warm-start options) and problems with global components (foot locations as variables,
-  the feet's axes of a tilt bound): the stage-wise form carries them as a state and
-  ``--solver riccati`` solves them, but the matrix has not measured them.
+  IPOPT's warm-start options);
+* a warm-started Problem 3 with global components (foot locations as variables, the feet's
+  axes of a tilt bound), which the stage-wise form carries as a state, goes to the Riccati
+  solver too. On the matrix's six reach cells (free feet) it certified all six at its first
+  attempt in 103 s and 603 iterations against IPOPT's 237 s and 811, better objectives on four,
+  mean SUF equal or higher; on the six tasks at 25 Hz with ``--foot-tilt 30`` and smoothness
+  0.01 it converged on all six, 2.4-3.8x faster than IPOPT's defaults where those converged
+  (they ran out of the 600 s on the bucket), to objectives within 0.07 % and mean SUFs within
+  0.1 % of IPOPT's or higher (session 2026-12-17 d).
 
 It is not the default (``"ipopt"`` is): the two solvers reach different local optima, and on
 the demo's Problem 3 the Riccati solver's is 0.7-1.1 % lower in mean SUF (by machine: IPOPT's
@@ -32,12 +38,12 @@ from .options import AUTO, SolverOptions
 
 def _has_stage_layout(problem: Problem) -> bool:
     """The stage-wise form's layout rule (:func:`~roloma.nlp.stagewise.stage_layout`) holds for
-    ``problem`` and it has no global components (see the module docstring)."""
+    ``problem``."""
     try:
         stage_layout(problem.layout)
     except StagewiseError:
         return False
-    return not problem.layout.globals
+    return True
 
 
 def riccati_fits(problem: Problem, options: SolverOptions) -> bool:

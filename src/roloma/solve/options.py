@@ -7,7 +7,7 @@ from typing import Any
 
 from ..errors import RolomaError
 
-#: The Riccati interior point for a warm-started Problem 3 on fixed feet, IPOPT otherwise
+#: The Riccati interior point for a warm-started Problem 3, IPOPT otherwise
 #: (:func:`roloma.solve.choice.resolve`).
 AUTO = "auto"
 #: The NLP solvers :func:`roloma.solve.solve` dispatches to (``auto``: one of the others).
@@ -20,7 +20,7 @@ class SolverOptions:
 
     #: The NLP solver: ``"ipopt"`` (the default; one sparse KKT system, MUMPS), ``"auto"``
     #: (:func:`roloma.solve.choice.resolve`: the Riccati interior point for a warm-started
-    #: Problem 3 on fixed feet, IPOPT otherwise; the fastest on the convergence matrix, not the
+    #: Problem 3, IPOPT otherwise; the fastest on the convergence matrix, not the
     #: default because the demo's Problem 3 reaches a lower optimum with it, see
     #: docs/solver.md), ``"fatrop"`` (stage-wise
     #: Riccati on :mod:`roloma.nlp.stagewise`'s form; exact Hessians only, uses ``tol``,
