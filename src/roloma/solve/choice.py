@@ -19,7 +19,9 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
   mean SUF equal or higher; on the six tasks at 25 Hz with ``--foot-tilt 30`` and smoothness
   0.01 it converged on all six, 2.4-3.8x faster than IPOPT's defaults where those converged
   (they ran out of the 600 s on the bucket), to objectives within 0.07 % and mean SUFs within
-  0.1 % of IPOPT's or higher (session 2026-12-17 d).
+  0.1 % of IPOPT's or higher (session 2026-12-17 d). The whole matrix with ``auto`` then:
+  43 of 43 certified in 799 s and 3,925 iterations, the 37 other cells in the same iterations
+  and objectives as before.
 
 It is not the default (``"ipopt"`` is): the two solvers reach different local optima, and on
 the demo's Problem 3 the Riccati solver's is 0.7-1.1 % lower in mean SUF (by machine: IPOPT's
