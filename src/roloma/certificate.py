@@ -106,6 +106,8 @@ def certify(
     hip_ids = [robot.frame_id(hip) for hip, *_ in reach]
     reach_excess = 0.0
     tilt_excess, axes = 0.0, []
+    tilt_normals = [normals[i] / np.linalg.norm(normals[i]) for i in range(len(tilt))]
+    tilt_limits = [float(np.arccos(smallest)) for smallest in tilt]  # [rad]
     for k in range(M):
         q_pin = lay.q_to_pinocchio(q[k])
         pin.computeJointJacobians(model, data, q_pin)
@@ -116,13 +118,12 @@ def certify(
             dist = float(np.linalg.norm(feet[i] - data.oMf[fid].translation))
             reach_excess = max(reach_excess, min_m - dist, dist - max_m)
         stance = schedule[k]
-        for i, smallest in enumerate(tilt):
-            n = normals[i] / np.linalg.norm(normals[i])
+        for i, (n, limit) in enumerate(zip(tilt_normals, tilt_limits)):
             if k == 0:
                 axes.append(data.oMf[foot_ids[i]].rotation.T @ n)
             elif stance[i]:
                 angle = float(np.arccos(np.clip(n @ data.oMf[foot_ids[i]].rotation @ axes[i], -1.0, 1.0)))
-                tilt_excess = max(tilt_excess, angle - float(np.arccos(smallest)))
+                tilt_excess = max(tilt_excess, angle - limit)
         if stance.any():
             viol["contact"] = max(viol["contact"], float(np.abs(feet[stance] - foot_targets[k, stance]).max()))
         for tgt in targets.get(k, ()):

@@ -14,7 +14,7 @@ from ..task import HandTarget, Task
 from . import blocks
 from .guess import Guess, initial_guess
 from .problem import HandMiss, Problem
-from .scenario import Scenario, resolve, with_foot_tilt, with_reach_margin
+from .scenario import Scenario, planned_scenario
 from .variables import VariableLayout
 
 
@@ -76,7 +76,7 @@ def transcription(
     adds stage components. With ``task.foot_box_m > 0`` the foot locations are a global
     component (``feet_xy``) boxed around their given positions.
     """
-    sc = with_foot_tilt(with_reach_margin(resolve(task, robot), reach_margin), foot_tilt_deg)
+    sc = planned_scenario(task, robot, reach_margin, foot_tilt_deg)
     guess = guess or initial_guess(sc)
     layout = trajectory_layout(robot, sc.n_intervals, extra)
     phases = sc.stance_phases()

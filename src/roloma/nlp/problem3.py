@@ -245,7 +245,7 @@ def build_problem3(
         reach_margin: Keep every foot within ``(1 - reach_margin)`` of its leg's length from
             its hip at every knot (``feet/reach/<foot>``; 0: no such rows).
         foot_tilt_deg: Tilt no stance foot by more than this [deg] from its orientation at the
-            initial configuration (``feet/tilt/<foot>``; 0: no such rows).
+            first knot (``feet/tilt/<foot>``; 0: no such rows).
     """
     t0 = time.perf_counter()
     sym = sym or SymbolicDynamics(robot)

@@ -284,6 +284,13 @@ def with_reach_margin(sc: Scenario, margin: float) -> Scenario:
                                     (1.0 - margin) * leg.length_m) for leg in legs))
 
 
+def planned_scenario(task: Task, robot: Robot, reach_margin: float = 0.0, foot_tilt_deg: float = 0.0) -> Scenario:
+    """The scenario a plan with these margins is made for and re-checked against:
+    :func:`resolve` with the reach rows (:func:`with_reach_margin`) and the tilt rows
+    (:func:`with_foot_tilt`); the one place the planner and the re-check compose them."""
+    return with_foot_tilt(with_reach_margin(resolve(task, robot), reach_margin), foot_tilt_deg)
+
+
 def with_foot_tilt(sc: Scenario, max_deg: float) -> Scenario:
     """``sc`` with every stance foot's frame tilted by at most ``max_deg`` [deg] from its
     orientation at the plan's first knot (the angle between the ground normal and the foot

@@ -110,10 +110,7 @@ class StagewiseProblem:
         ``y`` it equals ``(v_{k+1} - v_k) / h``; the globals are stage 0's copy, which every
         stage's equals at a feasible ``y``)."""
         vals = self.layout.unpack(y)
-        off = 0
-        for name, size in self.source.layout.globals:
-            vals[name] = vals[GLOBAL_STATE][0, off:off + size]
-            off += size
+        _uncarry_globals(self.source.layout, vals)
         tb = self.torque_block
         if tb is not None:
             y = np.asarray(y, dtype=float)
@@ -151,6 +148,14 @@ def _carry_globals(layout: VariableLayout, values: dict[str, NDArray[np.float64]
     """Add the state component :data:`GLOBAL_STATE` (the globals at every knot) to ``values``."""
     if layout.globals:
         values[GLOBAL_STATE] = np.tile(_globals_of(layout, values), (layout.n_stages + 1, 1))
+
+
+def _uncarry_globals(layout: VariableLayout, values: dict[str, NDArray[np.float64]]) -> None:
+    """The inverse of :func:`_carry_globals`: each global component of ``layout`` from stage 0's
+    copy in ``values[GLOBAL_STATE]``."""
+    bounds = np.cumsum([0, *(size for _, size in layout.globals)])
+    for (name, _), a, b in zip(layout.globals, bounds[:-1], bounds[1:]):
+        values[name] = values[GLOBAL_STATE][0, a:b]
 
 
 def _transform_block(b: Block, C: _Classifier, Y: VariableLayout, h: float, torques: _Torques | None = None,

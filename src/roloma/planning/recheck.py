@@ -102,13 +102,13 @@ def _task_groups(traj: Trajectory, robot: Robot, cert: Certificate) -> tuple | N
     """Resolve the file's task and add the ``task/...`` groups; returns (foot targets, hand
     targets, clearances, reach limits, tilt limits) to certify against, or None when the task cannot be
     used."""
-    from ..nlp.scenario import resolve, with_foot_tilt, with_reach_margin
+    from ..nlp.scenario import planned_scenario
     from ..task import task_from_text
     from .options import planned_friction_coefficient
     from .result import stance_targets
 
     task = task_from_text(traj.task_text, "the file's task attribute")
-    sc = with_foot_tilt(with_reach_margin(resolve(task, robot), traj.reach_margin), traj.foot_tilt_deg)
+    sc = planned_scenario(task, robot, traj.reach_margin, traj.foot_tilt_deg)
     cert.add("task/knots", abs(sc.n_knots - traj.n_knots), COUNT_TOL, "[knots]")
     if sc.n_knots != traj.n_knots:
         return None
