@@ -175,3 +175,34 @@ def test_a_file_with_a_bound_the_planner_refuses_is_refused(plans, tmp_path, deg
         f.attrs["foot_tilt_deg"] = deg
     with pytest.raises(TrajectoryFileError, match=r"'foot_tilt_deg' must be a number with 0 <= margin < 90"):
         load_trajectory(path)
+
+
+def test_the_convergence_matrix_plans_every_cell_with_the_bound(robot, sym, monkeypatch):
+    """``roloma bench --convergence --foot-tilt DEG``: both problems of every cell are planned
+    with the bound (a stand-in planner records the options; no solve), and the table says so."""
+    from types import SimpleNamespace
+
+    import roloma.planning
+    from roloma.__main__ import build_parser
+    from roloma.benchmarks.convergence import cells, format_convergence, run_cell
+
+    assert build_parser().parse_args(["bench", "--convergence", "--foot-tilt", "30"]).foot_tilt == 30.0
+    assert build_parser().parse_args(["bench", "--convergence"]).foot_tilt == 0.0
+    seen: list[PlanOptions] = []
+
+    def stand_in(task, robot, options, sym=None, baseline=None):  # noqa: ANN001, ANN202
+        seen.append(options)
+        solution = SimpleNamespace(iterations=3, solve_time_s=0.1, build_time_s=0.1, objective=-1.0,
+                                   status=SimpleNamespace(value="solved"), solver_status="Solve_Succeeded", stats={})
+        return SimpleNamespace(success=True, solution=solution, as_summary=lambda: {"suf": {"min_N": 1.0, "mean_N": 2.0}},
+                               failure_reason=lambda: "")
+
+    monkeypatch.setattr(roloma.planning, "plan", stand_in)
+    todo = cells(("wheel",), rates=(10.0,), foot_tilt_deg=30.0)
+    assert [c.foot_tilt_deg for c in todo] == [30.0, 30.0, 30.0]  # two smoothness values and the B1 + Z1 wheel
+    row = run_cell(todo[0], roloma.solve.SolverOptions(), {"anymal_kinova": (robot, sym)})
+    assert [(o.problem, o.foot_tilt_deg) for o in seen] == [(1, 30.0), (3, 30.0)]
+    assert row["foot_tilt_deg"] == 30.0 and row["cell"].endswith("tilt 30 deg")
+    text = format_convergence({"solver": {"name": "auto", "max_iter": 500, "max_wall_time_s": 600.0},
+                               "foot_tilt_deg": 30.0, "cells": [row], "certified": 1, "total": 1})
+    assert "every plan with a 30 deg foot tilt bound" in text and "tilt 30 deg" in text

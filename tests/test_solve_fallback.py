@@ -52,13 +52,13 @@ def test_ipopt_then_the_cap_then_riccati_until_one_converges() -> None:
 
 def test_the_first_attempts_time_limit_is_retried_a_later_ones_is_not() -> None:
     run = _Script(SolveStatus.TIME_LIMIT, SolveStatus.TIME_LIMIT, SolveStatus.SOLVED)
-    sol = solve_with_fallback(WARM, SolverOptions(), run)
+    sol = solve_with_fallback(WARM, SolverOptions(solver="ipopt"), run)
     assert len(run.calls) == 2 and sol.status is SolveStatus.TIME_LIMIT
 
 
 def test_when_nothing_converges_the_first_failure_is_returned_with_the_others_named() -> None:
     run = _Script(SolveStatus.MAX_ITERATIONS, SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED)
-    sol = solve_with_fallback(WARM, SolverOptions(), run)
+    sol = solve_with_fallback(WARM, SolverOptions(solver="ipopt"), run)
     assert sol.status is SolveStatus.MAX_ITERATIONS and not sol.success
     assert "ipopt+cap" in sol.reason and "riccati" in sol.reason
     assert len(sol.stats["attempts"]) == 3 and sol.violations == {"dynamics": 1e-3}

@@ -1,6 +1,6 @@
 """``SolverOptions.solver == "auto"`` (:mod:`roloma.solve.choice`): IPOPT for Problem 1, the
 Riccati interior point for a warm-started Problem 3 (free feet included), IPOPT for the options
-only IPOPT reads; the plans it makes are certified. The default stays IPOPT."""
+only IPOPT reads; the plans it makes are certified. It is the default."""
 
 from __future__ import annotations
 
@@ -19,15 +19,14 @@ RATE_HZ = 10.0
 @pytest.fixture(scope="module")
 def wheel(robot, sym):  # noqa: ANN001, ANN201
     task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
-    auto = SolverOptions(solver="auto")
-    p1 = plan(task, robot, PlanOptions(solver=auto), sym=sym)
-    p3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01, solver=auto), sym=sym, baseline=p1)
+    p1 = plan(task, robot, PlanOptions(), sym=sym)  # the default solver
+    p3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym, baseline=p1)
     return p1, p3
 
 
 def test_auto_plans_problem1_with_ipopt_and_problem3_with_riccati(wheel) -> None:  # noqa: ANN001
     p1, p3 = wheel
-    assert SolverOptions().solver == "ipopt"  # the default
+    assert SolverOptions().solver == "auto"  # the default
     assert p1.success and p1.solution.stats["solver"] == "ipopt"
     assert p3.success and p3.solution.stats["solver"] == "riccati" and p3.certificate.passed
     assert "attempts" not in p3.solution.stats  # the first attempt converged
@@ -72,6 +71,6 @@ def test_every_planning_command_offers_every_solver(command) -> None:  # noqa: A
     parser = build_parser()
     for name in SOLVERS:
         assert parser.parse_args([*words, "--solver", name]).solver == name
-    assert parser.parse_args(words).solver == "ipopt"
+    assert parser.parse_args(words).solver == "auto"
     with pytest.raises(SystemExit):
         parser.parse_args([*words, "--solver", "knitro"])

@@ -1,6 +1,8 @@
 """The Problem 3 convergence matrix: every task preset x knot rate x acceleration cost, plus
 the B1 + Z1 wheel, each planned as a user would (Problem 1 baseline, then Problem 3) and
-counted as a success only if the solver converged **and** the certificate passed.
+counted as a success only if the solver converged **and** the certificate passed. With a foot
+tilt bound (``--foot-tilt DEG``, :attr:`~roloma.planning.PlanOptions.foot_tilt_deg`) every cell
+plans both problems under it, as ``roloma demo`` does with 30 deg.
 
 ``roloma bench --convergence`` prints one line per cell (converged-and-certified, Problem 3
 iterations, Problem 3 solve time, Problem 1 and build times) and the count; ``--json`` keeps
@@ -12,6 +14,8 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, replace
 from typing import Any
+
+from ..solve.options import AUTO
 
 #: The matrix's tasks: the presets (``reach`` with free feet, ``foot_box_m`` [m]).
 TASKS: tuple[tuple[str, dict[str, Any]], ...] = (
@@ -36,21 +40,27 @@ class Cell:
     rate_hz: float
     smoothness: float
     params: tuple[tuple[str, Any], ...] = ()
+    #: The stance feet's tilt bound of both problems [deg] (0: none).
+    foot_tilt_deg: float = 0.0
 
     @property
     def label(self) -> str:
         extra = "".join(f", {k}={v}" for k, v in self.params)
-        return f"{self.robot}/{self.task}{extra} @ {self.rate_hz:g} Hz, smoothness {self.smoothness:g}"
+        tilt = f", tilt {self.foot_tilt_deg:g} deg" if self.foot_tilt_deg else ""
+        return f"{self.robot}/{self.task}{extra} @ {self.rate_hz:g} Hz, smoothness {self.smoothness:g}{tilt}"
 
 
 def cells(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
-          smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True) -> list[Cell]:
-    """The matrix's cells (``tasks``: a subset of the task names, None for all)."""
-    out = [Cell("anymal_kinova", name, r, s, tuple(sorted(params.items())))
+          smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
+          foot_tilt_deg: float = 0.0) -> list[Cell]:
+    """The matrix's cells (``tasks``: a subset of the task names, None for all), every one with
+    the tilt bound ``foot_tilt_deg`` [deg]."""
+    out = [Cell("anymal_kinova", name, r, s, tuple(sorted(params.items())), foot_tilt_deg)
            for name, params in TASKS if tasks is None or name in tasks
            for r in rates for s in smoothness]
     if extra:
-        out += [Cell(robot, name, r, s) for robot, name, r, s in EXTRA_CELLS if tasks is None or name in tasks]
+        out += [Cell(robot, name, r, s, (), foot_tilt_deg)
+                for robot, name, r, s in EXTRA_CELLS if tasks is None or name in tasks]
     return out
 
 
@@ -66,7 +76,7 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
         robots[cell.robot] = (robot, SymbolicDynamics(robot))
     robot, sym = robots[cell.robot]
     task = replace(preset_task(cell.task, rate_hz=cell.rate_hz, **dict(cell.params)), robot=cell.robot)
-    options = PlanOptions(problem=3, smoothness=cell.smoothness, solver=solver)
+    options = PlanOptions(problem=3, smoothness=cell.smoothness, foot_tilt_deg=cell.foot_tilt_deg, solver=solver)
     t0 = time.perf_counter()
     # Problem 1 with IPOPT whatever Problem 3's solver, so every column starts from the same plan
     base_options = replace(options.baseline(), solver=replace(solver, solver="ipopt"))
@@ -76,7 +86,7 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
     suf = result.as_summary()["suf"] or {}
     return {
         "cell": cell.label, "robot": cell.robot, "task": cell.task, "rate_hz": cell.rate_hz,
-        "smoothness": cell.smoothness, "success": bool(result.success),
+        "smoothness": cell.smoothness, "foot_tilt_deg": cell.foot_tilt_deg, "success": bool(result.success),
         "p1_success": bool(base.success), "p1_iterations": base.solution.iterations,
         "p1_solve_s": base.solution.solve_time_s,
         "status": s.status.value, "solver_status": s.solver_status, "iterations": s.iterations,
@@ -91,26 +101,28 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
 
 def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES_HZ,
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
-                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = "ipopt",
-                    warm_start_barrier: bool = False, fallback: bool = True) -> dict[str, Any]:
+                    max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = AUTO,
+                    warm_start_barrier: bool = False, fallback: bool = True,
+                    foot_tilt_deg: float = 0.0) -> dict[str, Any]:
     """Run the matrix with ``solver_name`` for Problem 3 (Problem 1 always with IPOPT);
     ``warm_start_barrier``: :attr:`~roloma.solve.SolverOptions.warm_start_barrier` for
     IPOPT; ``fallback``: :attr:`~roloma.solve.SolverOptions.fallback` (a cell's P3 iterations and
-    seconds are then the sums over its attempts). Returns a JSON-serializable dict (see
-    :func:`format_convergence`)."""
+    seconds are then the sums over its attempts); ``foot_tilt_deg``: every cell's tilt bound
+    [deg]. Returns a JSON-serializable dict (see :func:`format_convergence`)."""
     from tqdm import tqdm
 
     from ..solve import SolverOptions
 
     solver = SolverOptions(solver=solver_name, max_iter=max_iter, max_wall_time_s=max_wall_time_s,
                            warm_start_barrier=warm_start_barrier, fallback=fallback)
-    todo = cells(tasks, rates, smoothness, extra)
+    todo = cells(tasks, rates, smoothness, extra, foot_tilt_deg)
     robots: dict[str, Any] = {}
     rows = []
     for cell in tqdm(todo, desc="bench: convergence matrix", unit="cell"):
         rows.append(run_cell(cell, solver, robots))
     return {"solver": {"name": solver_name, "max_iter": max_iter, "max_wall_time_s": max_wall_time_s,
-                       "warm_start_barrier": warm_start_barrier, "fallback": fallback}, "cells": rows,
+                       "warm_start_barrier": warm_start_barrier, "fallback": fallback},
+            "foot_tilt_deg": foot_tilt_deg, "cells": rows,
             "certified": sum(r["success"] for r in rows), "total": len(rows)}
 
 
@@ -119,12 +131,18 @@ def _attempts(attempts: list[dict[str, Any]]) -> str:
     return " -> ".join(f"{a['solver']} {a['solver_status']} {a['iterations']} it" for a in attempts)
 
 
+def _tilt(deg: float) -> str:
+    """``, every plan with a 30 deg foot tilt bound`` (nothing without one)."""
+    return f", every plan with a {deg:g} deg foot tilt bound" if deg else ""
+
+
 def format_convergence(res: dict[str, Any]) -> str:
     """One line per cell and the count."""
     lines = [f"Problem 3 convergence matrix, solver {res['solver'].get('name', 'ipopt')} "
              f"(per NLP: at most {res['solver']['max_iter']} iterations, "
              f"{res['solver']['max_wall_time_s']:g} s"
-             f"{', with fallbacks' if res['solver'].get('fallback') else ''}); ok = converged and certified",
+             f"{', with fallbacks' if res['solver'].get('fallback') else ''}"
+             f"{_tilt(res.get('foot_tilt_deg', 0.0))}); ok = converged and certified",
              f"  {'cell':<58} {'ok':>4} {'P3 it':>6} {'P3 [s]':>8} {'P1 it':>6} {'P1 [s]':>7} "
              f"{'P3 objective':>13} {'SUF min/mean [N]':>16}  status"]
     for r in res["cells"]:

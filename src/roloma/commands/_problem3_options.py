@@ -8,7 +8,9 @@ from typing import Any
 
 #: ``--solver``'s choices: :data:`roloma.solve.options.SOLVERS`, written out because the command
 #: modules import nothing heavy before ``run`` (a test keeps the two equal).
-SOLVER_CHOICES = ("ipopt", "auto", "fatrop", "riccati")
+SOLVER_CHOICES = ("auto", "ipopt", "fatrop", "riccati")
+#: The default of ``--solver`` (:data:`roloma.solve.options.AUTO`).
+AUTO = "auto"
 #: The weight of a ``--suf-frame`` given without one (dimensionless).
 DEFAULT_FRAME_WEIGHT = 1.0
 
@@ -54,12 +56,12 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_solver_argument(parser: argparse.ArgumentParser) -> None:
-    """``--solver`` (:data:`roloma.solve.options.SOLVERS`; default ``ipopt``)."""
-    parser.add_argument("--solver", choices=SOLVER_CHOICES, default="ipopt",
-                        help="NLP solver: ipopt (default), auto (roloma's own Riccati interior point for "
-                             "Problem 3, IPOPT for the rest: 1.67x faster over the convergence matrix, other "
-                             "local optima), fatrop or riccati (the last two on the stage-wise "
-                             "form; see docs/solver.md)")
+    """``--solver`` (:data:`roloma.solve.options.SOLVERS`; default ``auto``)."""
+    parser.add_argument("--solver", choices=SOLVER_CHOICES, default=AUTO,
+                        help="NLP solver: auto (default: roloma's own Riccati interior point for a "
+                             "warm-started Problem 3, IPOPT for the rest; 1.6x faster than IPOPT over the "
+                             "convergence matrix), ipopt (the reference for every problem), fatrop or riccati "
+                             "(the last two on the stage-wise form for every problem; see docs/solver.md)")
 
 
 def frame_weight(text: str) -> tuple[str, float]:

@@ -85,7 +85,7 @@ def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
         rates=tuple(args.matrix_rates) if args.matrix_rates else RATES_HZ,
         smoothness=tuple(args.smoothness) if args.smoothness else SMOOTHNESS,
         extra=not args.no_extra, max_iter=args.max_iter, max_wall_time_s=args.max_time,
-        solver_name=args.solver, fallback=not args.no_fallback,
+        solver_name=args.solver, fallback=not args.no_fallback, foot_tilt_deg=args.foot_tilt,
     )
 
 
@@ -167,9 +167,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="acceleration-cost weights of the matrix (default 0 0.01)")
     conv.add_argument("--no-extra", action="store_true", help="leave out the B1 + Z1 wheel cell")
     conv.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP")
-    conv.add_argument("--solver", default="ipopt", choices=SOLVER_CHOICES,
-                      help="Problem 3's solver (auto: the Riccati interior point; Problem 1, the common start, "
-                           "always with IPOPT)")
+    conv.add_argument("--solver", default="auto", choices=SOLVER_CHOICES,
+                      help="Problem 3's solver (default auto: the Riccati interior point; ipopt: the reference; "
+                           "Problem 1, the common start, always with IPOPT)")
+    conv.add_argument("--foot-tilt", type=float, default=0.0, metavar="DEG",
+                      help="plan every cell (both problems) with this bound on the stance feet's tilt from the "
+                           "first knot, 0 <= DEG < 90 (default 0: none; roloma demo plans with 30)")
     conv.add_argument("--max-time", type=float, default=600.0, metavar="S", help="solver wall-time limit per NLP [s]")
     conv.add_argument("--no-fallback", action="store_true",
                       help="Problem 3 with the chosen solver alone (default: retried with the other solvers "

@@ -23,9 +23,10 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
   43 of 43 certified in 799 s and 3,925 iterations, the 37 other cells in the same iterations
   and objectives as before.
 
-It is not the default (``"ipopt"`` is): the two solvers reach different local optima, and on
-the demo's Problem 3 the Riccati solver's is 0.7-1.1 % lower in mean SUF (by machine: IPOPT's
-optimum there moves with the processor's rounding).
+It is the default (since session 2026-12-17 e). It was not while the two solvers reached
+different local optima on the demo's Problem 3 (the Riccati solver's 0.7-1.1 % lower in mean SUF,
+by machine); with the demo's foot tilt bound both reach the same plan (-124.153, mean SUF
+64.03 N), the Riccati solver's Problem 3 in 8.6 s against IPOPT's 15.8 s.
 """
 
 from __future__ import annotations

@@ -18,11 +18,10 @@ SOLVERS = (AUTO, "ipopt", "fatrop", "riccati")
 class SolverOptions:
     """IPOPT settings. ``hessian``: ``exact`` or ``limited-memory`` (L-BFGS, the paper's)."""
 
-    #: The NLP solver: ``"ipopt"`` (the default; one sparse KKT system, MUMPS), ``"auto"``
-    #: (:func:`roloma.solve.choice.resolve`: the Riccati interior point for a warm-started
-    #: Problem 3, IPOPT otherwise; the fastest on the convergence matrix, not the
-    #: default because the demo's Problem 3 reaches a lower optimum with it, see
-    #: docs/solver.md), ``"fatrop"`` (stage-wise
+    #: The NLP solver: ``"auto"`` (the default, :func:`roloma.solve.choice.resolve`: the
+    #: Riccati interior point for a warm-started Problem 3, IPOPT otherwise; the fastest on the
+    #: convergence matrix and the bench, see docs/solver.md), ``"ipopt"`` (one sparse KKT
+    #: system, MUMPS: the reference), ``"fatrop"`` (stage-wise
     #: Riccati on :mod:`roloma.nlp.stagewise`'s form; exact Hessians only, uses ``tol``,
     #: ``constr_viol_tol``, ``max_iter``, ``print_level``, the compile fields and
     #: ``extra_fatrop``; measured slower than IPOPT here, see docs/perf-notes.md) or
@@ -30,7 +29,7 @@ class SolverOptions:
     #: :mod:`roloma.solve.interior`; uses ``tol``, ``constr_viol_tol``, ``max_iter``,
     #: ``max_wall_time_s``, ``mu_init``, ``progress``, ``nlp_scaling_method``, the compile
     #: fields; see docs/solver.md).
-    solver: str = "ipopt"
+    solver: str = AUTO
     tol: float = 1e-6
     constr_viol_tol: float = 1e-8
     max_iter: int = 500
