@@ -54,3 +54,23 @@ def test_bench_quiet_prints_no_progress(one_section, capsys) -> None:
     out = capsys.readouterr()
     assert json.loads(out.out)["sections"]["blocks"]["samples"] == 3
     assert "section" not in out.err
+
+
+def test_the_nlp_bench_runs_the_default_beside_ipopt_and_prints_their_ratios() -> None:
+    """``roloma bench --nlp``: ours is the default solver (auto), the candidate IPOPT by default;
+    each ratio is the candidate's time over the default's, per instance and for the means."""
+    from roloma.__main__ import build_parser
+    from roloma.benchmarks.nlp import _format_candidate
+
+    assert build_parser().parse_args(["bench", "--nlp"]).candidate == "ipopt"
+    run = {"p1_ok": True, "p1_it": 20, "p1_obj": 65.0, "p3_ok": True, "p3_obj": -250.3, "p3_status": "Solve_Succeeded",
+           "p3_suf_min": 60.1, "p3_suf_mean": 64.1}
+    pairs = [{"ours": {**run, "p1_s": 4.0, "p3_s": 10.0, "p3_it": 80},
+              "candidate": {**run, "p1_s": 4.0, "p3_s": 30.0, "p3_it": 120}},
+             {"ours": {**run, "p1_s": 6.0, "p3_s": 20.0, "p3_it": 90},
+              "candidate": {**run, "p1_s": 5.0, "p3_s": 30.0, "p3_it": 100}}]
+    text = "\n".join(_format_candidate({"candidate": "ipopt", "rates": {"50": {"candidate": pairs}}}))
+    assert "time ratio = ipopt / default" in text
+    assert "| ratio 3.00x" in text and "| ratio 1.50x" in text and "| ratio 0.83x" in text
+    assert "50 Hz Problem 3 means: default 15.00 s, ipopt 30.00 s, ratio 2.00x" in text
+    assert "50 Hz Problem 1 means: default 5.00 s, ipopt 4.50 s, ratio 0.90x" in text

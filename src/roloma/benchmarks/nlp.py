@@ -8,11 +8,13 @@ its certificate is counted as a failure, whatever its time.
 
 Configurations:
 
-* ``ours``: IPOPT with the exact Hessian assembled from per-knot symbolic blocks compiled to C,
-  MUMPS (AMD); Problem 2 as per-knot Clarabel SOCPs; Problem 3 warm-started from Problems 1 and
-  2. The default, and the reference every speed-up is measured against.
-* the candidate (``riccati``: the project's Riccati interior point, what ``auto`` runs for
-  Problem 3) on the same instances.
+* ``ours``: the default solver (``auto``, :mod:`roloma.solve.choice`): Problem 1 with IPOPT
+  (the exact Hessian assembled from per-knot symbolic blocks compiled to C, MUMPS with AMD),
+  Problem 2 as per-knot Clarabel SOCPs, Problem 3 warm-started from Problems 1 and 2 with the
+  project's Riccati interior point on the stage-wise form.
+* the candidate, by default ``ipopt`` (IPOPT for both problems: the configuration of before
+  ``auto`` became the default, the reference of every speed-up), on the same instances, its
+  Problem 3 from the default's Problem 1.
 * ``paper``: the same transcription with IPOPT's L-BFGS Hessian (the paper used Knitro with
   L-BFGS); Problem 2 as one NLP over all knots (IPOPT, exact Hessian); Problem 3 with L-BFGS
   (only with ``paper_p3``, it takes long).
@@ -98,14 +100,15 @@ def _candidate(task, robot, solver: str, max_iter: int, sym, baseline) -> dict[s
 
 def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed: int = 0,
             paper: bool = True, paper_p3: bool = False, scaling_rates: tuple[float, ...] = (25.0, 50.0, 100.0, 200.0),
-            max_iter: int = 500, candidate: str | None = "riccati") -> dict[str, Any]:
+            max_iter: int = 500, candidate: str | None = "ipopt") -> dict[str, Any]:
     """Run the benchmark; returns a JSON-serializable dict (see :func:`format_nlp`).
 
-    ``candidate``: another solver (:data:`roloma.solve.SOLVERS`) run on the same instances,
-    Problem 3 from the default solver's baseline (None: skip)."""
+    ``candidate``: another solver (:data:`roloma.solve.SOLVERS`; ``ipopt``: the reference) run
+    on the same instances, Problem 3 from the default solver's baseline (None: skip)."""
     from tqdm import tqdm
 
     from ..solve import SolverOptions
+    from ..solve.options import AUTO
     from ..planning import PlanOptions, plan
     from ..robot import load_robot
     from ..nlp.problem2 import suf_single_nlp
@@ -115,7 +118,7 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
     robot = load_robot()
     sym = SymbolicDynamics(robot)
     # each solver alone (no fallback attempts), so the times are one solver's
-    ours = PlanOptions(solver=SolverOptions(solver="ipopt", max_iter=max_iter, fallback=False))
+    ours = PlanOptions(solver=SolverOptions(solver=AUTO, max_iter=max_iter, fallback=False))
     lbfgs = PlanOptions(solver=SolverOptions(solver="ipopt", max_iter=max(max_iter, 3000), hessian="limited-memory",
                                              fallback=False))
     out: dict[str, Any] = {"robot": robot.name, "instances": instances(n_instances, seed), "seed": seed,
@@ -229,7 +232,7 @@ def format_nlp(res: dict[str, Any]) -> str:
                 f"{f['mean'] / o['mean'] if o['mean'] and f['n'] else float('nan'):>12.1f}x")
     for rate, rec in res["rates"].items():
         its = rec.get("iterations", {})
-        lines.append(f"  IPOPT iterations at {rate} Hz: " + ", ".join(
+        lines.append(f"  iterations at {rate} Hz (ours: P1 IPOPT, P3 riccati): " + ", ".join(
             f"{label} {min(its[key])}-{max(its[key])}" for key, label in
             (("p1", "P1"), ("p3", "P3"), ("p1_paper", "P1 paper-faithful"), ("p3_paper", "P3 paper-faithful"))
             if its.get(key)))
@@ -263,22 +266,44 @@ def format_nlp(res: dict[str, Any]) -> str:
 def _format_candidate(res: dict[str, Any]) -> list[str]:
     """Per instance: the candidate solver beside the default one (same machine, same run)."""
     name = res["candidate"]
-    lines = [f"candidate solver '{name}' beside the default (IPOPT) on the same instances; Problem 3 of both "
-             f"from IPOPT's Problem 1; time ratio = IPOPT / {name}; SUF [N] min / mean"]
+    lines = [f"solver '{name}' beside the default (auto: IPOPT's Problem 1, riccati's Problem 3) on the same "
+             f"instances; Problem 3 of both from the default's Problem 1; time ratio = {name} / default; "
+             f"SUF [N] min / mean"]
     for rate, rec in res["rates"].items():
         for i, pair in enumerate(rec.get("candidate", [])):
             o, c = pair["ours"], pair["candidate"]
             lines.append(
-                f"  {rate:>4} Hz #{i} P1: IPOPT {o['p1_it']} it {o['p1_s']:.2f} s obj {o['p1_obj']:.6g} | {name} "
+                f"  {rate:>4} Hz #{i} P1: default {o['p1_it']} it {o['p1_s']:.2f} s obj {o['p1_obj']:.6g} | {name} "
                 f"{'ok' if c['p1_ok'] else 'FAILED'} {c['p1_it']} it {c['p1_s']:.2f} s obj {c['p1_obj']:.6g} "
-                f"| ratio {o['p1_s'] / c['p1_s'] if c['p1_s'] else float('nan'):.2f}x")
+                f"| ratio {_ratio(c['p1_s'], o['p1_s'])}")
             if "p3_s" in c:
                 lines.append(
-                    f"  {'':>4}       P3: IPOPT {'ok' if o['p3_ok'] else 'FAILED'} {o['p3_it']} it {o['p3_s']:.1f} s "
+                    f"  {'':>4}       P3: default {'ok' if o['p3_ok'] else 'FAILED'} {o['p3_it']} it {o['p3_s']:.1f} s "
                     f"obj {o['p3_obj']:.6g} SUF {_f(o['p3_suf_min'])} / {_f(o['p3_suf_mean'])} | {name} "
                     f"{'ok' if c['p3_ok'] else 'FAILED (' + str(c['p3_status']) + ')'} {c['p3_it']} it "
                     f"{c['p3_s']:.1f} s obj {c['p3_obj']:.6g} SUF {_f(c['p3_suf_min'])} / {_f(c['p3_suf_mean'])} "
-                    f"| ratio {o['p3_s'] / c['p3_s'] if c['p3_s'] else float('nan'):.2f}x")
+                    f"| ratio {_ratio(c['p3_s'], o['p3_s'])}")
+    lines += _mean_ratios(res, name)
+    return lines
+
+
+def _ratio(theirs: float, ours: float) -> str:
+    """``2.31x`` (their time / ours; ``nanx`` without a time of ours)."""
+    return f"{theirs / ours if ours else float('nan'):.2f}x"
+
+
+def _mean_ratios(res: dict[str, Any], name: str) -> list[str]:
+    """Per rate: the candidate's mean solve times over the instances beside the default's, and
+    their ratio (every instance counted, certified or not: the per-instance lines say which)."""
+    lines = []
+    for rate, rec in res["rates"].items():
+        pairs = rec.get("candidate", [])
+        for prob in ("p1", "p3"):
+            o = [p["ours"][f"{prob}_s"] for p in pairs if f"{prob}_s" in p["candidate"]]
+            c = [p["candidate"][f"{prob}_s"] for p in pairs if f"{prob}_s" in p["candidate"]]
+            if o:
+                lines.append(f"  {rate:>4} Hz Problem {prob[1]} means: default {np.mean(o):.2f} s, {name} "
+                             f"{np.mean(c):.2f} s, ratio {_ratio(float(np.mean(c)), float(np.mean(o)))}")
     return lines
 
 
