@@ -13,6 +13,7 @@ $(VENV)/bin/python:
 
 $(STAMP): pyproject.toml | $(VENV)/bin/python
 	$(PY) -m pip install --quiet -e '.[all,test]'
+	$(PY) -m roloma.solve.riccati_kernels
 	touch $(STAMP)
 
 install: $(STAMP)

@@ -74,3 +74,14 @@ def test_every_planning_command_offers_every_solver(command) -> None:  # noqa: A
     assert parser.parse_args(words).solver == "auto"
     with pytest.raises(SystemExit):
         parser.parse_args([*words, "--solver", "knitro"])
+
+
+def test_the_kernels_make_install_compiles_are_the_ones_the_solver_calls(wheel) -> None:  # noqa: ANN001
+    """``make install`` compiles the numba kernels for :func:`riccati_kernels._signatures`
+    into their cache; a Riccati solve (the fixture's Problem 3) calls each of them with exactly
+    those types, so a first solve after set-up loads them instead of compiling."""
+    from roloma.solve import riccati_kernels as rk
+
+    for name, sig in rk._signatures().items():
+        used = getattr(rk, name).signatures
+        assert used and all(tuple(s) == sig for s in used), (name, used)

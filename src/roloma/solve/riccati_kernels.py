@@ -229,3 +229,41 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
         else:
             At[j] = A[j]
             Bt[j, :, :nw] = 0.0
+
+
+def _signatures() -> dict[str, tuple]:
+    """The one argument signature each kernel is called with (C-contiguous float64 blocks,
+    int64 indices, float64 scalars), as the Riccati solver passes them."""
+    from numba import types
+
+    f3, f2, f1 = (types.Array(types.float64, n, "C") for n in (3, 2, 1))
+    i3, i2, i1 = (types.Array(types.int64, n, "C") for n in (3, 2, 1))
+    f = types.float64
+    return {
+        "factorize_stages": (f3, f3, f3, f3, f3, f3, f2, f, f3, f3, f3, f3, f3, f3),
+        "backward_sweep": (f3, f3, f3, f3, f3, f2, f2, f2, f1, f2, f2),
+        "forward_sweep": (f1, f3, f3, f2, f3, f2, f2, f2),
+        "condensed_add": (f3, f3, i2, i3, i2, f2),
+        "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, f3, f3, f3, f3, f3, f3),
+    }
+
+
+def warm() -> list[str]:
+    """Compile every kernel for its signature (:func:`_signatures`) into numba's cache beside
+    this module, so that the first Riccati solve loads them instead of compiling (~12 s once).
+    ``make install`` runs it (``python -m roloma.solve.riccati_kernels``); a kernel called with
+    other types still compiles on first use. Returns the kernels' names."""
+    names = []
+    for name, sig in _signatures().items():
+        globals()[name].compile(sig)
+        names.append(name)
+    return names
+
+
+if __name__ == "__main__":
+    import time
+
+    t0 = time.perf_counter()
+    done = warm()
+    print(f"roloma: the Riccati solver's {len(done)} numba kernels compiled or loaded from their cache in "
+          f"{time.perf_counter() - t0:.1f} s")
