@@ -21,7 +21,7 @@ from pathlib import Path
 from typing import Any
 
 from ._output import Printer, add_quiet_argument
-from ._problem3_options import SOLVER_CHOICES
+from ._problem3_options import AUTO, SOLVER_CHOICES
 
 NAME = "bench"
 #: ``--json`` without a file name: the results go to stdout.
@@ -168,7 +168,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help="acceleration-cost weights of the matrix (default 0 0.01)")
     conv.add_argument("--no-extra", action="store_true", help="leave out the B1 + Z1 wheel cell")
     conv.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP")
-    conv.add_argument("--solver", default="auto", choices=SOLVER_CHOICES,
+    conv.add_argument("--solver", default=AUTO, choices=SOLVER_CHOICES,
                       help="Problem 3's solver (default auto: the Riccati interior point; ipopt: the reference; "
                            "Problem 1, the common start, always with IPOPT)")
     conv.add_argument("--foot-tilt", type=float, default=0.0, metavar="DEG",

@@ -45,7 +45,7 @@ from numpy.typing import NDArray
 from .assembly import Block, CostBlock, make_block
 from .problem import Problem
 from .stagewise_subst import (GLOBAL_STATE, StagewiseError, _Classifier, _drop_implied, _items,
-                              _rows_depending_on_q1, _substitute, _torque_expr, _Torques, _y_index)
+                              _rows_depending_on_q1, _substitute, _torque_expr, _Torques, _y_index, carried_size)
 from .variables import VariableLayout
 
 __all__ = ["GLOBAL_STATE", "StagewiseError", "StagewiseProblem", "build_stagewise", "stage_layout"]
@@ -237,7 +237,7 @@ def _gap_block(gap: tuple, Y: VariableLayout) -> Block:
     globals, :data:`GLOBAL_STATE`, if any)."""
     Fq, items, yidx, params, stage = gap
     nq, nv = Y.component_size("q"), Y.component_size("v")
-    ng = Y.component_size(GLOBAL_STATE) if any(n == GLOBAL_STATE for n, _ in Y.stage) else 0
+    ng = carried_size(Y)
     N = Y.n_stages
     if not np.array_equal(stage, np.arange(N)):
         raise StagewiseError("the integration rows must have one instance per interval")

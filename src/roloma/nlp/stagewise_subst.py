@@ -23,6 +23,11 @@ DROP_RESIDUAL_TOL = 1e-8
 GLOBAL_STATE = "globals"
 
 
+def carried_size(Y: VariableLayout) -> int:
+    """The size of :data:`GLOBAL_STATE` in the stage-wise layout ``Y`` (0: it carries no globals)."""
+    return Y.component_size(GLOBAL_STATE) if any(n == GLOBAL_STATE for n, _ in Y.terminal) else 0
+
+
 class StagewiseError(RolomaError):
     """The problem does not have the stage-wise structure :mod:`roloma.nlp.stagewise` can express."""
 
@@ -169,7 +174,7 @@ def _drop_implied(blocks: list[Block], Y: VariableLayout, lby: NDArray, uby: NDA
     terminal_rest = bool(np.all(fixed[vN]) and np.all(lby[vN] == 0.0))
     # at rest at the end q_N = q_(N-1), and the globals are the same at every stage
     qN = set(Y.indices("q", N).tolist())
-    if any(n == GLOBAL_STATE for n, _ in Y.terminal):
+    if carried_size(Y):
         qN |= set(Y.indices(GLOBAL_STATE, N).tolist())
     out, dropped = [], []
     for b in blocks:
