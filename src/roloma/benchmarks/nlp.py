@@ -81,12 +81,14 @@ def _cold_start(task, robot, options, sym) -> dict[str, Any]:  # noqa: ANN001
 def _candidate(task, robot, solver: str, max_iter: int, sym, baseline) -> dict[str, Any]:  # noqa: ANN001
     """Problems 1 and 3 with the candidate ``solver``; Problem 3 from the default solver's
     ``baseline`` (the same start as the default's Problem 3), so the two are compared on the
-    same NLP."""
+    same NLP. Where the baseline was solved by ``solver`` already (the default plans Problem 1
+    with IPOPT), its Problem 1 is the candidate's, not solved again."""
     from ..planning import PlanOptions, plan
     from ..solve import SolverOptions
 
     opts = PlanOptions(solver=SolverOptions(solver=solver, max_iter=max_iter, fallback=False))
-    r1 = plan(task, robot, replace(opts, problem=1), sym=sym)
+    same = baseline is not None and baseline.solution.stats.get("solver") == solver
+    r1 = baseline if same else plan(task, robot, replace(opts, problem=1), sym=sym)
     rec = {"p1_ok": bool(r1.success), "p1_s": r1.solution.solve_time_s, "p1_it": r1.solution.iterations,
            "p1_obj": r1.solution.objective}
     if baseline is not None and baseline.success:
