@@ -8,6 +8,8 @@ from types import SimpleNamespace
 
 import numpy as np
 import pytest
+from scipy import sparse
+from scipy.linalg import block_diag
 
 from roloma.nlp.problem1 import build_problem1
 from roloma.planning import PlanOptions, plan
@@ -198,10 +200,12 @@ def test_condensed_inequality_rows_equal_the_dense_product(seed):
     in_pad = np.stack([rng.permutation(mp)[:slots] for _ in range(K)])
     in_valid = rng.random((K, slots)) < 0.8
     w = np.where(in_valid, rng.random((K, slots)), 0.0)
-    plan = _CondensePlan(SimpleNamespace(Jp_pattern=pattern), in_pad, in_valid)
+    # the evaluator's layout: one block-diagonal CSR matrix, rows k mp + r, columns k nz + c
+    csr = sparse.csr_matrix(block_diag(*Jp))
+    plan = _CondensePlan(SimpleNamespace(Jp_pattern=pattern, Jp_csr=csr), in_pad, in_valid)
     M = rng.standard_normal((K, nz, nz))
     H0 = M + np.swapaxes(M, 1, 2)
-    H = plan.add(H0.copy(), Jp, w)
+    H = plan.add(H0.copy(), csr.data, w)
     rows = np.take_along_axis(Jp, in_pad[:, :, None], axis=1) * in_valid[:, :, None]
     expect = H0 + np.einsum("ksi,ks,ksj->kij", rows, w, rows)
     np.testing.assert_allclose(H, expect, rtol=0, atol=1e-12)

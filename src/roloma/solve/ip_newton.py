@@ -84,23 +84,27 @@ def multiplier_steps(mu: float | Array, slacks: list[Array], zs: tuple[Array, ..
 class _CondensePlan:
     """How ``J_I' Sigma_s J_I`` is added to the stage Hessians: over the structural nonzeros of
     the inequality rows only (the friction pyramids; Problem 3's cones: ~9 of 102-139 columns
-    each), by a compiled loop (:func:`~roloma.solve.riccati_kernels.condensed_add`). Built once
-    from the rows' pattern: per stage and padded inequality row (``in_pad``: its local row),
-    its nonzero columns. Problem 3 of the wheel at 50 Hz: 4.5 ms per Newton step, against 18 ms
-    for batched dense blocks on the rows' supports (session 2026-12-16 h's form)."""
+    each), by a compiled loop (:func:`~roloma.solve.riccati_kernels.condensed_add`) that reads
+    the rows' values from the evaluator's CSR data (:attr:`StageEvaluator.Jp_csr`). Built once
+    from the rows' pattern: per stage and padded inequality row (``in_pad``: its local row), its
+    nonzero columns in ascending order, as the CSR row holds them, and where that row starts.
+    Problem 3 of the wheel at 50 Hz: 4.5 ms per Newton step, against 18 ms for batched dense
+    blocks on the rows' supports (session 2026-12-16 h's form)."""
 
     def __init__(self, ev: StageEvaluator, in_pad: NDArray[np.int64], in_valid: NDArray[np.bool_]) -> None:
         pat = np.take_along_axis(ev.Jp_pattern, in_pad[:, :, None], axis=1) & in_valid[:, :, None]
-        self.rows = np.ascontiguousarray(in_pad, dtype=np.int64)
+        K, mp, _ = ev.Jp_pattern.shape
         self.n_cols = pat.sum(axis=2).astype(np.int64)  # (K, S)
         width = max(1, int(self.n_cols.max(initial=0)))
         # the nonzero columns first, in ascending order (a stable sort of "is zero")
         self.cols = np.ascontiguousarray(np.argsort(~pat, axis=2, kind="stable")[:, :, :width], dtype=np.int64)
+        #: Where each slot's row starts in the CSR data (its entries: the columns above, in order).
+        self.start = np.ascontiguousarray(ev.Jp_csr.indptr[np.arange(K)[:, None] * mp + in_pad], dtype=np.int64)
 
-    def add(self, H: Array, Jp: Array, w: Array) -> Array:
-        """``H += J_I' diag(w) J_I`` per stage, in place (``w``: (N+1, slots), 0 in the
-        padding)."""
-        compiled().condensed_add(H, Jp, self.rows, self.cols, self.n_cols, np.ascontiguousarray(w))
+    def add(self, H: Array, data: Array, w: Array) -> Array:
+        """``H += J_I' diag(w) J_I`` per stage, in place (``data``: the evaluator's
+        ``Jp_csr.data``; ``w``: (N+1, slots), 0 in the padding)."""
+        compiled().condensed_add(H, data, self.start, self.cols, self.n_cols, np.ascontiguousarray(w))
         return H
 
 
@@ -144,6 +148,16 @@ class Rows:
         self.n_rows = n_eq + n_fx
         k_eq = np.repeat(np.arange(ix.N + 1), n_eq)
         self._c_eq = (k_eq, np.concatenate([np.arange(m) for m in n_eq]), np.concatenate(self.eq_local))
+        # each equality row's nonzeros: from the evaluator's CSR data into the rows' buffer
+        J = ev.Jp_csr
+        big_row = k_eq * mp + self._c_eq[2]
+        starts, ends = J.indptr[big_row], J.indptr[big_row + 1]
+        counts = ends - starts
+        entry_row = np.repeat(np.arange(big_row.size), counts)
+        src = np.arange(counts.sum()) + np.repeat(starts - (np.cumsum(counts) - counts), counts)
+        local_col = J.indices[src] - k_eq[entry_row] * ix.nz
+        self._c_src = src.astype(np.int64)
+        self._c_dest_parts = (k_eq[entry_row], self._c_eq[1][entry_row], local_col.astype(np.int64))
         k_fx = np.repeat(np.arange(ix.N + 1), n_fx)
         self._c_fixed = (k_fx, np.concatenate([n_eq[k] + np.arange(m) for k, m in enumerate(n_fx)]),
                          np.concatenate(self.fixed_local))
@@ -177,8 +191,8 @@ class Rows:
             self._c_buf = np.zeros((ev.ix.N + 1, max(1, int(self.n_rows.max())), ev.ix.nz))
             k, i, col = self._c_fixed
             self._c_buf[k, i, col] = 1.0  # the fixed variables' unit rows never change
-        k, i, src = self._c_eq
-        self._c_buf[k, i] = ev.Jp[k, src]
+            self._c_dest = np.ravel_multi_index(self._c_dest_parts, self._c_buf.shape)
+        self._c_buf.reshape(-1)[self._c_dest] = ev.Jp_csr.data[self._c_src]
         self.generation += 1
         return self._c_buf, self.generation
 
@@ -192,7 +206,7 @@ class Rows:
         """``H + J_I' Sigma_s J_I`` per stage, in place on ``H`` ``(N+1, nz, nz)``, from the
         evaluator's last Jacobian (see :class:`_CondensePlan`)."""
         w = np.where(self.in_valid, sig_s[self.in_slots], 0.0)
-        return self._condense.add(H, self.ev.Jp, w)
+        return self._condense.add(H, self.ev.Jp_csr.data, w)
 
     def bound_slacks(self, y: Array, s: Array) -> list[Array]:
         """The distances to the bounds: ``y``'s lower and upper, then the slacks' lower and
@@ -213,7 +227,7 @@ class Rows:
         ix = self.ev.ix
         Z = dy[ix.cols]
         Z[ix.N, ix.nx:] = 0.0
-        rows = (self.ev.Jp @ Z[:, :, None])[:, :, 0]
+        rows = self.ev.path_times(Z)
         out = np.zeros(self.ineq_rows.size)
         out[self.slot_pad[self.in_mask]] = rows[self.in_mask]
         return out
@@ -299,7 +313,7 @@ class NewtonSystem:
         N = ix.N
         v = self.sig_s * rhs.r_I + rhs.dphi_s
         v_pad = np.where(R.in_mask, v[np.maximum(R.slot_pad, 0)], 0.0)
-        hc = (v_pad[:, None, :] @ ev.Jp)[:, 0, :]
+        hc = ev.path_t_times(v_pad)
         hc += rhs.grad[ix.cols]
         h = [*hc[:N], hc[N, :ix.nx]]
         res = np.concatenate([rhs.g[R.eq_all] - ev.lbg[R.eq_all], rhs.y[R.fixed_all] - R.yb.lo[R.fixed_all]])

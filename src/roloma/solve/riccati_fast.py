@@ -81,16 +81,6 @@ def _t(X: Array) -> Array:
     return np.swapaxes(X, -1, -2)
 
 
-def _mv(A: Array, x: Array) -> Array:
-    """``A_g x_g`` for stacked ``A`` (g, m, n) and ``x`` (g, n) (one BLAS product per stage)."""
-    return (A @ x[:, :, None])[:, :, 0]
-
-
-def _mtv(A: Array, x: Array) -> Array:
-    """``A_g' x_g`` for stacked ``A`` (g, m, n) and ``x`` (g, m)."""
-    return (x[:, None, :] @ A)[:, 0, :]
-
-
 def _contiguous_chunks(ks: Index) -> list[slice]:
     """The positions of sorted stages ``ks`` as runs of consecutive stages, each in chunks of
     about :data:`CHUNK_STAGES` (:func:`stage_chunks`)."""
@@ -122,28 +112,23 @@ def _blocks(pattern: NDArray[np.bool_]) -> list[tuple[Index, Index]]:
     return out
 
 
-def _pivots(D: Array, B: Array) -> list[tuple[Index, Index]]:
+def _pivots(D: Array, B: Array) -> NDArray[np.int64]:
     """For stacked stages' control rows ``D`` (g, m, nu) and dynamics ``B`` (g, nx, nu): per
-    stage, the rows with a pivot column and those columns (a column with one nonzero in ``D``,
-    none in ``B``, of at least :data:`PIVOT_RTOL` of its row's largest entry; one pivot per
-    row, sorted by row)."""
-    nz = D != 0.0
-    g, m, nu = D.shape
-    single = (nz.sum(axis=1) == 1) & ~np.any(B != 0.0, axis=1)  # (g, nu)
-    if m == 0:
-        return [(np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64))] * g
-    rows = np.argmax(nz, axis=1)  # (g, nu): the column's row where single
-    rowmax = np.abs(D).max(axis=2)  # (g, m)
-    val = np.abs(np.take_along_axis(D, rows[:, None, :], axis=1)[:, 0, :])
-    keep = single & (val >= PIVOT_RTOL * np.take_along_axis(rowmax, rows, axis=1))  # (g, nu)
-    # per stage and row, the first column kept on that row
-    on_row = keep[:, None, :] & (rows[:, None, :] == np.arange(m)[None, :, None])  # (g, m, nu)
-    has, first = on_row.any(axis=2), np.argmax(on_row, axis=2)
-    out = []
-    for j in range(g):
-        r = np.flatnonzero(has[j])
-        out.append((r, first[j, r].astype(np.int64)))
+    stage and row, its pivot column or -1 (g, m) (a column with one nonzero in ``D``, none in
+    ``B``, of at least :data:`PIVOT_RTOL` of its row's largest entry; one pivot per row, the
+    first such column; :func:`~roloma.solve.riccati_kernels.pivot_columns`)."""
+    out = np.empty(D.shape[:2], dtype=np.int64)
+    compiled().pivot_columns(np.ascontiguousarray(D), np.ascontiguousarray(B), PIVOT_RTOL, out)
     return out
+
+
+def _same_rows(a: NDArray) -> tuple[NDArray, NDArray[np.int64]]:
+    """The distinct rows of ``a`` (g, m) and each row's index among them (as ``np.unique(a,
+    axis=0, return_inverse=True)``, without its sort when every row is the first)."""
+    if a.shape[0] == 0 or bool((a == a[:1]).all()):
+        return a[:1], np.zeros(a.shape[0], dtype=np.int64)
+    uniq, inv = np.unique(a, axis=0, return_inverse=True)
+    return uniq, inv.reshape(-1)
 
 
 def _right_inverse(Lt: Array, Q1: Array) -> Array:
@@ -207,6 +192,12 @@ class FastRiccati:
             return full[ks[0]:ks[-1] + 1]
         return full[ks]
 
+    def _rows_of(self, ks: Index) -> Array:
+        """The stages ``ks``' padded rows (a view if ``ks`` is a contiguous run)."""
+        if ks[-1] - ks[0] == ks.size - 1:
+            return self.C[ks[0]:ks[-1] + 1]
+        return self.C[ks]
+
     def prepare(self, delta0: float = 0.0) -> "FastRiccati | None":
         """The rows' splits, null-space bases and reduced Hessians, these with the shift
         ``delta0`` (the first one :meth:`factorize` is expected to try; any other costs two
@@ -222,8 +213,12 @@ class FastRiccati:
         valid = np.arange(C.shape[1])[None, :] < self.n_rows[:, None]
         code = valid.astype(np.int8)
         code[:N] += 2 * ((C[:N, :, nx:] != 0.0).any(axis=2) & valid[:N]).astype(np.int8)
-        sigs, sig = np.unique(code, axis=0, return_inverse=True)
-        sig = sig.reshape(-1)
+        cached = self.workspace.get("signatures")
+        if cached is not None and np.array_equal(cached[0], code):
+            sigs, sig = cached[1:]
+        else:
+            sigs, sig = _same_rows(code)
+            self.workspace["signatures"] = (code, sigs, sig)
         ctrl_of = [np.flatnonzero(c == 3) for c in sigs]
         state_of = [np.flatnonzero(c == 1) for c in sigs]
         self.state0 = state_of[sig[0]]
@@ -232,20 +227,25 @@ class FastRiccati:
         for pair in np.unique(pairs):
             ks = np.flatnonzero(pairs == pair)
             ci, si = ctrl_of[sig[ks[0]]], state_of[sig[ks[0] + 1]]
-            if ci.size + si.size > nu:
+            mc, ms = ci.size, si.size
+            if mc + ms > nu:
                 return None
             Cn = C[(ks + 1)[:, None], si[None, :], :nx]
-            own = C[ks[:, None], ci[None, :]]
+            own = np.take(self._rows_of(ks), ci, axis=1)  # (g, mc, nz)
             Bk, Ak = self._stack("B", ks), self._stack("A", ks)
-            Du = np.concatenate([own[:, :, nx:], Cn @ Bk], axis=1)
-            Cx = np.concatenate([own[:, :, :nx], Cn @ Ak], axis=1)
-            by_pivots: dict[bytes, tuple[list[int], tuple[Index, Index]]] = {}
-            for j, piv in enumerate(_pivots(Du[:, :ci.size], Bk)):
-                by_pivots.setdefault(piv[0].tobytes() + b"|" + piv[1].tobytes(), ([], piv))[0].append(j)
-            for pos, piv in by_pivots.values():
-                pos_a = np.array(pos, dtype=np.int64)
+            Du, Cx = np.empty((ks.size, mc + ms, nu)), np.empty((ks.size, mc + ms, nx))
+            Du[:, :mc], Cx[:, :mc] = own[:, :, nx:], own[:, :, :nx]
+            np.matmul(Cn, Bk, out=Du[:, mc:])
+            np.matmul(Cn, Ak, out=Cx[:, mc:])
+            kinds, of_stage = _same_rows(_pivots(Du[:, :mc], Bk))
+            for u, cols in enumerate(kinds):
+                R1 = np.flatnonzero(cols >= 0)
+                piv = (R1, cols[R1])
+                pos_a = np.flatnonzero(of_stage == u)
                 for c in _contiguous_chunks(ks[pos_a]):
                     p = pos_a[c]
+                    if p[-1] - p[0] == p.size - 1:  # a run of positions: views, not copies
+                        p = slice(p[0], p[-1] + 1)
                     runs.append((ks[p], Du[p], Cx[p], piv, ci, si, Cn[p]))
         self.groups: list[_Group] = []
         self.W = max((nu - run[1].shape[1] for run in runs), default=0)
@@ -285,32 +285,24 @@ class FastRiccati:
         nx = st[0].nx
         g, r, nu = Du.shape
         R1, P = pivots
-        R2 = np.setdiff1d(np.arange(r), R1)
-        W = np.setdiff1d(np.arange(nu), P)
-        d = Du[:, R1, P]  # (g, m1)
-        M = Du[:, R1[:, None], W[None, :]] / d[:, :, None]  # D^-1 C1W, (g, m1, nw)
-        C2W = Du[:, R2[:, None], W[None, :]]
+        key = ("split", r, nu, R1.tobytes(), P.tobytes())
+        if key not in self.workspace:
+            self.workspace[key] = (np.setdiff1d(np.arange(r), R1), np.setdiff1d(np.arange(nu), P))
+        R2, W = self.workspace[key]
         r2 = R2.size
         if r2:
-            out = self._split_blocks(C2W)
+            out = self._split_blocks(Du, R2, W)
             if out is None:
                 return None
             X2, Z2 = out
         else:
             X2 = np.zeros((g, W.size, 0))
-            Z2 = np.broadcast_to(np.eye(W.size), (g, W.size, W.size))
-        X = np.zeros((g, nu, r))
-        X[:, P, R1] = 1.0 / d
-        X[:, P[:, None], R2[None, :]] = -M @ X2
-        X[:, W[:, None], R2[None, :]] = X2
-        MZ2 = M @ Z2
+            Z2 = np.ascontiguousarray(np.broadcast_to(np.eye(W.size), (g, W.size, W.size)))
         nw = Z2.shape[2]
-        Z = np.empty((g, nu, nw))
-        Z[:, P] = -MZ2
-        Z[:, W] = Z2
+        X, Z, ZtZ_w = np.empty((g, nu, r)), np.empty((g, nu, nw)), np.empty((g, nw, nw))
+        compiled().assemble_splits(np.ascontiguousarray(Du), R1, P, R2, W, X2, Z2, X, Z, ZtZ_w)
         sl = slice(ks[0], ks[-1] + 1)
         H, A, B = self._stack("H", ks), self._stack("A", ks), self._stack("B", ks)
-        ZtZ_w = np.eye(nw) + _t(MZ2) @ MZ2
         ZtZ, Ht_ww = self.ZtZ[sl], self.Ht_ww[sl]
         ZtZ[:] = 0.0
         ZtZ[:, :nw, :nw] = ZtZ_w
@@ -327,9 +319,9 @@ class FastRiccati:
                                  self.At[sl], self.Bt[sl])
         return _Group(ks, ctrl, state_next, Cn, H, cB, Bc, X, K0, Z)
 
-    def _split_blocks(self, C2W: Array) -> tuple[Array, Array] | None:
+    def _split_blocks(self, Du: Array, R2: Index, W: Index) -> tuple[Array, Array] | None:
         """The right inverse ``X2 = C2W^+`` (g, nw, r2) and an orthonormal null-space basis
-        ``Z2`` (g, nw, nw - r2) of the stacked rows ``C2W`` (g, r2, nw), from one complete QR
+        ``Z2`` (g, nw, nw - r2) of the stacked rows ``C2W = Du[:, R2, W]`` (g, r2, nw), from one complete QR
         factorization of ``C2W'`` per block of rows and columns that no nonzero couples
         (:func:`_blocks`); None if a stage's rows are rank-deficient.
 
@@ -338,8 +330,8 @@ class FastRiccati:
         differ by an orthogonal change of basis only. Problem 3 of the wheel: the SUF's rows
         on rho and the decision rule's gains form a block of their own, the 73 x 41 QR becomes
         36 x 23 and 37 x 18."""
-        g, r2, nw = C2W.shape
-        pattern = (C2W != 0.0).any(axis=0)
+        g, r2, nw = Du.shape[0], R2.size, W.size
+        pattern = (Du != 0.0).any(axis=0)[R2[:, None], W[None, :]]
         key = ("blocks", pattern.shape, np.packbits(pattern).tobytes())
         blocks = self.workspace.get(key)
         if blocks is None:
@@ -354,7 +346,7 @@ class FastRiccati:
                 Z2[:, cols, col + np.arange(cols.size)] = 1.0
                 col += cols.size
                 continue
-            Q, R = np.linalg.qr(_t(C2W[:, rows[:, None], cols[None, :]]), mode="complete")
+            Q, R = np.linalg.qr(_t(Du[:, R2[rows][:, None], W[cols][None, :]]), mode="complete")
             Lt = R[:, :rows.size, :]
             diags.append(np.abs(np.diagonal(Lt, axis1=1, axis2=2)))
             X2[:, cols[:, None], rows[None, :]] = _right_inverse(Lt, Q[:, :, :rows.size])  # Q1 Lt^-T
@@ -406,41 +398,28 @@ class FastRiccati:
         self.L0 = _chol(Q2.T @ self.P[0] @ Q2) if Q2.shape[1] else None
         return self
 
-    def _affine_parts(self, h: list[Array], e_st: list[Array], b: list[Array]
-                      ) -> tuple[Array, Array, Array, Array]:  # e_st: per group
-        """Stacked over the stages: the particular control ``k0 = -X e`` (N, nu), and the right-
-        hand sides of the reduced stage ``hx_t`` (N, nx), ``hw_t`` (N, W), ``bt`` (N, nx),
-        batched over each group."""
-        N, nx, d = self.N, self.stages[0].nx, self.delta
-        k0, hw_t = np.zeros((N, self.stages[0].H.shape[0] - nx)), np.zeros((N, self.W))
-        hx_t, bt = np.zeros((N, nx)), np.zeros((N, nx))
-        for grp, E in zip(self.groups, e_st):
-            ks = grp.ks
-            Hg = np.stack([h[k] for k in ks])
-            K = -_mv(grp.X, E)
-            hu = Hg[:, nx:] + _mv(grp.H[:, nx:, nx:], K) + d * K
-            k0[ks] = K
-            hx_t[ks] = Hg[:, :nx] + _mtv(grp.H[:, nx:, :nx], K) + _mtv(grp.K0, hu)
-            hw_t[ks, :grp.Z.shape[2]] = _mtv(grp.Z, hu)
-            bt[ks] = np.stack([b[k] for k in ks]) + _mv(grp.Bc, K[:, grp.cB])
-        return k0, hx_t, hw_t, bt
-
     def solve(self, h: list[Array], e: list[Array], b: list[Array]) -> tuple[list[Array], list[Array], list[Array]]:
         """Step, row multipliers and dynamics multipliers, as :meth:`riccati.Factorization.solve`."""
         self._check_current()
         N, st, d = self.N, self.stages, self.delta
-        nx = st[0].nx
-        e_st = []  # per group, the stacked rows of its stages (own control rows, pushed rows)
+        nx, nu_c = st[0].nx, st[0].H.shape[0] - st[0].nx
+        K = compiled()
+        hs = np.zeros((N + 1, nx + nu_c))
+        for k in range(N):
+            hs[k] = h[k]
+        hs[N, :nx] = h[N]
+        es = np.zeros(self.C.shape[:2])
+        for k in range(N + 1):
+            es[k, :self.n_rows[k]] = e[k]
+        bs = np.stack(b) if N else np.zeros((0, nx))
+        k0, hw_t = np.empty((N, nu_c)), np.zeros((N, self.W))
+        hx_t, bt = np.empty((N, nx)), np.empty((N, nx))
         for grp in self.groups:
-            ks = grp.ks
-            b_g = np.stack([b[k] for k in ks])
-            e_own = np.stack([e[k] for k in ks])[:, grp.ctrl]
-            e_next = np.stack([e[k + 1] for k in ks])[:, grp.state_next]
-            e_st.append(np.concatenate([e_own, _mv(grp.Cn, b_g) + e_next], axis=1))
-        k0, hx_t, hw_t, bt = self._affine_parts(h, e_st, b)
+            K.affine_stages(int(grp.ks[0]), grp.X, grp.H, grp.K0, grp.Z, grp.Bc, grp.cB, grp.Cn, grp.ctrl,
+                            grp.state_next, hs, es, bs, float(d), k0, hx_t, hw_t, bt)
         ps, kw = np.empty((N + 1, nx)), np.zeros((N, self.W))
-        compiled().backward_sweep(self.P, self.At, self.Bt, self.L, self.Qwx, hx_t, hw_t, bt,
-                                  np.ascontiguousarray(h[N]), ps, kw)
+        K.backward_sweep(self.P, self.At, self.Bt, self.L, self.Qwx, hx_t, hw_t, bt,
+                         np.ascontiguousarray(h[N]), ps, kw)
         sp0 = self.split0
         g0 = e[0][self.state0]
         dx = sp0.range_solve(g0)
@@ -448,29 +427,14 @@ class FastRiccati:
             dx = dx - sp0.Q2 @ _cho_solve(self.L0, sp0.Q2.T @ (self.P[0] @ dx + ps[0]))
         gamma0 = sp0.multipliers(self.P[0] @ dx + ps[0], np.zeros(sp0.perm.size - sp0.r))
         DX, DW = np.empty((N + 1, nx)), np.empty((N, self.W))
-        compiled().forward_sweep(np.ascontiguousarray(dx), self.At, self.Bt, bt, self.Kw, kw, DX, DW)
+        K.forward_sweep(np.ascontiguousarray(dx), self.At, self.Bt, bt, self.Kw, kw, DX, DW)
         DU = np.empty(k0.shape)
-        for grp in self.groups:
-            ks = grp.ks
-            DU[ks] = _mv(grp.K0, DX[ks]) + k0[ks] + _mv(grp.Z, DW[ks, :grp.Z.shape[2]])
         nu_pad = np.zeros(self.C.shape[:2])
         nu_pad[0, self.state0] = gamma0
         pi = np.empty((N, nx))
-        # the cost-to-go's gradient at dx_{k+1}, then per group the stationarity in du_k and
-        # the rows' multipliers alpha (Du' alpha = -stat)
-        GN = _mv(self.P[1:], DX[1:]) + ps[1:]
         for grp in self.groups:
-            ks = grp.ks
-            H, du = grp.H, DU[ks]
-            stat = (_mv(H[:, nx:, :nx], DX[ks]) + _mv(H[:, nx:, nx:], du) + d * du
-                    + np.stack([h[k][nx:] for k in ks]))
-            stat[:, grp.cB] += _mtv(grp.Bc, GN[ks])
-            alpha = -_mtv(grp.X, stat)
-            m_c = grp.ctrl.size
-            nu_pad[ks[:, None], grp.ctrl[None, :]] = alpha[:, :m_c]
-            gam = alpha[:, m_c:]
-            nu_pad[(ks + 1)[:, None], grp.state_next[None, :]] = gam
-            pi[ks] = GN[ks] + _mtv(grp.Cn, gam)
+            K.recover_stages(int(grp.ks[0]), grp.X, grp.H, grp.K0, grp.Z, grp.Bc, grp.cB, grp.Cn, grp.ctrl,
+                             grp.state_next, hs, float(d), k0, self.P, ps, DX, DW, DU, nu_pad, pi)
         nu = [nu_pad[k, :self.n_rows[k]] for k in range(N + 1)]
         dz = list(np.concatenate([DX[:N], DU], axis=1)) + [DX[N]]
         return dz, nu, list(pi)

@@ -151,29 +151,29 @@ def forward_sweep(dx0: np.ndarray, At: np.ndarray, Bt: np.ndarray, bt: np.ndarra
 
 
 @njit(cache=True)
-def condensed_add(H: np.ndarray, Jp: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+def condensed_add(H: np.ndarray, data: np.ndarray, start: np.ndarray, cols: np.ndarray,
                   n_cols: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover - compiled
     """``H_k += J_k' diag(w_k) J_k`` in place for every stage k, over the structural nonzeros
-    only: ``J_k``'s rows are ``Jp[k, rows[k, s]]`` for the slots s, each with its ``n_cols[k,
-    s]`` nonzero columns ``cols[k, s, :n_cols[k, s]]`` (``H`` (K, nz, nz), ``Jp`` (K, m, nz),
-    ``rows`` and ``n_cols`` (K, S), ``cols`` (K, S, width), ``w`` (K, S)). Each pair of columns
-    is computed once and added to both triangles, so the sum is exactly symmetric."""
-    K, S = rows.shape
+    only: slot s of stage k is a row with ``n_cols[k, s]`` nonzeros, in the columns ``cols[k,
+    s, :n_cols[k, s]]`` with the values ``data[start[k, s]:][:n_cols[k, s]]`` (``H`` (K, nz,
+    nz), ``start`` and ``n_cols`` (K, S), ``cols`` (K, S, width), ``w`` (K, S)). Each pair of
+    columns is computed once and added to both triangles, so the sum is exactly symmetric."""
+    K, S = start.shape
     for k in range(K):
         Hk = H[k]
         for s in range(S):
             n = n_cols[k, s]
             if n == 0 or w[k, s] == 0.0:
                 continue
-            J = Jp[k, rows[k, s]]
+            o = start[k, s]
             c = cols[k, s]
             for a in range(n):
                 ia = c[a]
-                va = w[k, s] * J[ia]
-                Hk[ia, ia] += va * J[ia]
+                va = w[k, s] * data[o + a]
+                Hk[ia, ia] += va * data[o + a]
                 for b in range(a + 1, n):
                     ib = c[b]
-                    v = va * J[ib]
+                    v = va * data[o + b]
                     Hk[ia, ib] += v
                     Hk[ib, ia] += v
 
@@ -231,6 +231,188 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
             Bt[j, :, :nw] = 0.0
 
 
+@njit(cache=True)
+def assemble_splits(Du: np.ndarray, R1: np.ndarray, P: np.ndarray, R2: np.ndarray, Wc: np.ndarray,
+                    X2: np.ndarray, Z2: np.ndarray, X: np.ndarray, Z: np.ndarray,
+                    ZtZ: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The right inverses ``X`` (g, nu, r) and null-space bases ``Z`` (g, nu, nw) of stacked
+    rows ``Du`` (g, r, nu) with pivots (rows ``R1``, their controls ``P``; the other rows ``R2``
+    and controls ``Wc``) from those of the pivot-free part ``C2W = Du[R2, Wc]`` (``X2`` (g, nW,
+    r2), ``Z2`` (g, nW, nw)), as :class:`roloma.solve.riccati_fast.FastRiccati` describes: with
+    ``d = Du[R1, P]`` and ``M = D^-1 C1W``, ``X = [[D^-1, -M X2], [0, X2]]``, ``Z = [-M Z2;
+    Z2]`` in the controls' order; and ``ZtZ = Z'Z = I + (M Z2)'(M Z2)`` (g, nw, nw)."""
+    g, r, nu = Du.shape
+    m1, r2, nW = R1.size, R2.size, Wc.size
+    nw = Z2.shape[2]
+    for j in range(g):
+        D = Du[j]
+        M = np.empty((m1, nW))
+        for a in range(m1):
+            f = 1.0 / D[R1[a], P[a]]
+            for c in range(nW):
+                M[a, c] = D[R1[a], Wc[c]] * f
+        Xj, Zj = X[j], Z[j]
+        Xj[:, :] = 0.0
+        for w in range(nW):
+            for c in range(r2):
+                Xj[Wc[w], R2[c]] = X2[j, w, c]
+            for c in range(nw):
+                Zj[Wc[w], c] = Z2[j, w, c]
+        T = np.zeros((nw, nw))
+        if m1:
+            MX2 = M @ X2[j] if r2 else np.zeros((m1, 0))
+            MZ2 = M @ Z2[j] if nw else np.zeros((m1, 0))
+            for a in range(m1):
+                Xj[P[a], R1[a]] = 1.0 / D[R1[a], P[a]]
+                for c in range(r2):
+                    Xj[P[a], R2[c]] = -MX2[a, c]
+                for c in range(nw):
+                    Zj[P[a], c] = -MZ2[a, c]
+            if nw:
+                T = MZ2.T @ MZ2
+        for a in range(nw):
+            T[a, a] += 1.0
+        ZtZ[j] = T
+
+
+@njit(cache=True)
+def affine_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z: np.ndarray,
+                  Bc: np.ndarray, cB: np.ndarray, Cn: np.ndarray, ctrl: np.ndarray,
+                  state_next: np.ndarray, h: np.ndarray, e: np.ndarray, b: np.ndarray, d: float,
+                  k0: np.ndarray, hx_t: np.ndarray, hw_t: np.ndarray,
+                  bt: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The right-hand side of the reduced stages for a run of consecutive stages ``k_first,
+    ...`` (a group of :class:`roloma.solve.riccati_fast.FastRiccati`; its ``X``, ``H``, ``K0``,
+    ``Z``, ``Bc``, ``cB``, ``Cn``, ``ctrl``, ``state_next``), from the stacked right-hand sides of
+    all stages ``h`` (N+1, nz; stage N's first nx), ``e`` (N+1, rows; padded) and ``b`` (N,
+    nx): the stage's rows ``E = (e_k[ctrl], Cn b_k + e_{k+1}[state_next])``, the particular
+    control ``k0 = -X E``, and with ``hu = h_u + Huu k0 + d k0``: ``hx_t = h_x + Hux'k0 +
+    K0'hu``, ``hw_t = Z'hu`` (its first ``nw`` entries), ``bt = b + B k0`` (``B``'s columns
+    ``cB``), written at rows ``k_first + j`` of the stacked outputs."""
+    g, nu, r = X.shape
+    nx = K0.shape[2]
+    nw = Z.shape[2]
+    mc, ms = ctrl.size, state_next.size
+    for j in range(g):
+        k = k_first + j
+        E = np.empty(r)
+        for a in range(mc):
+            E[a] = e[k, ctrl[a]]
+        if ms:
+            pb = Cn[j] @ b[k]
+            for a in range(ms):
+                E[mc + a] = pb[a] + e[k + 1, state_next[a]]
+        K = -(X[j] @ E)
+        Hu = H[j][nx:]  # (nu, nz): [Hux, Huu]
+        t = Hu.T @ K  # (nz,): [Hux'K, Huu K] (Huu symmetric)
+        hu = np.empty(nu)
+        for i in range(nu):
+            hu[i] = h[k, nx + i] + t[nx + i] + d * K[i]
+        hx = K0[j].T @ hu
+        for i in range(nx):
+            hx_t[k, i] = h[k, i] + t[i] + hx[i]
+        if nw:
+            hw = Z[j].T @ hu
+            for i in range(nw):
+                hw_t[k, i] = hw[i]
+        for i in range(nx):
+            bt[k, i] = b[k, i]
+        if cB.size:
+            Kb = np.empty(cB.size)
+            for i in range(cB.size):
+                Kb[i] = K[cB[i]]
+            bk = Bc[j] @ Kb
+            for i in range(nx):
+                bt[k, i] += bk[i]
+        k0[k] = K
+
+
+@njit(cache=True)
+def recover_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z: np.ndarray,
+                   Bc: np.ndarray, cB: np.ndarray, Cn: np.ndarray, ctrl: np.ndarray,
+                   state_next: np.ndarray, h: np.ndarray, d: float, k0: np.ndarray, P: np.ndarray,
+                   ps: np.ndarray, DX: np.ndarray, DW: np.ndarray, DU: np.ndarray,
+                   nu_pad: np.ndarray, pi: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The controls' step, the rows' and the dynamics' multipliers of a run of consecutive stages
+    (the arguments as :func:`affine_stages`'s) from the sweeps' ``DX`` (N+1, nx), ``DW`` (N, W),
+    the cost-to-go ``P`` (N+1, nx, nx) and its gradients ``ps`` (N+1, nx): ``du = K0 dx + k0 +
+    Z dw``; with the cost-to-go's gradient ``G = P_{k+1} dx_{k+1} + p_{k+1}``, the stationarity
+    in ``du`` ``s = Hux dx + Huu du + d du + h_u + B'G`` gives the rows' multipliers ``alpha =
+    -X's`` (into ``nu_pad``: the control rows at stage k, the pushed state rows at k+1) and
+    ``pi_k = G + Cn' alpha_state``."""
+    g, nu, r = X.shape
+    nx = K0.shape[2]
+    nw = Z.shape[2]
+    mc, ms = ctrl.size, state_next.size
+    nz = nx + nu
+    for j in range(g):
+        k = k_first + j
+        du = K0[j] @ DX[k]
+        if nw:
+            du += Z[j] @ np.ascontiguousarray(DW[k, :nw])
+        for i in range(nu):
+            du[i] += k0[k, i]
+        DU[k] = du
+        G = P[k + 1] @ DX[k + 1]
+        for i in range(nx):
+            G[i] += ps[k + 1, i]
+        z = np.empty(nz)
+        for i in range(nx):
+            z[i] = DX[k, i]
+        for i in range(nu):
+            z[nx + i] = du[i]
+        stat = H[j][nx:] @ z
+        for i in range(nu):
+            stat[i] += d * du[i] + h[k, nx + i]
+        if cB.size:
+            bg = Bc[j].T @ G
+            for i in range(cB.size):
+                stat[cB[i]] += bg[i]
+        alpha = -(X[j].T @ stat)
+        for a in range(mc):
+            nu_pad[k, ctrl[a]] = alpha[a]
+        if ms:
+            gam = np.ascontiguousarray(alpha[mc:])
+            for a in range(ms):
+                nu_pad[k + 1, state_next[a]] = gam[a]
+            G += Cn[j].T @ gam
+        pi[k] = G
+
+
+@njit(cache=True)
+def pivot_columns(D: np.ndarray, B: np.ndarray, rtol: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Per stage and control row of ``D`` (g, m, nu), its pivot column or -1 into ``out`` (g,
+    m): the first column with one nonzero in ``D`` (in that row), none in the dynamics ``B``
+    (g, nx, nu), whose entry is at least ``rtol`` of its row's largest magnitude
+    (:func:`roloma.solve.riccati_fast._pivots`)."""
+    g, m, nu = D.shape
+    nx = B.shape[1]
+    for j in range(g):
+        Dj, Bj = D[j], B[j]
+        rowmax = np.zeros(m)
+        for a in range(m):
+            for c in range(nu):
+                v = abs(Dj[a, c])
+                if v > rowmax[a]:
+                    rowmax[a] = v
+            out[j, a] = -1
+        for c in range(nu):
+            in_b = False
+            for i in range(nx):
+                if Bj[i, c] != 0.0:
+                    in_b = True
+                    break
+            if in_b:
+                continue
+            row, count = -1, 0
+            for a in range(m):
+                if Dj[a, c] != 0.0:
+                    count += 1
+                    row = a
+            if count == 1 and out[j, row] < 0 and abs(Dj[row, c]) >= rtol * rowmax[row]:
+                out[j, row] = c
+
+
 def _signatures() -> dict[str, tuple]:
     """The one argument signature each kernel is called with (C-contiguous float64 blocks,
     int64 indices, float64 scalars), as the Riccati solver passes them."""
@@ -238,13 +420,17 @@ def _signatures() -> dict[str, tuple]:
 
     f3, f2, f1 = (types.Array(types.float64, n, "C") for n in (3, 2, 1))
     i3, i2, i1 = (types.Array(types.int64, n, "C") for n in (3, 2, 1))
-    f = types.float64
+    f, i = types.float64, types.int64
     return {
         "factorize_stages": (f3, f3, f3, f3, f3, f3, f2, f, f3, f3, f3, f3, f3, f3),
         "backward_sweep": (f3, f3, f3, f3, f3, f2, f2, f2, f1, f2, f2),
         "forward_sweep": (f1, f3, f3, f2, f3, f2, f2, f2),
-        "condensed_add": (f3, f3, i2, i3, i2, f2),
+        "condensed_add": (f3, f1, i2, i3, i2, f2),
         "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, f3, f3, f3, f3, f3, f3),
+        "pivot_columns": (f3, f3, f, i2),
+        "assemble_splits": (f3, i1, i1, i1, i1, f3, f3, f3, f3, f3),
+        "affine_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f2, f2, f, f2, f2, f2, f2),
+        "recover_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f, f2, f3, f2, f2, f2, f2, f2, f2),
     }
 
 

@@ -6,7 +6,12 @@ their nonzeros into padded dense arrays, one block per stage:
 
 * ``Jg[k]`` (nx x nz): the gap rows ``x_{k+1} - F(x_k, u_k)`` of stage k over ``z_k``;
   their ``x_{k+1}`` part is the identity (checked once);
-* ``Jp[k]`` (mp x nz): the path rows of stage k over ``z_k`` (padded to the largest stage);
+* ``Jp[k]`` (mp x nz): the path rows of stage k over ``z_k`` (padded to the largest stage),
+  kept as one sparse block-diagonal matrix (:attr:`StageEvaluator.Jp_csr`, rows ``k mp + r``,
+  columns ``k nz + c``; :attr:`StageEvaluator.Jp` densifies it on demand): the padded blocks
+  are ~13 % nonzero (Problem 3 of the wheel at 50 Hz: 30 MB dense, 4 MB of nonzeros), and
+  every product over the dense blocks was one pass through memory (``Jp @ z`` over all stages
+  4.6 ms against 0.6 ms; docs/perf-notes.md, session 2026-12-17 f);
 * ``H[k]`` (nz x nz): the Lagrangian's Hessian over ``z_k`` (block diagonal by construction).
 
 Stage k's variables ``z_k = (x_k, u_k)`` are the slice ``cols[k]`` of the decision vector ``y``;
@@ -25,6 +30,7 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
+from scipy import sparse
 
 from ..nlp.stagewise import StagewiseProblem
 from .stage_functions import StageFunctions
@@ -141,7 +147,7 @@ class StageEvaluator:
         self._j_gap_dest = (rs[gap] * nx + local_row[jr[gap]]) * nz + local_col[jc[gap]]
         self._j_path = np.flatnonzero(path)
         self._j_path_rows = jr[path]
-        self._j_path_dest = (rs[path] * mp + local_row[jr[path]]) * nz + local_col[jc[path]]
+        self._j_path_dest = (rs[path] * mp + local_row[jr[path]]) * nz + local_col[jc[path]]  # in Jp
         self._j_next = np.flatnonzero(nxt)
         self._j_next_ok = local_row[jr[nxt]] == local_col[jc[nxt]]
         hr, hc = (np.array(a, dtype=np.int64) for a in F["nlp_hess_l"].sparsity_out(1).get_triplet())
@@ -149,16 +155,28 @@ class StageEvaluator:
             raise ValueError("the Hessian couples stages")
         self._h_dest = (stage_of_col[hr] * nz + local_col[hr]) * nz + local_col[hc]
         self.Jg = np.zeros((N, nx, nz))
-        self.Jp = np.zeros((N + 1, mp, nz))
+        self._jp_shape = (N + 1, mp, nz)
         self.H = np.zeros((N + 1, nz, nz))
         #: Where :attr:`Jp` can be nonzero (the structural nonzeros of the path rows).
-        self.Jp_pattern = np.zeros(self.Jp.shape, dtype=bool)
+        self.Jp_pattern = np.zeros(self._jp_shape, dtype=bool)
         self.Jp_pattern.reshape(-1)[self._j_path_dest] = True
+        # the path rows' nonzeros as one block-diagonal CSR matrix, in its row-major order
+        dest = self._j_path_dest
+        big_row = dest // nz  # k mp + r
+        big_col = (dest // (mp * nz)) * nz + dest % nz  # k nz + c
+        order = np.lexsort((big_col, big_row))
+        self._j_path_csr = self._j_path[order]
+        self._j_path_csr_rows = self._j_path_rows[order]
+        indptr = np.searchsorted(big_row[order], np.arange((N + 1) * mp + 1)).astype(np.int64)
+        #: :attr:`Jp`'s nonzeros as a block-diagonal CSR matrix ((N+1) mp, (N+1) nz).
+        self.Jp_csr = sparse.csr_matrix((np.zeros(order.size), big_col[order], indptr),
+                                        shape=((N + 1) * mp, (N + 1) * nz))
+        self._Jp_csr_t = self.Jp_csr.T  # a CSC view sharing the data
         self._lbg0, self._ubg0 = self.lbg, self.ubg
         #: The factor of the objective and of every row in the problem solved (:meth:`scale`).
         self.obj_scale = 1.0
         self.row_scale: Array | None = None
-        self._j_path_scale: Array | None = None
+        self._j_path_csr_scale: Array | None = None
 
     def scale(self, obj: float, rows: Array) -> None:
         """From now on, present the scaled problem ``min obj f(y) s.t. rows lbg <= rows g(y) <=
@@ -175,7 +193,7 @@ class StageEvaluator:
             raise ValueError("the gap rows must keep the scaling factor 1")
         self.obj_scale, self.row_scale = float(obj), rows
         self.lbg, self.ubg = self._lbg0 * rows, self._ubg0 * rows
-        self._j_path_scale = rows[self._j_path_rows]
+        self._j_path_csr_scale = rows[self._j_path_csr_rows]
 
     def unscaled_multipliers(self, lam: Array) -> Array:
         """The row multipliers of the unscaled problem from those ``lam`` of the one presented
@@ -213,10 +231,30 @@ class StageEvaluator:
             raise ValueError("a gap row's next-state part is not the identity")
         self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
         if self.row_scale is None:
-            self.Jp.reshape(-1)[self._j_path_dest] = vals[self._j_path]
+            np.take(vals, self._j_path_csr, out=self.Jp_csr.data)
             return g.copy()
-        self.Jp.reshape(-1)[self._j_path_dest] = vals[self._j_path] * self._j_path_scale
+        np.multiply(vals[self._j_path_csr], self._j_path_csr_scale, out=self.Jp_csr.data)
         return g * self.row_scale
+
+    @property
+    def Jp(self) -> Array:
+        """The path rows' stage blocks (N+1, mp, nz) from the last :meth:`jacobian`, densified
+        from :attr:`Jp_csr` (a new array per call; the solver itself uses the sparse form)."""
+        out = np.zeros(self._jp_shape)
+        N1, mp, nz = self._jp_shape
+        coo = self.Jp_csr.tocoo()
+        out[coo.row // mp, coo.row % mp, coo.col % nz] = coo.data
+        return out
+
+    def path_times(self, Z: Array) -> Array:
+        """``Jp[k] @ Z[k]`` for every stage (``Z`` (N+1, nz)), from the last :meth:`jacobian`:
+        (N+1, mp)."""
+        return (self.Jp_csr @ Z.reshape(-1)).reshape(self._jp_shape[:2])
+
+    def path_t_times(self, V: Array) -> Array:
+        """``Jp[k]' @ V[k]`` for every stage (``V`` (N+1, mp)), from the last :meth:`jacobian`:
+        (N+1, nz)."""
+        return (self._Jp_csr_t @ V.reshape(-1)).reshape(self._jp_shape[0], self._jp_shape[2])
 
     def hessian(self, y: Array, lam_f: float, lam_g: Array) -> None:
         """Fill :attr:`H` with the Hessian of ``lam_f f + lam_g' g`` at ``y`` (of the scaled
@@ -233,7 +271,7 @@ class StageEvaluator:
         out = np.zeros(self.ny)
         lg = lam_g[ix.rows_gap]  # (N, nx)
         lp = np.where(ix.rows_path >= 0, lam_g[np.maximum(ix.rows_path, 0)], 0.0)  # (N+1, mp)
-        contrib = (lp[:, None, :] @ self.Jp)[:, 0, :]
+        contrib = self.path_t_times(lp)
         contrib[:ix.N] += (lg[:, None, :] @ self.Jg)[:, 0, :]
         contrib[1:, :ix.nx] += lg  # the identity on x_{k+1}
         np.add.at(out, ix.cols[:ix.N].reshape(-1), contrib[:ix.N].reshape(-1))
