@@ -8,6 +8,15 @@ controls' reduced Hessian (6-32 wide on the wheel). From Python each of those is
 of about a microsecond whatever its size, ten thousand of them per Newton step; here they are
 one compiled loop per sweep (the products of whole blocks still by BLAS, through numba).
 
+The per-stage work around them is compiled too, one loop per group of stages that share their
+rows' shape (:class:`~roloma.solve.riccati_fast.FastRiccati`'s groups): the pivots
+(:func:`pivot_columns`), the right inverse and null-space basis of each stage's rows
+(:func:`assemble_splits`, from the QR factorizations NumPy batches), the reduced stages
+(:func:`reduce_stages`), and per right-hand side the particular controls with the reduced
+right-hand sides (:func:`affine_stages`) and, after the sweeps, the controls' steps with the
+rows' multipliers (:func:`recover_stages`). The condensed inequality rows are added to the
+Hessians by :func:`condensed_add`.
+
 All stages share one layout: ``nx`` states, ``nu`` controls and ``W`` free controls (the
 null-space dimension) *padded* to the largest over the stages. A stage with ``nw < W`` free
 controls has zero columns in ``Bt`` and ``Z``, zero rows in ``Ht_wx``, and an identity block on
