@@ -9,7 +9,9 @@ matrix except the cost-to-go recursion itself is computed for all stages at once
 are grouped once per Newton step by the shape of their rows, each group's blocks are stacked
 once, and the reduced stages are written into arrays stacked over all stages. The sequential
 part, the cost-to-go recursion and the two sweeps of every solve, is compiled
-(:mod:`roloma.solve.riccati_kernels`).
+(:mod:`roloma.solve.riccati_kernels`), and so are the per-stage loops of each group (the
+pivots, the splits' assembly, the reduced stages, both halves of a solve); NumPy batches the
+QR factorizations of the pivot-free blocks.
 :meth:`FastRiccati.prepare` returns None when the rows do not have this structure, and the
 caller uses the general recursion.
 
