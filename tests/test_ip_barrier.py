@@ -86,3 +86,35 @@ def test_kkt_error_safeguard_switches_modes() -> None:
     assert b.update_mode(0.1, mean_compl=0.01, mu=mu, mu_min=1e-9) == mu and b.free  # progress
     fresh = AdaptiveBarrier()  # no references yet: any error is progress
     assert fresh.update_mode(1.0, mean_compl=1.0, mu=1e-3, mu_min=1e-9) == 1e-3 and fresh.free
+
+
+def test_adaptive_barrier_bound_is_set_from_the_first_iterate(robot, sym, monkeypatch) -> None:
+    """A cold start's oracle may choose barriers above the mean complementarity (IPOPT's
+    ``sigma_max`` 100) up to ``max(mu_init, mu_max_fact x`` the first iterate's mean
+    complementarity), the same bound at every later choice; and the cold start has no proximal
+    shift."""
+    import roloma.solve.interior as interior
+    from roloma.nlp.problem1 import build_problem1
+    from roloma.solve import SolverOptions, solve
+    from roloma.solve.ip_barrier import mean_complementarity
+    from roloma.solve.riccati_ip import COLD_MU_INIT, COLD_PROXIMAL
+    from roloma.task import preset_task
+
+    assert SIGMAS.max() == pytest.approx(100.0) and SIGMAS.min() == pytest.approx(1e-6)
+    assert COLD_PROXIMAL == 0.0
+    calls, settings = [], []
+    real_quality = interior.quality_mu
+
+    def record(sv, it, sysn, g, grad_f, err, mu_min, mu_max, tau_min):  # noqa: ANN001, ANN202
+        calls.append((mu_max, mean_complementarity(err)))
+        settings.append(sv.S)
+        return real_quality(sv, it, sysn, g, grad_f, err, mu_min, mu_max, tau_min)
+
+    monkeypatch.setattr(interior, "quality_mu", record)
+    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
+    solve(build_problem1(task, robot, sym=sym), SolverOptions(solver="riccati", max_iter=4, fallback=False))
+    assert len(calls) >= 2
+    first_max, first_mean = calls[0]
+    assert first_max == max(COLD_MU_INIT, settings[0].mu_max_fact * first_mean)
+    assert all(m == first_max for m, _ in calls)
+    assert settings[0].proximal == 0.0 and settings[0].mu_strategy == "adaptive"

@@ -47,6 +47,10 @@ class IPSettings:
     mu_init: float = 0.1
     #: ``monotone`` (Fiacco-McCormick) or ``adaptive`` (:mod:`roloma.solve.ip_barrier`).
     mu_strategy: str = "monotone"
+    #: The adaptive barrier's upper bound: ``max(mu_init, mu_max_fact x`` the first iterate's
+    #: mean complementarity) (IPOPT's ``mu_max_fact``; IPOPT's bound without the ``mu_init``
+    #: floor) [-].
+    mu_max_fact: float = 1000.0
     kappa_mu: float = 0.2
     theta_mu: float = 1.5
     kappa_eps: float = 10.0
@@ -351,6 +355,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     t_start = time.perf_counter()
     it = sv.start(np.asarray(y0, float))
     mu, mu_min = S.mu_init, S.tol / 10.0
+    mu_max: float | None = None  # the adaptive barrier's bound (set at its first choice)
     g = ev.g(it.y)
     theta0 = R.theta(g, it.s)
     theta_lims = (1e-4 * max(1.0, theta0), 1e4 * max(1.0, theta0))
@@ -413,7 +418,9 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         if delta > floor:
             sv.delta_last = delta
         if adaptive is not None and adaptive.free:
-            mu_new, rhs, (dy, ds, lam_plus) = quality_mu(sv, it, sysn, g, grad_f, err, mu_min, S.mu_init, S.tau_min)
+            if mu_max is None:  # from the first iterate's complementarity, as IPOPT's
+                mu_max = max(S.mu_init, S.mu_max_fact * mean_complementarity(err))
+            mu_new, rhs, (dy, ds, lam_plus) = quality_mu(sv, it, sysn, g, grad_f, err, mu_min, mu_max, S.tau_min)
             if mu_new != mu:
                 mu, sv.filter = mu_new, []
                 at_mu.clear()

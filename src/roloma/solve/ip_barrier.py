@@ -3,7 +3,7 @@
 In *free* mode the barrier parameter is chosen anew at every iteration by IPOPT's quality-
 function oracle (Nocedal, Waechter & Waltz 2009): with the Newton system factorized once, the
 step is affine in ``mu`` (two solves: ``mu = 0`` and ``mu`` = the mean complementarity), and
-``mu = sigma * mean complementarity`` takes the ``sigma`` whose step (cut by the fraction to
+``mu = sigma * mean complementarity`` (up to ``mu_max``) takes the ``sigma`` whose step (cut by the fraction to
 the boundary) minimizes the squared dual infeasibility, primal infeasibility and
 complementarity that the linearization predicts, each divided by its length. The mode is
 safeguarded by the KKT error (IPOPT's ``adaptive_mu_globalization kkt-error``): when the overall
@@ -25,8 +25,9 @@ from .ip_newton import multiplier_steps
 
 Array = NDArray[np.float64]
 
-#: ``sigma`` tried by the oracle: half decades from 1e-6 to 1 [-].
-SIGMAS = 10.0 ** np.arange(-6.0, 0.25, 0.5)
+#: ``sigma`` tried by the oracle: half decades from 1e-6 to 100, IPOPT's ``sigma_min`` and
+#: ``sigma_max`` (a barrier above the mean complementarity re-centres the iterate) [-].
+SIGMAS = 10.0 ** np.arange(-6.0, 2.25, 0.5)
 #: The free mode needs the KKT error below this fraction of the reference values [-].
 KKT_REDUCTION = 0.9999
 #: How many accepted KKT errors are kept as references.

@@ -59,6 +59,16 @@ COLD_THETA_MU = 1.8
 #: 100 Hz lever / hind_foot_lift / pick_up 33 / 30 / 18 iterations against 46 / 36 / 47 with
 #: the schedule alone and IPOPT's 30 / 23 / 28 (docs/perf-notes.md, session 2026-12-16 g).
 COLD_MU_STRATEGY = "adaptive"
+#: The cold start's proximal shift (:attr:`~roloma.solve.interior.IPSettings.proximal`): none,
+#: with the oracle's barriers up to 100x the mean complementarity and ``mu_max`` 1000x the
+#: first one (IPOPT's ``sigma_max`` and ``mu_max_fact``). Over the matrix's 22 Problem 1 cells:
+#: 777 iterations against 1,117 with the shift ``0.1 mu`` and barriers at most the mean
+#: complementarity (IPOPT: 800); the B1 + Z1 wheel 41 against 336 (IPOPT 44), the bucket at
+#: 10 / 25 / 50 Hz 90 / 67 / 53 against 115 / 92 / 100 (IPOPT 70 / 81 / 73); the objectives
+#: IPOPT's to 1e-4 or lower on 19 cells, within 0.1 % of IPOPT's on the other three
+#: (docs/perf-notes.md, session 2026-12-17 f). Either change alone: B1 + Z1 70 (no shift) or
+#: 263 (the oracle's range).
+COLD_PROXIMAL = 0.0
 #: A warm start's schedule (with :data:`WARM_MU_INIT`): the barrier problem solved to ``1 mu``
 #: (IPOPT's ``kappa_eps`` 10) before the barrier drops, and the proximal shift ``1e-3 mu``
 #: (:attr:`~roloma.solve.interior.IPSettings.proximal`; 0.1 for a cold start). With ``mu_init``
@@ -118,7 +128,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     warm = warm_started(problem)
     mu_init = options.mu_init if options.mu_init is not None else (WARM_MU_INIT if warm else COLD_MU_INIT)
     schedule = dict(WARM_SCHEDULE) if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU,
-                                                 "mu_strategy": COLD_MU_STRATEGY}
+                                                 "mu_strategy": COLD_MU_STRATEGY, "proximal": COLD_PROXIMAL}
     settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
                           max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
     if options.nlp_scaling_method == "gradient-based":  # IPOPT's rule, at the start
