@@ -147,17 +147,17 @@ class Rows:
         #: Each stage's equality rows: its path equality rows, then a unit row per fixed variable.
         self.n_rows = n_eq + n_fx
         k_eq = np.repeat(np.arange(ix.N + 1), n_eq)
-        self._c_eq = (k_eq, np.concatenate([np.arange(m) for m in n_eq]), np.concatenate(self.eq_local))
+        row_eq = np.concatenate([np.arange(m) for m in n_eq])  # each equality row's row in its stage
         # each equality row's nonzeros: from the evaluator's CSR data into the rows' buffer
         J = ev.Jp_csr
-        big_row = k_eq * mp + self._c_eq[2]
-        starts, ends = J.indptr[big_row], J.indptr[big_row + 1]
-        counts = ends - starts
+        big_row = k_eq * mp + np.concatenate(self.eq_local)
+        starts, counts = J.indptr[big_row], np.diff(J.indptr)[big_row]
         entry_row = np.repeat(np.arange(big_row.size), counts)
         src = np.arange(counts.sum()) + np.repeat(starts - (np.cumsum(counts) - counts), counts)
-        local_col = J.indices[src] - k_eq[entry_row] * ix.nz
         self._c_src = src.astype(np.int64)
-        self._c_dest_parts = (k_eq[entry_row], self._c_eq[1][entry_row], local_col.astype(np.int64))
+        self._c_shape = (ix.N + 1, max(1, int(self.n_rows.max())), ix.nz)
+        local_col = J.indices[src] - k_eq[entry_row] * ix.nz
+        self._c_dest = np.ravel_multi_index((k_eq[entry_row], row_eq[entry_row], local_col), self._c_shape)
         k_fx = np.repeat(np.arange(ix.N + 1), n_fx)
         self._c_fixed = (k_fx, np.concatenate([n_eq[k] + np.arange(m) for k, m in enumerate(n_fx)]),
                          np.concatenate(self.fixed_local))
@@ -188,10 +188,9 @@ class Rows:
         overwrites; and the call's number (:meth:`check_current`)."""
         ev = self.ev
         if self._c_buf is None:
-            self._c_buf = np.zeros((ev.ix.N + 1, max(1, int(self.n_rows.max())), ev.ix.nz))
+            self._c_buf = np.zeros(self._c_shape)
             k, i, col = self._c_fixed
             self._c_buf[k, i, col] = 1.0  # the fixed variables' unit rows never change
-            self._c_dest = np.ravel_multi_index(self._c_dest_parts, self._c_buf.shape)
         self._c_buf.reshape(-1)[self._c_dest] = ev.Jp_csr.data[self._c_src]
         self.generation += 1
         return self._c_buf, self.generation

@@ -83,6 +83,12 @@ def _t(X: Array) -> Array:
     return np.swapaxes(X, -1, -2)
 
 
+def _run(idx: Index) -> Index | slice:
+    """``idx`` as a slice if its sorted entries are consecutive (indexing with it then takes a
+    view, not a copy), else ``idx``."""
+    return slice(int(idx[0]), int(idx[-1]) + 1) if idx[-1] - idx[0] == idx.size - 1 else idx
+
+
 def _contiguous_chunks(ks: Index) -> list[slice]:
     """The positions of sorted stages ``ks`` as runs of consecutive stages, each in chunks of
     about :data:`CHUNK_STAGES` (:func:`stage_chunks`)."""
@@ -183,6 +189,7 @@ class FastRiccati:
             for k, st in enumerate(stages):
                 C[k, :n_rows[k], :st.C.shape[1]] = st.C
         self.C, self.n_rows = C, n_rows
+        self._stacked["C"] = C
 
     def _stack(self, name: str, ks: Index) -> Array:
         """The stages ``ks``' matrices ``name`` stacked: a view if given stacked and ``ks`` is a
@@ -190,15 +197,7 @@ class FastRiccati:
         full = self._stacked[name]
         if full is None:
             return np.stack([getattr(self.stages[k], name) for k in ks])
-        if ks[-1] - ks[0] == ks.size - 1:
-            return full[ks[0]:ks[-1] + 1]
-        return full[ks]
-
-    def _rows_of(self, ks: Index) -> Array:
-        """The stages ``ks``' padded rows (a view if ``ks`` is a contiguous run)."""
-        if ks[-1] - ks[0] == ks.size - 1:
-            return self.C[ks[0]:ks[-1] + 1]
-        return self.C[ks]
+        return full[_run(ks)]
 
     def prepare(self, delta0: float = 0.0) -> "FastRiccati | None":
         """The rows' splits, null-space bases and reduced Hessians, these with the shift
@@ -233,7 +232,7 @@ class FastRiccati:
             if mc + ms > nu:
                 return None
             Cn = C[(ks + 1)[:, None], si[None, :], :nx]
-            own = np.take(self._rows_of(ks), ci, axis=1)  # (g, mc, nz)
+            own = np.take(self._stack("C", ks), ci, axis=1)  # (g, mc, nz)
             Bk, Ak = self._stack("B", ks), self._stack("A", ks)
             Du, Cx = np.empty((ks.size, mc + ms, nu)), np.empty((ks.size, mc + ms, nx))
             Du[:, :mc], Cx[:, :mc] = own[:, :, nx:], own[:, :, :nx]
@@ -245,9 +244,7 @@ class FastRiccati:
                 piv = (R1, cols[R1])
                 pos_a = np.flatnonzero(of_stage == u)
                 for c in _contiguous_chunks(ks[pos_a]):
-                    p = pos_a[c]
-                    if p[-1] - p[0] == p.size - 1:  # a run of positions: views, not copies
-                        p = slice(p[0], p[-1] + 1)
+                    p = _run(pos_a[c])  # a run of positions: views, not copies
                     runs.append((ks[p], Du[p], Cx[p], piv, ci, si, Cn[p]))
         self.groups: list[_Group] = []
         self.W = max((nu - run[1].shape[1] for run in runs), default=0)
@@ -323,8 +320,8 @@ class FastRiccati:
 
     def _split_blocks(self, Du: Array, R2: Index, W: Index) -> tuple[Array, Array] | None:
         """The right inverse ``X2 = C2W^+`` (g, nw, r2) and an orthonormal null-space basis
-        ``Z2`` (g, nw, nw - r2) of the stacked rows ``C2W = Du[:, R2, W]`` (g, r2, nw), from one complete QR
-        factorization of ``C2W'`` per block of rows and columns that no nonzero couples
+        ``Z2`` (g, nw, nw - r2) of the stacked rows ``C2W = Du[:, R2, W]`` (g, r2, nw), from one
+        complete QR factorization of ``C2W'`` per block of rows and columns that no nonzero couples
         (:func:`_blocks`); None if a stage's rows are rank-deficient.
 
         ``X2`` is the same as from one QR of the whole (the minimum-norm right inverse is

@@ -241,7 +241,7 @@ class StageEvaluator:
         """The path rows' stage blocks (N+1, mp, nz) from the last :meth:`jacobian`, densified
         from :attr:`Jp_csr` (a new array per call; the solver itself uses the sparse form)."""
         out = np.zeros(self._jp_shape)
-        N1, mp, nz = self._jp_shape
+        _, mp, nz = self._jp_shape
         coo = self.Jp_csr.tocoo()
         out[coo.row // mp, coo.row % mp, coo.col % nz] = coo.data
         return out
