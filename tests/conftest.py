@@ -81,3 +81,21 @@ def stage_violation():  # noqa: ANN201 - a function
         return max(rows, bounds), float(sf.functions["nlp_f"](y, []))
 
     return violation
+
+
+@pytest.fixture(scope="session")
+def plan_stand_in():  # noqa: ANN201 - a function
+    """``f(solver="ipopt", seconds=0.1, suf=None) -> result``: a stand-in for a converged
+    :class:`~roloma.planning.PlanResult` with what the benchmarks read of one (its solution's
+    iterations, times, objective, status and solver; ``as_summary()["suf"]``), for tests that
+    replace the planner and check what the benchmarks ask of it, without a solve."""
+    from types import SimpleNamespace
+
+    def make(solver: str = "ipopt", seconds: float = 0.1, suf: dict | None = None) -> SimpleNamespace:
+        solution = SimpleNamespace(iterations=7, solve_time_s=seconds, build_time_s=0.1, objective=-1.0,
+                                   status=SimpleNamespace(value="solved"), solver_status="Solve_Succeeded",
+                                   stats={"solver": solver})
+        return SimpleNamespace(success=True, solution=solution, as_summary=lambda: {"suf": suf},
+                               failure_reason=lambda: "")
+
+    return make

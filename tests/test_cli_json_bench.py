@@ -77,26 +77,20 @@ def test_the_nlp_bench_runs_the_default_beside_ipopt_and_prints_their_ratios() -
 
 
 @pytest.mark.parametrize("candidate, plans", [("ipopt", 1), ("riccati", 2)])
-def test_the_candidates_problem1_is_not_solved_again_by_the_solver_that_solved_it(monkeypatch, candidate, plans) -> None:
+def test_the_candidates_problem1_is_not_solved_again_by_the_solver_that_solved_it(monkeypatch, plan_stand_in,
+                                                                                   candidate, plans) -> None:
     """The default plans Problem 1 with IPOPT: the IPOPT candidate's Problem 1 is that plan (one
     solve, Problem 3's), another candidate solves its own (two)."""
-    from types import SimpleNamespace
-
     import roloma.planning
     from roloma.benchmarks.nlp import _candidate
 
     calls = []
 
-    def result(solver: str, seconds: float) -> SimpleNamespace:
-        solution = SimpleNamespace(solve_time_s=seconds, iterations=7, objective=1.0, solver_status="Solve_Succeeded",
-                                   stats={"solver": solver})
-        return SimpleNamespace(success=True, solution=solution, as_summary=lambda: {"suf": None})
-
     def stand_in(task, robot, options, sym=None, baseline=None):  # noqa: ANN001, ANN202
         calls.append(options.problem)
-        return result(options.solver.solver, 2.0)
+        return plan_stand_in(options.solver.solver, 2.0)
 
     monkeypatch.setattr(roloma.planning, "plan", stand_in)
-    rec = _candidate(None, None, candidate, 500, None, result("ipopt", 1.0))
+    rec = _candidate(None, None, candidate, 500, None, plan_stand_in("ipopt", 1.0))
     assert calls == ([3] if plans == 1 else [1, 3])
     assert rec["p1_s"] == (1.0 if plans == 1 else 2.0)

@@ -177,11 +177,9 @@ def test_a_file_with_a_bound_the_planner_refuses_is_refused(plans, tmp_path, deg
         load_trajectory(path)
 
 
-def test_the_convergence_matrix_plans_every_cell_with_the_bound(robot, sym, monkeypatch):
+def test_the_convergence_matrix_plans_every_cell_with_the_bound(robot, sym, monkeypatch, plan_stand_in):
     """``roloma bench --convergence --foot-tilt DEG``: both problems of every cell are planned
     with the bound (a stand-in planner records the options; no solve), and the table says so."""
-    from types import SimpleNamespace
-
     import roloma.planning
     from roloma.__main__ import build_parser
     from roloma.benchmarks.convergence import cells, format_convergence, run_cell
@@ -192,10 +190,7 @@ def test_the_convergence_matrix_plans_every_cell_with_the_bound(robot, sym, monk
 
     def stand_in(task, robot, options, sym=None, baseline=None):  # noqa: ANN001, ANN202
         seen.append(options)
-        solution = SimpleNamespace(iterations=3, solve_time_s=0.1, build_time_s=0.1, objective=-1.0,
-                                   status=SimpleNamespace(value="solved"), solver_status="Solve_Succeeded", stats={})
-        return SimpleNamespace(success=True, solution=solution, as_summary=lambda: {"suf": {"min_N": 1.0, "mean_N": 2.0}},
-                               failure_reason=lambda: "")
+        return plan_stand_in(options.solver.solver, suf={"min_N": 1.0, "mean_N": 2.0})
 
     monkeypatch.setattr(roloma.planning, "plan", stand_in)
     todo = cells(("wheel",), rates=(10.0,), foot_tilt_deg=30.0)

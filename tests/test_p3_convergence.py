@@ -106,3 +106,35 @@ def test_with_auto_the_riccati_solver_converges_at_the_first_attempt(plans, robo
     rho_opt = result.trajectory.extras[f"suf/{robot.hand}/rho_optimizer"]
     assert np.allclose(rho_opt, rho_p, rtol=1e-3, atol=0.05)
     assert np.all(rho_opt <= rho_p + 1e-6)
+
+
+def test_the_matrix_plans_problem1_with_the_baseline_solver(monkeypatch, plan_stand_in) -> None:
+    """``roloma bench --convergence --baseline-solver NAME``: every cell's Problem 1 with that
+    solver and Problem 3 with ``--solver`` (a stand-in planner records the options; no solve);
+    without the option Problem 1 is IPOPT's; the table and the JSON say which."""
+    import roloma.planning
+    import roloma.robot
+    import roloma.symbolic
+    from roloma.__main__ import build_parser
+    from roloma.benchmarks.convergence import BASELINE_SOLVER, format_convergence
+    from roloma.commands.bench import _run_convergence
+
+    seen: list[tuple[int, str]] = []
+
+    def stand_in(task, robot, options, sym=None, baseline=None):  # noqa: ANN001, ANN202
+        seen.append((options.problem, options.solver.solver))
+        return plan_stand_in(options.solver.solver, suf={"min_N": 1.0, "mean_N": 2.0})
+
+    monkeypatch.setattr(roloma.planning, "plan", stand_in)
+    monkeypatch.setattr(roloma.robot, "load_robot", lambda name: None)
+    monkeypatch.setattr(roloma.symbolic, "SymbolicDynamics", lambda robot: None)
+    words = ["bench", "--convergence", "--tasks", "wheel", "--matrix-rates", "10", "--smoothness", "0", "--no-extra"]
+    assert BASELINE_SOLVER == "ipopt"
+    for extra, p1 in (([], "ipopt"), (["--baseline-solver", "riccati"], "riccati"),
+                      (["--baseline-solver", "riccati", "--solver", "ipopt"], "riccati")):
+        seen.clear()
+        args = build_parser().parse_args(words + extra)
+        res = _run_convergence(args)
+        assert seen == [(1, p1), (3, args.solver)]
+        assert res["solver"]["baseline"] == p1
+        assert f"from Problem 1 with {p1}" in format_convergence(res)

@@ -7,6 +7,11 @@ plans both problems under it, as ``roloma demo`` does with 30 deg.
 ``roloma bench --convergence`` prints one line per cell (converged-and-certified, Problem 3
 iterations, Problem 3 solve time, Problem 1 and build times) and the count; ``--json`` keeps
 the cells.
+
+Problem 1, every cell's start, is IPOPT's whatever Problem 3's solver, so that the columns of
+two runs start from the same plans; ``--baseline-solver`` plans it with another solver, to
+measure how Problem 3 fares from that solver's plans (from the Riccati solver's Problem 1 the
+matrix took 5,407 Problem 3 iterations against 3,897, docs/perf-notes.md, session 2026-12-17 g).
 """
 
 from __future__ import annotations
@@ -64,8 +69,13 @@ def cells(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES
     return out
 
 
-def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
-    """Plan one cell: Problem 1 (baseline cost), then Problem 3 from it."""
+#: Problem 1's solver in every cell unless told otherwise (``--baseline-solver``).
+BASELINE_SOLVER = "ipopt"
+
+
+def run_cell(cell: Cell, solver: Any, robots: dict[str, Any], baseline_solver: str = BASELINE_SOLVER) -> dict[str, Any]:
+    """Plan one cell: Problem 1 (baseline cost) with ``baseline_solver``, then Problem 3 from it
+    with ``solver`` (:class:`~roloma.solve.SolverOptions`)."""
     from ..planning import PlanOptions, plan
     from ..robot import load_robot
     from ..symbolic import SymbolicDynamics
@@ -78,8 +88,8 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any]) -> dict[str, Any]:
     task = replace(preset_task(cell.task, rate_hz=cell.rate_hz, **dict(cell.params)), robot=cell.robot)
     options = PlanOptions(problem=3, smoothness=cell.smoothness, foot_tilt_deg=cell.foot_tilt_deg, solver=solver)
     t0 = time.perf_counter()
-    # Problem 1 with IPOPT whatever Problem 3's solver, so every column starts from the same plan
-    base_options = replace(options.baseline(), solver=replace(solver, solver="ipopt"))
+    # Problem 1 with one solver whatever Problem 3's, so every column starts from the same plan
+    base_options = replace(options.baseline(), solver=replace(solver, solver=baseline_solver))
     base = plan(replace(task, objective="baseline"), robot, base_options, sym=sym)
     result = plan(task, robot, options, sym=sym, baseline=base)
     s = result.solution
@@ -103,8 +113,8 @@ def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ..
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
                     max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = AUTO,
                     warm_start_barrier: bool = False, fallback: bool = True,
-                    foot_tilt_deg: float = 0.0) -> dict[str, Any]:
-    """Run the matrix with ``solver_name`` for Problem 3 (Problem 1 always with IPOPT);
+                    foot_tilt_deg: float = 0.0, baseline_solver: str = BASELINE_SOLVER) -> dict[str, Any]:
+    """Run the matrix with ``solver_name`` for Problem 3 and ``baseline_solver`` for Problem 1;
     ``warm_start_barrier``: :attr:`~roloma.solve.SolverOptions.warm_start_barrier` for
     IPOPT; ``fallback``: :attr:`~roloma.solve.SolverOptions.fallback` (a cell's P3 iterations and
     seconds are then the sums over its attempts); ``foot_tilt_deg``: every cell's tilt bound
@@ -119,9 +129,10 @@ def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ..
     robots: dict[str, Any] = {}
     rows = []
     for cell in tqdm(todo, desc="bench: convergence matrix", unit="cell"):
-        rows.append(run_cell(cell, solver, robots))
+        rows.append(run_cell(cell, solver, robots, baseline_solver))
     return {"solver": {"name": solver_name, "max_iter": max_iter, "max_wall_time_s": max_wall_time_s,
-                       "warm_start_barrier": warm_start_barrier, "fallback": fallback},
+                       "warm_start_barrier": warm_start_barrier, "fallback": fallback,
+                       "baseline": baseline_solver},
             "foot_tilt_deg": foot_tilt_deg, "cells": rows,
             "certified": sum(r["success"] for r in rows), "total": len(rows)}
 
@@ -139,7 +150,7 @@ def _tilt(deg: float) -> str:
 def format_convergence(res: dict[str, Any]) -> str:
     """One line per cell and the count."""
     lines = [f"Problem 3 convergence matrix, solver {res['solver'].get('name', 'ipopt')} "
-             f"(per NLP: at most {res['solver']['max_iter']} iterations, "
+             f"from Problem 1 with {res['solver'].get('baseline', BASELINE_SOLVER)} (per NLP: at most {res['solver']['max_iter']} iterations, "
              f"{res['solver']['max_wall_time_s']:g} s"
              f"{', with fallbacks' if res['solver'].get('fallback') else ''}"
              f"{_tilt(res.get('foot_tilt_deg', 0.0))}); ok = converged and certified",

@@ -78,7 +78,7 @@ def _format_nlp(result: dict[str, Any]) -> str:
 
 
 def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
-    from ..benchmarks.convergence import RATES_HZ, SMOOTHNESS, run_convergence
+    from ..benchmarks.convergence import BASELINE_SOLVER, RATES_HZ, SMOOTHNESS, run_convergence
 
     return run_convergence(
         tasks=tuple(args.tasks) if args.tasks else None,
@@ -86,6 +86,7 @@ def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
         smoothness=tuple(args.smoothness) if args.smoothness else SMOOTHNESS,
         extra=not args.no_extra, max_iter=args.max_iter, max_wall_time_s=args.max_time,
         solver_name=args.solver, fallback=not args.no_fallback, foot_tilt_deg=args.foot_tilt,
+        baseline_solver=args.baseline_solver or BASELINE_SOLVER,
     )
 
 
@@ -170,7 +171,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     conv.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP")
     conv.add_argument("--solver", default=AUTO, choices=SOLVER_CHOICES,
                       help="Problem 3's solver (default auto: the Riccati interior point; ipopt: the reference; "
-                           "Problem 1, the common start, always with IPOPT)")
+                           "Problem 1, the common start, with --baseline-solver)")
+    conv.add_argument("--baseline-solver", default=None, choices=SOLVER_CHOICES,
+                      help="Problem 1's solver in every cell (default: IPOPT, so that two runs' columns start "
+                           "from the same plans)")
     conv.add_argument("--foot-tilt", type=float, default=0.0, metavar="DEG",
                       help="plan every cell (both problems) with this bound on the stance feet's tilt from the "
                            "first knot, 0 <= DEG < 90 (default 0: none; roloma demo plans with 30)")

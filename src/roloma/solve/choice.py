@@ -8,8 +8,13 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
   iterations against IPOPT first's 1,756 s and 5,954 on the same machine (faster on 33 cells;
   session 2026-12-17 c), and on the bench's wheel its Problem 3 is 1.9x / 2.4x faster at 50 /
   100 Hz (ratio of the mean times) to IPOPT's optima or better ones;
-* a cold start (Problem 1) stays with IPOPT: over the matrix's 18 fixed-foot Problem 1 cells the
-  two are at par (50.1 s against 51.5 s), and a cold start has no fallback;
+* a cold start (Problem 1) stays with IPOPT. The Riccati solver's Problem 1 is faster (the
+  matrix's 22 Problem 1 cells in 777 iterations and 94.6 s against 800 and 127.3 s, session
+  2026-12-17 f), but from its plans the matrix's Problem 3 took 5,407 iterations against 3,897
+  from IPOPT's (``roloma bench --convergence --baseline-solver riccati``: 43 of 43 certified,
+  the plans as good, but the Riccati solver's first attempt failed on five more cells without
+  the acceleration cost, where its Problem 1 had found other local optima), and a cold start
+  has no fallback (session 2026-12-17 g);
 * so does whatever the Riccati interior point cannot take or does not read (the L-BFGS Hessian,
   IPOPT's warm-start options);
 * a warm-started Problem 3 with global components (foot locations as variables, the feet's
