@@ -148,6 +148,12 @@ class Rows:
         self.n_rows = n_eq + n_fx
         k_eq = np.repeat(np.arange(ix.N + 1), n_eq)
         row_eq = np.concatenate([np.arange(m) for m in n_eq])  # each equality row's row in its stage
+        pad = (ix.N + 1, max(1, int(self.n_rows.max())))
+        #: Where each residual, in the stage order of ``e_order``, goes in the rows padded per
+        #: stage (flat), and where each equality row's multiplier is in them (flat).
+        self.e_pad = np.ravel_multi_index((np.repeat(np.arange(ix.N + 1), self.n_rows),
+                                           np.concatenate([np.arange(m) for m in self.n_rows])), pad)
+        self.eq_pad = np.ravel_multi_index((k_eq, row_eq), pad)
         # each equality row's nonzeros: from the evaluator's CSR data into the rows' buffer
         J = ev.Jp_csr
         big_row = k_eq * mp + np.concatenate(self.eq_local)
@@ -314,17 +320,26 @@ class NewtonSystem:
         v_pad = np.where(R.in_mask, v[np.maximum(R.slot_pad, 0)], 0.0)
         hc = ev.path_t_times(v_pad)
         hc += rhs.grad[ix.cols]
-        h = [*hc[:N], hc[N, :ix.nx]]
         res = np.concatenate([rhs.g[R.eq_all] - ev.lbg[R.eq_all], rhs.y[R.fixed_all] - R.yb.lo[R.fixed_all]])
-        e = np.split(res[R.e_order], R.e_splits)
-        b = list(-rhs.g[ix.rows_gap])
-        dz, nu, pi = self.timed("solve", self.fac.solve, h, e, b)
         dy = np.zeros(ev.ny)
-        dy[ix.cols[:N]] = np.stack(dz[:N])
-        dy[ix.cols[N, :ix.nx]] = dz[N]
         lam_plus = lam.copy()
-        lam_plus[R.eq_all] = np.concatenate([nu[k][:R.eq_rows[k].size] for k in range(N + 1)])
-        lam_plus[ix.rows_gap] = -np.stack(pi)
+        if isinstance(self.fac, FastRiccati):  # the stacked arrays as they are
+            hc[N, ix.nx:] = 0.0
+            es = np.zeros((N + 1, max(1, int(R.n_rows.max()))))
+            es.ravel()[R.e_pad] = res[R.e_order]
+            DX, DU, nu_pad, pi = self.timed("solve", self.fac.solve_stacked, hc, es, -rhs.g[ix.rows_gap])
+            dy[ix.cols[:N]] = np.concatenate([DX[:N], DU], axis=1)
+            dy[ix.cols[N, :ix.nx]] = DX[N]
+            lam_plus[R.eq_all] = nu_pad.ravel()[R.eq_pad]
+        else:
+            h = [*hc[:N], hc[N, :ix.nx]]
+            e = np.split(res[R.e_order], R.e_splits)
+            dz, nu, pis = self.timed("solve", self.fac.solve, h, e, list(-rhs.g[ix.rows_gap]))
+            dy[ix.cols[:N]] = np.stack(dz[:N])
+            dy[ix.cols[N, :ix.nx]] = dz[N]
+            lam_plus[R.eq_all] = np.concatenate([nu[k][:R.eq_rows[k].size] for k in range(N + 1)])
+            pi = np.stack(pis)
+        lam_plus[ix.rows_gap] = -pi
         ds = R.times_dy(dy) + rhs.r_I
         lam_plus[R.ineq_rows] = self.sig_s * ds + rhs.dphi_s
         return dy, ds, lam_plus

@@ -398,12 +398,10 @@ class FastRiccati:
         return self
 
     def solve(self, h: list[Array], e: list[Array], b: list[Array]) -> tuple[list[Array], list[Array], list[Array]]:
-        """Step, row multipliers and dynamics multipliers, as :meth:`riccati.Factorization.solve`."""
-        self._check_current()
-        N, st, d = self.N, self.stages, self.delta
-        nx, nu_c = st[0].nx, st[0].H.shape[0] - st[0].nx
-        K = compiled()
-        hs = np.zeros((N + 1, nx + nu_c))
+        """Step, row multipliers and dynamics multipliers, as :meth:`riccati.Factorization.solve`
+        (per-stage lists; :meth:`solve_stacked` on the same numbers stacked)."""
+        N, nx = self.N, self.stages[0].nx
+        hs = np.zeros((N + 1, self.stages[0].H.shape[0]))
         for k in range(N):
             hs[k] = h[k]
         hs[N, :nx] = h[N]
@@ -411,6 +409,21 @@ class FastRiccati:
         for k in range(N + 1):
             es[k, :self.n_rows[k]] = e[k]
         bs = np.stack(b) if N else np.zeros((0, nx))
+        DX, DU, nu_pad, pi = self.solve_stacked(hs, es, bs)
+        nu = [nu_pad[k, :self.n_rows[k]] for k in range(N + 1)]
+        dz = list(np.concatenate([DX[:N], DU], axis=1)) + [DX[N]]
+        return dz, nu, list(pi)
+
+    def solve_stacked(self, hs: Array, es: Array, bs: Array) -> tuple[Array, Array, Array, Array]:
+        """:meth:`solve` on stacked arrays: the gradients ``hs`` (N+1, nz; stage N's first nx,
+        the rest 0), the rows' residuals ``es`` (N+1, rows; stage k's first ``n_rows[k]``, the
+        rest 0) and the dynamics' gaps ``bs`` (N, nx). Returns the states' steps ``DX`` (N+1,
+        nx), the controls' ``DU`` (N, nu), the rows' multipliers padded as ``es`` and the
+        dynamics' ``pi`` (N, nx)."""
+        self._check_current()
+        N, st, d = self.N, self.stages, self.delta
+        nx, nu_c = st[0].nx, st[0].H.shape[0] - st[0].nx
+        K = compiled()
         k0, hw_t = np.empty((N, nu_c)), np.zeros((N, self.W))
         hx_t, bt = np.empty((N, nx)), np.empty((N, nx))
         for grp in self.groups:
@@ -418,9 +431,9 @@ class FastRiccati:
                             grp.state_next, hs, es, bs, float(d), k0, hx_t, hw_t, bt)
         ps, kw = np.empty((N + 1, nx)), np.zeros((N, self.W))
         K.backward_sweep(self.P, self.At, self.Bt, self.L, self.Qwx, hx_t, hw_t, bt,
-                         np.ascontiguousarray(h[N]), ps, kw)
+                         np.ascontiguousarray(hs[N, :nx]), ps, kw)
         sp0 = self.split0
-        g0 = e[0][self.state0]
+        g0 = es[0][self.state0]
         dx = sp0.range_solve(g0)
         if self.L0 is not None:
             dx = dx - sp0.Q2 @ _cho_solve(self.L0, sp0.Q2.T @ (self.P[0] @ dx + ps[0]))
@@ -434,6 +447,4 @@ class FastRiccati:
         for grp in self.groups:
             K.recover_stages(int(grp.ks[0]), grp.X, grp.H, grp.K0, grp.Z, grp.Bc, grp.cB, grp.Cn, grp.ctrl,
                              grp.state_next, hs, float(d), k0, self.P, ps, DX, DW, DU, nu_pad, pi)
-        nu = [nu_pad[k, :self.n_rows[k]] for k in range(N + 1)]
-        dz = list(np.concatenate([DX[:N], DU], axis=1)) + [DX[N]]
-        return dz, nu, list(pi)
+        return DX, DU, nu_pad, pi
