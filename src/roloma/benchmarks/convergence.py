@@ -150,7 +150,8 @@ def _tilt(deg: float) -> str:
 def format_convergence(res: dict[str, Any]) -> str:
     """One line per cell and the count."""
     lines = [f"Problem 3 convergence matrix, solver {res['solver'].get('name', 'ipopt')} "
-             f"from Problem 1 with {res['solver'].get('baseline', BASELINE_SOLVER)} (per NLP: at most {res['solver']['max_iter']} iterations, "
+             f"from Problem 1 with {res['solver'].get('baseline', BASELINE_SOLVER)} "
+             f"(per NLP: at most {res['solver']['max_iter']} iterations, "
              f"{res['solver']['max_wall_time_s']:g} s"
              f"{', with fallbacks' if res['solver'].get('fallback') else ''}"
              f"{_tilt(res.get('foot_tilt_deg', 0.0))}); ok = converged and certified",

@@ -148,12 +148,13 @@ class Rows:
         self.n_rows = n_eq + n_fx
         k_eq = np.repeat(np.arange(ix.N + 1), n_eq)
         row_eq = np.concatenate([np.arange(m) for m in n_eq])  # each equality row's row in its stage
-        pad = (ix.N + 1, max(1, int(self.n_rows.max())))
+        #: The equality rows padded per stage: (stages, the most rows of a stage).
+        self.pad_shape = (ix.N + 1, max(1, int(self.n_rows.max())))
         #: Where each residual, in the stage order of ``e_order``, goes in the rows padded per
         #: stage (flat), and where each equality row's multiplier is in them (flat).
         self.e_pad = np.ravel_multi_index((np.repeat(np.arange(ix.N + 1), self.n_rows),
-                                           np.concatenate([np.arange(m) for m in self.n_rows])), pad)
-        self.eq_pad = np.ravel_multi_index((k_eq, row_eq), pad)
+                                           np.concatenate([np.arange(m) for m in self.n_rows])), self.pad_shape)
+        self.eq_pad = np.ravel_multi_index((k_eq, row_eq), self.pad_shape)
         # each equality row's nonzeros: from the evaluator's CSR data into the rows' buffer
         J = ev.Jp_csr
         big_row = k_eq * mp + np.concatenate(self.eq_local)
@@ -161,7 +162,7 @@ class Rows:
         entry_row = np.repeat(np.arange(big_row.size), counts)
         src = np.arange(counts.sum()) + np.repeat(starts - (np.cumsum(counts) - counts), counts)
         self._c_src = src.astype(np.int64)
-        self._c_shape = (ix.N + 1, max(1, int(self.n_rows.max())), ix.nz)
+        self._c_shape = (*self.pad_shape, ix.nz)
         local_col = J.indices[src] - k_eq[entry_row] * ix.nz
         self._c_dest = np.ravel_multi_index((k_eq[entry_row], row_eq[entry_row], local_col), self._c_shape)
         k_fx = np.repeat(np.arange(ix.N + 1), n_fx)
@@ -325,7 +326,7 @@ class NewtonSystem:
         lam_plus = lam.copy()
         if isinstance(self.fac, FastRiccati):  # the stacked arrays as they are
             hc[N, ix.nx:] = 0.0
-            es = np.zeros((N + 1, max(1, int(R.n_rows.max()))))
+            es = np.zeros(R.pad_shape)
             es.ravel()[R.e_pad] = res[R.e_order]
             DX, DU, nu_pad, pi = self.timed("solve", self.fac.solve_stacked, hc, es, -rhs.g[ix.rows_gap])
             dy[ix.cols[:N]] = np.concatenate([DX[:N], DU], axis=1)
