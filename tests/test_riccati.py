@@ -128,6 +128,51 @@ def test_batched_recursion_equals_the_dense_kkt_solve(seed):
         _assert_dense_solution(fast.factorize(delta).solve(h, e, b), stages, h, e, b, delta)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_batched_recursion_with_sparse_hessians_equals_the_dense_kkt_solve(seed):
+    """The reduced stages' products with ``Huu`` and ``Hux`` run over the union of the group's
+    nonzeros (``riccati_kernels.control_pattern``); with Hessians whose sparsity differs from
+    stage to stage (and a control with no curvature at all) the step is still the dense one."""
+    from roloma.solve.riccati_fast import FastRiccati
+
+    rng = np.random.default_rng(40 + seed)
+    stages, h, e, b = _random_problem(rng, N=7, nx=4, nu=5)
+    for k, st in enumerate(stages[:-1]):
+        keep = rng.random(st.H.shape) < 0.35
+        keep = keep | keep.T
+        keep[4 + k % 5, :] = keep[:, 4 + k % 5] = False  # one control without curvature per stage
+        Hs = np.where(keep, st.H, 0.0)
+        off = np.abs(Hs).sum(axis=1) - np.abs(Hs.diagonal())
+        Hs[np.diag_indices_from(Hs)] = np.where(keep.any(axis=1), off + 0.1, 0.0)
+        st.H[:] = Hs  # diagonally dominant where it has curvature
+    compared = 0
+    for delta in (0.0, 2.5):
+        try:
+            sol = FastRiccati(stages).prepare(delta0=delta).factorize(delta).solve(h, e, b)
+        except InertiaError:
+            assert delta == 0.0  # the control without curvature may leave the unshifted one singular
+            continue
+        _assert_dense_solution(sol, stages, h, e, b, delta)
+        compared += 1
+    assert compared >= 1
+
+
+def test_control_pattern_is_the_union_of_the_control_rows_nonzeros():
+    """``riccati_kernels.control_pattern`` against NumPy: the nonzeros of ``H[:, nx:, :]`` over
+    all stages, split into the controls' (``Huu``) and the states' (``Hux``) columns, each row's
+    ascending."""
+    from roloma.solve.riccati_fast import compiled
+
+    rng = np.random.default_rng(7)
+    nx, nu, g = 3, 6, 4
+    H = np.where(rng.random((g, nx + nu, nx + nu)) < 0.2, rng.standard_normal((g, nx + nu, nx + nu)), 0.0)
+    uu_ptr, uu_idx, ux_ptr, ux_idx = compiled().control_pattern(H, nx)
+    union = (H[:, nx:, :] != 0.0).any(axis=0)
+    for i in range(nu):
+        assert uu_idx[uu_ptr[i]:uu_ptr[i + 1]].tolist() == (np.flatnonzero(union[i, nx:])).tolist()
+        assert ux_idx[ux_ptr[i]:ux_ptr[i + 1]].tolist() == np.flatnonzero(union[i, :nx]).tolist()
+
+
 def test_batched_recursion_declines_rows_it_cannot_push_once():
     """More pushed rows than controls: the fast path says no (the general one handles it)."""
     from roloma.solve.riccati_fast import FastRiccati

@@ -41,7 +41,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.linalg import lapack
 
 from .riccati import RANK_RTOL, InertiaError, StageData, _chol, _cho_solve, _split
 
@@ -139,18 +138,6 @@ def _same_rows(a: NDArray) -> tuple[NDArray, NDArray[np.int64]]:
     return uniq, inv.reshape(-1)
 
 
-def _right_inverse(Lt: Array, Q1: Array) -> Array:
-    """``Q1 Lt^-T`` per stage for upper-triangular ``Lt`` (g, r, r) and ``Q1`` (g, n, r): one
-    triangular solve per stage (half the time of a batched general solve)."""
-    out = np.empty(Q1.shape)
-    for j in range(Lt.shape[0]):
-        x, info = lapack.dtrtrs(Lt[j], _t(Q1[j]), lower=0)
-        if info != 0:  # pragma: no cover - the rank test excludes a zero diagonal
-            raise ArithmeticError(f"dtrtrs failed ({info})")
-        out[j] = x.T
-    return out
-
-
 @dataclass
 class _Group:
     """Stages whose rows have the same shape and pivots, with their stacked matrices."""
@@ -211,9 +198,8 @@ class FastRiccati:
         C = self.C
         # each row's kind, per stage: 3 a control row, 1 a state row (every row of stage N), 0
         # padding; stages of one signature share their row splits
-        valid = np.arange(C.shape[1])[None, :] < self.n_rows[:, None]
-        code = valid.astype(np.int8)
-        code[:N] += 2 * ((C[:N, :, nx:] != 0.0).any(axis=2) & valid[:N]).astype(np.int8)
+        code = np.empty(C.shape[:2], dtype=np.int8)
+        compiled().row_kinds(C, self.n_rows, nx, N, code)
         cached = self.workspace.get("signatures")
         if cached is not None and np.array_equal(cached[0], code):
             sigs, sig = cached[1:]
@@ -313,8 +299,9 @@ class FastRiccati:
         cB = np.flatnonzero((B != 0.0).any(axis=(0, 1)))
         Bc = np.ascontiguousarray(B[:, :, cB])
         K0 = np.empty((g, nu, nx))
+        pattern = compiled().control_pattern(H, nx)
         compiled().reduce_stages(H, np.ascontiguousarray(A), Bc, cB, X, np.ascontiguousarray(Cx), Z, ZtZ_w,
-                                 float(self.delta0), K0, self.Ht_xx[sl], self.Ht_wx[sl], Ht_ww,
+                                 float(self.delta0), *pattern, K0, self.Ht_xx[sl], self.Ht_wx[sl], Ht_ww,
                                  self.At[sl], self.Bt[sl])
         return _Group(ks, ctrl, state_next, Cn, H, cB, Bc, X, K0, Z)
 
@@ -337,7 +324,7 @@ class FastRiccati:
             blocks = self.workspace[key] = _blocks(pattern)
         X2 = np.zeros((g, nw, r2))
         Z2 = np.zeros((g, nw, nw - r2))
-        diags, col = [], 0
+        factors, col = [], 0  # (rows, cols, Q, R, the block's first null-space column)
         for rows, cols in blocks:
             if rows.size > cols.size:
                 return None
@@ -346,15 +333,14 @@ class FastRiccati:
                 col += cols.size
                 continue
             Q, R = np.linalg.qr(_t(Du[:, R2[rows][:, None], W[cols][None, :]]), mode="complete")
-            Lt = R[:, :rows.size, :]
-            diags.append(np.abs(np.diagonal(Lt, axis1=1, axis2=2)))
-            X2[:, cols[:, None], rows[None, :]] = _right_inverse(Lt, Q[:, :, :rows.size])  # Q1 Lt^-T
-            n_null = cols.size - rows.size
-            Z2[:, cols[:, None], (col + np.arange(n_null))[None, :]] = Q[:, :, rows.size:]
-            col += n_null
-        diag = np.concatenate(diags, axis=1)
+            factors.append((rows, cols, Q, R, col))
+            col += cols.size - rows.size
+        diag = np.concatenate([np.abs(np.diagonal(R[:, :rows.size, :], axis1=1, axis2=2))
+                               for rows, _, _, R, _ in factors], axis=1)
         if np.any(diag.min(axis=1) <= RANK_RTOL * np.maximum(1.0, diag.max(axis=1))):
             return None
+        for rows, cols, Q, R, col in factors:  # X2 = Q1 Lt^-T, Z2 = Q2 into the block's places
+            compiled().block_split(np.ascontiguousarray(Q), np.ascontiguousarray(R), rows, cols, col, X2, Z2)
         return X2, Z2
 
     def _shift_parts(self) -> tuple[Array, Array]:

@@ -9,10 +9,12 @@ of about a microsecond whatever its size, ten thousand of them per Newton step; 
 one compiled loop per sweep (the products of whole blocks still by BLAS, through numba).
 
 The per-stage work around them is compiled too, one loop per group of stages that share their
-rows' shape (:class:`~roloma.solve.riccati_fast.FastRiccati`'s groups): the pivots
-(:func:`pivot_columns`), the right inverse and null-space basis of each stage's rows
-(:func:`assemble_splits`, from the QR factorizations NumPy batches), the reduced stages
-(:func:`reduce_stages`), and per right-hand side the particular controls with the reduced
+rows' shape (:class:`~roloma.solve.riccati_fast.FastRiccati`'s groups): the rows' kinds and
+pivots (:func:`row_kinds`, :func:`pivot_columns`), the right inverse and null-space basis of
+each stage's rows (:func:`block_split`, :func:`assemble_splits`, from the QR factorizations
+NumPy batches), the
+reduced stages (:func:`reduce_stages`, over the nonzeros of the Hessians' control rows:
+:func:`control_pattern`), and per right-hand side the particular controls with the reduced
 right-hand sides (:func:`affine_stages`) and, after the sweeps, the controls' steps with the
 rows' multipliers (:func:`recover_stages`). The condensed inequality rows are added to the
 Hessians by :func:`condensed_add`.
@@ -188,30 +190,84 @@ def condensed_add(H: np.ndarray, data: np.ndarray, start: np.ndarray, cols: np.n
 
 
 @njit(cache=True)
+def control_pattern(H: np.ndarray, nx: int) -> tuple[np.ndarray, np.ndarray, np.ndarray,
+                                                      np.ndarray]:  # pragma: no cover - compiled
+    """Where the control rows of the stage Hessians ``H`` (g, nz, nz) can be nonzero, over all g
+    stages, as two patterns in compressed rows: ``Huu``'s (``uu_ptr`` (nu+1,), ``uu_idx``: the
+    columns among the controls, 0-based there) and ``Hux``'s (``ux_ptr``, ``ux_idx``: the
+    states' columns), each row's columns ascending. Problem 3 of the wheel at 50 Hz: ``Huu``
+    767 of 8,281 entries, ``Hux`` 614 of 4,368 (the union over a group of stages)."""
+    g, nz = H.shape[0], H.shape[1]
+    nu = nz - nx
+    seen = np.zeros((nu, nz), dtype=np.bool_)
+    for j in range(g):
+        for i in range(nu):
+            row = H[j, nx + i]
+            srow = seen[i]
+            for c in range(nz):
+                srow[c] |= row[c] != 0.0
+    uu_ptr, ux_ptr = np.zeros(nu + 1, dtype=np.int64), np.zeros(nu + 1, dtype=np.int64)
+    for i in range(nu):
+        n_x = 0
+        for c in range(nx):
+            n_x += seen[i, c]
+        ux_ptr[i + 1] = ux_ptr[i] + n_x
+        uu_ptr[i + 1] = uu_ptr[i] + seen[i, nx:].sum()
+    uu_idx, ux_idx = np.empty(uu_ptr[nu], dtype=np.int64), np.empty(ux_ptr[nu], dtype=np.int64)
+    for i in range(nu):
+        a, b = uu_ptr[i], ux_ptr[i]
+        for c in range(nz):
+            if seen[i, c]:
+                if c < nx:
+                    ux_idx[b] = c
+                    b += 1
+                else:
+                    uu_idx[a] = c - nx
+                    a += 1
+    return uu_ptr, uu_idx, ux_ptr, ux_idx
+
+
+@njit(cache=True)
 def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, X: np.ndarray,
-                  Cx: np.ndarray, Z: np.ndarray, ZtZ: np.ndarray, d0: float, K0: np.ndarray,
+                  Cx: np.ndarray, Z: np.ndarray, ZtZ: np.ndarray, d0: float, uu_ptr: np.ndarray,
+                  uu_idx: np.ndarray, ux_ptr: np.ndarray, ux_idx: np.ndarray, K0: np.ndarray,
                   Ht_xx: np.ndarray, Ht_wx: np.ndarray, Ht_ww: np.ndarray, At: np.ndarray,
                   Bt: np.ndarray) -> None:  # pragma: no cover - compiled
     """The reduced stages of a run of consecutive stages, one stage at a time while its blocks
     are in cache: ``K0 = -X Cx``; with ``F = Hux + (Huu + d0 I) K0``: ``Ht_xx = Hxx + d0 I +
     Hux'K0 + K0'F``, ``Ht_wx = Z'F``, ``Ht_ww = Z'Huu Z + d0 Z'Z``; ``At = A + B K0``, ``Bt = B
     Z`` (``B``'s nonzero columns ``cB`` only, ``Bc``). ``H`` (g, nz, nz), ``A`` (g, nx, nx),
-    ``X`` (g, nu, r), ``Cx`` (g, r, nx), ``Z`` (g, nu, nw), ``ZtZ`` (g, nw, nw); written: ``K0``
-    (g, nu, nx), ``Ht_xx``, ``At`` (g, nx, nx), the first ``nw`` rows of ``Ht_wx`` (g, W, nx),
-    the leading ``nw x nw`` block of ``Ht_ww`` (g, W, W) and the first ``nw`` columns of ``Bt``
-    (g, nx, W)."""
+    ``X`` (g, nu, r), ``Cx`` (g, r, nx), ``Z`` (g, nu, nw), ``ZtZ`` (g, nw, nw); the products
+    with ``Huu`` and ``Hux`` run over their nonzeros only (:func:`control_pattern`'s ``uu_*``,
+    ``ux_*``: 9 % and 14 % of the entries on Problem 3 of the wheel); written: ``K0`` (g, nu,
+    nx), ``Ht_xx``, ``At`` (g, nx, nx), the first ``nw`` rows of ``Ht_wx`` (g, W, nx), the
+    leading ``nw x nw`` block of ``Ht_ww`` (g, W, W) and the first ``nw`` columns of ``Bt`` (g,
+    nx, W)."""
     g = H.shape[0]
     nx = A.shape[1]
     nw = Z.shape[2]
+    nu = X.shape[1]
     for j in range(g):
         Hj = H[j]
-        Hux = np.ascontiguousarray(Hj[nx:, :nx])
-        Huu = np.ascontiguousarray(Hj[nx:, nx:])
         K = -(X[j] @ Cx[j])
-        F = Huu @ K + Hux
-        if d0 != 0.0:
-            F += d0 * K
-        T = Hux.T @ K + K.T @ F
+        F = np.empty((nu, nx))  # Hux + (Huu + d0 I) K, row by row over Huu's nonzeros
+        for i in range(nu):
+            Fi, Ki = F[i], K[i]
+            for b in range(nx):
+                Fi[b] = Hj[nx + i, b] + d0 * Ki[b]
+            for p in range(uu_ptr[i], uu_ptr[i + 1]):
+                v = Hj[nx + i, nx + uu_idx[p]]
+                Kc = K[uu_idx[p]]
+                for b in range(nx):
+                    Fi[b] += v * Kc[b]
+        T = K.T @ F
+        for i in range(nu):  # + Hux'K: row a of T gains Hux[i, a] K[i]
+            Ki = K[i]
+            for p in range(ux_ptr[i], ux_ptr[i + 1]):
+                a = ux_idx[p]
+                v = Hj[nx + i, a]
+                for b in range(nx):
+                    T[a, b] += v * Ki[b]
         for a in range(nx):
             for b in range(nx):
                 T[a, b] += Hj[a, b]
@@ -220,7 +276,15 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
         K0[j] = K
         Zj = Z[j]
         if nw:
-            Ww = Zj.T @ (Huu @ Zj)
+            HZ = np.zeros((nu, nw))  # Huu Z over Huu's nonzeros
+            for i in range(nu):
+                HZi = HZ[i]
+                for p in range(uu_ptr[i], uu_ptr[i + 1]):
+                    v = Hj[nx + i, nx + uu_idx[p]]
+                    Zc = Zj[uu_idx[p]]
+                    for b in range(nw):
+                        HZi[b] += v * Zc[b]
+            Ww = Zj.T @ HZ
             if d0 != 0.0:
                 Ww += d0 * ZtZ[j]
             Ht_ww[j, :nw, :nw] = Ww
@@ -282,6 +346,39 @@ def assemble_splits(Du: np.ndarray, R1: np.ndarray, P: np.ndarray, R2: np.ndarra
         for a in range(nw):
             T[a, a] += 1.0
         ZtZ[j] = T
+
+
+@njit(cache=True)
+def block_split(Q: np.ndarray, R: np.ndarray, rows: np.ndarray, cols: np.ndarray, col0: int,
+                X2: np.ndarray, Z2: np.ndarray) -> None:  # pragma: no cover - compiled
+    """One block of stacked rows' right inverse and null-space basis from the complete QR
+    factorizations ``Q`` (g, n, n), ``R`` (g, n, m) of the block's transposed rows (``m`` rows
+    ``rows`` by ``n`` columns ``cols`` of the pivot-free part): ``Q1 Lt^-T`` (``Q1`` = ``Q``'s
+    first ``m`` columns, ``Lt`` = ``R``'s leading upper triangle, which must have no zero on its
+    diagonal) into ``X2[:, cols, rows]``, ``Q``'s other columns into ``Z2[:, cols, col0:]``, by
+    back substitution, all of ``Q1``'s rows at once (:meth:`roloma.solve.riccati_fast.FastRiccati._split_blocks`)."""
+    g, n = Q.shape[0], Q.shape[1]
+    m = rows.size
+    Yt = np.empty((m, n))  # (Q1 Lt^-T)' = Lt^-1 Q1', a row at a time from the last
+    for j in range(g):
+        Qj, Rj = Q[j], R[j]
+        for c in range(m - 1, -1, -1):
+            Yc = Yt[c]
+            for a in range(n):
+                Yc[a] = Qj[a, c]
+            for b in range(c + 1, m):
+                f = Rj[c, b]
+                Yb = Yt[b]
+                for a in range(n):
+                    Yc[a] -= f * Yb[a]
+            f = Rj[c, c]
+            for a in range(n):
+                Yc[a] /= f
+        for a in range(n):
+            for b in range(m):
+                X2[j, cols[a], rows[b]] = Yt[b, a]
+            for c in range(n - m):
+                Z2[j, cols[a], col0 + c] = Qj[a, m + c]
 
 
 @njit(cache=True)
@@ -389,6 +486,28 @@ def recover_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z
 
 
 @njit(cache=True)
+def row_kinds(C: np.ndarray, n_rows: np.ndarray, nx: int, N: int, out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """Each padded row's kind into ``out`` (N+1, rows) (int8), for the stacked rows ``C`` (N+1,
+    rows, nz) of which stage k's first ``n_rows[k]`` are valid: 3 a control row (a nonzero in
+    the columns from ``nx`` on, at a stage before ``N``), 1 a state row (every valid row of
+    stage ``N``), 0 padding (:meth:`roloma.solve.riccati_fast.FastRiccati.prepare`)."""
+    K, m, nz = C.shape
+    for k in range(K):
+        for i in range(m):
+            if i >= n_rows[k]:
+                out[k, i] = 0
+                continue
+            kind = 1
+            if k < N:
+                row = C[k, i]
+                for c in range(nx, nz):
+                    if row[c] != 0.0:
+                        kind = 3
+                        break
+            out[k, i] = kind
+
+
+@njit(cache=True)
 def pivot_columns(D: np.ndarray, B: np.ndarray, rtol: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Per stage and control row of ``D`` (g, m, nu), its pivot column or -1 into ``out`` (g,
     m): the first column with one nonzero in ``D`` (in that row), none in the dynamics ``B``
@@ -435,8 +554,11 @@ def _signatures() -> dict[str, tuple]:
         "backward_sweep": (f3, f3, f3, f3, f3, f2, f2, f2, f1, f2, f2),
         "forward_sweep": (f1, f3, f3, f2, f3, f2, f2, f2),
         "condensed_add": (f3, f1, i2, i3, i2, f2),
-        "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, f3, f3, f3, f3, f3, f3),
+        "control_pattern": (f3, i),
+        "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, i1, i1, i1, i1, f3, f3, f3, f3, f3, f3),
+        "row_kinds": (f3, i1, i, i, types.Array(types.int8, 2, "C")),
         "pivot_columns": (f3, f3, f, i2),
+        "block_split": (f3, f3, i1, i1, i, f3, f3),
         "assemble_splits": (f3, i1, i1, i1, i1, f3, f3, f3, f3, f3),
         "affine_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f2, f2, f, f2, f2, f2, f2),
         "recover_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f, f2, f3, f2, f2, f2, f2, f2, f2),
