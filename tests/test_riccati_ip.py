@@ -148,6 +148,36 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym,
     np.testing.assert_allclose(dy_later, sol[:ny], rtol=0, atol=1e-8 * max(1.0, np.abs(sol[:ny]).max()))
 
 
+def test_a_hessian_buffer_reused_by_the_next_newton_step_is_the_fresh_hessian(robot, sym, interior_iterate) -> None:
+    """The interior point evaluates each iterate's Hessian into the buffer the last Newton
+    system was built on (in place: the condensed inequality rows and the diagonal added), with
+    the positions that system added to outside the Hessian's pattern cleared
+    (``Rows.hessian_extra``): the buffer is then the fresh Hessian bit for bit, on a small
+    Problem 3 whose cones add outside the pattern."""
+    from roloma.nlp.guess import initial_guess
+    from roloma.nlp.problem3 import WarmStart, build_problem3
+    from roloma.nlp.scenario import resolve
+
+    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
+    guess = initial_guess(resolve(task, robot))
+    N = guess.tau.shape[0]
+    problem = build_problem3(task, robot, WarmStart(guess, np.full(N, 50.0), np.zeros((N, 3 * len(robot.feet), 3))),
+                             sym=sym, smoothness=1e-2)
+    sv, _, it, _, _ = interior_iterate(problem, seed=3, z_low=0.5)
+    ev, R = sv.ev, sv.R
+    W = np.zeros_like(ev.H)
+    ev.hessian(it.y, 1.0, it.lam, W, R.hessian_extra)
+    np.testing.assert_array_equal(W, ev.H)
+    sv.system(it, W)  # condensed in place
+    outside = ~np.isin(np.arange(W.size), ev.hessian_positions).reshape(W.shape)
+    assert np.any(W[outside] != 0.0)  # the system did add outside the Hessian's pattern
+    rng = np.random.default_rng(4)
+    y2, lam2 = it.y + 1e-3 * rng.standard_normal(it.y.size), it.lam + 0.1 * rng.standard_normal(it.lam.size)
+    ev.hessian(y2, 1.0, lam2, W, R.hessian_extra)
+    ev.hessian(y2, 1.0, lam2)  # into the evaluator's own, zero outside the pattern
+    np.testing.assert_array_equal(W, ev.H)
+
+
 def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkeypatch) -> None:
     """The shift grows past a floor equal to IPOPT's first trial shift (a loop that reset the
     shift to the floor once hung a solve at mu = 1e-3, where 0.1 mu = 1e-4), and gives up at the

@@ -350,7 +350,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     has not converged; once it returns a reason, the solve stops with :data:`STALLED`."""
     S = settings or IPSettings()
     sv = _Solver(ev, lby, uby, S)
-    W_buf = np.empty_like(ev.H)  # reused by every Newton step (no fresh pages per iteration)
+    W_buf = np.zeros_like(ev.H)  # the Newton steps' Hessians, evaluated into it (no fresh pages per iteration)
     R = sv.R
     t_start = time.perf_counter()
     it = sv.start(np.asarray(y0, float))
@@ -407,8 +407,9 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
                 kappa = S.kappa_eps
             at_mu.append(f)
         tau = max(S.tau_min, 1.0 - mu)
-        sv.timed("eval", ev.hessian, it.y, 1.0, it.lam)
-        np.copyto(W_buf, ev.H)  # the Newton system's Hessians, built in place on the copy
+        # the last Newton system's additions outside the Hessian's pattern cleared, the Newton
+        # system built in place on it
+        sv.timed("eval", ev.hessian, it.y, 1.0, it.lam, W_buf, R.hessian_extra)
         sysn = sv.system(it, W_buf)
         floor = max(S.proximal * mu, damp.value)
         delta = sysn.factorize(sv.delta_last, S, floor)

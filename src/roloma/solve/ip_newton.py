@@ -101,6 +101,18 @@ class _CondensePlan:
         #: Where each slot's row starts in the CSR data (its entries: the columns above, in order).
         self.start = np.ascontiguousarray(ev.Jp_csr.indptr[np.arange(K)[:, None] * mp + in_pad], dtype=np.int64)
 
+    def pattern(self, shape: tuple[int, int, int]) -> NDArray[np.bool_]:
+        """Where :meth:`add` writes to in stage Hessians of ``shape`` (K, nz, nz)."""
+        out = np.zeros(shape, dtype=bool)
+        width = self.cols.shape[2]
+        for k in range(shape[0]):
+            used = np.arange(width)[None, :] < self.n_cols[k][:, None]  # (S, width)
+            pair = used[:, :, None] & used[:, None, :]
+            a = np.broadcast_to(self.cols[k][:, :, None], pair.shape)
+            b = np.broadcast_to(self.cols[k][:, None, :], pair.shape)
+            out[k, a[pair], b[pair]] = True
+        return out
+
     def add(self, H: Array, data: Array, w: Array) -> Array:
         """``H += J_I' diag(w) J_I`` per stage, in place (``data``: the evaluator's
         ``Jp_csr.data``; ``w``: (N+1, slots), 0 in the padding)."""
@@ -182,6 +194,14 @@ class Rows:
         #: The slack of each padded inequality row (0 in the padding, masked by ``in_valid``).
         self.in_slots = np.maximum(self.slot_pad[np.arange(ix.N + 1)[:, None], self.in_pad], 0)
         self._condense = _CondensePlan(ev, self.in_pad, self.in_valid)
+        #: The flat positions of the stage Hessians ``(N+1, nz, nz)`` that a Newton system adds to
+        #: (the condensed inequality rows, the diagonal) outside the Lagrangian Hessian's pattern:
+        #: a buffer the Hessian is evaluated into again must have them cleared first
+        #: (:meth:`StageEvaluator.hessian`'s ``clear``).
+        touched = self._condense.pattern(ev.H.shape)
+        touched[:, np.arange(ix.nz), np.arange(ix.nz)] = True
+        touched.reshape(-1)[ev.hessian_positions] = False
+        self.hessian_extra = np.flatnonzero(touched)
         #: Whether the Newton steps try the batched recursion (:mod:`roloma.solve.riccati_fast`).
         self.fast_path = True
         #: The batched recursion's buffers, reused from one Newton step to the next.

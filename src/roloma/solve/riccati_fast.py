@@ -210,6 +210,13 @@ class FastRiccati:
         state_of = [np.flatnonzero(c == 1) for c in sigs]
         self.state0 = state_of[sig[0]]
         pairs = sig[:N] * len(sigs) + sig[1:]
+        if N:
+            A_all, B_all = (np.ascontiguousarray(self._stack(n, np.arange(N))) for n in ("A", "B"))
+        else:
+            A_all, B_all = np.zeros((0, nx, nx)), np.zeros((0, nx, nu))
+        #: The controls the dynamics depend on at some stage (the accelerations): B's other
+        #: columns are 0 at every stage.
+        self.cB = np.flatnonzero((B_all != 0.0).any(axis=(0, 1)))
         runs = []  # (stages, Du, Cx, pivots, control rows, next state rows, their coefficients)
         for pair in np.unique(pairs):
             ks = np.flatnonzero(pairs == pair)
@@ -217,14 +224,10 @@ class FastRiccati:
             mc, ms = ci.size, si.size
             if mc + ms > nu:
                 return None
-            Cn = C[(ks + 1)[:, None], si[None, :], :nx]
-            own = np.take(self._stack("C", ks), ci, axis=1)  # (g, mc, nz)
-            Bk, Ak = self._stack("B", ks), self._stack("A", ks)
             Du, Cx = np.empty((ks.size, mc + ms, nu)), np.empty((ks.size, mc + ms, nx))
-            Du[:, :mc], Cx[:, :mc] = own[:, :, nx:], own[:, :, :nx]
-            np.matmul(Cn, Bk, out=Du[:, mc:])
-            np.matmul(Cn, Ak, out=Cx[:, mc:])
-            kinds, of_stage = _same_rows(_pivots(Du[:, :mc], Bk))
+            Cn = np.empty((ks.size, ms, nx))
+            compiled().stage_rows(C, A_all, B_all, ks, ci, si, nx, self.cB, Du, Cx, Cn)
+            kinds, of_stage = _same_rows(_pivots(Du[:, :mc], self._stack("B", ks)))
             for u, cols in enumerate(kinds):
                 R1 = np.flatnonzero(cols >= 0)
                 piv = (R1, cols[R1])
@@ -295,8 +298,7 @@ class FastRiccati:
         Ht_ww[:, nw:, nw:] = np.eye(self.W - nw)  # the padding's identity block
         self.Ht_wx[sl, nw:] = 0.0
         self.Bt[sl, :, nw:] = 0.0
-        # the dynamics depend on a few controls only (the accelerations): B's other columns are 0
-        cB = np.flatnonzero((B != 0.0).any(axis=(0, 1)))
+        cB = self.cB
         Bc = np.ascontiguousarray(B[:, :, cB])
         K0 = np.empty((g, nu, nx))
         pattern = compiled().control_pattern(H, nx)
@@ -352,9 +354,7 @@ class FastRiccati:
             TxTx, TwTx = np.empty((N, nx, nx)), np.zeros((N, self.W, nx))
             for grp in self.groups:
                 sl = slice(grp.ks[0], grp.ks[-1] + 1)
-                np.matmul(_t(grp.K0), grp.K0, out=TxTx[sl])
-                TxTx[sl] += np.eye(nx)
-                TwTx[sl, :grp.Z.shape[2]] = _t(grp.Z) @ grp.K0
+                compiled().shift_parts(grp.K0, grp.Z, TxTx[sl], TwTx[sl])
             self._shift = (TxTx, TwTx)
         return self._shift
 

@@ -9,12 +9,13 @@ of about a microsecond whatever its size, ten thousand of them per Newton step; 
 one compiled loop per sweep (the products of whole blocks still by BLAS, through numba).
 
 The per-stage work around them is compiled too, one loop per group of stages that share their
-rows' shape (:class:`~roloma.solve.riccati_fast.FastRiccati`'s groups): the rows' kinds and
-pivots (:func:`row_kinds`, :func:`pivot_columns`), the right inverse and null-space basis of
-each stage's rows (:func:`block_split`, :func:`assemble_splits`, from the QR factorizations
-NumPy batches), the
-reduced stages (:func:`reduce_stages`, over the nonzeros of the Hessians' control rows:
-:func:`control_pattern`), and per right-hand side the particular controls with the reduced
+rows' shape (:class:`~roloma.solve.riccati_fast.FastRiccati`'s groups): the rows' kinds, the
+stages' rows with the next stages' state rows pushed through the dynamics, and the pivots
+(:func:`row_kinds`, :func:`stage_rows`, :func:`pivot_columns`), the right inverse and null-space
+basis of each stage's rows (:func:`block_split`, :func:`assemble_splits`, from the QR
+factorizations NumPy batches), the reduced stages (:func:`reduce_stages`, over the nonzeros of
+the Hessians' control rows: :func:`control_pattern`) and the parts of a shift
+(:func:`shift_parts`), and per right-hand side the particular controls with the reduced
 right-hand sides (:func:`affine_stages`) and, after the sweeps, the controls' steps with the
 rows' multipliers (:func:`recover_stages`). The condensed inequality rows are added to the
 Hessians by :func:`condensed_add`.
@@ -305,6 +306,23 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
 
 
 @njit(cache=True)
+def shift_parts(K0: np.ndarray, Z: np.ndarray, TxTx: np.ndarray, TwTx: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The parts of a shift ``|(dx, du)|^2`` in the reduced stages of a run of stages, for ``du
+    = K0 dx + Z dw`` (``K0`` (g, nu, nx), ``Z`` (g, nu, nw)): ``TxTx = I + K0'K0`` (g, nx, nx)
+    and the first ``nw`` rows of ``TwTx = Z'K0`` (g, W, nx)."""
+    g, nx = K0.shape[0], K0.shape[2]
+    nw = Z.shape[2]
+    for j in range(g):
+        K = K0[j]
+        T = K.T @ K
+        for a in range(nx):
+            T[a, a] += 1.0
+        TxTx[j] = T
+        if nw:
+            TwTx[j, :nw] = Z[j].T @ K
+
+
+@njit(cache=True)
 def assemble_splits(Du: np.ndarray, R1: np.ndarray, P: np.ndarray, R2: np.ndarray, Wc: np.ndarray,
                     X2: np.ndarray, Z2: np.ndarray, X: np.ndarray, Z: np.ndarray,
                     ZtZ: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -486,6 +504,45 @@ def recover_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z
 
 
 @njit(cache=True)
+def stage_rows(C: np.ndarray, A: np.ndarray, B: np.ndarray, ks: np.ndarray, ctrl: np.ndarray,
+               state_next: np.ndarray, nx: int, cB: np.ndarray, Du: np.ndarray, Cx: np.ndarray,
+               Cn: np.ndarray) -> None:  # pragma: no cover - compiled
+    """The rows ``Du du + Cx dx`` of stages ``ks`` (g,) from the stacked padded rows ``C`` (N+1,
+    rows, nz) and dynamics ``A`` (N, nx, nx), ``B`` (N, nx, nu): first the stage's control rows
+    ``ctrl``, then the next stage's state rows ``state_next`` pushed through the dynamics
+    (``Cn = C[k+1, state_next, :nx]``, written too: ``Du = Cn B``, ``Cx = Cn A``, ``B``'s nonzero
+    columns ``cB`` only; its other columns of ``Du`` 0). Writes ``Du`` (g, mc + ms, nu), ``Cx``
+    (g, mc + ms, nx) and ``Cn`` (g, ms, nx)."""
+    g = ks.size
+    mc, ms = ctrl.size, state_next.size
+    nu = Du.shape[2]
+    for j in range(g):
+        k = ks[j]
+        for a in range(mc):
+            row = C[k, ctrl[a]]
+            for c in range(nx):
+                Cx[j, a, c] = row[c]
+            for c in range(nu):
+                Du[j, a, c] = row[nx + c]
+        for a in range(ms):
+            row = C[k + 1, state_next[a]]
+            for c in range(nx):
+                Cn[j, a, c] = row[c]
+        if ms:
+            Cx[j, mc:] = Cn[j] @ A[k]
+            Du[j, mc:] = 0.0
+            if cB.size:
+                Bc = np.empty((nx, cB.size))
+                for i in range(nx):
+                    for p in range(cB.size):
+                        Bc[i, p] = B[k, i, cB[p]]
+                CB = Cn[j] @ Bc
+                for a in range(ms):
+                    for p in range(cB.size):
+                        Du[j, mc + a, cB[p]] = CB[a, p]
+
+
+@njit(cache=True)
 def row_kinds(C: np.ndarray, n_rows: np.ndarray, nx: int, N: int, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Each padded row's kind into ``out`` (N+1, rows) (int8), for the stacked rows ``C`` (N+1,
     rows, nz) of which stage k's first ``n_rows[k]`` are valid: 3 a control row (a nonzero in
@@ -515,30 +572,30 @@ def pivot_columns(D: np.ndarray, B: np.ndarray, rtol: float, out: np.ndarray) ->
     (:func:`roloma.solve.riccati_fast._pivots`)."""
     g, m, nu = D.shape
     nx = B.shape[1]
-    for j in range(g):
+    in_b = np.empty(nu, dtype=np.bool_)
+    count = np.empty(nu, dtype=np.int64)
+    row = np.empty(nu, dtype=np.int64)
+    rowmax = np.empty(m)
+    for j in range(g):  # every array read along its rows
         Dj, Bj = D[j], B[j]
-        rowmax = np.zeros(m)
+        in_b[:] = False
+        for i in range(nx):
+            for c in range(nu):
+                in_b[c] |= Bj[i, c] != 0.0
+        count[:] = 0
         for a in range(m):
+            rowmax[a] = 0.0
+            out[j, a] = -1
             for c in range(nu):
                 v = abs(Dj[a, c])
-                if v > rowmax[a]:
-                    rowmax[a] = v
-            out[j, a] = -1
-        for c in range(nu):
-            in_b = False
-            for i in range(nx):
-                if Bj[i, c] != 0.0:
-                    in_b = True
-                    break
-            if in_b:
-                continue
-            row, count = -1, 0
-            for a in range(m):
-                if Dj[a, c] != 0.0:
-                    count += 1
-                    row = a
-            if count == 1 and out[j, row] < 0 and abs(Dj[row, c]) >= rtol * rowmax[row]:
-                out[j, row] = c
+                rowmax[a] = max(rowmax[a], v)
+                if v != 0.0:
+                    count[c] += 1
+                    row[c] = a
+        for c in range(nu):  # the first column of each row that qualifies
+            a = row[c]
+            if not in_b[c] and count[c] == 1 and out[j, a] < 0 and abs(Dj[a, c]) >= rtol * rowmax[a]:
+                out[j, a] = c
 
 
 def _signatures() -> dict[str, tuple]:
@@ -556,9 +613,11 @@ def _signatures() -> dict[str, tuple]:
         "condensed_add": (f3, f1, i2, i3, i2, f2),
         "control_pattern": (f3, i),
         "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, i1, i1, i1, i1, f3, f3, f3, f3, f3, f3),
+        "stage_rows": (f3, f3, f3, i1, i1, i1, i, i1, f3, f3, f3),
         "row_kinds": (f3, i1, i, i, types.Array(types.int8, 2, "C")),
         "pivot_columns": (f3, f3, f, i2),
         "block_split": (f3, f3, i1, i1, i, f3, f3),
+        "shift_parts": (f3, f3, f3, f3),
         "assemble_splits": (f3, i1, i1, i1, i1, f3, f3, f3, f3, f3),
         "affine_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f2, f2, f, f2, f2, f2, f2),
         "recover_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f, f2, f3, f2, f2, f2, f2, f2, f2),

@@ -153,7 +153,8 @@ class StageEvaluator:
         hr, hc = (np.array(a, dtype=np.int64) for a in F["nlp_hess_l"].sparsity_out(1).get_triplet())
         if np.any(stage_of_col[hr] != stage_of_col[hc]):
             raise ValueError("the Hessian couples stages")
-        self._h_dest = (stage_of_col[hr] * nz + local_col[hr]) * nz + local_col[hc]
+        #: Where each of the Lagrangian Hessian's nonzeros goes in :attr:`H` (flat positions).
+        self.hessian_positions = (stage_of_col[hr] * nz + local_col[hr]) * nz + local_col[hc]
         self.Jg = np.zeros((N, nx, nz))
         self._jp_shape = (N + 1, mp, nz)
         self.H = np.zeros((N + 1, nz, nz))
@@ -256,14 +257,20 @@ class StageEvaluator:
         (N+1, nz)."""
         return (self._Jp_csr_t @ V.reshape(-1)).reshape(self._jp_shape[0], self._jp_shape[2])
 
-    def hessian(self, y: Array, lam_f: float, lam_g: Array) -> None:
-        """Fill :attr:`H` with the Hessian of ``lam_f f + lam_g' g`` at ``y`` (of the scaled
-        functions)."""
+    def hessian(self, y: Array, lam_f: float, lam_g: Array, out: Array | None = None,
+                clear: NDArray[np.int64] | None = None) -> None:
+        """Fill :attr:`H` (or ``out``, of its shape) with the Hessian of ``lam_f f + lam_g' g`` at
+        ``y`` (of the scaled functions): its nonzeros at :attr:`hessian_positions`, after setting
+        the flat positions ``clear`` to 0 (where a caller added to ``out`` outside the Hessian's
+        pattern since the last call); every other entry is left as it is."""
         lam_f = lam_f * self.obj_scale
         if self.row_scale is not None:
             lam_g = lam_g * self.row_scale
         outs = self._hess(y, np.zeros(0), np.array([lam_f]), lam_g)
-        self.H.reshape(-1)[self._h_dest] = outs[1]
+        flat = (self.H if out is None else out).reshape(-1)
+        if clear is not None:
+            flat[clear] = 0.0
+        flat[self.hessian_positions] = outs[1]
 
     def jt(self, lam_g: Array) -> Array:
         """``J(y)' lam_g`` from the last :meth:`jacobian` (gap rows' identity included)."""
