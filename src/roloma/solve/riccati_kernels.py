@@ -94,29 +94,45 @@ def factorize_stages(Ht_xx: np.ndarray, Ht_wx: np.ndarray, Ht_ww: np.ndarray, Zt
     parts; ignored if ``extra`` is 0). Writes the cost-to-go Hessians ``P`` (N+1, nx, nx), the
     lower Cholesky factors ``L`` (N, W, W), the gains ``Kw`` (N, W, nx) and ``Qwx`` (N, W, nx);
     returns -1, or the stage whose reduced Hessian is not positive definite."""
-    N = At.shape[0]
+    N, nx = At.shape[0], At.shape[1]
     W = Bt.shape[2]
     P[N] = H_N
-    for k in range(N - 1, -1, -1):
+    for k in range(N - 1, -1, -1):  # the sums in place: fewer temporaries per stage
         Pn = P[k + 1]
         PA = Pn @ At[k]
-        Qxx = Ht_xx[k] + At[k].T @ PA
+        Qxx = At[k].T @ PA
+        Qxx += Ht_xx[k]
         if extra != 0.0:
-            Qxx += extra * TxTx[k]
+            T = TxTx[k]
+            for a in range(nx):
+                for b in range(nx):
+                    Qxx[a, b] += extra * T[a, b]
         if W:
-            Qw = Ht_wx[k] + Bt[k].T @ PA
-            Qww = Ht_ww[k] + Bt[k].T @ (Pn @ Bt[k])
+            Qw = Bt[k].T @ PA
+            Qw += Ht_wx[k]
+            Qww = Bt[k].T @ (Pn @ Bt[k])
+            Qww += Ht_ww[k]
             if extra != 0.0:
-                Qw += extra * TwTx[k]
-                Qww += extra * ZtZ[k]
+                Tw, ZZ = TwTx[k], ZtZ[k]
+                for a in range(W):
+                    for b in range(nx):
+                        Qw[a, b] += extra * Tw[a, b]
+                    for b in range(W):
+                        Qww[a, b] += extra * ZZ[a, b]
             if not _cholesky(Qww):
                 return k
-            K = -_cho_solve(Qww, Qw)
-            Qxx += Qw.T @ K
+            K = _cho_solve(Qww, Qw)  # the gain is -K
+            Qxx -= Qw.T @ K
             L[k] = Qww
-            Kw[k] = K
             Qwx[k] = Qw
-        P[k] = 0.5 * (Qxx + Qxx.T)
+            Kk = Kw[k]
+            for a in range(W):
+                for b in range(nx):
+                    Kk[a, b] = -K[a, b]
+        Pk = P[k]
+        for a in range(nx):
+            for b in range(nx):
+                Pk[a, b] = 0.5 * (Qxx[a, b] + Qxx[b, a])
     return -1
 
 
