@@ -85,6 +85,20 @@ def test_iteration_limit_is_a_failure_not_a_plan(robot, sym) -> None:
     assert "riccati" in r.solution.reason
 
 
+def _small_problem3(robot, sym):  # noqa: ANN001, ANN202
+    """Problem 3 of a short wheel turn at 10 Hz (smoothness 0.01) from the initial guess, rho 50
+    and zero decision-rule gains."""
+    from roloma.nlp.guess import initial_guess
+    from roloma.nlp.problem3 import WarmStart, build_problem3
+    from roloma.nlp.scenario import resolve
+
+    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
+    guess = initial_guess(resolve(task, robot))
+    N = guess.tau.shape[0]
+    return build_problem3(task, robot, WarmStart(guess, np.full(N, 50.0), np.zeros((N, 3 * len(robot.feet), 3))),
+                          sym=sym, smoothness=1e-2)
+
+
 @pytest.mark.parametrize("chunk", [2, 25])
 def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym, interior_iterate, chunk,
                                                                      monkeypatch) -> None:
@@ -100,15 +114,7 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym,
 
     monkeypatch.setattr(riccati_fast, "CHUNK_STAGES", chunk)
 
-    from roloma.nlp.guess import initial_guess
-    from roloma.nlp.problem3 import WarmStart, build_problem3
-    from roloma.nlp.scenario import resolve
-
-    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
-    guess = initial_guess(resolve(task, robot))
-    N = guess.tau.shape[0]
-    problem = build_problem3(task, robot, WarmStart(guess, np.full(N, 50.0), np.zeros((N, 3 * len(robot.feet), 3))),
-                             sym=sym, smoothness=1e-2)
+    problem = _small_problem3(robot, sym)
     sv, sf, it, g, grad_f = interior_iterate(problem, seed=0, z_low=0.5)
     ev = sv.ev
     mu = 0.05
@@ -154,15 +160,7 @@ def test_a_hessian_buffer_reused_by_the_next_newton_step_is_the_fresh_hessian(ro
     the positions that system added to outside the Hessian's pattern cleared
     (``Rows.hessian_extra``): the buffer is then the fresh Hessian bit for bit, on a small
     Problem 3 whose cones add outside the pattern."""
-    from roloma.nlp.guess import initial_guess
-    from roloma.nlp.problem3 import WarmStart, build_problem3
-    from roloma.nlp.scenario import resolve
-
-    task = preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10)
-    guess = initial_guess(resolve(task, robot))
-    N = guess.tau.shape[0]
-    problem = build_problem3(task, robot, WarmStart(guess, np.full(N, 50.0), np.zeros((N, 3 * len(robot.feet), 3))),
-                             sym=sym, smoothness=1e-2)
+    problem = _small_problem3(robot, sym)
     sv, _, it, _, _ = interior_iterate(problem, seed=3, z_low=0.5)
     ev, R = sv.ev, sv.R
     W = np.zeros_like(ev.H)

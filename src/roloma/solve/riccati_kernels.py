@@ -245,6 +245,20 @@ def control_pattern(H: np.ndarray, nx: int) -> tuple[np.ndarray, np.ndarray, np.
 
 
 @njit(cache=True)
+def _add_huu_times(Hj: np.ndarray, nx: int, uu_ptr: np.ndarray, uu_idx: np.ndarray, M: np.ndarray,
+                   out: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out += Huu M`` over ``Huu``'s nonzeros (``Huu = Hj[nx:, nx:]``, its pattern as
+    :func:`control_pattern`'s ``uu_*``), row by row, each row's terms in the pattern's order."""
+    for i in range(out.shape[0]):
+        Oi = out[i]
+        for p in range(uu_ptr[i], uu_ptr[i + 1]):
+            v = Hj[nx + i, nx + uu_idx[p]]
+            Mc = M[uu_idx[p]]
+            for b in range(M.shape[1]):
+                Oi[b] += v * Mc[b]
+
+
+@njit(cache=True)
 def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, X: np.ndarray,
                   Cx: np.ndarray, Z: np.ndarray, ZtZ: np.ndarray, d0: float, uu_ptr: np.ndarray,
                   uu_idx: np.ndarray, ux_ptr: np.ndarray, ux_idx: np.ndarray, K0: np.ndarray,
@@ -267,16 +281,11 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
     for j in range(g):
         Hj = H[j]
         K = -(X[j] @ Cx[j])
-        F = np.empty((nu, nx))  # Hux + (Huu + d0 I) K, row by row over Huu's nonzeros
+        F = np.empty((nu, nx))  # Hux + (Huu + d0 I) K
         for i in range(nu):
-            Fi, Ki = F[i], K[i]
             for b in range(nx):
-                Fi[b] = Hj[nx + i, b] + d0 * Ki[b]
-            for p in range(uu_ptr[i], uu_ptr[i + 1]):
-                v = Hj[nx + i, nx + uu_idx[p]]
-                Kc = K[uu_idx[p]]
-                for b in range(nx):
-                    Fi[b] += v * Kc[b]
+                F[i, b] = Hj[nx + i, b] + d0 * K[i, b]
+        _add_huu_times(Hj, nx, uu_ptr, uu_idx, K, F)
         T = K.T @ F
         for i in range(nu):  # + Hux'K: row a of T gains Hux[i, a] K[i]
             Ki = K[i]
@@ -293,14 +302,8 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
         K0[j] = K
         Zj = Z[j]
         if nw:
-            HZ = np.zeros((nu, nw))  # Huu Z over Huu's nonzeros
-            for i in range(nu):
-                HZi = HZ[i]
-                for p in range(uu_ptr[i], uu_ptr[i + 1]):
-                    v = Hj[nx + i, nx + uu_idx[p]]
-                    Zc = Zj[uu_idx[p]]
-                    for b in range(nw):
-                        HZi[b] += v * Zc[b]
+            HZ = np.zeros((nu, nw))
+            _add_huu_times(Hj, nx, uu_ptr, uu_idx, Zj, HZ)
             Ww = Zj.T @ HZ
             if d0 != 0.0:
                 Ww += d0 * ZtZ[j]
