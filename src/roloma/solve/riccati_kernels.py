@@ -645,7 +645,7 @@ def _signatures() -> dict[str, tuple]:
 
 def warm() -> list[str]:
     """Compile every kernel for its signature (:func:`_signatures`) into numba's cache beside
-    this module, so that the first Riccati solve loads them instead of compiling (~12 s once).
+    this module, so that the first Riccati solve loads them instead of compiling (~25 s once).
     ``make install`` runs it (``python -m roloma.solve.riccati_kernels``); a kernel called with
     other types still compiles on first use. Returns the kernels' names."""
     names = []
