@@ -174,6 +174,8 @@ def test_a_hessian_buffer_reused_by_the_next_newton_step_is_the_fresh_hessian(ro
     ev.hessian(y2, 1.0, lam2, W, R.hessian_extra)
     ev.hessian(y2, 1.0, lam2)  # into the evaluator's own, zero outside the pattern
     np.testing.assert_array_equal(W, ev.H)
+    with pytest.raises(ValueError, match="C-contiguous"):  # a flat view of it would be a copy
+        ev.hessian(y2, 1.0, lam2, np.swapaxes(W, 1, 2), R.hessian_extra)
 
 
 def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkeypatch) -> None:

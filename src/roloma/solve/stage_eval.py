@@ -262,7 +262,14 @@ class StageEvaluator:
         """Fill :attr:`H` (or ``out``, of its shape) with the Hessian of ``lam_f f + lam_g' g`` at
         ``y`` (of the scaled functions): its nonzeros at :attr:`hessian_positions`, after setting
         the flat positions ``clear`` to 0 (where a caller added to ``out`` outside the Hessian's
-        pattern since the last call); every other entry is left as it is."""
+        pattern since the last call); every other entry is left as it is.
+
+        Raises:
+            ValueError: ``out`` is not a C-contiguous array of :attr:`H`'s shape (its flat view
+                would be a copy, and the Hessian lost).
+        """
+        if out is not None and (out.shape != self.H.shape or not out.flags.c_contiguous):
+            raise ValueError(f"out must be C-contiguous of shape {self.H.shape}, not {out.shape}")
         lam_f = lam_f * self.obj_scale
         if self.row_scale is not None:
             lam_g = lam_g * self.row_scale
