@@ -131,7 +131,7 @@ def test_batched_recursion_equals_the_dense_kkt_solve(seed):
 @pytest.mark.parametrize("seed", range(4))
 def test_batched_recursion_with_sparse_hessians_equals_the_dense_kkt_solve(seed):
     """The reduced stages' products with ``Huu`` and ``Hux`` run over the union of the group's
-    nonzeros (``riccati_kernels.control_pattern``); with Hessians whose sparsity differs from
+    nonzeros (``riccati_split_kernels.control_pattern``); with Hessians whose sparsity differs from
     stage to stage (and a control with no curvature at all) the step is still the dense one."""
     from roloma.solve.riccati_fast import FastRiccati
 
@@ -158,7 +158,7 @@ def test_batched_recursion_with_sparse_hessians_equals_the_dense_kkt_solve(seed)
 
 
 def test_control_pattern_is_the_union_of_the_control_rows_nonzeros():
-    """``riccati_kernels.control_pattern`` against NumPy: the nonzeros of ``H[:, nx:, :]`` over
+    """``riccati_split_kernels.control_pattern`` against NumPy: the nonzeros of ``H[:, nx:, :]`` over
     all stages, split into the controls' (``Huu``) and the states' (``Hux``) columns, each row's
     ascending."""
     from roloma.solve.riccati_fast import compiled

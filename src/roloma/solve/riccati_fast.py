@@ -123,7 +123,7 @@ def _pivots(D: Array, B: Array) -> NDArray[np.int64]:
     """For stacked stages' control rows ``D`` (g, m, nu) and dynamics ``B`` (g, nx, nu): per
     stage and row, its pivot column or -1 (g, m) (a column with one nonzero in ``D``, none in
     ``B``, of at least :data:`PIVOT_RTOL` of its row's largest entry; one pivot per row, the
-    first such column; :func:`~roloma.solve.riccati_kernels.pivot_columns`)."""
+    first such column; :func:`~roloma.solve.riccati_split_kernels.pivot_columns`)."""
     out = np.empty(D.shape[:2], dtype=np.int64)
     compiled().pivot_columns(np.ascontiguousarray(D), np.ascontiguousarray(B), PIVOT_RTOL, out)
     return out
@@ -199,7 +199,7 @@ class FastRiccati:
         # each row's kind, per stage: 3 a control row, 1 a state row (every row of stage N), 0
         # padding; stages of one signature share their row splits
         code = np.empty(C.shape[:2], dtype=np.int8)
-        compiled().row_kinds(C, self.n_rows, nx, N, code)
+        compiled().row_kinds(C, self.n_rows, nx, code)
         cached = self.workspace.get("signatures")
         if cached is not None and np.array_equal(cached[0], code):
             sigs, sig = cached[1:]
@@ -226,7 +226,7 @@ class FastRiccati:
                 return None
             Du, Cx = np.empty((ks.size, mc + ms, nu)), np.empty((ks.size, mc + ms, nx))
             Cn = np.empty((ks.size, ms, nx))
-            compiled().stage_rows(C, A_all, B_all, ks, ci, si, nx, self.cB, Du, Cx, Cn)
+            compiled().stage_rows(C, A_all, B_all, ks, ci, si, self.cB, Du, Cx, Cn)
             kinds, of_stage = _same_rows(_pivots(Du[:, :mc], self._stack("B", ks)))
             for u, cols in enumerate(kinds):
                 R1 = np.flatnonzero(cols >= 0)
