@@ -178,6 +178,40 @@ def test_a_hessian_buffer_reused_by_the_next_newton_step_is_the_fresh_hessian(ro
         ev.hessian(y2, 1.0, lam2, np.swapaxes(W, 1, 2), R.hessian_extra)
 
 
+def test_block_wise_derivatives_equal_the_global_functions(robot, sym, interior_iterate) -> None:
+    """The evaluator's stage blocks, evaluated block by block (``stage_blocks.BlockEvaluation``:
+    the mapped functions' nonzeros scattered straight into the blocks, a position several
+    blocks share summed, the costs' Hessians times ``lam_f``), equal the global functions'
+    ``nlp_jac_g`` and ``nlp_hess_l`` (CasADi's own gathers and sparse sums) bit for bit, on a
+    small Problem 3 (a smoothness cost, the SUF's rows), scaled and not."""
+    problem = _small_problem3(robot, sym)
+    sv, sf, it, _, _ = interior_iterate(problem, seed=5, z_low=0.5)
+    ev, F, ix = sv.ev, sf.functions, sv.ev.ix
+    rng = np.random.default_rng(6)
+    for factors in (None, (0.3, rng.uniform(0.2, 1.0, ev.ng))):
+        if factors is not None:
+            rows = factors[1].copy()
+            rows[ix.rows_gap] = 1.0
+            ev.scale(factors[0], rows)
+        obj, rows = ev.obj_scale, (ev.row_scale if ev.row_scale is not None else np.ones(ev.ng))
+        lam_f = 0.7
+        g = ev.jacobian(it.y)
+        ev.hessian(it.y, lam_f, it.lam)
+        g_ref, J = (np.asarray(a.full()) for a in F["nlp_jac_g"](it.y, []))
+        J = rows[:, None] * J
+        H = np.asarray(F["nlp_hess_l"](it.y, [], lam_f * obj, it.lam * rows)[1].full())
+        np.testing.assert_array_equal(g, rows * g_ref.ravel())
+        Jp = ev.Jp
+        for k in range(ix.N + 1):
+            n = ix.stage_size(k)
+            cols = ix.cols[k, :n]
+            np.testing.assert_array_equal(ev.H[k, :n, :n], H[np.ix_(cols, cols)])
+            np.testing.assert_array_equal(Jp[k, :ix.n_path[k], :n], J[np.ix_(ix.rows_path[k, :ix.n_path[k]], cols)])
+            if k < ix.N:
+                np.testing.assert_array_equal(ev.Jg[k], J[np.ix_(ix.rows_gap[k], cols)])
+        assert np.count_nonzero(H) == np.count_nonzero(ev.H)  # nothing outside the stage blocks
+
+
 def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkeypatch) -> None:
     """The shift grows past a floor equal to IPOPT's first trial shift (a loop that reset the
     shift to the floor once hung a solve at mu = 1e-3, where 0.1 mu = 1e-4), and gives up at the

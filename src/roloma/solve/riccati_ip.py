@@ -122,7 +122,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
         sw = build_stagewise(problem, eliminate_torques=eliminate)
     except StagewiseError as err:  # e.g. rows coupling non-neighbouring stages
         return not_run(problem, "Not_Stagewise", f"riccati: {err}; use the ipopt solver for this problem")
-    sf = stage_functions(sw, compile_fn or (lambda f: f))
+    sf = stage_functions(sw, compile_fn or (lambda f: f), global_derivatives=False)  # evaluated block by block
     ev = StageEvaluator(sw, sf)
     setup_s = time.perf_counter() - t0
     warm = warm_started(problem)

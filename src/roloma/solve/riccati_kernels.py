@@ -206,6 +206,18 @@ def condensed_add(H: np.ndarray, data: np.ndarray, start: np.ndarray, cols: np.n
 
 
 @njit(cache=True)
+def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray, vals: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``flat[dest[i]] = vals[i]`` where ``first[i]`` (the first value of its position), else
+    ``flat[dest[i]] += vals[i]``, in the order of ``i``: the sums of duplicate positions without
+    clearing them first (:class:`~roloma.solve.stage_blocks.BlockEvaluation`'s Hessian)."""
+    for i in range(dest.size):
+        if first[i]:
+            flat[dest[i]] = vals[i]
+        else:
+            flat[dest[i]] += vals[i]
+
+
+@njit(cache=True)
 def affine_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z: np.ndarray,
                   Bc: np.ndarray, cB: np.ndarray, Cn: np.ndarray, ctrl: np.ndarray,
                   state_next: np.ndarray, h: np.ndarray, e: np.ndarray, b: np.ndarray, d: float,
@@ -322,6 +334,7 @@ def _signatures() -> dict[str, tuple]:
         "backward_sweep": (f3, f3, f3, f3, f3, f2, f2, f2, f1, f2, f2),
         "forward_sweep": (f1, f3, f3, f2, f3, f2, f2, f2),
         "condensed_add": (f3, f1, i2, i3, i2, f2),
+        "scatter_values": (f1, i1, types.Array(types.boolean, 1, "C"), f1),
         "control_pattern": (f3, i),
         "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, i1, i1, i1, i1, f3, f3, f3, f3, f3, f3),
         "stage_rows": (f3, f3, f3, i1, i1, i1, i1, f3, f3, f3),

@@ -33,6 +33,7 @@ from numpy.typing import NDArray
 from scipy import sparse
 
 from ..nlp.stagewise import StagewiseProblem
+from .stage_blocks import BlockEvaluation
 from .stage_functions import StageFunctions
 
 Array = NDArray[np.float64]
@@ -115,8 +116,7 @@ class StageEvaluator:
         self._f = _Buffered(F["nlp_f"], 1)
         self._g = _Buffered(F["nlp_g"], 1)
         self._grad = _Buffered(F["nlp_grad_f"], 1)
-        self._jac = _Buffered(F["nlp_jac_g"], 1)
-        self._hess = _Buffered(F["nlp_hess_l"], 4)
+        self._blocks = BlockEvaluation(sf.parts)
         N, nx, nz = ix.N, ix.nx, ix.nz
         mp = ix.rows_path.shape[1]
         stage_of_col = np.full(self.ny, -1, dtype=np.int64)
@@ -134,8 +134,7 @@ class StageEvaluator:
                 local_row[ix.rows_gap[k]] = np.arange(nx)
             rp = ix.rows_path[k, :ix.n_path[k]]
             kind[rp], stage_of_row[rp], local_row[rp] = 1, k, np.arange(rp.size)
-        jr, jc = (np.array(a, dtype=np.int64) for a in F["nlp_jac_g"].sparsity_out(1).get_triplet())
-        self._jac_rows = jr
+        jr, jc = self._blocks.jac_rows, self._blocks.jac_cols
         rs, cs = stage_of_row[jr], stage_of_col[jc]
         same = rs == cs
         nxt = (kind[jr] == 0) & (cs == rs + 1)
@@ -150,11 +149,16 @@ class StageEvaluator:
         self._j_path_dest = (rs[path] * mp + local_row[jr[path]]) * nz + local_col[jc[path]]  # in Jp
         self._j_next = np.flatnonzero(nxt)
         self._j_next_ok = local_row[jr[nxt]] == local_col[jc[nxt]]
-        hr, hc = (np.array(a, dtype=np.int64) for a in F["nlp_hess_l"].sparsity_out(1).get_triplet())
+        hr, hc = self._blocks.hess_rows, self._blocks.hess_cols
         if np.any(stage_of_col[hr] != stage_of_col[hc]):
             raise ValueError("the Hessian couples stages")
-        #: Where each of the Lagrangian Hessian's nonzeros goes in :attr:`H` (flat positions).
-        self.hessian_positions = (stage_of_col[hr] * nz + local_col[hr]) * nz + local_col[hc]
+        # each block's entry (r, c) written at (c, r), the same number (every block's Hessian is
+        # symmetric), so that a block's entries, column by column, are written along rows
+        self._h_dest = (stage_of_col[hc] * nz + local_col[hc]) * nz + local_col[hr]
+        #: The flat positions in :attr:`H` of the Lagrangian Hessian's nonzeros (sorted).
+        self.hessian_positions, first = np.unique(self._h_dest, return_index=True)
+        self._h_first = np.zeros(self._h_dest.size, dtype=bool)
+        self._h_first[first] = True  # the block that writes a position first sets it, the others add
         self.Jg = np.zeros((N, nx, nz))
         self._jp_shape = (N + 1, mp, nz)
         self.H = np.zeros((N + 1, nz, nz))
@@ -205,9 +209,9 @@ class StageEvaluator:
         """IPOPT's gradient-based factors at ``y``: ``min(1, max_gradient / |grad|_inf)`` for the
         objective and for every row (at least ``min_value``; the gap rows keep 1), of the
         unscaled functions."""
-        _, vals = self._jac(y)
+        vals = self._blocks.jacobian_values(y)
         rowmax = np.zeros(self.ng)
-        np.maximum.at(rowmax, self._jac_rows, np.abs(vals))
+        np.maximum.at(rowmax, self._blocks.jac_rows, np.abs(vals))
         rows = np.clip(max_gradient / np.maximum(rowmax, 1e-300), min_value, 1.0)
         rows[self.ix.rows_gap] = 1.0
         gmax = float(np.max(np.abs(self._grad(y)[0]), initial=0.0))
@@ -227,7 +231,7 @@ class StageEvaluator:
 
     def jacobian(self, y: Array) -> Array:
         """Fill :attr:`Jg` and :attr:`Jp`; returns ``g(y)``."""
-        g, vals = self._jac(y)
+        g, vals = self._g(y)[0], self._blocks.jacobian_values(y)
         if not np.allclose(vals[self._j_next], np.where(self._j_next_ok, 1.0, 0.0)):
             raise ValueError("a gap row's next-state part is not the identity")
         self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
@@ -273,11 +277,13 @@ class StageEvaluator:
         lam_f = lam_f * self.obj_scale
         if self.row_scale is not None:
             lam_g = lam_g * self.row_scale
-        outs = self._hess(y, np.zeros(0), np.array([lam_f]), lam_g)
+        vals = self._blocks.hessian_values(y, lam_f, lam_g)
         flat = (self.H if out is None else out).reshape(-1)
         if clear is not None:
             flat[clear] = 0.0
-        flat[self.hessian_positions] = outs[1]
+        from .riccati_kernels import scatter_values  # numba loads with the first Riccati solve
+
+        scatter_values(flat, self._h_dest, self._h_first, vals)
 
     def jt(self, lam_g: Array) -> Array:
         """``J(y)' lam_g`` from the last :meth:`jacobian` (gap rows' identity included)."""

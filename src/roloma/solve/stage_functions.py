@@ -8,12 +8,19 @@ stage, ``[gap_k, path_k]`` for k < N and ``path_N`` last; the decision vector
 ``[x_0, u_0, ..., x_N]`` is the stage layout's. The Lagrangian Hessian is full (both triangles)
 and block-diagonal per stage by construction. The per-block derivations go through the
 derivation cache (:mod:`roloma.derive_cache`) when compiled.
+
+The same mapped per-block functions are also returned as they are (:class:`BlockPart`), for
+callers that gather their inputs and scatter their outputs themselves: the Riccati interior
+point (:class:`roloma.solve.stage_eval.StageEvaluator`) writes their nonzeros straight into its
+stage blocks. The global functions' own gathers and sparse scatters cost about as much as the
+mapped functions they call (Problem 3 of the wheel at 50 Hz: the Hessian 21 ms, of which the
+mapped functions 13 ms; docs/perf-notes.md, session 2026-12-17 i).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import casadi as ca
@@ -28,6 +35,32 @@ SX, MX = ca.SX, ca.MX
 
 
 @dataclass
+class BlockPart:
+    """One row block or cost of a stage-wise problem as its compiled functions mapped over its
+    ``K`` instances; instance ``j`` reads ``y[index[:, j]]`` and ``params[:, j]``. Every
+    function takes and returns column-major ``(size, K)`` matrices (instance by instance)."""
+
+    name: str
+    index: NDArray[np.int64]  # (n_in, K) positions in y, increasing in each column
+    params: NDArray[np.float64]  # (n_p, K)
+    #: (n_rows, K) the instances' rows in ``g`` (stage order); None for a cost.
+    rows: NDArray[np.int64] | None
+    #: ``(Z, P) -> (jac_rows.size, K)``: the rows' Jacobian nonzeros; None for a cost.
+    jac: ca.Function | None
+    jac_rows: NDArray[np.int64]  # one instance's Jacobian pattern (rows of the block, columns of z)
+    jac_cols: NDArray[np.int64]
+    #: ``(Z, P, Mu) -> (gradient, Hessian nonzeros)`` of ``Mu . r`` (a cost: ``(Z, P) -> ...`` of
+    #: the cost itself); None if the Hessian is zero.
+    lag: ca.Function | None
+    hess_rows: NDArray[np.int64]  # one instance's Hessian pattern (both triangles), columns of z
+    hess_cols: NDArray[np.int64]
+
+    @property
+    def is_cost(self) -> bool:
+        return self.rows is None
+
+
+@dataclass
 class StageFunctions:
     """The global functions of a stage-wise problem, rows in stage order."""
 
@@ -37,6 +70,8 @@ class StageFunctions:
     nx: list[int]
     nu: list[int]
     ng: list[int]
+    #: The row blocks (gap block first), then the costs, as mapped functions.
+    parts: list[BlockPart] = field(default_factory=list)
 
 
 def _row_positions(sw: StagewiseProblem) -> tuple[dict[str, NDArray[np.int64]], int]:
@@ -114,10 +149,13 @@ def _gather(y: MX, index: NDArray[np.int64]) -> MX:
     return ca.reshape(y[index.flatten(order="F").tolist()], index.shape[0], index.shape[1])
 
 
-def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca.Function] = lambda f: f) -> StageFunctions:
+def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca.Function] = lambda f: f,
+                    global_derivatives: bool = True) -> StageFunctions:
     """``nlp_f``, ``nlp_g``, ``nlp_grad_f`` (gradient only), ``nlp_jac_g`` (g, J),
     ``nlp_hess_l`` (gradient of the Lagrangian, full Hessian) and ``nlp_grad`` (f, g, gradient
-    of the Lagrangian) of ``sw``, rows in stage order."""
+    of the Lagrangian) of ``sw``, rows in stage order, and the blocks as :class:`BlockPart`.
+    Without ``global_derivatives`` the last three are left out (a caller that evaluates the
+    parts itself; their sparse scatters take ~0.6 s to build for Problem 3 at 50 Hz)."""
     ny = sw.layout.size
     y, p0 = MX.sym("x", ny), MX.sym("p", 0)
     pos, ng = _row_positions(sw)
@@ -125,6 +163,7 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
     lbg, ubg = np.zeros(ng), np.zeros(ng)
     g_parts, g_rows, j_vals, j_keys, l_vals, l_keys, h_vals, h_keys = [], [], [], [], [], [], [], []
     cache: dict[int, dict[str, Any]] = {}
+    parts: list[BlockPart] = []
     for b in sw.blocks:
         K, rows = b.n_instances, pos[b.name]
         d = cache.get(id(b.fun))
@@ -133,13 +172,17 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
         Z, P = _gather(y, b.index), ca.DM(b.params)
         lbg[rows.flatten(order="F")] = b.lb.flatten(order="F")
         ubg[rows.flatten(order="F")] = b.ub.flatten(order="F")
+        jac, lag = d["jac"].map(K), d["lag"].map(K)
         g_parts.append(ca.vec(d["fun"].map(K)(Z, P)))
         g_rows.append(rows.flatten(order="F"))
-        j_vals.append(ca.vec(d["jac"].map(K)(Z, P)))
+        j_vals.append(ca.vec(jac(Z, P)))
         j_keys.append((b.index[d["jac_cols"], :] * ng + rows[d["jac_rows"], :]).flatten(order="F"))
         Mu = ca.reshape(lam_g[rows.flatten(order="F").tolist()], b.n_rows, K)
-        res = d["lag"].map(K)(Z, P, Mu)
+        res = lag(Z, P, Mu)
         res = res if isinstance(res, (list, tuple)) else [res]
+        parts.append(BlockPart(b.name, b.index, np.asarray(b.params, dtype=float).reshape(-1, K), rows, jac,
+                               d["jac_rows"], d["jac_cols"], lag if len(res) > 1 else None,
+                               d["hess_rows"], d["hess_cols"]))
         l_vals.append(ca.vec(res[0]))
         l_keys.append(b.index.flatten(order="F"))
         if len(res) > 1:
@@ -152,8 +195,12 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
         d = _derive_cost(c, compile_fn)
         Z, P = _gather(y, c.index), ca.DM(c.params)
         f = f + ca.sum2(d["fun"].map(K)(Z, P))
-        res = d["lag"].map(K)(Z, P)
+        lag = d["lag"].map(K)
+        res = lag(Z, P)
         res = res if isinstance(res, (list, tuple)) else [res]
+        parts.append(BlockPart(c.name, c.index, np.asarray(c.params, dtype=float).reshape(-1, K), None, None,
+                               np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
+                               lag if len(res) > 1 else None, d["hess_rows"], d["hess_cols"]))
         gf_vals.append(ca.vec(d["grad"].map(K)(Z, P)))  # gradient only: nlp_grad_f is called alone
         gl_vals.append(ca.vec(res[0]))
         gf_keys.append(c.index.flatten(order="F"))
@@ -163,27 +210,29 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
     # g in stage order: a permutation of the block-major vector
     order = np.argsort(np.concatenate(g_rows))
     g = ca.vertcat(*g_parts)[order.tolist()]
-    sp_j, S_j = scatter_pattern(np.concatenate(j_keys), ng, ny)
-    J = MX(sp_j, ca.mtimes(S_j, ca.vertcat(*j_vals)))
-    sp_h, S_h = scatter_pattern(np.concatenate(h_keys), ny, ny)
-    H = MX(sp_h, ca.mtimes(S_h, ca.vertcat(*h_vals)))
     _, S_gf = scatter_pattern(np.concatenate(gf_keys), ny, 1)
     grad_f = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gf_vals), ny)
-    grad_f_lag = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gl_vals), ny)
-    grad_c = _dense(scatter_pattern(np.concatenate(l_keys), ny, 1)[1], np.concatenate(l_keys), ca.vertcat(*l_vals), ny)
     fns = {
         "nlp_f": ca.Function("nlp_f", [y, p0], [f], ["x", "p"], ["f"]),
         "nlp_g": ca.Function("nlp_g", [y, p0], [g], ["x", "p"], ["g"]),
         "nlp_grad_f": ca.Function("nlp_grad_f", [y, p0], [grad_f], ["x", "p"], ["grad_f_x"]),
-        "nlp_jac_g": ca.Function("nlp_jac_g", [y, p0], [g, J], ["x", "p"], ["g", "jac_g_x"]),
-        "nlp_hess_l": ca.Function("nlp_hess_l", [y, p0, lam_f, lam_g], [lam_f * grad_f_lag + grad_c, H],
-                                  ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"]),
-        # CasADi's base class calls it once after the solve (f, g and the bound multipliers)
-        "nlp_grad": ca.Function("nlp_grad", [y, p0, lam_f, lam_g], [f, g, lam_f * grad_f + grad_c, MX(0, 1)],
-                                ["x", "p", "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"]),
     }
+    if global_derivatives:
+        sp_j, S_j = scatter_pattern(np.concatenate(j_keys), ng, ny)
+        J = MX(sp_j, ca.mtimes(S_j, ca.vertcat(*j_vals)))
+        sp_h, S_h = scatter_pattern(np.concatenate(h_keys), ny, ny)
+        H = MX(sp_h, ca.mtimes(S_h, ca.vertcat(*h_vals)))
+        grad_f_lag = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gl_vals), ny)
+        grad_c = _dense(scatter_pattern(np.concatenate(l_keys), ny, 1)[1], np.concatenate(l_keys),
+                        ca.vertcat(*l_vals), ny)
+        fns["nlp_jac_g"] = ca.Function("nlp_jac_g", [y, p0], [g, J], ["x", "p"], ["g", "jac_g_x"])
+        fns["nlp_hess_l"] = ca.Function("nlp_hess_l", [y, p0, lam_f, lam_g], [lam_f * grad_f_lag + grad_c, H],
+                                        ["x", "p", "lam_f", "lam_g"], ["grad_gamma_x", "hess_gamma_x_x"])
+        # CasADi's base class calls it once after the solve (f, g and the bound multipliers)
+        fns["nlp_grad"] = ca.Function("nlp_grad", [y, p0, lam_f, lam_g], [f, g, lam_f * grad_f + grad_c, MX(0, 1)],
+                                      ["x", "p", "lam_f", "lam_g"], ["f", "g", "grad_gamma_x", "grad_gamma_p"])
     nx, nu, ngs = sw.sizes()
-    return StageFunctions(fns, lbg, ubg, nx, nu, ngs)
+    return StageFunctions(fns, lbg, ubg, nx, nu, ngs, parts)
 
 
 def _dense(S: ca.DM, keys: NDArray[np.int64], vals: MX, n: int) -> MX:
