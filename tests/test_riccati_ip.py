@@ -252,51 +252,12 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
             assert delta >= threshold
 
 
-def test_a_skipped_floor_trial_leaves_ipopts_other_trials_and_their_shift(monkeypatch) -> None:
-    """With ``skip_floor`` the inertia correction starts at IPOPT's first trial shift (a third
-    of the last one) and then tries what it would have tried after a failed floor, so it ends
-    at the same shift with one factorization fewer, the reduced stages prepared at that first
-    trial (without a last shift: IPOPT's ``delta_w_0``); and the interior point's phase timer
-    counts the failed factorizations too."""
-    from roloma.solve import ip_newton
-    from roloma.solve.interior import IPSettings, _Solver
+def test_the_phase_timer_counts_a_call_that_raises() -> None:
+    """A failed factorization is the inertia correction's time: the interior point's phase
+    timer adds a call's time also when it raises (it was in no phase before: ~11 ms each, 76
+    of them on bench instance 0's Problem 3 at 50 Hz)."""
+    from roloma.solve.interior import _Solver
     from roloma.solve.riccati import InertiaError
-
-    tried, prepared = [], []
-
-    class Stub:
-        def __init__(self, threshold):  # noqa: ANN001
-            self.threshold = threshold
-
-        def prepare(self, delta0=0.0):  # noqa: ANN001, ANN201
-            prepared.append(delta0)
-            return self
-
-        def factorize(self, delta):  # noqa: ANN001, ANN201
-            tried.append(delta)
-            if delta < self.threshold:
-                raise InertiaError("stub")
-            return self
-
-    S = IPSettings()
-
-    def run(skip: bool, threshold: float, delta_last: float, floor: float) -> tuple[float | None, list[float]]:
-        tried.clear()
-        prepared.clear()
-        monkeypatch.setattr(ip_newton, "FastRiccati", lambda stages, *_, **__: Stub(threshold))
-        newton = ip_newton.NewtonSystem.__new__(ip_newton.NewtonSystem)
-        newton.stages, newton.stacked, newton.timed = [], (), lambda key, fn, *a: fn(*a)
-        newton.C_all = None
-        newton.R = SimpleNamespace(fast_path=True, workspace={}, n_rows=None, check_current=lambda g: None)
-        newton.generation = 0
-        return newton.factorize(delta_last, S, floor, skip), list(tried)
-
-    for threshold in (2e-5, 5e-5, 1e-3):  # the first trial succeeds, or one or three x8 after it
-        d_full, full = run(False, threshold, 9e-5, 1e-7)
-        d_skip, skipped = run(True, threshold, 9e-5, 1e-7)
-        assert d_skip == d_full and skipped == full[1:] and full[0] == 1e-7
-        assert prepared == [skipped[0]] == [pytest.approx(3e-5)]
-    assert run(True, 1.0, 0.0, 1e-7)[1][0] == S.delta_w_0  # no last shift: IPOPT's first, delta_w_0
 
     sv = _Solver.__new__(_Solver)
     sv.tm = {"factorize": 0.0}

@@ -74,13 +74,6 @@ class IPSettings:
     kappa_w_minus: float = 1.0 / 3.0
     kappa_w_plus: float = 8.0
     kappa_w_plus_first: float = 100.0
-    #: After this many Newton steps in a row that needed a shift above the floor, the next
-    #: starts at IPOPT's first trial shift (``kappa_w_minus`` times the last) instead of the
-    #: floor, if that is more than 10x the floor: the floor's factorization would most likely
-    #: fail, and a failed one costs ~2/3 of a whole (0: never skip). Problem 3 of the wheel at
-    #: 50 Hz: 36 failed factorizations instead of 76, -3.5 % time, the same 81 iterations
-    #: (docs/perf-notes.md, session 2026-12-17 i).
-    skip_floor_after: int = 3
     #: A proximal shift ``proximal * mu`` of the Hessian in every step: it limits the steps
     #: along weakly curved directions (Problem 3's decision-rule gains: a first step of 522 N in
     #: one gain, then restoration failures on 4 of 6 wheel cases at 10 Hz from mu = 0.1 without
@@ -374,7 +367,6 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     f = ev.f(it.y)
     k = 0
     damp = _Damping(S)
-    shifted = 0  # Newton steps in a row that needed a shift above the floor
     adaptive = AdaptiveBarrier() if S.mu_strategy == "adaptive" else None
     at_mu: list[float] = []  # the objective at every iterate since the barrier last changed
     for k in range(S.max_iter + 1):
@@ -423,9 +415,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         sv.timed("eval", ev.hessian, it.y, 1.0, it.lam, W_buf, R.hessian_extra)
         sysn = sv.system(it, W_buf)
         floor = max(S.proximal * mu, damp.value)
-        skip = 0 < S.skip_floor_after <= shifted and S.kappa_w_minus * sv.delta_last > 10.0 * floor
-        delta = sysn.factorize(sv.delta_last, S, floor, skip)
-        shifted = shifted + 1 if delta is not None and delta > floor else 0
+        delta = sysn.factorize(sv.delta_last, S, floor)
         if delta is None:
             status = "Hessian_Regularization_Failed"
             break

@@ -301,24 +301,20 @@ class NewtonSystem:
         self.fac = None
         self.delta = 0.0
 
-    def factorize(self, delta_last: float, S, floor: float = 0.0, skip_floor: bool = False) -> float | None:  # noqa: ANN001 - IPSettings
+    def factorize(self, delta_last: float, S, floor: float = 0.0) -> float | None:  # noqa: ANN001 - IPSettings
         """Factorize with IPOPT's inertia correction, starting from the shift ``floor``; the
-        shift used, or None if it failed. ``skip_floor``: start at IPOPT's first trial shift
-        instead (the one that follows a failed ``floor``), if that is above ``floor``."""
+        shift used, or None if it failed."""
         self.R.check_current(self.generation)
-        trial = S.delta_w_0 if delta_last == 0.0 else max(S.delta_w_min, S.kappa_w_minus * delta_last)
-        skipped = skip_floor and max(trial, 2.0 * floor) > floor
-        start = max(trial, 2.0 * floor) if skipped else floor
         fast = None
         if self.R.fast_path:
             fast = FastRiccati(self.stages, *self.stacked, workspace=self.R.workspace, C=self.C_all,
                                n_rows=self.R.n_rows)
-            fast = self.timed("structure", fast.prepare, start)
+            fast = self.timed("structure", fast.prepare, floor)
             # the rows' kind does not change between iterates: once declined, the general
             # recursion is used from then on (which is always correct)
             self.R.fast_path = fast is not None
         structure = None if fast is not None else self.timed("structure", constraint_structure, self.stages)
-        delta, first = start, not skipped
+        delta, first = floor, True
         while math.isfinite(delta) and delta <= S.delta_w_max:
             try:
                 if fast is not None:
