@@ -206,7 +206,8 @@ def condensed_add(H: np.ndarray, data: np.ndarray, start: np.ndarray, cols: np.n
 
 
 @njit(cache=True)
-def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray, vals: np.ndarray) -> None:  # pragma: no cover - compiled
+def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray,
+                   vals: np.ndarray) -> None:  # pragma: no cover - compiled
     """``flat[dest[i]] = vals[i]`` where ``first[i]`` (the first value of its position), else
     ``flat[dest[i]] += vals[i]``, in the order of ``i``: the sums of duplicate positions without
     clearing them first (:class:`~roloma.solve.stage_blocks.BlockEvaluation`'s Hessian)."""

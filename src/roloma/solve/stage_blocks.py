@@ -14,6 +14,8 @@ blocks (the Hessian 21 ms, its blocks 13 ms; docs/perf-notes.md, session 2026-12
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
@@ -36,9 +38,31 @@ class _Call:
             self.buf.set_res(i, memoryview(o))
 
 
+class _Inputs:
+    """One block's input buffers (its variables ``z``, its constants, its rows' multipliers
+    ``mu``; a cost has none) and where they come from, shared by its Jacobian and Hessian."""
+
+    def __init__(self, p: BlockPart) -> None:
+        self.z_idx = _columns(p.index)
+        self.z = np.zeros(self.z_idx.size)
+        self.params = _columns(p.params).astype(float)
+        self.mu_idx = None if p.is_cost else _columns(p.rows)
+        self.mu = None if self.mu_idx is None else np.zeros(self.mu_idx.size)
+
+    def gather(self, y: Array, lam_g: Array | None = None) -> None:
+        np.take(y, self.z_idx, out=self.z)
+        if lam_g is not None and self.mu_idx is not None:
+            np.take(lam_g, self.mu_idx, out=self.mu)
+
+
 def _columns(a: NDArray) -> NDArray:
     """``a`` (n, K) flattened instance by instance (CasADi's column-major order), contiguous."""
     return np.ascontiguousarray(np.asarray(a).flatten(order="F"))
+
+
+def _entries(parts: list[BlockPart], of: Callable[[BlockPart], Index]) -> Index:
+    """``of(p)`` (n, K) of every part, flattened instance by instance and concatenated."""
+    return np.concatenate([_columns(of(p)) for p in parts] or [np.zeros(0, dtype=np.int64)])
 
 
 class BlockEvaluation:
@@ -58,49 +82,34 @@ class BlockEvaluation:
         n_hess = [p.hess_rows.size * p.index.shape[1] for p in hess_parts]
         self._jac = np.zeros(sum(n_jac))
         self._hess = np.zeros(sum(n_hess))
-        self.jac_rows = np.concatenate([_columns(p.rows[p.jac_rows, :]) for p in rows_parts] or [np.zeros(0, np.int64)])
-        self.jac_cols = np.concatenate([_columns(p.index[p.jac_cols, :]) for p in rows_parts] or [np.zeros(0, np.int64)])
-        self.hess_rows = np.concatenate([_columns(p.index[p.hess_rows, :]) for p in hess_parts] or [np.zeros(0, np.int64)])
-        self.hess_cols = np.concatenate([_columns(p.index[p.hess_cols, :]) for p in hess_parts] or [np.zeros(0, np.int64)])
-        self._inputs: dict[int, tuple[Index, Array, Index | None, Array | None]] = {}
-        self._jac_calls, self._hess_calls = [], []
+        self.jac_rows = _entries(rows_parts, lambda p: p.rows[p.jac_rows, :])
+        self.jac_cols = _entries(rows_parts, lambda p: p.index[p.jac_cols, :])
+        self.hess_rows = _entries(hess_parts, lambda p: p.index[p.hess_rows, :])
+        self.hess_cols = _entries(hess_parts, lambda p: p.index[p.hess_cols, :])
+        inputs = {id(p): _Inputs(p) for p in parts}
+        self._jac_calls: list[tuple[_Inputs, _Call]] = []
+        self._hess_calls: list[tuple[_Inputs, _Call]] = []
         self._cost_slices: list[slice] = []
         at = 0
         for p, n in zip(rows_parts, n_jac):
-            _, z, _, _ = self._bind_inputs(p)
-            self._jac_calls.append((p, _Call(p.jac, [z, self._params(p)], [self._jac[at:at + n]])))
+            x = inputs[id(p)]
+            self._jac_calls.append((x, _Call(p.jac, [x.z, x.params], [self._jac[at:at + n]])))
             at += n
         at = 0
         for p, n in zip(hess_parts, n_hess):
-            _, z, _, mu = self._bind_inputs(p)
+            x = inputs[id(p)]
             grad = np.zeros(p.index.size)  # the Lagrangian's gradient: not used here
-            args = [z, self._params(p)] + ([] if p.is_cost else [mu])
-            self._hess_calls.append((p, _Call(p.lag, args, [grad, self._hess[at:at + n]])))
+            args = [x.z, x.params] + ([] if p.is_cost else [x.mu])
+            self._hess_calls.append((x, _Call(p.lag, args, [grad, self._hess[at:at + n]])))
             if p.is_cost:
                 self._cost_slices.append(slice(at, at + n))
             at += n
 
-    def _bind_inputs(self, p: BlockPart) -> tuple[Index, Array, Index | None, Array | None]:
-        """``p``'s gather indices and input buffers ``(z_idx, z, mu_idx, mu)``, shared by its
-        Jacobian and Hessian (``mu_*`` None for a cost)."""
-        key = id(p)
-        if key not in self._inputs:
-            z_idx = _columns(p.index)
-            mu_idx = None if p.is_cost else _columns(p.rows)
-            self._inputs[key] = (z_idx, np.zeros(z_idx.size), mu_idx,
-                                 None if mu_idx is None else np.zeros(mu_idx.size))
-        return self._inputs[key]
-
-    @staticmethod
-    def _params(p: BlockPart) -> Array:
-        return _columns(p.params).astype(float)
-
     def jacobian_values(self, y: Array) -> Array:
         """The rows' Jacobian at ``y``, entry ``i`` at (:attr:`jac_rows`\\ ``[i]``,
         :attr:`jac_cols`\\ ``[i]``) (a buffer overwritten by the next call)."""
-        for p, call in self._jac_calls:
-            z_idx, z, _, _ = self._inputs[id(p)]
-            np.take(y, z_idx, out=z)
+        for x, call in self._jac_calls:
+            x.gather(y)
             call.trigger()
         return self._jac
 
@@ -108,11 +117,8 @@ class BlockEvaluation:
         """The blocks' Hessians of ``lam_f f + lam_g' g`` at ``y``, entry ``i`` at
         (:attr:`hess_rows`\\ ``[i]``, :attr:`hess_cols`\\ ``[i]``) (a buffer overwritten by the
         next call)."""
-        for p, call in self._hess_calls:
-            z_idx, z, mu_idx, mu = self._inputs[id(p)]
-            np.take(y, z_idx, out=z)
-            if mu_idx is not None:
-                np.take(lam_g, mu_idx, out=mu)
+        for x, call in self._hess_calls:
+            x.gather(y, lam_g)
             call.trigger()
         for sl in self._cost_slices:
             self._hess[sl] *= lam_f
