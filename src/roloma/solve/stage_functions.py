@@ -175,14 +175,16 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
         jac, lag = d["jac"].map(K), d["lag"].map(K)
         g_parts.append(ca.vec(d["fun"].map(K)(Z, P)))
         g_rows.append(rows.flatten(order="F"))
+        parts.append(BlockPart(b.name, b.index, np.asarray(b.params, dtype=float).reshape(-1, K), rows, jac,
+                               d["jac_rows"], d["jac_cols"], lag if lag.n_out() > 1 else None,
+                               d["hess_rows"], d["hess_cols"]))
+        if not global_derivatives:
+            continue
         j_vals.append(ca.vec(jac(Z, P)))
         j_keys.append((b.index[d["jac_cols"], :] * ng + rows[d["jac_rows"], :]).flatten(order="F"))
         Mu = ca.reshape(lam_g[rows.flatten(order="F").tolist()], b.n_rows, K)
         res = lag(Z, P, Mu)
         res = res if isinstance(res, (list, tuple)) else [res]
-        parts.append(BlockPart(b.name, b.index, np.asarray(b.params, dtype=float).reshape(-1, K), rows, jac,
-                               d["jac_rows"], d["jac_cols"], lag if len(res) > 1 else None,
-                               d["hess_rows"], d["hess_cols"]))
         l_vals.append(ca.vec(res[0]))
         l_keys.append(b.index.flatten(order="F"))
         if len(res) > 1:
@@ -196,14 +198,16 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
         Z, P = _gather(y, c.index), ca.DM(c.params)
         f = f + ca.sum2(d["fun"].map(K)(Z, P))
         lag = d["lag"].map(K)
-        res = lag(Z, P)
-        res = res if isinstance(res, (list, tuple)) else [res]
         parts.append(BlockPart(c.name, c.index, np.asarray(c.params, dtype=float).reshape(-1, K), None, None,
                                np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                               lag if len(res) > 1 else None, d["hess_rows"], d["hess_cols"]))
+                               lag if lag.n_out() > 1 else None, d["hess_rows"], d["hess_cols"]))
         gf_vals.append(ca.vec(d["grad"].map(K)(Z, P)))  # gradient only: nlp_grad_f is called alone
-        gl_vals.append(ca.vec(res[0]))
         gf_keys.append(c.index.flatten(order="F"))
+        if not global_derivatives:
+            continue
+        res = lag(Z, P)
+        res = res if isinstance(res, (list, tuple)) else [res]
+        gl_vals.append(ca.vec(res[0]))
         if len(res) > 1:
             h_vals.append(lam_f * ca.vec(res[1]))
             h_keys.append((c.index[d["hess_cols"], :] * ny + c.index[d["hess_rows"], :]).flatten(order="F"))
