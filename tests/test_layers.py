@@ -31,7 +31,7 @@ ROOT = "roloma"
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("roloma.errors", "roloma._version"),                                       # 0 errors, version
     ("roloma.mrp", "roloma.layout", "roloma.codegen", "roloma.derive_cache", "roloma.robots",
-     "roloma.fileio", "roloma.margins"),                                        # 1 basics, registry
+     "roloma.fileio", "roloma.margins", "roloma.cores"),                        # 1 basics, registry
     ("roloma.task",),                                                           # 2 task descriptions
     ("roloma.robot", "roloma.symbolic", "roloma.checks"),                       # 3 the model
     ("roloma.trajectory",),                                                     # 4 trajectory files

@@ -158,6 +158,8 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                 (rec["p3"] if r3.success else []).append(r3.solution.solve_time_s)
                 fails["p3"] += 0 if r3.success else 1
                 iters["p3"].append(r3.solution.iterations)
+                if r3.solution.stats.get("threads"):
+                    out["p3_threads"] = r3.solution.stats["threads"]
                 if paper:
                     nlp2 = suf_single_nlp(robot, r1.trajectory)
                     ok2 = bool(np.allclose(nlp2.rho, analysis.frames[robot.hand].rho, rtol=1e-3, atol=1e-2))
@@ -240,6 +242,8 @@ def format_nlp(res: dict[str, Any]) -> str:
             if its.get(key)))
     if res.get("p2_threads"):
         lines.append(f"  Problem 2: per-knot SOCPs (Clarabel) on {res['p2_threads']} thread(s)")
+    if res.get("p3_threads"):
+        lines.append(f"  Problem 3: the Riccati solver's per-stage work on {res['p3_threads']} thread(s)")
     if res.get("candidate"):
         lines += _format_candidate(res)
     r100 = res["rates"].get("100")

@@ -56,12 +56,15 @@ def add_problem3_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def add_solver_argument(parser: argparse.ArgumentParser) -> None:
-    """``--solver`` (:data:`roloma.solve.options.SOLVERS`; default ``auto``)."""
+    """``--solver`` (:data:`roloma.solve.options.SOLVERS`; default ``auto``) and ``--threads``."""
     parser.add_argument("--solver", choices=SOLVER_CHOICES, default=AUTO,
                         help="NLP solver: auto (default: roloma's own Riccati interior point for a "
                              "warm-started Problem 3, IPOPT for the rest; 1.6x faster than IPOPT over the "
                              "convergence matrix), ipopt (the reference for every problem), fatrop or riccati "
                              "(the last two on the stage-wise form for every problem; see docs/solver.md)")
+    parser.add_argument("--threads", type=int, default=None, metavar="N",
+                        help="threads for the Riccati interior point's per-stage work (default: up to 2, by the "
+                             "cores available; the same iterates for any count)")
 
 
 def frame_weight(text: str) -> tuple[str, float]:
@@ -97,7 +100,8 @@ def plan_options(args: argparse.Namespace, problem: int, progress: bool, **overr
     from ..solve import SolverOptions
 
     solver = SolverOptions(solver=args.solver, max_iter=args.max_iter, max_wall_time_s=args.max_time,
-                           compiled=not args.no_compile, progress=progress, fallback=not args.no_fallback)
+                           compiled=not args.no_compile, progress=progress, fallback=not args.no_fallback,
+                           threads=args.threads)
     smoothness = SMOOTHNESS if args.smoothness is None else args.smoothness
     values: dict[str, Any] = {"problem": problem, "suf_objective": args.suf_objective, "smoothness": smoothness,
                               "friction_margin": args.friction_margin, "reach_margin": args.reach_margin,

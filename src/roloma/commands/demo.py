@@ -56,7 +56,7 @@ def run(args: argparse.Namespace) -> int:
                   "feet's tilt that keep it trackable by a joint-PD controller)")
 
     options = PlanOptions(problem=3, smoothness=TRACKING_SMOOTHNESS, foot_tilt_deg=TRACKING_FOOT_TILT_DEG,
-                          solver=SolverOptions(solver=args.solver, progress=not args.quiet))
+                          solver=SolverOptions(solver=args.solver, progress=not args.quiet, threads=args.threads))
     comparison = compare(task, robot, options, exact=False, leg_faults=True, on_plan=on_plan)
     paths = []
     for name, res in (("baseline", comparison.baseline), ("robust", comparison.proposed)):

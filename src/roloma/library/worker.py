@@ -20,7 +20,7 @@ import os
 import socket
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING, Any, Protocol
 
 import numpy as np
@@ -138,7 +138,9 @@ def plan_and_analyse(task: Task, job: InstanceJob) -> PlannedInstance:
     from ..suf import analyze_trajectory
 
     robot, sym = cached_model(task.robot)
-    result = plan(task, robot, job.spec.plan_options(), sym=sym)
+    options = job.spec.plan_options()
+    options = replace(options, solver=replace(options.solver, threads=1))  # cores: other workers
+    result = plan(task, robot, options, sym=sym)
     sol, cert = result.solution, result.certificate
     out = PlannedInstance(
         success=result.success, failure_reason=None if result.success else result.failure_reason(),

@@ -96,6 +96,12 @@ class SolverOptions:
     #: fatrop only: substitute ``tau = ID_joints(q, v, a, lambda)`` (54 -> 36 controls per
     #: stage). None: where the torques enter only the dynamics and the costs (Problem 1).
     eliminate_torques: bool | None = None
+    #: The Riccati interior point: threads for its per-stage work (the row splits, the reduced
+    #: stages, the right-hand sides and recovered steps, the largest blocks' derivatives); the
+    #: iterates are the same bit for bit for any count. None: up to
+    #: :data:`~roloma.solve.stage_threads.DEFAULT_MAX_THREADS`, by the cores available; pass 1
+    #: where the cores are busy (batch workers do).
+    threads: int | None = None
 
     def __post_init__(self) -> None:
         if self.max_iter < 0:
@@ -106,6 +112,8 @@ class SolverOptions:
             raise RolomaError(f"hessian must be 'exact' or 'limited-memory', got {self.hessian!r}")
         if not (self.tol > 0 and self.constr_viol_tol > 0):
             raise RolomaError(f"tolerances must be positive, got tol={self.tol}, constr_viol_tol={self.constr_viol_tol}")
+        if self.threads is not None and not (isinstance(self.threads, int) and self.threads >= 1):
+            raise RolomaError(f"threads must be a whole number >= 1 (or None), got {self.threads!r}")
         if self.solver not in SOLVERS:
             raise RolomaError(f"unknown solver {self.solver!r}; known solvers: {', '.join(SOLVERS)}")
         for name in ("extra", "extra_fatrop"):  # accept a dict, keep the dataclass hashable and frozen

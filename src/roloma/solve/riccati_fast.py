@@ -10,8 +10,9 @@ are grouped once per Newton step by the shape of their rows, each group's blocks
 once, and the reduced stages are written into arrays stacked over all stages. The sequential
 part, the cost-to-go recursion and the two sweeps of every solve, is compiled
 (:mod:`roloma.solve.riccati_kernels`), and so are the per-stage loops of each group (the
-pivots, the splits' assembly, the reduced stages, both halves of a solve); NumPy batches the
-QR factorizations of the pivot-free blocks.
+pivots, the QR factorizations of the pivot-free blocks, the splits' assembly, the reduced
+stages, both halves of a solve), which run on several threads
+(:mod:`roloma.solve.stage_threads`; the same numbers for any count).
 :meth:`FastRiccati.prepare` returns None when the rows do not have this structure, and the
 caller uses the general recursion.
 
@@ -326,23 +327,20 @@ class FastRiccati:
             blocks = self.workspace[key] = _blocks(pattern)
         X2 = np.zeros((g, nw, r2))
         Z2 = np.zeros((g, nw, nw - r2))
-        factors, col = [], 0  # (rows, cols, Q, R, the block's first null-space column)
+        diag = np.empty((g, r2))  # |R|'s diagonals of every block, for the rank test
+        Du = np.ascontiguousarray(Du)
+        col, at = 0, 0  # the block's first null-space column, its first place in diag
         for rows, cols in blocks:
             if rows.size > cols.size:
                 return None
             if rows.size == 0:  # columns no row touches: free
                 Z2[:, cols, col + np.arange(cols.size)] = 1.0
-                col += cols.size
-                continue
-            Q, R = np.linalg.qr(_t(Du[:, R2[rows][:, None], W[cols][None, :]]), mode="complete")
-            factors.append((rows, cols, Q, R, col))
+            else:
+                compiled().block_split(Du, R2[rows], W[cols], rows, cols, col, X2, Z2, diag, at)
             col += cols.size - rows.size
-        diag = np.concatenate([np.abs(np.diagonal(R[:, :rows.size, :], axis1=1, axis2=2))
-                               for rows, _, _, R, _ in factors], axis=1)
+            at += rows.size
         if np.any(diag.min(axis=1) <= RANK_RTOL * np.maximum(1.0, diag.max(axis=1))):
             return None
-        for rows, cols, Q, R, col in factors:  # X2 = Q1 Lt^-T, Z2 = Q2 into the block's places
-            compiled().block_split(np.ascontiguousarray(Q), np.ascontiguousarray(R), rows, cols, col, X2, Z2)
         return X2, Z2
 
     def _shift_parts(self) -> tuple[Array, Array]:

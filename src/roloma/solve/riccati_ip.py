@@ -27,6 +27,7 @@ from .ipopt import PLAIN_PROGRESS_ITERATIONS, warm_started
 from .options import SolverOptions
 from .result import Solution, SolveStatus, not_run
 from .stage_eval import StageEvaluator
+from .stage_threads import stage_threads
 from .stall import STALLED, StallWatch
 
 _STATUS = {
@@ -138,14 +139,15 @@ def solve_riccati(problem: Problem, options: SolverOptions,
         ev.scale(*ev.gradient_scaling(np.clip(sw.y0(), sw.lby, sw.uby)))
     t0 = time.perf_counter()
     watch = StallWatch() if options.stop_on_stall else None
-    res = interior_point(ev, sw.y0(), sw.lby, sw.uby, settings, _progress_printer(options, problem.name),
-                         watch=watch.update if watch is not None else None)
+    with stage_threads(options.threads) as threads:  # the per-stage loops (the same iterates for any count)
+        res = interior_point(ev, sw.y0(), sw.lby, sw.uby, settings, _progress_printer(options, problem.name),
+                             watch=watch.update if watch is not None else None)
     solve_s = time.perf_counter() - t0
     if options.progress and sys.stderr.isatty():
         print(file=sys.stderr)
     x = sw.to_x(res.y)
     status = _STATUS.get(res.status, SolveStatus.FAILED)
-    stats = {"solver": "riccati", "row_order": "stagewise", "dropped_rows": len(sw.dropped),
+    stats = {"solver": "riccati", "row_order": "stagewise", "dropped_rows": len(sw.dropped), "threads": threads,
              **{f"time/{k}": v for k, v in res.timings.items()}}
     return Solution(
         status=status,

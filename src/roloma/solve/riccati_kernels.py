@@ -30,8 +30,9 @@ a pivot that is not positive (or is NaN) fails it, as LAPACK's ``dpotrf`` does.
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
+from .stage_threads import stage_kernel
 from .riccati_split_kernels import (assemble_splits, block_split, control_pattern, pivot_columns,  # noqa: F401
                                     reduce_stages, row_kinds, shift_parts, stage_rows)
 
@@ -177,7 +178,7 @@ def forward_sweep(dx0: np.ndarray, At: np.ndarray, Bt: np.ndarray, bt: np.ndarra
         DX[k + 1] = dx
 
 
-@njit(cache=True)
+@stage_kernel
 def condensed_add(H: np.ndarray, data: np.ndarray, start: np.ndarray, cols: np.ndarray,
                   n_cols: np.ndarray, w: np.ndarray) -> None:  # pragma: no cover - compiled
     """``H_k += J_k' diag(w_k) J_k`` in place for every stage k, over the structural nonzeros
@@ -186,7 +187,7 @@ def condensed_add(H: np.ndarray, data: np.ndarray, start: np.ndarray, cols: np.n
     nz), ``start`` and ``n_cols`` (K, S), ``cols`` (K, S, width), ``w`` (K, S)). Each pair of
     columns is computed once and added to both triangles, so the sum is exactly symmetric."""
     K, S = start.shape
-    for k in range(K):
+    for k in prange(K):
         Hk = H[k]
         for s in range(S):
             n = n_cols[k, s]
@@ -218,7 +219,7 @@ def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray,
             flat[dest[i]] += vals[i]
 
 
-@njit(cache=True)
+@stage_kernel
 def affine_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z: np.ndarray,
                   Bc: np.ndarray, cB: np.ndarray, Cn: np.ndarray, ctrl: np.ndarray,
                   state_next: np.ndarray, h: np.ndarray, e: np.ndarray, b: np.ndarray, d: float,
@@ -236,7 +237,7 @@ def affine_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z:
     nx = K0.shape[2]
     nw = Z.shape[2]
     mc, ms = ctrl.size, state_next.size
-    for j in range(g):
+    for j in prange(g):
         k = k_first + j
         E = np.empty(r)
         for a in range(mc):
@@ -270,7 +271,7 @@ def affine_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z:
         k0[k] = K
 
 
-@njit(cache=True)
+@stage_kernel
 def recover_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z: np.ndarray,
                    Bc: np.ndarray, cB: np.ndarray, Cn: np.ndarray, ctrl: np.ndarray,
                    state_next: np.ndarray, h: np.ndarray, d: float, k0: np.ndarray, P: np.ndarray,
@@ -288,7 +289,7 @@ def recover_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z
     nw = Z.shape[2]
     mc, ms = ctrl.size, state_next.size
     nz = nx + nu
-    for j in range(g):
+    for j in prange(g):
         k = k_first + j
         du = K0[j] @ DX[k]
         if nw:
@@ -341,7 +342,7 @@ def _signatures() -> dict[str, tuple]:
         "stage_rows": (f3, f3, f3, i1, i1, i1, i1, f3, f3, f3),
         "row_kinds": (f3, i1, i, types.Array(types.int8, 2, "C")),
         "pivot_columns": (f3, f3, f, i2),
-        "block_split": (f3, f3, i1, i1, i, f3, f3),
+        "block_split": (f3, i1, i1, i1, i1, i, f3, f3, f2, i),
         "shift_parts": (f3, f3, f3, f3),
         "assemble_splits": (f3, i1, i1, i1, i1, f3, f3, f3, f3, f3),
         "affine_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f2, f2, f, f2, f2, f2, f2),

@@ -5,21 +5,26 @@ group of stages that share their rows' shape.
 In the order a Newton step runs them: the rows' kinds (:func:`row_kinds`: control, state or
 padding), the stages' rows with the next stages' state rows pushed through the dynamics
 (:func:`stage_rows`), the pivots (:func:`pivot_columns`), the right inverse and null-space basis
-of each stage's rows (:func:`block_split` per block of the pivot-free part, from the QR
-factorizations NumPy batches, then :func:`assemble_splits`), the reduced stages
+of each stage's rows (:func:`block_split` per block of the pivot-free part, from its QR
+factorization, then :func:`assemble_splits`), the reduced stages
 (:func:`reduce_stages`, over the nonzeros of the Hessians' control rows: :func:`control_pattern`)
 and, when the inertia correction tries a shift other than the one in them, the shift's parts
-(:func:`shift_parts`). Their layout and the recursion over them: :mod:`roloma.solve.riccati_kernels`,
+(:func:`shift_parts`). Each is a loop over stages, compiled serially and for several threads
+(:func:`~roloma.solve.stage_threads.stage_kernel`), except :func:`control_pattern` (a union over
+the stages). Their layout and the recursion over them: :mod:`roloma.solve.riccati_kernels`,
 which also compiles these for ``make install`` (its ``warm``).
 """
 
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from numba import njit, prange, types
+from numba.np.linalg import _LAPACK
+
+from .stage_threads import stage_kernel
 
 
-@njit(cache=True)
+@stage_kernel
 def row_kinds(C: np.ndarray, n_rows: np.ndarray, nx: int, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Each padded row's kind into ``out`` (N+1, rows) (int8), for the stacked rows ``C`` (N+1,
     rows, nz) of which stage k's first ``n_rows[k]`` are valid: 3 a control row (a nonzero in
@@ -27,7 +32,7 @@ def row_kinds(C: np.ndarray, n_rows: np.ndarray, nx: int, out: np.ndarray) -> No
     row of stage ``N``), 0 padding (:meth:`roloma.solve.riccati_fast.FastRiccati.prepare`)."""
     K, m, nz = C.shape
     N = K - 1
-    for k in range(K):
+    for k in prange(K):
         for i in range(m):
             if i >= n_rows[k]:
                 out[k, i] = 0
@@ -42,7 +47,7 @@ def row_kinds(C: np.ndarray, n_rows: np.ndarray, nx: int, out: np.ndarray) -> No
             out[k, i] = kind
 
 
-@njit(cache=True)
+@stage_kernel
 def stage_rows(C: np.ndarray, A: np.ndarray, B: np.ndarray, ks: np.ndarray, ctrl: np.ndarray,
                state_next: np.ndarray, cB: np.ndarray, Du: np.ndarray, Cx: np.ndarray,
                Cn: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -55,7 +60,7 @@ def stage_rows(C: np.ndarray, A: np.ndarray, B: np.ndarray, ks: np.ndarray, ctrl
     g, nx = ks.size, A.shape[1]
     mc, ms = ctrl.size, state_next.size
     nu = Du.shape[2]
-    for j in range(g):
+    for j in prange(g):
         k = ks[j]
         for a in range(mc):
             row = C[k, ctrl[a]]
@@ -81,7 +86,7 @@ def stage_rows(C: np.ndarray, A: np.ndarray, B: np.ndarray, ks: np.ndarray, ctrl
                         Du[j, mc + a, cB[p]] = CB[a, p]
 
 
-@njit(cache=True)
+@stage_kernel
 def pivot_columns(D: np.ndarray, B: np.ndarray, rtol: float, out: np.ndarray) -> None:  # pragma: no cover - compiled
     """Per stage and control row of ``D`` (g, m, nu), its pivot column or -1 into ``out`` (g,
     m): the first column with one nonzero in ``D`` (in that row), none in the dynamics ``B``
@@ -89,13 +94,12 @@ def pivot_columns(D: np.ndarray, B: np.ndarray, rtol: float, out: np.ndarray) ->
     (:func:`roloma.solve.riccati_fast._pivots`)."""
     g, m, nu = D.shape
     nx = B.shape[1]
-    in_b = np.empty(nu, dtype=np.bool_)
-    count = np.empty(nu, dtype=np.int64)
-    row = np.empty(nu, dtype=np.int64)
-    rowmax = np.empty(m)
-    for j in range(g):  # every array read along its rows
+    for j in prange(g):  # every array read along its rows
         Dj, Bj = D[j], B[j]
-        in_b[:] = False
+        in_b = np.zeros(nu, dtype=np.bool_)
+        count = np.empty(nu, dtype=np.int64)
+        row = np.empty(nu, dtype=np.int64)
+        rowmax = np.empty(m)
         for i in range(nx):
             for c in range(nu):
                 in_b[c] |= Bj[i, c] != 0.0
@@ -115,40 +119,66 @@ def pivot_columns(D: np.ndarray, B: np.ndarray, rtol: float, out: np.ndarray) ->
                 out[j, a] = c
 
 
-@njit(cache=True)
-def block_split(Q: np.ndarray, R: np.ndarray, rows: np.ndarray, cols: np.ndarray, col0: int,
-                X2: np.ndarray, Z2: np.ndarray) -> None:  # pragma: no cover - compiled
-    """One block of stacked rows' right inverse and null-space basis from the complete QR
-    factorizations ``Q`` (g, n, n), ``R`` (g, n, m) of the block's transposed rows (``m`` rows
-    ``rows`` by ``n`` columns ``cols`` of the pivot-free part): ``Q1 Lt^-T`` (``Q1`` = ``Q``'s
-    first ``m`` columns, ``Lt`` = ``R``'s leading upper triangle, which must have no zero on its
-    diagonal) into ``X2[:, cols, rows]``, ``Q``'s other columns into ``Z2[:, cols, col0:]``, by
-    back substitution, all of ``Q1``'s rows at once (:meth:`roloma.solve.riccati_fast.FastRiccati._split_blocks`)."""
-    g, n = Q.shape[0], Q.shape[1]
-    m = rows.size
-    Yt = np.empty((m, n))  # (Q1 Lt^-T)' = Lt^-1 Q1', a row at a time from the last
-    for j in range(g):
-        Qj, Rj = Q[j], R[j]
-        for c in range(m - 1, -1, -1):
-            Yc = Yt[c]
-            for a in range(n):
-                Yc[a] = Qj[a, c]
-            for b in range(c + 1, m):
-                f = Rj[c, b]
-                Yb = Yt[b]
-                for a in range(n):
-                    Yc[a] -= f * Yb[a]
-            f = Rj[c, c]
-            for a in range(n):
-                Yc[a] /= f
+#: LAPACK's QR factorization and its Q (``dgeqrf``, ``dorgqr``) as numba calls them for
+#: ``np.linalg.qr`` (through SciPy's LAPACK), callable inside a compiled loop: the same calls as
+#: NumPy's ``qr(mode="complete")``, the same numbers bit for bit (a test checks).
+_GEQRF = _LAPACK().numba_ez_geqrf(types.float64)
+_ORGQR = _LAPACK().numba_ez_xxgqr(types.float64)
+_DOUBLE = ord("d")
+
+
+@stage_kernel
+def block_split(Du: np.ndarray, du_rows: np.ndarray, du_cols: np.ndarray, rows: np.ndarray, cols: np.ndarray,
+                col0: int, X2: np.ndarray, Z2: np.ndarray, diag: np.ndarray,
+                diag0: int) -> None:  # pragma: no cover - compiled
+    """One block of stacked rows' right inverse and null-space basis: for each stage j, the
+    complete QR factorization ``Q R`` of the block's transposed rows ``Du[j, du_rows, du_cols]'``
+    (``n`` columns by ``m`` rows of the pivot-free part, ``n >= m``), then ``Q1 Lt^-T`` (``Q1`` =
+    ``Q``'s first ``m`` columns, ``Lt`` = ``R``'s leading upper triangle) into ``X2[j, cols,
+    rows]`` by back substitution, all of ``Q1``'s rows at once, ``Q``'s other columns into
+    ``Z2[j, cols, col0:]``, and ``|Lt|``'s diagonal into ``diag[j, diag0:diag0 + m]`` (the
+    caller's rank test; a stage with a zero there gets no ``X2``)
+    (:meth:`roloma.solve.riccati_fast.FastRiccati._split_blocks`)."""
+    g = Du.shape[0]
+    n, m = du_cols.size, du_rows.size
+    for j in prange(g):
+        Q = np.asfortranarray(np.zeros((n, n)))  # LAPACK's layout: the factors, then Q
         for a in range(n):
             for b in range(m):
-                X2[j, cols[a], rows[b]] = Yt[b, a]
+                Q[a, b] = Du[j, du_rows[b], du_cols[a]]
+        tau = np.empty(m)
+        _GEQRF(_DOUBLE, n, m, Q.ctypes, n, tau.ctypes)
+        Lt = np.zeros((m, m))
+        singular = False
+        for c in range(m):
+            for b in range(c, m):
+                Lt[c, b] = Q[c, b]
+            diag[j, diag0 + c] = abs(Lt[c, c])
+            singular |= Lt[c, c] == 0.0
+        _ORGQR(_DOUBLE, n, n, m, Q.ctypes, n, tau.ctypes)
+        for a in range(n):
             for c in range(n - m):
-                Z2[j, cols[a], col0 + c] = Qj[a, m + c]
+                Z2[j, cols[a], col0 + c] = Q[a, m + c]
+        if not singular:
+            Yt = np.empty((m, n))  # (Q1 Lt^-T)' = Lt^-1 Q1', a row at a time from the last
+            for c in range(m - 1, -1, -1):
+                Yc = Yt[c]
+                for a in range(n):
+                    Yc[a] = Q[a, c]
+                for b in range(c + 1, m):
+                    f = Lt[c, b]
+                    Yb = Yt[b]
+                    for a in range(n):
+                        Yc[a] -= f * Yb[a]
+                f = Lt[c, c]
+                for a in range(n):
+                    Yc[a] /= f
+            for a in range(n):
+                for b in range(m):
+                    X2[j, cols[a], rows[b]] = Yt[b, a]
 
 
-@njit(cache=True)
+@stage_kernel
 def assemble_splits(Du: np.ndarray, R1: np.ndarray, P: np.ndarray, R2: np.ndarray, Wc: np.ndarray,
                     X2: np.ndarray, Z2: np.ndarray, X: np.ndarray, Z: np.ndarray,
                     ZtZ: np.ndarray) -> None:  # pragma: no cover - compiled
@@ -161,7 +191,7 @@ def assemble_splits(Du: np.ndarray, R1: np.ndarray, P: np.ndarray, R2: np.ndarra
     g, r, nu = Du.shape
     m1, r2, nW = R1.size, R2.size, Wc.size
     nw = Z2.shape[2]
-    for j in range(g):
+    for j in prange(g):
         D = Du[j]
         M = np.empty((m1, nW))
         for a in range(m1):
@@ -244,7 +274,7 @@ def _add_huu_times(Hj: np.ndarray, nx: int, uu_ptr: np.ndarray, uu_idx: np.ndarr
                 Oi[b] += v * Mc[b]
 
 
-@njit(cache=True)
+@stage_kernel
 def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, X: np.ndarray,
                   Cx: np.ndarray, Z: np.ndarray, ZtZ: np.ndarray, d0: float, uu_ptr: np.ndarray,
                   uu_idx: np.ndarray, ux_ptr: np.ndarray, ux_idx: np.ndarray, K0: np.ndarray,
@@ -264,7 +294,7 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
     nx = A.shape[1]
     nw = Z.shape[2]
     nu = X.shape[1]
-    for j in range(g):
+    for j in prange(g):
         Hj = H[j]
         K = -(X[j] @ Cx[j])
         F = np.empty((nu, nx))  # Hux + (Huu + d0 I) K
@@ -310,14 +340,14 @@ def reduce_stages(H: np.ndarray, A: np.ndarray, Bc: np.ndarray, cB: np.ndarray, 
             Bt[j, :, :nw] = 0.0
 
 
-@njit(cache=True)
+@stage_kernel
 def shift_parts(K0: np.ndarray, Z: np.ndarray, TxTx: np.ndarray, TwTx: np.ndarray) -> None:  # pragma: no cover - compiled
     """The parts of a shift ``|(dx, du)|^2`` in the reduced stages of a run of stages, for ``du
     = K0 dx + Z dw`` (``K0`` (g, nu, nx), ``Z`` (g, nu, nw)): ``TxTx = I + K0'K0`` (g, nx, nx)
     and the first ``nw`` rows of ``TwTx = Z'K0`` (g, W, nx)."""
     g, nx = K0.shape[0], K0.shape[2]
     nw = Z.shape[2]
-    for j in range(g):
+    for j in prange(g):
         K = K0[j]
         T = K.T @ K
         for a in range(nx):

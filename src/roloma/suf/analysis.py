@@ -18,7 +18,6 @@ with several processes each runs one thread.
 from __future__ import annotations
 
 import multiprocessing
-import os
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, replace
@@ -26,6 +25,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
+from ..cores import available_cores
 from ..robot import Robot
 from ..trajectory import Trajectory
 from .errors import SufError, TrajectoryRobotMismatch
@@ -134,20 +134,16 @@ def _run(job: _Job, ks: NDArray[np.int_]) -> dict:
     return out
 
 
-def _cpus() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-
-
 def default_processes(n_knots: int) -> int:
     """Worker processes worth using for ``n_knots`` (1 below :data:`MIN_KNOTS_PER_PROCESS`)."""
-    return max(1, min(_cpus(), 2, n_knots // MIN_KNOTS_PER_PROCESS))
+    return max(1, min(available_cores(), 2, n_knots // MIN_KNOTS_PER_PROCESS))
 
 
 def default_threads(n_knots: int) -> int:
     """Threads worth using for ``n_knots`` in one process: up to two (the per-knot Python
     work holds the GIL, so more threads gain little), 1 below :data:`MIN_KNOTS_PER_THREAD`
     knots per thread."""
-    return max(1, min(_cpus(), 2, n_knots // MIN_KNOTS_PER_THREAD))
+    return max(1, min(available_cores(), 2, n_knots // MIN_KNOTS_PER_THREAD))
 
 
 def analyze_trajectory(
