@@ -47,9 +47,9 @@ def interior_iterate():  # noqa: ANN201 - a factory
     from roloma.solve.stage_eval import StageEvaluator
     from roloma.solve.stage_functions import stage_functions
 
-    def make(problem, seed: int, z_low: float):  # noqa: ANN001, ANN202
+    def make(problem, seed: int, z_low: float, compile_fn=None):  # noqa: ANN001, ANN202
         sw = build_stagewise(problem)
-        sf = stage_functions(sw)
+        sf = stage_functions(sw, compile_fn or (lambda f: f))
         ev = StageEvaluator(sw, sf)
         sv = _Solver(ev, sw.lby, sw.uby, IPSettings())
         it = sv.start(sw.y0())

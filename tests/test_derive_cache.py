@@ -237,3 +237,28 @@ def test_assembled_functions_from_the_cache_equal_the_vm(cache: Path) -> None:
         for a, b in ((cached.jac_g(point, [])[1], vm.jac_g(point, [])[1]),
                      (cached.hess_lag(point, [], 1.0, lam), vm.hess_lag(point, [], 1.0, lam))):
             np.testing.assert_allclose(np.array(a.nonzeros()), np.array(b.nonzeros()), rtol=0, atol=1e-12)
+
+
+def test_a_compiled_derivation_names_each_functions_symbol_and_library(cache: Path) -> None:
+    """On a miss and on a hit from the manifest, every compiled function's symbol and library are
+    reported (the Riccati solver calls them itself): the library in the cache folder, holding
+    that symbol, whose C function gives the external function's numbers; the VM path has none."""
+    import ctypes
+
+    from roloma.solve.riccati_kernels import CASADI_ENTRY
+
+    compiler = codegen.Compiler(flags=FLAGS)
+    miss = _stage(_block(), compiler)
+    derive_cache.clear_memo()
+    hit = _stage(_block(), compiler)
+    assert miss["libraries"] == hit["libraries"] and set(hit["libraries"]) == {"fun", "jac", "lag"}
+    assert _stage(_block(), lambda f: f)["libraries"] == {}
+    symbol, library = hit["libraries"]["jac"]
+    assert library.parent == cache and symbol == hit["jac"].name()
+    fn = CASADI_ENTRY((symbol, ctypes.CDLL(str(library))))
+    z, p = np.array([0.3, -1.2, 0.7, 2.0]), np.array([1.5, -0.4])
+    out = np.zeros(hit["jac"].nnz_out(0))
+    arg = (ctypes.c_void_p * 2)(z.ctypes.data, p.ctypes.data)
+    res = (ctypes.c_void_p * 1)(out.ctypes.data)
+    assert fn(arg, res, None, None, 0) == 0
+    np.testing.assert_array_equal(out, np.asarray(hit["jac"](z, p)).ravel())

@@ -179,14 +179,29 @@ def test_a_hessian_buffer_reused_by_the_next_newton_step_is_the_fresh_hessian(ro
         ev.hessian(y2, 1.0, lam2, np.swapaxes(W, 1, 2), R.hessian_extra)
 
 
-def test_block_wise_derivatives_equal_the_global_functions(robot, sym, interior_iterate) -> None:
+@pytest.mark.parametrize("compiled", [False, True])
+def test_block_wise_derivatives_equal_the_global_functions(robot, sym, interior_iterate, compiled) -> None:
     """The evaluator's stage blocks, evaluated block by block (``stage_blocks.BlockEvaluation``:
     the mapped functions' nonzeros scattered straight into the blocks, a position several
     blocks share summed, the costs' Hessians times ``lam_f``), equal the global functions'
     ``nlp_jac_g`` and ``nlp_hess_l`` (CasADi's own gathers and sparse sums) bit for bit, on a
-    small Problem 3 (a smoothness cost, the SUF's rows), scaled and not."""
+    small Problem 3 (a smoothness cost, the SUF's rows), scaled and not; compiled, every block's
+    C function is called on its instances from a compiled loop on two threads
+    (``stage_blocks._NativeCall``) instead of through its CasADi map, with the same numbers."""
+    from roloma.codegen import Compiler
+    from roloma.solve import stage_blocks
+    from roloma.solve.stage_threads import stage_threads
+
     problem = _small_problem3(robot, sym)
-    sv, sf, it, _, _ = interior_iterate(problem, seed=5, z_low=0.5)
+    with stage_threads(2):
+        sv, sf, it, _, _ = interior_iterate(problem, seed=5, z_low=0.5,
+                                            compile_fn=Compiler(flags=("-O1",)) if compiled else None)
+        _check_block_wise(sv, sf, it)
+    calls = [c for _, c in sv.ev._blocks._jac_calls + sv.ev._blocks._hess_calls]
+    assert all(isinstance(c, stage_blocks._NativeCall if compiled else stage_blocks._Call) for c in calls)
+
+
+def _check_block_wise(sv, sf, it) -> None:  # noqa: ANN001
     ev, F, ix = sv.ev, sf.functions, sv.ev.ix
     rng = np.random.default_rng(6)
     for factors in (None, (0.3, rng.uniform(0.2, 1.0, ev.ng))):

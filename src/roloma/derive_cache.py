@@ -35,7 +35,7 @@ import inspect
 import json
 import sys
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -71,6 +71,9 @@ class Derived:
 
     functions: Mapping[str, ca.Function | None]
     arrays: Mapping[str, NDArray[np.int64]]
+    #: Each compiled function's symbol and library by role (the cache's entries only), for a
+    #: caller that calls the compiled code itself (:mod:`roloma.solve.stage_blocks`).
+    libraries: Mapping[str, tuple[str, Path]] = field(default_factory=dict)
 
 
 _memo: dict[tuple[str, str], Derived] = {}
@@ -111,7 +114,7 @@ def derive(fun: ca.Function, derivation: Derivation, variant: str,
             hit, payload = _derive_and_compile(fun, derivation, compile_fn)
             _write(manifest, key, variant, payload)
         _memo[slot] = hit
-    return Derived(dict(hit.functions), dict(hit.arrays))
+    return Derived(dict(hit.functions), dict(hit.arrays), dict(hit.libraries))
 
 
 def derivation_key(fun: ca.Function, derivation: Derivation, variant: str, compiler: codegen.Compiler) -> str:
@@ -158,6 +161,7 @@ def _derive_and_compile(fun: ca.Function, derivation: Derivation,
     functions, arrays = _run(derivation, fun)
     loaded: dict[str, ca.Function | None] = {}
     entries: dict[str, dict[str, str] | None] = {}
+    libraries: dict[str, tuple[str, Path]] = {}
     for role, f in functions.items():
         if f is None:
             loaded[role], entries[role] = None, None
@@ -165,8 +169,9 @@ def _derive_and_compile(fun: ca.Function, derivation: Derivation,
         library = compiler.library(f)
         loaded[role] = ca.external(f.name(), str(library))
         entries[role] = {"name": f.name(), "library": library.name}
+        libraries[role] = (f.name(), library)
     payload = {"functions": entries, "arrays": {name: a.tolist() for name, a in arrays.items()}}
-    return Derived(loaded, arrays), payload
+    return Derived(loaded, arrays, libraries), payload
 
 
 def _payload_digest(payload: Any) -> str:
@@ -199,6 +204,7 @@ def _load(manifest: Path, key: str) -> Derived | None:
             return None
         arrays[name] = _frozen(values)
     functions: dict[str, ca.Function | None] = {}
+    libraries: dict[str, tuple[str, Path]] = {}
     for role, entry in content["functions"].items():
         if entry is None:
             functions[role] = None
@@ -213,4 +219,5 @@ def _load(manifest: Path, key: str) -> Derived | None:
             functions[role] = ca.external(entry["name"], str(library))
         except RuntimeError:  # CasADi: no such function in the library
             return None
-    return Derived(functions, arrays)
+        libraries[role] = (entry["name"], library)
+    return Derived(functions, arrays, libraries)

@@ -14,7 +14,9 @@ reduced stages in :mod:`roloma.solve.riccati_split_kernels` (re-exported here, s
 :func:`warm` compiles every kernel), and here, per right-hand side, the particular controls with
 the reduced right-hand sides (:func:`affine_stages`) and, after the sweeps, the controls' steps
 with the rows' multipliers (:func:`recover_stages`). The condensed inequality rows are added to
-the Hessians by :func:`condensed_add`.
+the Hessians by :func:`condensed_add`, and the blocks' compiled derivatives are called on their
+instances by :func:`call_instances`. The per-stage loops run on several threads
+(:mod:`roloma.solve.stage_threads`).
 
 All stages share one layout: ``nx`` states, ``nu`` controls and ``W`` free controls (the
 null-space dimension) *padded* to the largest over the stages. A stage with ``nw < W`` free
@@ -28,6 +30,8 @@ a pivot that is not positive (or is NaN) fails it, as LAPACK's ``dpotrf`` does.
 """
 
 from __future__ import annotations
+
+import ctypes
 
 import numpy as np
 from numba import njit, prange
@@ -220,6 +224,27 @@ def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray,
 
 
 @stage_kernel
+def call_instances(fn, K: int, args: np.ndarray, arg_step: np.ndarray, res: np.ndarray, res_step: np.ndarray,
+                   sizes: np.ndarray) -> None:  # pragma: no cover - compiled
+    """A compiled CasADi function ``fn`` (its C entry point ``int fn(const double** arg, double**
+    res, long long* iw, double* w, int mem)``) called on ``K`` instances, as its ``map(K)``
+    does: instance j reads input i at address ``args[i] + j * arg_step[i]`` and writes output o
+    at ``res[o] + j * res_step[o]`` (bytes); ``sizes`` = the function's work sizes (``sz_arg,
+    sz_res, sz_iw, sz_w``, from its ``_work`` entry point)."""
+    n_in, n_out = args.size, res.size
+    for j in prange(K):
+        arg = np.zeros(max(sizes[0], n_in), dtype=np.uint64)
+        out = np.zeros(max(sizes[1], n_out), dtype=np.uint64)
+        iw = np.empty(max(sizes[2], 1), dtype=np.int64)
+        w = np.empty(max(sizes[3], 1))
+        for i in range(n_in):
+            arg[i] = args[i] + j * arg_step[i]
+        for o in range(n_out):
+            out[o] = res[o] + j * res_step[o]
+        fn(arg.ctypes, out.ctypes, iw.ctypes, w.ctypes, 0)
+
+
+@stage_kernel
 def affine_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z: np.ndarray,
                   Bc: np.ndarray, cB: np.ndarray, Cn: np.ndarray, ctrl: np.ndarray,
                   state_next: np.ndarray, h: np.ndarray, e: np.ndarray, b: np.ndarray, d: float,
@@ -323,6 +348,18 @@ def recover_stages(k_first: int, X: np.ndarray, H: np.ndarray, K0: np.ndarray, Z
         pi[k] = G
 
 
+#: The C prototype of a compiled CasADi function's entry point (``casadi_int`` is 64 bits).
+CASADI_ENTRY = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p,
+                                ctypes.c_int)
+
+
+def casadi_entry_type():  # noqa: ANN201 - a numba type
+    """numba's type of a :data:`CASADI_ENTRY` function (one compiled :func:`call_instances` for all)."""
+    from numba.core.typing.ctypes_utils import make_function_type
+
+    return make_function_type(CASADI_ENTRY(lambda *a: 0))
+
+
 def _signatures() -> dict[str, tuple]:
     """The one argument signature each kernel is called with (C-contiguous float64 blocks,
     int64 indices, float64 scalars), as the Riccati solver passes them."""
@@ -331,7 +368,9 @@ def _signatures() -> dict[str, tuple]:
     f3, f2, f1 = (types.Array(types.float64, n, "C") for n in (3, 2, 1))
     i3, i2, i1 = (types.Array(types.int64, n, "C") for n in (3, 2, 1))
     f, i = types.float64, types.int64
+    u1 = types.Array(types.uint64, 1, "C")
     return {
+        "call_instances": (casadi_entry_type(), i, u1, i1, u1, i1, i1),
         "factorize_stages": (f3, f3, f3, f3, f3, f3, f2, f, f3, f3, f3, f3, f3, f3),
         "backward_sweep": (f3, f3, f3, f3, f3, f2, f2, f2, f1, f2, f2),
         "forward_sweep": (f1, f3, f3, f2, f3, f2, f2, f2),

@@ -10,11 +10,20 @@ scatters those straight into its stage blocks. The global functions ``nlp_jac_g`
 ``nlp_hess_l`` compute the same numbers, then gather and scatter them through sparse products
 of their own: on Problem 3 of the wheel at 50 Hz those cost about as much as the compiled
 blocks (the Hessian 21 ms, its blocks 13 ms; docs/perf-notes.md, session 2026-12-17 i).
+
+Where the derivation cache knows a block's compiled library (a compiled solve), its C function
+is called on the block's instances by a compiled loop (:class:`_NativeCall`,
+:func:`~roloma.solve.riccati_kernels.call_instances`) instead of through CasADi's ``map``: the
+same function per instance, so the same numbers, with the instances split over the per-stage
+loops' threads (:mod:`roloma.solve.stage_threads`), and the Lagrangian's gradient, which the
+Hessian's function also returns, not stored.
 """
 
 from __future__ import annotations
 
+import ctypes
 from collections.abc import Callable
+from typing import Any
 
 import casadi as ca
 import numpy as np
@@ -36,6 +45,58 @@ class _Call:
             self.buf.set_arg(i, memoryview(a))
         for i, o in enumerate(outs):
             self.buf.set_res(i, memoryview(o))
+
+
+class _NativeCall:
+    """A block's compiled function called on its ``K`` instances from a compiled loop
+    (:func:`~roloma.solve.riccati_kernels.call_instances`) instead of through its CasADi
+    ``map``: the same C function per instance, so the same numbers, with the instances split
+    over the per-stage loops' threads (:mod:`roloma.solve.stage_threads`)."""
+
+    _libraries: dict[str, ctypes.CDLL] = {}
+
+    def __init__(self, symbol: str, library: Any, K: int, args: list[Array], outs: list[Array | None]) -> None:
+        from . import riccati_kernels
+
+        path = str(library)
+        dll = self._libraries.get(path)
+        if dll is None:
+            dll = self._libraries[path] = ctypes.CDLL(path)
+        self.kernels = riccati_kernels
+        self.fn = riccati_kernels.CASADI_ENTRY((symbol, dll))
+        work = getattr(dll, f"{symbol}_work")
+        work.argtypes = [ctypes.POINTER(ctypes.c_longlong)] * 4
+        sizes = [ctypes.c_longlong() for _ in range(4)]
+        if work(*[ctypes.byref(v) for v in sizes]) != 0:
+            raise RuntimeError(f"{symbol}: its work sizes could not be read from {path}")
+        self.sizes = np.array([v.value for v in sizes], dtype=np.int64)
+        self.keep = (args, outs)  # raw addresses below: keep the arrays alive
+        self.K = K
+        self.args, self.arg_step = _addresses(args, K)
+        self.res, self.res_step = _addresses(outs, K)
+
+    def trigger(self) -> None:
+        self.kernels.call_instances(self.fn, self.K, self.args, self.arg_step, self.res, self.res_step, self.sizes)
+
+
+def _addresses(arrays: list[Array | None], K: int) -> tuple[NDArray[np.uint64], Index]:
+    """Each array's address and its bytes per instance (``K`` instances, contiguous float64);
+    0 for None (an output CasADi's generated code then skips)."""
+    for a in arrays:
+        if a is not None and not (a.flags.c_contiguous and a.dtype == np.float64 and a.size % K == 0):
+            raise ValueError("a block's buffers must be contiguous float64 arrays of K instances")
+    return (np.array([0 if a is None else a.ctypes.data for a in arrays], dtype=np.uint64),
+            np.array([0 if a is None else a.itemsize * (a.size // K) for a in arrays], dtype=np.int64))
+
+
+def _call(p: BlockPart, role: str, args: list[Array], outs: list[Array | None]) -> "_Call | _NativeCall":
+    """Part ``p``'s function ``role`` (``jac`` or ``lag``) bound to ``args`` and ``outs`` (None:
+    an output not wanted): called from a compiled loop where its library is known, else through
+    CasADi (which needs every output's buffer)."""
+    if role in p.libraries:
+        return _NativeCall(*p.libraries[role], p.index.shape[1], args, outs)
+    return _Call(getattr(p, role), args, [np.zeros(getattr(p, role).nnz_out(i)) if o is None else o
+                                          for i, o in enumerate(outs)])
 
 
 class _Inputs:
@@ -87,20 +148,19 @@ class BlockEvaluation:
         self.hess_rows = _entries(hess_parts, lambda p: p.index[p.hess_rows, :])
         self.hess_cols = _entries(hess_parts, lambda p: p.index[p.hess_cols, :])
         inputs = {id(p): _Inputs(p) for p in parts}
-        self._jac_calls: list[tuple[_Inputs, _Call]] = []
-        self._hess_calls: list[tuple[_Inputs, _Call]] = []
+        self._jac_calls: list[tuple[_Inputs, _Call | _NativeCall]] = []
+        self._hess_calls: list[tuple[_Inputs, _Call | _NativeCall]] = []
         self._cost_slices: list[slice] = []
         at = 0
         for p, n in zip(rows_parts, n_jac):
             x = inputs[id(p)]
-            self._jac_calls.append((x, _Call(p.jac, [x.z, x.params], [self._jac[at:at + n]])))
+            self._jac_calls.append((x, _call(p, "jac", [x.z, x.params], [self._jac[at:at + n]])))
             at += n
         at = 0
         for p, n in zip(hess_parts, n_hess):
             x = inputs[id(p)]
-            grad = np.zeros(p.index.size)  # the Lagrangian's gradient: not used here
-            args = [x.z, x.params] + ([] if p.is_cost else [x.mu])
-            self._hess_calls.append((x, _Call(p.lag, args, [grad, self._hess[at:at + n]])))
+            args = [x.z, x.params] + ([] if p.is_cost else [x.mu])  # the Lagrangian's gradient: not wanted
+            self._hess_calls.append((x, _call(p, "lag", args, [None, self._hess[at:at + n]])))
             if p.is_cost:
                 self._cost_slices.append(slice(at, at + n))
             at += n

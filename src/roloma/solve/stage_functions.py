@@ -54,6 +54,9 @@ class BlockPart:
     lag: ca.Function | None
     hess_rows: NDArray[np.int64]  # one instance's Hessian pattern (both triangles), columns of z
     hess_cols: NDArray[np.int64]
+    #: ``jac``'s and ``lag``'s unmapped compiled functions as symbol and library, where the
+    #: derivation cache has them (a compiled solve), for :mod:`roloma.solve.stage_blocks`.
+    libraries: dict[str, tuple[str, Any]] = field(default_factory=dict)
 
     @property
     def is_cost(self) -> bool:
@@ -122,7 +125,7 @@ def _derive_block(fun: ca.Function, linear: bool, compile_fn: Callable[[ca.Funct
     """:func:`_block_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
     d = derive_cache.derive(fun, lambda f: _block_derivatives(f, linear), f"stage_functions block linear={linear}",
                             compile_fn)
-    return {**d.functions, **d.arrays}
+    return {**d.functions, **d.arrays, "libraries": dict(d.libraries)}
 
 
 def _cost_derivatives(fun: ca.Function) -> tuple[derive_cache.Functions, derive_cache.Arrays]:
@@ -142,7 +145,7 @@ def _cost_derivatives(fun: ca.Function) -> tuple[derive_cache.Functions, derive_
 def _derive_cost(c: CostBlock, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
     """:func:`_cost_derivatives` of ``c.fun`` compiled by ``compile_fn`` (through the derivation cache)."""
     d = derive_cache.derive(c.fun, _cost_derivatives, "stage_functions cost", compile_fn)
-    return {**d.functions, **d.arrays}
+    return {**d.functions, **d.arrays, "libraries": dict(d.libraries)}
 
 
 def _gather(y: MX, index: NDArray[np.int64]) -> MX:
@@ -177,7 +180,7 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
         g_rows.append(rows.flatten(order="F"))
         parts.append(BlockPart(b.name, b.index, np.asarray(b.params, dtype=float).reshape(-1, K), rows, jac,
                                d["jac_rows"], d["jac_cols"], lag if lag.n_out() > 1 else None,
-                               d["hess_rows"], d["hess_cols"]))
+                               d["hess_rows"], d["hess_cols"], d["libraries"]))
         if not global_derivatives:
             continue
         j_vals.append(ca.vec(jac(Z, P)))
@@ -200,7 +203,8 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
         lag = d["lag"].map(K)
         parts.append(BlockPart(c.name, c.index, np.asarray(c.params, dtype=float).reshape(-1, K), None, None,
                                np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64),
-                               lag if lag.n_out() > 1 else None, d["hess_rows"], d["hess_cols"]))
+                               lag if lag.n_out() > 1 else None, d["hess_rows"], d["hess_cols"],
+                               d["libraries"]))
         gf_vals.append(ca.vec(d["grad"].map(K)(Z, P)))  # gradient only: nlp_grad_f is called alone
         gf_keys.append(c.index.flatten(order="F"))
         if not global_derivatives:

@@ -1,8 +1,9 @@
 """The Riccati solver's per-stage loops on several threads.
 
-Most of a Riccati Newton step is work that each stage does on its own blocks: the row splits,
-the reduced stages, the right-hand sides and the recovered steps (the kernels of
-:mod:`roloma.solve.riccati_split_kernels` and :mod:`roloma.solve.riccati_kernels`). Each such
+Most of a Riccati Newton step is work that each stage does on its own blocks: the blocks'
+derivatives, the row splits, the reduced stages, the right-hand sides and the recovered steps
+(the kernels of :mod:`roloma.solve.riccati_split_kernels` and
+:mod:`roloma.solve.riccati_kernels`). Each such
 loop is written once, over ``prange`` (numba's parallel range), and compiled twice by
 :func:`stage_kernel`: serially, and with its stages split over numba's threads. Every stage is
 computed by the same operations either way, so the results are the same bit for bit whatever
@@ -27,8 +28,9 @@ from numba import njit
 from ..cores import available_cores
 
 #: Threads the Riccati solver uses by default: up to this many, by the cores available.
-#: Measured on 2 cores (bench instance 0, Problem 3 at 50 Hz): ~137 -> ~118 ms per Newton
-#: step, the same iterates (docs/perf-notes.md, session 2026-12-18).
+#: Measured on 2 cores (bench instance 0, Problem 3 at 50 Hz, the loops of the row splits and
+#: the solve): ~148 -> ~120 ms per Newton step, the same iterates; more threads are not
+#: measured here (docs/perf-notes.md, session 2026-12-18).
 DEFAULT_MAX_THREADS = 2
 
 _local = threading.local()
