@@ -97,7 +97,7 @@ class SolverOptions:
     #: stage). None: where the torques enter only the dynamics and the costs (Problem 1).
     eliminate_torques: bool | None = None
     #: The Riccati interior point: threads for its per-stage work (the row splits, the reduced
-    #: stages, the right-hand sides and recovered steps, the largest blocks' derivatives); the
+    #: stages, the right-hand sides and recovered steps, the compiled blocks' derivatives); the
     #: iterates are the same bit for bit for any count. None: up to
     #: :data:`~roloma.solve.stage_threads.DEFAULT_MAX_THREADS`, by the cores available; pass 1
     #: where the cores are busy (batch workers do).

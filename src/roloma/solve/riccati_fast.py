@@ -79,10 +79,6 @@ def stage_chunks(n: int) -> list[slice]:
 PIVOT_RTOL = 0.1
 
 
-def _t(X: Array) -> Array:
-    return np.swapaxes(X, -1, -2)
-
-
 def _run(idx: Index) -> Index | slice:
     """``idx`` as a slice if its sorted entries are consecutive (indexing with it then takes a
     view, not a copy), else ``idx``."""

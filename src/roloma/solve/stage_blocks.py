@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import ctypes
 from collections.abc import Callable
-from typing import Any
+from pathlib import Path
 
 import casadi as ca
 import numpy as np
@@ -55,7 +55,7 @@ class _NativeCall:
 
     _libraries: dict[str, ctypes.CDLL] = {}
 
-    def __init__(self, symbol: str, library: Any, K: int, args: list[Array], outs: list[Array | None]) -> None:
+    def __init__(self, symbol: str, library: Path, K: int, args: list[Array], outs: list[Array | None]) -> None:
         from . import riccati_kernels
 
         path = str(library)

@@ -21,6 +21,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 import casadi as ca
@@ -56,7 +57,7 @@ class BlockPart:
     hess_cols: NDArray[np.int64]
     #: ``jac``'s and ``lag``'s unmapped compiled functions as symbol and library, where the
     #: derivation cache has them (a compiled solve), for :mod:`roloma.solve.stage_blocks`.
-    libraries: dict[str, tuple[str, Any]] = field(default_factory=dict)
+    libraries: dict[str, tuple[str, Path]] = field(default_factory=dict)
 
     @property
     def is_cost(self) -> bool:
