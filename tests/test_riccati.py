@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -297,3 +299,75 @@ def test_batched_recursion_reuses_its_workspace_and_refuses_a_stale_one():
         old.factorize(0.3)
     with pytest.raises(RuntimeError, match="workspace"):
         old.solve(*first[1:])
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_shifts_tried_at_once_keep_the_first_that_factorizes_bit_for_bit(threads):
+    """:meth:`FastRiccati.factorize_first` on several shifts at once (one recursion per stage
+    thread) keeps the first shift, in their order, that a one-at-a-time trial keeps, with the
+    same cost-to-go Hessians and the same step bit for bit; the shifts of IPOPT's inertia
+    correction come in IPOPT's order."""
+    from types import SimpleNamespace
+
+    from roloma.solve.ip_newton import inertia_shifts
+    from roloma.solve.riccati_fast import FastRiccati
+    from roloma.solve.stage_threads import stage_threads
+
+    S = SimpleNamespace(delta_w_0=1e-4, delta_w_min=1e-20, delta_w_max=1e40, kappa_w_minus=1 / 3,
+                        kappa_w_plus=8.0, kappa_w_plus_first=100.0)
+    assert list(itertools.islice(inertia_shifts(0.0, S, 0.0), 4)) == [0.0, 1e-4, 1e-2, 1.0]
+    np.testing.assert_allclose(list(itertools.islice(inertia_shifts(0.3, S, 1e-3), 3)), [1e-3, 0.1, 0.8], rtol=1e-15)
+    kept_shifts = []
+    for seed in range(8):
+        rng = np.random.default_rng(700 + seed)
+        stages, h, e, b = _pivot_problem(rng, indefinite=True)
+        for st in stages:  # indefinite enough to need shifts of different sizes
+            st.H -= 3.0 * np.eye(st.H.shape[0])
+        shifts = [0.0, 0.5, 1.0, 2.0, 4.0, 8.0]
+        one = FastRiccati(stages).prepare()
+        kept = None
+        for delta in shifts:  # one at a time
+            try:
+                one.factorize(delta)
+            except InertiaError:
+                continue
+            kept = delta
+            break
+        kept_shifts.append(kept)
+        ref_P, ref_step = one.P.copy(), one.solve(h, e, b)
+        fast = FastRiccati(stages).prepare()
+        with stage_threads(threads):
+            found = None
+            for at in range(0, len(shifts), 2):
+                i = fast.factorize_first(shifts[at:at + 2])
+                if i is not None:
+                    found = shifts[at + i]
+                    break
+        assert found == kept == fast.delta
+        assert np.array_equal(fast.P, ref_P)
+        for got, ref in zip(fast.solve(h, e, b), ref_step):
+            assert all(np.array_equal(g, r) for g, r in zip(got, ref))
+    assert {0.0, 0.5, 2.0} <= set(kept_shifts)  # the first and the second of a pair kept
+
+
+def test_a_hessian_pattern_given_once_gives_the_same_numbers_bit_for_bit():
+    """The products with the control rows over a Hessian pattern given once (a superset of the
+    nonzeros: here every entry of the stages' Hessians and some zeros) are the same sums as over
+    the nonzeros found in the Hessians themselves: the same step bit for bit, which equals
+    the dense KKT solve."""
+    from roloma.solve.riccati_fast import FastRiccati
+
+    rng = np.random.default_rng(900)
+    stages, h, e, b = _pivot_problem(rng, N=5)
+    nz = stages[0].H.shape[0]
+    for st in stages[:-1]:  # zeros in the control rows, at places the pattern keeps
+        st.H[-2:, :] = st.H[:, -2:] = 0.0
+        st.H[-2:, -2:] = np.eye(2)
+    H = np.zeros((len(stages), nz, nz))
+    for k, st in enumerate(stages):
+        H[k, :st.H.shape[0], :st.H.shape[0]] = st.H
+    ref = FastRiccati(stages).prepare(delta0=0.3).factorize(0.3).solve(h, e, b)
+    got = FastRiccati(stages, H_pattern=np.ones_like(H)).prepare(delta0=0.3).factorize(0.3).solve(h, e, b)
+    for g, r in zip(got, ref):
+        assert all(np.array_equal(x, y) for x, y in zip(g, r))
+    _assert_dense_solution(got, stages, h, e, b, 0.3)

@@ -225,6 +225,9 @@ def _check_block_wise(sv, sf, it) -> None:  # noqa: ANN001
             np.testing.assert_array_equal(Jp[k, :ix.n_path[k], :n], J[np.ix_(ix.rows_path[k, :ix.n_path[k]], cols)])
             if k < ix.N:
                 np.testing.assert_array_equal(ev.Jg[k], J[np.ix_(ix.rows_gap[k], cols)])
+                # the linearized dynamics: the same numbers, negated
+                np.testing.assert_array_equal(ev.A[k], -J[np.ix_(ix.rows_gap[k], cols[:ix.nx])])
+                np.testing.assert_array_equal(ev.B[k], -J[np.ix_(ix.rows_gap[k], cols[ix.nx:])])
         assert np.count_nonzero(H) == np.count_nonzero(ev.H)  # nothing outside the stage blocks
 
 
@@ -234,7 +237,6 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
     largest shift."""
     from roloma.solve import ip_newton
     from roloma.solve.interior import IPSettings
-    from roloma.solve.riccati import InertiaError
 
     tried = []
 
@@ -245,11 +247,12 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
         def prepare(self, delta0=0.0):  # noqa: ANN001, ANN201
             return self
 
-        def factorize(self, delta):  # noqa: ANN001, ANN201
-            tried.append(delta)
-            if delta < self.threshold:
-                raise InertiaError("stub")
-            return self
+        def factorize_first(self, deltas):  # noqa: ANN001, ANN201
+            for i, delta in enumerate(deltas):
+                tried.append(delta)
+                if delta >= self.threshold:
+                    return i
+            return None
 
     S = IPSettings()
     for threshold, expect in ((1e-2, True), (np.inf, False)):
@@ -258,7 +261,8 @@ def test_inertia_correction_ends_when_the_floor_equals_ipopts_first_shift(monkey
         newton = ip_newton.NewtonSystem.__new__(ip_newton.NewtonSystem)
         newton.stages, newton.stacked, newton.timed = [], (), lambda key, fn, *a: fn(*a)
         newton.C_all = None
-        newton.R = SimpleNamespace(fast_path=True, workspace={}, n_rows=None, check_current=lambda g: None)
+        newton.R = SimpleNamespace(fast_path=True, workspace={}, n_rows=None, hessian_pattern=None,
+                                   check_current=lambda g: None)
         newton.generation = 0
         delta = newton.factorize(0.0, S, floor=S.delta_w_0)
         assert (delta is not None) == expect

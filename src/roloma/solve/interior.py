@@ -145,6 +145,11 @@ class _Solver:
         self.tm = {"eval": 0.0, "structure": 0.0, "factorize": 0.0, "solve": 0.0, "line_search": 0.0,
                    "restoration": 0.0}
         self.delta_last = 0.0
+        #: Whether the last Newton step needed a shift above its floor: then the next one most
+        #: likely does too, and its first two trial shifts are factorized at once
+        #: (:meth:`NewtonSystem.factorize`'s ``ahead``; bench instance 0 at 50 Hz: 50 of its 52
+        #: shifted steps follow a shifted one).
+        self.shifted = False
         self.filter: list[tuple[float, float]] = []
 
     def timed(self, key: str, fn: Callable, *a):  # noqa: ANN202
@@ -415,11 +420,12 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         sv.timed("eval", ev.hessian, it.y, 1.0, it.lam, W_buf, R.hessian_extra)
         sysn = sv.system(it, W_buf)
         floor = max(S.proximal * mu, damp.value)
-        delta = sysn.factorize(sv.delta_last, S, floor)
+        delta = sysn.factorize(sv.delta_last, S, floor, ahead=2 if sv.shifted else 1)
         if delta is None:
             status = "Hessian_Regularization_Failed"
             break
-        if delta > floor:
+        sv.shifted = delta > floor
+        if sv.shifted:
             sv.delta_last = delta
         if adaptive is not None and adaptive.free:
             if mu_max is None:  # from the first iterate's complementarity, as IPOPT's

@@ -17,8 +17,9 @@ the inequality rows' are ``Sigma_s ds + grad phi_s`` with ``ds = J_I dy + r_I``.
 
 from __future__ import annotations
 
+import itertools
 import math
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,7 @@ from numpy.typing import NDArray
 from .riccati import InertiaError, StageData, constraint_structure, factorize
 from .riccati_fast import FastRiccati, compiled
 from .stage_eval import StageEvaluator
+from .stage_threads import current_threads
 
 Array = NDArray[np.float64]
 
@@ -176,7 +178,8 @@ class Rows:
         self._c_src = src.astype(np.int64)
         self._c_shape = (*self.pad_shape, ix.nz)
         local_col = J.indices[src] - k_eq[entry_row] * ix.nz
-        self._c_dest = np.ravel_multi_index((k_eq[entry_row], row_eq[entry_row], local_col), self._c_shape)
+        self._c_dest = np.ravel_multi_index((k_eq[entry_row], row_eq[entry_row], local_col),
+                                            self._c_shape).astype(np.int64)
         k_fx = np.repeat(np.arange(ix.N + 1), n_fx)
         self._c_fixed = (k_fx, np.concatenate([n_eq[k] + np.arange(m) for k, m in enumerate(n_fx)]),
                          np.concatenate(self.fixed_local))
@@ -200,6 +203,10 @@ class Rows:
         #: (:meth:`StageEvaluator.hessian`'s ``clear``).
         touched = self._condense.pattern(ev.H.shape)
         touched[:, np.arange(ix.nz), np.arange(ix.nz)] = True
+        #: Where a Newton system's stage Hessians can be nonzero (the Lagrangian's Hessian, the
+        #: condensed rows, the diagonal): (N+1, nz, nz).
+        self.hessian_pattern = touched.copy()
+        self.hessian_pattern.reshape(-1)[ev.hessian_positions] = True
         touched.reshape(-1)[ev.hessian_positions] = False
         self.hessian_extra = np.flatnonzero(touched)
         #: Whether the Newton steps try the batched recursion (:mod:`roloma.solve.riccati_fast`).
@@ -218,7 +225,7 @@ class Rows:
             self._c_buf = np.zeros(self._c_shape)
             k, i, col = self._c_fixed
             self._c_buf[k, i, col] = 1.0  # the fixed variables' unit rows never change
-        self._c_buf.reshape(-1)[self._c_dest] = ev.Jp_csr.data[self._c_src]
+        compiled().take_into(self._c_buf.reshape(-1), self._c_dest, ev.Jp_csr.data, self._c_src, np.zeros(0))
         self.generation += 1
         return self._c_buf, self.generation
 
@@ -270,6 +277,21 @@ class Rhs:
     y: Array
 
 
+def inertia_shifts(delta_last: float, S, floor: float = 0.0) -> Iterator[float]:  # noqa: ANN001 - IPSettings
+    """The shifts IPOPT's inertia correction tries, in order, until one factorizes: ``floor``,
+    then its first trial shift (``delta_w_0`` the first time, else ``kappa_w_minus`` times the
+    last shift ``delta_last``, but at least twice ``floor``), growing by ``kappa_w_plus_first``
+    (the first time) or ``kappa_w_plus`` up to ``delta_w_max``."""
+    delta, first = floor, True
+    while math.isfinite(delta) and delta <= S.delta_w_max:
+        yield delta
+        if first:
+            trial = S.delta_w_0 if delta_last == 0.0 else max(S.delta_w_min, S.kappa_w_minus * delta_last)
+            delta, first = max(trial, 2.0 * delta), False
+        else:
+            delta *= S.kappa_w_plus_first if delta_last == 0.0 else S.kappa_w_plus
+
+
 class NewtonSystem:
     """The condensed Newton system at one iterate: factorized once, solved for several
     right-hand sides (the step, second-order corrections, least-squares multipliers)."""
@@ -283,7 +305,7 @@ class NewtonSystem:
         N, nx = ix.N, ix.nx
         Hc = R.add_condensed(W, sig_s)
         self.stages = []
-        self.A, self.B = -ev.Jg[:, :, :nx], -ev.Jg[:, :, nx:]
+        self.A, self.B = ev.A, ev.B  # the evaluator's last Jacobian, as the path rows' (not copied)
         self.stacked = (Hc[:N], self.A, self.B)  # the stages' H, A, B for the batched recursion
         nz = ix.nz
         Hc[:N, np.arange(nz), np.arange(nz)] += sig_y[ix.cols[:N]]
@@ -301,34 +323,37 @@ class NewtonSystem:
         self.fac = None
         self.delta = 0.0
 
-    def factorize(self, delta_last: float, S, floor: float = 0.0) -> float | None:  # noqa: ANN001 - IPSettings
+    def factorize(self, delta_last: float, S, floor: float = 0.0, ahead: int = 1) -> float | None:  # noqa: ANN001 - IPSettings
         """Factorize with IPOPT's inertia correction, starting from the shift ``floor``; the
-        shift used, or None if it failed."""
+        shift used, or None if it failed. ``ahead`` > 1: the batched recursion tries that many
+        of the correction's shifts at once, on the stage threads (up to their count), and keeps
+        the first in order that succeeds: the same shift and factorization as one at a time."""
         self.R.check_current(self.generation)
         fast = None
         if self.R.fast_path:
             fast = FastRiccati(self.stages, *self.stacked, workspace=self.R.workspace, C=self.C_all,
-                               n_rows=self.R.n_rows)
+                               n_rows=self.R.n_rows, H_pattern=self.R.hessian_pattern)
             fast = self.timed("structure", fast.prepare, floor)
             # the rows' kind does not change between iterates: once declined, the general
             # recursion is used from then on (which is always correct)
             self.R.fast_path = fast is not None
-        structure = None if fast is not None else self.timed("structure", constraint_structure, self.stages)
-        delta, first = floor, True
-        while math.isfinite(delta) and delta <= S.delta_w_max:
+        shifts = inertia_shifts(delta_last, S, floor)
+        if fast is not None:
+            at_once = max(1, min(ahead, current_threads()))
+            while batch := list(itertools.islice(shifts, at_once)):
+                i = self.timed("factorize", fast.factorize_first, batch)
+                if i is not None:
+                    self.fac, self.delta = fast, batch[i]
+                    return self.delta
+            return None
+        structure = self.timed("structure", constraint_structure, self.stages)
+        for delta in shifts:
             try:
-                if fast is not None:
-                    self.fac = self.timed("factorize", fast.factorize, delta)
-                else:
-                    self.fac = self.timed("factorize", factorize, self.stages, delta, structure)
-                self.delta = delta
-                return delta
+                self.fac = self.timed("factorize", factorize, self.stages, delta, structure)
             except InertiaError:
-                if first:  # IPOPT's first trial shift, but always above the one that failed
-                    trial = S.delta_w_0 if delta_last == 0.0 else max(S.delta_w_min, S.kappa_w_minus * delta_last)
-                    delta, first = max(trial, 2.0 * delta), False
-                else:
-                    delta *= S.kappa_w_plus_first if delta_last == 0.0 else S.kappa_w_plus
+                continue
+            self.delta = delta
+            return delta
         return None
 
     def solve(self, rhs: Rhs, lam: Array) -> tuple[Array, Array, Array]:

@@ -38,6 +38,7 @@ with a dense KKT solve).
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -156,14 +157,19 @@ class FastRiccati:
 
     def __init__(self, stages: list[StageData], H: Array | None = None, A: Array | None = None,
                  B: Array | None = None, workspace: dict | None = None, C: Array | None = None,
-                 n_rows: Index | None = None) -> None:
+                 n_rows: Index | None = None, H_pattern: Array | None = None) -> None:
         """``stages``; optionally the same stages' ``H`` (N+1, nz, nz), ``A`` (N, nx, nx), ``B``
         (N, nx, nu) and rows ``C`` (N+1, rows, nz; stage k's first ``n_rows[k]`` valid) already
         stacked (views of a contiguous run of stages are then taken instead of copies), and a
         ``workspace`` whose buffers the stacked reduced stages reuse from one
         Newton step to the next (a recursion prepared on a workspace must not be used once
-        another one has been prepared on it)."""
+        another one has been prepared on it). ``H_pattern`` (N+1, nz, nz): nonzero (or True)
+        wherever a stage Hessian can be, in every Newton step on this workspace; the products
+        with the Hessians' control rows then run over that pattern, found once per run of
+        stages, instead of over the nonzeros found in every step (the same sums: the pattern's
+        other entries are zeros, added or not)."""
         self.stages = stages
+        self.H_pattern = H_pattern
         self.workspace = {} if workspace is None else workspace
         self.N = len(stages) - 1
         self._stacked = {"H": H, "A": A, "B": B}
@@ -298,11 +304,25 @@ class FastRiccati:
         cB = self.cB
         Bc = np.ascontiguousarray(B[:, :, cB])
         K0 = np.empty((g, nu, nx))
-        pattern = compiled().control_pattern(H, nx)
+        pattern = self._control_pattern(H, ks)
         compiled().reduce_stages(H, np.ascontiguousarray(A), Bc, cB, X, np.ascontiguousarray(Cx), Z, ZtZ_w,
                                  float(self.delta0), *pattern, K0, self.Ht_xx[sl], self.Ht_wx[sl], Ht_ww,
                                  self.At[sl], self.Bt[sl])
         return _Group(ks, ctrl, state_next, Cn, H, cB, Bc, X, K0, Z)
+
+    def _control_pattern(self, H: Array, ks: Index) -> tuple[Index, Index, Index, Index]:
+        """Where the control rows of the stages ``ks``' Hessians ``H`` can be nonzero
+        (:func:`~roloma.solve.riccati_split_kernels.control_pattern`): from :attr:`H_pattern`
+        once per run of stages, else from ``H``."""
+        nx = self.stages[0].nx
+        if self.H_pattern is None:
+            return compiled().control_pattern(H, nx)
+        key = ("control_pattern", int(ks[0]), int(ks[-1]), H.shape)
+        found = self.workspace.get(key)
+        if found is None:
+            found = self.workspace[key] = compiled().control_pattern(
+                np.ascontiguousarray(self.H_pattern[ks[0]:ks[-1] + 1], dtype=float), nx)
+        return found
 
     def _split_blocks(self, Du: Array, R2: Index, W: Index) -> tuple[Array, Array] | None:
         """The right inverse ``X2 = C2W^+`` (g, nw, r2) and an orthonormal null-space basis
@@ -358,24 +378,54 @@ class FastRiccati:
         Raises:
             InertiaError: A reduced Hessian is not positive definite.
         """
+        if self.factorize_first([delta]) is None:
+            raise InertiaError(f"reduced Hessian of stage {self.bad_stages[0]} not positive definite")
+        return self
+
+    def factorize_first(self, deltas: Sequence[float]) -> int | None:
+        """The cost-to-go recursion for every shift of ``deltas`` at once, one recursion per
+        stage thread (:func:`~roloma.solve.stage_threads.stage_threads`; more shifts than
+        threads take their turns), keeping the first shift in their order whose reduced
+        Hessians are all positive definite (and the first stage's reduced in its free states):
+        its index, or None (then :attr:`bad_stages` has, per shift, the stage whose reduced
+        Hessian is not). Each recursion is the same computation as one of :meth:`factorize`, so
+        the kept one is the same bit for bit as a sequential trial of the shifts in order would
+        keep."""
         self._check_current()
         N, st = self.N, self.stages
-        nx, W = st[0].nx, self.W
-        self.delta = delta
-        extra = delta - self.delta0  # the shift beyond the one in the reduced Hessians
-        TxTx, TwTx = self._shift_parts() if extra else (self.At[:0], self.Ht_wx[:0])
-        H_N = st[N].H + delta * np.eye(st[N].H.shape[0]) if delta else st[N].H
-        self.H_N = H_N
-        self.P = np.empty((N + 1, nx, nx))
-        self.L, self.Kw, self.Qwx = np.zeros((N, W, W)), np.zeros((N, W, nx)), np.zeros((N, W, nx))
-        bad = compiled().factorize_stages(self.Ht_xx, self.Ht_wx, self.Ht_ww, self.ZtZ, self.At, self.Bt,
-                                          np.ascontiguousarray(H_N), float(extra), TxTx, TwTx,
-                                          self.P, self.L, self.Kw, self.Qwx)
-        if bad >= 0:
-            raise InertiaError(f"reduced Hessian of stage {bad} not positive definite")
+        m = len(deltas)
+        extra = np.array([d - self.delta0 for d in deltas])  # the shifts beyond the one in the reduced stages
+        TxTx, TwTx = self._shift_parts() if extra.any() else (self.At[:0], self.Ht_wx[:0])
+        H_N = np.stack([st[N].H + d * np.eye(st[N].H.shape[0]) if d else st[N].H for d in deltas])
+        P, L, Kw, Qwx = self._factor_buffers(m)
+        bad = np.empty(m, dtype=np.int64)
+        compiled().factorize_shifts(self.Ht_xx, self.Ht_wx, self.Ht_ww, self.ZtZ, self.At, self.Bt, H_N, extra,
+                                    TxTx, TwTx, P, L, Kw, Qwx, bad)
+        self.bad_stages = bad
         Q2 = self.split0.Q2
-        self.L0 = _chol(Q2.T @ self.P[0] @ Q2) if Q2.shape[1] else None
-        return self
+        for i in np.flatnonzero(bad < 0).tolist():
+            try:  # the first stage's free states (those its state rows leave free)
+                self.L0 = _chol(Q2.T @ P[i, 0] @ Q2) if Q2.shape[1] else None
+            except InertiaError:
+                bad[i] = 0
+                continue
+            self.delta, self.H_N = deltas[i], H_N[i]
+            self.P, self.L, self.Kw, self.Qwx = P[i], L[i], Kw[i], Qwx[i]
+            return i
+        return None
+
+    def _factor_buffers(self, m: int) -> tuple[Array, Array, Array, Array]:
+        """The cost-to-go Hessians, the Cholesky factors and both gains of ``m`` recursions, from
+        the workspace (the free controls' parts zero: a stage without free controls writes none)."""
+        N, nx, W = self.N, self.stages[0].nx, self.W
+        shapes = {"P": (m, N + 1, nx, nx), "L": (m, N, W, W), "Kw": (m, N, W, nx), "Qwx": (m, N, W, nx)}
+        out = []
+        for name, shape in shapes.items():
+            buf = self.workspace.get(("factor", name))
+            if buf is None or buf.shape[1:] != shape[1:] or buf.shape[0] < m:
+                buf = self.workspace[("factor", name)] = np.zeros(shape)
+            out.append(buf[:m])
+        return tuple(out)
 
     def solve(self, h: list[Array], e: list[Array], b: list[Array]) -> tuple[list[Array], list[Array], list[Array]]:
         """Step, row multipliers and dynamics multipliers, as :meth:`riccati.Factorization.solve`

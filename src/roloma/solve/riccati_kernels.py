@@ -6,7 +6,9 @@ the cost-to-go recursion and, for every right-hand side, one backward and one fo
 six to ten products of blocks 48 wide per stage, and a Cholesky factorization of the free
 controls' reduced Hessian (6-32 wide on the wheel). From Python each of those is a NumPy call
 of about a microsecond whatever its size, ten thousand of them per Newton step; here they are
-one compiled loop per sweep (the products of whole blocks still by BLAS, through numba).
+one compiled loop per sweep (the products of whole blocks still by BLAS, through numba). When
+the inertia correction's next shifts are likely needed, :func:`factorize_shifts` runs the
+recursion for two of them at once, one per thread (each the same sequential computation).
 
 The per-stage work around them is compiled too, one loop per group of stages that share their
 rows' shape (:class:`~roloma.solve.riccati_fast.FastRiccati`'s groups): the row splits and the
@@ -14,8 +16,9 @@ reduced stages in :mod:`roloma.solve.riccati_split_kernels` (re-exported here, s
 :func:`warm` compiles every kernel), and here, per right-hand side, the particular controls with
 the reduced right-hand sides (:func:`affine_stages`) and, after the sweeps, the controls' steps
 with the rows' multipliers (:func:`recover_stages`). The condensed inequality rows are added to
-the Hessians by :func:`condensed_add`, and the blocks' compiled derivatives are called on their
-instances by :func:`call_instances`. The per-stage loops run on several threads
+the Hessians by :func:`condensed_add`, the blocks' compiled derivatives are called on their
+instances by :func:`call_instances`, and their values scattered into the stage blocks by
+:func:`scatter_values` (the Hessian, stage by stage) and :func:`take_into`. The per-stage loops run on several threads
 (:mod:`roloma.solve.stage_threads`).
 
 All stages share one layout: ``nx`` states, ``nu`` controls and ``W`` free controls (the
@@ -140,6 +143,20 @@ def factorize_stages(Ht_xx: np.ndarray, Ht_wx: np.ndarray, Ht_ww: np.ndarray, Zt
     return -1
 
 
+@stage_kernel
+def factorize_shifts(Ht_xx: np.ndarray, Ht_wx: np.ndarray, Ht_ww: np.ndarray, ZtZ: np.ndarray,
+                     At: np.ndarray, Bt: np.ndarray, H_N: np.ndarray, extra: np.ndarray,
+                     TxTx: np.ndarray, TwTx: np.ndarray, P: np.ndarray, L: np.ndarray,
+                     Kw: np.ndarray, Qwx: np.ndarray, bad: np.ndarray) -> None:  # pragma: no cover - compiled
+    """:func:`factorize_stages` for several shifts at once, one recursion per thread: shift i
+    (``H_N[i]``, ``extra[i]``) writes ``P[i]``, ``L[i]``, ``Kw[i]``, ``Qwx[i]`` and its result
+    into ``bad[i]`` (the other arguments as :func:`factorize_stages`'s, shared). Each
+    recursion is the same sequential computation as a call of :func:`factorize_stages`."""
+    for i in prange(extra.size):
+        bad[i] = factorize_stages(Ht_xx, Ht_wx, Ht_ww, ZtZ, At, Bt, H_N[i], extra[i], TxTx, TwTx, P[i], L[i],
+                                  Kw[i], Qwx[i])
+
+
 @njit(cache=True)
 def backward_sweep(P: np.ndarray, At: np.ndarray, Bt: np.ndarray, L: np.ndarray, Qwx: np.ndarray,
                    hx_t: np.ndarray, hw_t: np.ndarray, bt: np.ndarray, p_N: np.ndarray,
@@ -210,17 +227,35 @@ def condensed_add(H: np.ndarray, data: np.ndarray, start: np.ndarray, cols: np.n
                     Hk[ib, ia] += v
 
 
-@njit(cache=True)
-def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray,
-                   vals: np.ndarray) -> None:  # pragma: no cover - compiled
+@stage_kernel
+def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray, vals: np.ndarray,
+                   order: np.ndarray, stage_ptr: np.ndarray) -> None:  # pragma: no cover - compiled
     """``flat[dest[i]] = vals[i]`` where ``first[i]`` (the first value of its position), else
-    ``flat[dest[i]] += vals[i]``, in the order of ``i``: the sums of duplicate positions without
-    clearing them first (:class:`~roloma.solve.stage_blocks.BlockEvaluation`'s Hessian)."""
-    for i in range(dest.size):
-        if first[i]:
-            flat[dest[i]] = vals[i]
-        else:
-            flat[dest[i]] += vals[i]
+    ``flat[dest[i]] += vals[i]``, one stage at a time: stage k's entries are ``i = order[p]``
+    for ``p`` in ``stage_ptr[k]:stage_ptr[k + 1]``, in the order of ``i`` (the sums of duplicate
+    positions without clearing them first, each in the same order whichever thread runs the
+    stage; :class:`~roloma.solve.stage_blocks.BlockEvaluation`'s Hessian)."""
+    for k in prange(stage_ptr.size - 1):
+        for p in range(stage_ptr[k], stage_ptr[k + 1]):
+            i = order[p]
+            if first[i]:
+                flat[dest[i]] = vals[i]
+            else:
+                flat[dest[i]] += vals[i]
+
+
+@stage_kernel
+def take_into(out: np.ndarray, dest: np.ndarray, vals: np.ndarray, src: np.ndarray,
+              scale: np.ndarray) -> None:  # pragma: no cover - compiled
+    """``out[dest[i]] = vals[src[i]] * scale[i]`` for every ``i`` (``scale`` of size 0: no
+    factor), in chunks over the threads (the positions ``dest`` distinct)."""
+    n = src.size
+    chunk = 8192
+    scaled = scale.size > 0
+    for c in prange((n + chunk - 1) // chunk):
+        for i in range(c * chunk, min(n, (c + 1) * chunk)):
+            v = vals[src[i]]
+            out[dest[i]] = v * scale[i] if scaled else v
 
 
 @stage_kernel
@@ -365,17 +400,19 @@ def _signatures() -> dict[str, tuple]:
     int64 indices, float64 scalars), as the Riccati solver passes them."""
     from numba import types
 
-    f3, f2, f1 = (types.Array(types.float64, n, "C") for n in (3, 2, 1))
+    f4, f3, f2, f1 = (types.Array(types.float64, n, "C") for n in (4, 3, 2, 1))
     i3, i2, i1 = (types.Array(types.int64, n, "C") for n in (3, 2, 1))
     f, i = types.float64, types.int64
     u1 = types.Array(types.uint64, 1, "C")
     return {
         "call_instances": (casadi_entry_type(), i, u1, i1, u1, i1, i1),
         "factorize_stages": (f3, f3, f3, f3, f3, f3, f2, f, f3, f3, f3, f3, f3, f3),
+        "factorize_shifts": (f3, f3, f3, f3, f3, f3, f3, f1, f3, f3, f4, f4, f4, f4, i1),
         "backward_sweep": (f3, f3, f3, f3, f3, f2, f2, f2, f1, f2, f2),
         "forward_sweep": (f1, f3, f3, f2, f3, f2, f2, f2),
         "condensed_add": (f3, f1, i2, i3, i2, f2),
-        "scatter_values": (f1, i1, types.Array(types.boolean, 1, "C"), f1),
+        "scatter_values": (f1, i1, types.Array(types.boolean, 1, "C"), f1, i1, i1),
+        "take_into": (f1, i1, f1, i1, f1),
         "control_pattern": (f3, i),
         "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, i1, i1, i1, i1, f3, f3, f3, f3, f3, f3),
         "stage_rows": (f3, f3, f3, i1, i1, i1, i1, f3, f3, f3),

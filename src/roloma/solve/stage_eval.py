@@ -5,7 +5,11 @@
 their nonzeros into padded dense arrays, one block per stage:
 
 * ``Jg[k]`` (nx x nz): the gap rows ``x_{k+1} - F(x_k, u_k)`` of stage k over ``z_k``;
-  their ``x_{k+1}`` part is the identity (checked once);
+  their ``x_{k+1}`` part is the identity (checked once); and the same numbers as the
+  linearized dynamics ``dx_{k+1} = A[k] dx_k + B[k] du_k`` (``A = -Jg[:, :, :nx]``, ``B =
+  -Jg[:, :, nx:]``), written into arrays of their own, which the Newton steps take as they are
+  (a negated copy of the whole is ~4 ms per Newton step at 50 Hz, the nonzeros a fraction of
+  that);
 * ``Jp[k]`` (mp x nz): the path rows of stage k over ``z_k`` (padded to the largest stage),
   kept as one sparse block-diagonal matrix (:attr:`StageEvaluator.Jp_csr`, rows ``k mp + r``,
   columns ``k nz + c``; :attr:`StageEvaluator.Jp` densifies it on demand): the padded blocks
@@ -144,6 +148,11 @@ class StageEvaluator:
         path = same & (kind[jr] == 1)
         self._j_gap = np.flatnonzero(gap)
         self._j_gap_dest = (rs[gap] * nx + local_row[jr[gap]]) * nz + local_col[jc[gap]]
+        on_x = local_col[jc[gap]] < nx  # the gap entries of A (on x_k) and of B (on u_k)
+        self._j_a, self._j_b = self._j_gap[on_x], self._j_gap[~on_x]
+        row_a = rs[gap] * nx + local_row[jr[gap]]
+        self._j_a_dest = row_a[on_x] * nx + local_col[jc[gap]][on_x]
+        self._j_b_dest = row_a[~on_x] * (nz - nx) + local_col[jc[gap]][~on_x] - nx
         self._j_path = np.flatnonzero(path)
         self._j_path_rows = jr[path]
         self._j_path_dest = (rs[path] * mp + local_row[jr[path]]) * nz + local_col[jc[path]]  # in Jp
@@ -159,7 +168,14 @@ class StageEvaluator:
         self.hessian_positions, first = np.unique(self._h_dest, return_index=True)
         self._h_first = np.zeros(self._h_dest.size, dtype=bool)
         self._h_first[first] = True  # the block that writes a position first sets it, the others add
+        # the entries stage by stage, each stage's in their order (the threads' share of the scatter)
+        h_stage = self._h_dest // (nz * nz)
+        self._h_order = np.argsort(h_stage, kind="stable").astype(np.int64)
+        self._h_stage_ptr = np.searchsorted(h_stage[self._h_order], np.arange(N + 2)).astype(np.int64)
         self.Jg = np.zeros((N, nx, nz))
+        #: The linearized dynamics from the last :meth:`jacobian`: ``A`` (N, nx, nx) and ``B``
+        #: (N, nx, nu), ``-Jg``'s two parts.
+        self.A, self.B = np.zeros((N, nx, nx)), np.zeros((N, nx, nz - nx))
         self._jp_shape = (N + 1, mp, nz)
         self.H = np.zeros((N + 1, nz, nz))
         #: Where :attr:`Jp` can be nonzero (the structural nonzeros of the path rows).
@@ -171,6 +187,8 @@ class StageEvaluator:
         big_col = (dest // (mp * nz)) * nz + dest % nz  # k nz + c
         order = np.lexsort((big_col, big_row))
         self._j_path_csr = self._j_path[order]
+        self._j_path_csr_pos = np.arange(order.size, dtype=np.int64)
+        self._no_scale = np.zeros(0)
         self._j_path_csr_rows = self._j_path_rows[order]
         indptr = np.searchsorted(big_row[order], np.arange((N + 1) * mp + 1)).astype(np.int64)
         #: :attr:`Jp`'s nonzeros as a block-diagonal CSR matrix ((N+1) mp, (N+1) nz).
@@ -230,16 +248,18 @@ class StageEvaluator:
         return grad * self.obj_scale if self.obj_scale != 1.0 else grad.copy()
 
     def jacobian(self, y: Array) -> Array:
-        """Fill :attr:`Jg` and :attr:`Jp`; returns ``g(y)``."""
+        """Fill :attr:`Jg`, :attr:`A`, :attr:`B` and :attr:`Jp`; returns ``g(y)``."""
         g, vals = self._g(y)[0], self._blocks.jacobian_values(y)
         if not np.allclose(vals[self._j_next], np.where(self._j_next_ok, 1.0, 0.0)):
             raise ValueError("a gap row's next-state part is not the identity")
         self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
-        if self.row_scale is None:
-            np.take(vals, self._j_path_csr, out=self.Jp_csr.data)
-            return g.copy()
-        np.multiply(vals[self._j_path_csr], self._j_path_csr_scale, out=self.Jp_csr.data)
-        return g * self.row_scale
+        self.A.reshape(-1)[self._j_a_dest] = -vals[self._j_a]
+        self.B.reshape(-1)[self._j_b_dest] = -vals[self._j_b]
+        from .riccati_kernels import take_into  # numba loads with the first Riccati solve
+
+        scale = self._j_path_csr_scale if self.row_scale is not None else self._no_scale
+        take_into(self.Jp_csr.data, self._j_path_csr_pos, vals, self._j_path_csr, scale)
+        return g.copy() if self.row_scale is None else g * self.row_scale
 
     @property
     def Jp(self) -> Array:
@@ -283,7 +303,7 @@ class StageEvaluator:
             flat[clear] = 0.0
         from .riccati_kernels import scatter_values  # numba loads with the first Riccati solve
 
-        scatter_values(flat, self._h_dest, self._h_first, vals)
+        scatter_values(flat, self._h_dest, self._h_first, vals, self._h_order, self._h_stage_ptr)
 
     def jt(self, lam_g: Array) -> Array:
         """``J(y)' lam_g`` from the last :meth:`jacobian` (gap rows' identity included)."""
