@@ -187,7 +187,8 @@ def test_block_wise_derivatives_equal_the_global_functions(robot, sym, interior_
     ``nlp_jac_g`` and ``nlp_hess_l`` (CasADi's own gathers and sparse sums) bit for bit, on a
     small Problem 3 (a smoothness cost, the SUF's rows), scaled and not; compiled, every block's
     C function is called on its instances from a compiled loop on two threads
-    (``stage_blocks._NativeCall``) instead of through its CasADi map, with the same numbers."""
+    (``stage_blocks._NativeCall``) instead of through its CasADi map, with the same numbers,
+    and so are the rows' values."""
     from roloma.codegen import Compiler
     from roloma.solve import stage_blocks
     from roloma.solve.stage_threads import stage_threads
@@ -199,6 +200,9 @@ def test_block_wise_derivatives_equal_the_global_functions(robot, sym, interior_
         _check_block_wise(sv, sf, it)
     calls = [c for _, c in sv.ev._blocks._jac_calls + sv.ev._blocks._hess_calls]
     assert all(isinstance(c, stage_blocks._NativeCall if compiled else stage_blocks._Call) for c in calls)
+    # compiled, the rows' values come from the blocks' own functions too (the same numbers
+    # as nlp_g, checked above through the evaluator's g)
+    assert (sv.ev._g_order is not None) == compiled
 
 
 def _check_block_wise(sv, sf, it) -> None:  # noqa: ANN001

@@ -43,6 +43,7 @@ class Bounds:
         self.hu = np.isfinite(up) & ~fixed
         self.fixed = fixed
         self.il, self.iu = np.flatnonzero(self.hl), np.flatnonzero(self.hu)
+        self._lo_il, self._up_iu = lo[self.il], up[self.iu]
 
     def push(self, v: Array, kappa: float) -> Array:
         """``v`` moved inside its bounds as IPOPT's ``bound_push`` / ``bound_frac``."""
@@ -58,7 +59,7 @@ class Bounds:
         return v
 
     def slacks(self, v: Array) -> tuple[Array, Array]:
-        return v[self.il] - self.lo[self.il], self.up[self.iu] - v[self.iu]
+        return v[self.il] - self._lo_il, self._up_iu - v[self.iu]
 
     def sigma(self, zl: Array, zu: Array, v: Array, n: int) -> Array:
         a, b = self.slacks(v)

@@ -117,13 +117,14 @@ def _blocks(pattern: NDArray[np.bool_]) -> list[tuple[Index, Index]]:
     return out
 
 
-def _pivots(D: Array, B: Array) -> NDArray[np.int64]:
-    """For stacked stages' control rows ``D`` (g, m, nu) and dynamics ``B`` (g, nx, nu): per
-    stage and row, its pivot column or -1 (g, m) (a column with one nonzero in ``D``, none in
-    ``B``, of at least :data:`PIVOT_RTOL` of its row's largest entry; one pivot per row, the
-    first such column; :func:`~roloma.solve.riccati_split_kernels.pivot_columns`)."""
-    out = np.empty(D.shape[:2], dtype=np.int64)
-    compiled().pivot_columns(np.ascontiguousarray(D), np.ascontiguousarray(B), PIVOT_RTOL, out)
+def _pivots(D: Array, m: int, B: Array) -> NDArray[np.int64]:
+    """For stacked stages' rows ``D`` (g, rows, nu), of which the first ``m`` are control rows,
+    and dynamics ``B`` (g, nx, nu): per stage and control row, its pivot column or -1 (g, m) (a
+    column with one nonzero in ``D[:, :m]``, none in ``B``, of at least :data:`PIVOT_RTOL` of
+    its row's largest entry; one pivot per row, the first such column;
+    :func:`~roloma.solve.riccati_split_kernels.pivot_columns`)."""
+    out = np.empty((D.shape[0], m), dtype=np.int64)
+    compiled().pivot_columns(np.ascontiguousarray(D), m, np.ascontiguousarray(B), PIVOT_RTOL, out)
     return out
 
 
@@ -230,7 +231,7 @@ class FastRiccati:
             Du, Cx = np.empty((ks.size, mc + ms, nu)), np.empty((ks.size, mc + ms, nx))
             Cn = np.empty((ks.size, ms, nx))
             compiled().stage_rows(C, A_all, B_all, ks, ci, si, self.cB, Du, Cx, Cn)
-            kinds, of_stage = _same_rows(_pivots(Du[:, :mc], self._stack("B", ks)))
+            kinds, of_stage = _same_rows(_pivots(Du, mc, self._stack("B", ks)))
             for u, cols in enumerate(kinds):
                 R1 = np.flatnonzero(cols >= 0)
                 piv = (R1, cols[R1])

@@ -417,7 +417,7 @@ def _signatures() -> dict[str, tuple]:
         "reduce_stages": (f3, f3, f3, i1, f3, f3, f3, f3, f, i1, i1, i1, i1, f3, f3, f3, f3, f3, f3),
         "stage_rows": (f3, f3, f3, i1, i1, i1, i1, f3, f3, f3),
         "row_kinds": (f3, i1, i, types.Array(types.int8, 2, "C")),
-        "pivot_columns": (f3, f3, f, i2),
+        "pivot_columns": (f3, i, f3, f, i2),
         "block_split": (f3, i1, i1, i1, i1, i, f3, f3, f2, i),
         "shift_parts": (f3, f3, f3, f3),
         "assemble_splits": (f3, i1, i1, i1, i1, f3, f3, f3, f3, f3),

@@ -16,7 +16,10 @@ is called on the block's instances by a compiled loop (:class:`_NativeCall`,
 :func:`~roloma.solve.riccati_kernels.call_instances`) instead of through CasADi's ``map``: the
 same function per instance, so the same numbers, with the instances split over the per-stage
 loops' threads (:mod:`roloma.solve.stage_threads`), and the Lagrangian's gradient, which the
-Hessian's function also returns, not stored.
+Hessian's function also returns, not stored. The rows' values are then computed the same way,
+by each row block's own compiled function (:meth:`BlockEvaluation.row_values`), instead of by
+the global ``nlp_g`` (a CasADi map per block, on one thread: ~1.4 ms a call on Problem 3 of the
+wheel at 50 Hz, once per Newton step and once per line-search trial).
 """
 
 from __future__ import annotations
@@ -90,7 +93,8 @@ def _addresses(arrays: list[Array | None], K: int) -> tuple[NDArray[np.uint64], 
 
 
 def _call(p: BlockPart, role: str, args: list[Array], outs: list[Array | None]) -> "_Call | _NativeCall":
-    """Part ``p``'s function ``role`` (``jac`` or ``lag``) bound to ``args`` and ``outs`` (None:
+    """Part ``p``'s function ``role`` (``jac``, ``lag`` or, compiled only, ``fun``) bound to
+    ``args`` and ``outs`` (None:
     an output not wanted): called from a compiled loop where its library is known, else through
     CasADi (which needs every output's buffer)."""
     if role in p.libraries:
@@ -151,6 +155,18 @@ class BlockEvaluation:
         self._jac_calls: list[tuple[_Inputs, _Call | _NativeCall]] = []
         self._hess_calls: list[tuple[_Inputs, _Call | _NativeCall]] = []
         self._cost_slices: list[slice] = []
+        #: The rows' values block by block (:meth:`row_values`), where every row block's own
+        #: function is compiled (the derivation cache's ``fun``); else None.
+        self.value_rows: Index | None = None
+        if rows_parts and all("fun" in p.libraries for p in rows_parts):
+            self.value_rows = _entries(rows_parts, lambda p: p.rows)
+            self._val = np.zeros(self.value_rows.size)
+            self._val_calls = []
+            at = 0
+            for p in rows_parts:
+                x, n = inputs[id(p)], p.rows.size
+                self._val_calls.append((x, _call(p, "fun", [x.z, x.params], [self._val[at:at + n]])))
+                at += n
         at = 0
         for p, n in zip(rows_parts, n_jac):
             x = inputs[id(p)]
@@ -164,6 +180,15 @@ class BlockEvaluation:
             if p.is_cost:
                 self._cost_slices.append(slice(at, at + n))
             at += n
+
+    def row_values(self, y: Array) -> Array:
+        """The rows at ``y``, entry ``i`` the row :attr:`value_rows`\\ ``[i]`` of ``g``, from
+        every row block's compiled function on its instances (a buffer overwritten by the next
+        call; only where :attr:`value_rows` is not None)."""
+        for x, call in self._val_calls:
+            x.gather(y)
+            call.trigger()
+        return self._val
 
     def jacobian_values(self, y: Array) -> Array:
         """The rows' Jacobian at ``y``, entry ``i`` at (:attr:`jac_rows`\\ ``[i]``,

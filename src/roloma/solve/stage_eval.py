@@ -121,6 +121,13 @@ class StageEvaluator:
         self._g = _Buffered(F["nlp_g"], 1)
         self._grad = _Buffered(F["nlp_grad_f"], 1)
         self._blocks = BlockEvaluation(sf.parts)
+        #: ``g``'s rows among the blocks' values (:meth:`BlockEvaluation.row_values`: the same
+        #: numbers as ``nlp_g``, a permutation of them, on the stage threads), or None (then
+        #: ``nlp_g``: the blocks are not compiled).
+        rows = self._blocks.value_rows
+        self._g_order = None
+        if rows is not None and np.array_equal(np.sort(rows), np.arange(self.ng)):
+            self._g_order = np.argsort(rows).astype(np.int64)
         N, nx, nz = ix.N, ix.nx, ix.nz
         mp = ix.rows_path.shape[1]
         stage_of_col = np.full(self.ny, -1, dtype=np.int64)
@@ -172,6 +179,10 @@ class StageEvaluator:
         h_stage = self._h_dest // (nz * nz)
         self._h_order = np.argsort(h_stage, kind="stable").astype(np.int64)
         self._h_stage_ptr = np.searchsorted(h_stage[self._h_order], np.arange(N + 2)).astype(np.int64)
+        # every stage's variables in y (the terminal stage's padding left out), in stage order
+        self._cols_used = np.flatnonzero(np.arange((N + 1) * nz) < N * nz + nx)
+        self._cols_flat = ix.cols.reshape(-1)[self._cols_used]
+        self._cols_distinct = np.unique(self._cols_flat).size == self._cols_flat.size
         self.Jg = np.zeros((N, nx, nz))
         #: The linearized dynamics from the last :meth:`jacobian`: ``A`` (N, nx, nx) and ``B``
         #: (N, nx, nu), ``-Jg``'s two parts.
@@ -239,9 +250,15 @@ class StageEvaluator:
     def f(self, y: Array) -> float:
         return self.obj_scale * float(self._f(y)[0][0])
 
+    def _rows(self, y: Array) -> Array:
+        """``g(y)`` of the unscaled problem (a new array)."""
+        if self._g_order is None:
+            return self._g(y)[0].copy()
+        return self._blocks.row_values(y)[self._g_order]
+
     def g(self, y: Array) -> Array:
-        g = self._g(y)[0]
-        return g * self.row_scale if self.row_scale is not None else g.copy()
+        g = self._rows(y)
+        return g * self.row_scale if self.row_scale is not None else g
 
     def grad_f(self, y: Array) -> Array:
         grad = self._grad(y)[0]
@@ -249,7 +266,7 @@ class StageEvaluator:
 
     def jacobian(self, y: Array) -> Array:
         """Fill :attr:`Jg`, :attr:`A`, :attr:`B` and :attr:`Jp`; returns ``g(y)``."""
-        g, vals = self._g(y)[0], self._blocks.jacobian_values(y)
+        g, vals = self._rows(y), self._blocks.jacobian_values(y)
         if not np.allclose(vals[self._j_next], np.where(self._j_next_ok, 1.0, 0.0)):
             raise ValueError("a gap row's next-state part is not the identity")
         self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
@@ -259,7 +276,7 @@ class StageEvaluator:
 
         scale = self._j_path_csr_scale if self.row_scale is not None else self._no_scale
         take_into(self.Jp_csr.data, self._j_path_csr_pos, vals, self._j_path_csr, scale)
-        return g.copy() if self.row_scale is None else g * self.row_scale
+        return g if self.row_scale is None else g * self.row_scale
 
     @property
     def Jp(self) -> Array:
@@ -314,6 +331,8 @@ class StageEvaluator:
         contrib = self.path_t_times(lp)
         contrib[:ix.N] += (lg[:, None, :] @ self.Jg)[:, 0, :]
         contrib[1:, :ix.nx] += lg  # the identity on x_{k+1}
-        np.add.at(out, ix.cols[:ix.N].reshape(-1), contrib[:ix.N].reshape(-1))
-        np.add.at(out, ix.cols[ix.N, :ix.nx], contrib[ix.N, :ix.nx])
+        if self._cols_distinct:  # every variable in one stage: a scatter (np.add.at is ~10x slower)
+            out[self._cols_flat] = contrib.reshape(-1)[self._cols_used]
+        else:
+            np.add.at(out, self._cols_flat, contrib.reshape(-1)[self._cols_used])
         return out
