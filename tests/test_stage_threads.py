@@ -120,3 +120,40 @@ def test_threads_must_be_a_positive_count() -> None:
     with pytest.raises(RolomaError, match="threads"):
         SolverOptions(threads=0)
     assert SolverOptions(threads=3).threads == 3 and SolverOptions().threads is None
+
+
+@pytest.mark.parametrize("threads", [1, 2])
+def test_the_scatters_equal_numpys_and_sum_duplicates_in_order(threads: int) -> None:
+    """``take_into`` is NumPy's gather-scatter (with and without factors); ``scatter_values``
+    sets a position from its first entry and adds the others in their order, stage by stage,
+    as a sequential loop over the entries does: the same numbers bit for bit on any count of
+    threads."""
+    rng = np.random.default_rng(8)
+    vals = rng.standard_normal(50_000)
+    src = rng.integers(0, vals.size, 30_000)
+    dest = rng.permutation(40_000)[:30_000]
+    scale = rng.uniform(0.5, 2.0, 30_000)
+    for factor in (np.zeros(0), scale):
+        out, ref = np.full(40_000, 7.0), np.full(40_000, 7.0)
+        ref[dest] = vals[src] * factor if factor.size else vals[src]
+        with stage_threads(threads):
+            rk.take_into(out, dest, vals, src, factor)
+        assert np.array_equal(out, ref)
+    K, size = 6, 50  # six stages of 50 entries each, positions repeated inside a stage
+    dest = np.concatenate([k * size + rng.integers(0, size, 400) for k in range(K)])
+    order_in = rng.permutation(dest.size)  # the entries not sorted by stage
+    dest = dest[order_in]
+    vals = rng.standard_normal(dest.size)
+    _, first_at = np.unique(dest, return_index=True)
+    first = np.zeros(dest.size, dtype=bool)
+    first[first_at] = True
+    ref = np.full(K * size, 3.0)
+    for i in range(dest.size):
+        ref[dest[i]] = vals[i] if first[i] else ref[dest[i]] + vals[i]
+    stage = dest // size
+    order = np.argsort(stage, kind="stable").astype(np.int64)
+    ptr = np.searchsorted(stage[order], np.arange(K + 1)).astype(np.int64)
+    out = np.full(K * size, 3.0)
+    with stage_threads(threads):
+        rk.scatter_values(out, dest.astype(np.int64), first, vals, order, ptr)
+    assert np.array_equal(out, ref)
