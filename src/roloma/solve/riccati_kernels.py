@@ -406,7 +406,6 @@ def _signatures() -> dict[str, tuple]:
     u1 = types.Array(types.uint64, 1, "C")
     return {
         "call_instances": (casadi_entry_type(), i, u1, i1, u1, i1, i1),
-        "factorize_stages": (f3, f3, f3, f3, f3, f3, f2, f, f3, f3, f3, f3, f3, f3),
         "factorize_shifts": (f3, f3, f3, f3, f3, f3, f3, f1, f3, f3, f4, f4, f4, f4, i1),
         "backward_sweep": (f3, f3, f3, f3, f3, f2, f2, f2, f1, f2, f2),
         "forward_sweep": (f1, f3, f3, f2, f3, f2, f2, f2),
