@@ -18,7 +18,8 @@ the reduced right-hand sides (:func:`affine_stages`) and, after the sweeps, the 
 with the rows' multipliers (:func:`recover_stages`). The condensed inequality rows are added to
 the Hessians by :func:`condensed_add`, the blocks' compiled derivatives are called on their
 instances by :func:`call_instances`, and their values scattered into the stage blocks by
-:func:`scatter_values` (the Hessian, stage by stage) and :func:`take_into`. The per-stage loops run on several threads
+:func:`scatter_values` (the Hessian, stage by stage) and :func:`take_into`. The per-stage
+loops run on several threads
 (:mod:`roloma.solve.stage_threads`).
 
 All stages share one layout: ``nx`` states, ``nu`` controls and ``W`` free controls (the
@@ -244,13 +245,19 @@ def scatter_values(flat: np.ndarray, dest: np.ndarray, first: np.ndarray, vals: 
                 flat[dest[i]] += vals[i]
 
 
+#: Entries per chunk of :func:`take_into`'s loop: a thread's share is contiguous chunks of this
+#: many (the Jacobian's path rows at 50 Hz: ~60 chunks) [-].
+TAKE_CHUNK = 8192
+
+
 @stage_kernel
 def take_into(out: np.ndarray, dest: np.ndarray, vals: np.ndarray, src: np.ndarray,
               scale: np.ndarray) -> None:  # pragma: no cover - compiled
     """``out[dest[i]] = vals[src[i]] * scale[i]`` for every ``i`` (``scale`` of size 0: no
-    factor), in chunks over the threads (the positions ``dest`` distinct)."""
+    factor), in chunks of :data:`TAKE_CHUNK` over the threads (the positions ``dest``
+    distinct)."""
     n = src.size
-    chunk = 8192
+    chunk = TAKE_CHUNK
     scaled = scale.size > 0
     for c in prange((n + chunk - 1) // chunk):
         for i in range(c * chunk, min(n, (c + 1) * chunk)):
