@@ -94,9 +94,8 @@ def _addresses(arrays: list[Array | None], K: int) -> tuple[NDArray[np.uint64], 
 
 def _call(p: BlockPart, role: str, args: list[Array], outs: list[Array | None]) -> "_Call | _NativeCall":
     """Part ``p``'s function ``role`` (``jac``, ``lag`` or, compiled only, ``fun``) bound to
-    ``args`` and ``outs`` (None:
-    an output not wanted): called from a compiled loop where its library is known, else through
-    CasADi (which needs every output's buffer)."""
+    ``args`` and ``outs`` (None: an output not wanted): called from a compiled loop where its
+    library is known, else through CasADi (which needs every output's buffer)."""
     if role in p.libraries:
         return _NativeCall(*p.libraries[role], p.index.shape[1], args, outs)
     return _Call(getattr(p, role), args, [np.zeros(getattr(p, role).nnz_out(i)) if o is None else o
@@ -190,11 +189,13 @@ class BlockEvaluation:
             call.trigger()
         return self._val
 
-    def jacobian_values(self, y: Array) -> Array:
+    def jacobian_values(self, y: Array, gathered: bool = False) -> Array:
         """The rows' Jacobian at ``y``, entry ``i`` at (:attr:`jac_rows`\\ ``[i]``,
-        :attr:`jac_cols`\\ ``[i]``) (a buffer overwritten by the next call)."""
+        :attr:`jac_cols`\\ ``[i]``) (a buffer overwritten by the next call); ``gathered``: the
+        blocks' inputs are ``y``'s already (:meth:`row_values` at ``y`` was the last call)."""
         for x, call in self._jac_calls:
-            x.gather(y)
+            if not gathered:
+                x.gather(y)
             call.trigger()
         return self._jac
 

@@ -180,7 +180,7 @@ class StageEvaluator:
         self._h_order = np.argsort(h_stage, kind="stable").astype(np.int64)
         self._h_stage_ptr = np.searchsorted(h_stage[self._h_order], np.arange(N + 2)).astype(np.int64)
         # every stage's variables in y (the terminal stage's padding left out), in stage order
-        self._cols_used = np.flatnonzero(np.arange((N + 1) * nz) < N * nz + nx)
+        self._cols_used = np.arange(N * nz + nx)
         self._cols_flat = ix.cols.reshape(-1)[self._cols_used]
         self._cols_distinct = np.unique(self._cols_flat).size == self._cols_flat.size
         self.Jg = np.zeros((N, nx, nz))
@@ -266,7 +266,8 @@ class StageEvaluator:
 
     def jacobian(self, y: Array) -> Array:
         """Fill :attr:`Jg`, :attr:`A`, :attr:`B` and :attr:`Jp`; returns ``g(y)``."""
-        g, vals = self._rows(y), self._blocks.jacobian_values(y)
+        # the blocks' inputs gathered once for both (the rows' values gather them, when compiled)
+        g, vals = self._rows(y), self._blocks.jacobian_values(y, gathered=self._g_order is not None)
         if not np.allclose(vals[self._j_next], np.where(self._j_next_ok, 1.0, 0.0)):
             raise ValueError("a gap row's next-state part is not the identity")
         self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
