@@ -121,3 +121,14 @@ def test_problem3_stagewise_costs_and_rows(robot, sym, stage_violation) -> None:
     assert f == pytest.approx(f_orig, rel=1e-10)
     orig = max(v for name, v in problem.violations(x).items() if name != "bounds")
     assert viol == pytest.approx(max(orig, float(np.max(np.maximum(problem.lbx - x, x - problem.ubx)))), rel=1e-9)
+
+
+def test_stagewise_form_drops_the_terminal_rows_of_a_path_to_the_horizon(robot, sym) -> None:
+    """The bucket's pull ends at the horizon (at 10 Hz its knot N-1 target was 1 ulp from knot
+    N's): every row of knot N over ``q_N`` only repeats knot N-1's, the hand's included, and is
+    dropped, so the stage rows keep full rank (a repeated row makes the batched Riccati
+    recursion decline and the rows' multipliers non-unique)."""
+    problem = build_problem1(preset_task("bucket", rate_hz=10), robot, sym=sym)
+    sw = build_stagewise(problem)
+    at_end = {name for name, k in sw.dropped if k == sw.n_stages}
+    assert at_end == {"hand/position", *(f"contact/{foot}" for foot in robot.feet)}

@@ -4,13 +4,16 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import hypothesis.strategies as st
 import numpy as np
 import pytest
+from hypothesis import given, settings
 
 from roloma.errors import FrameNotFound, TaskError
 from roloma.nlp.scenario import resolve
 from roloma.robot import load_robot
-from roloma.task import PRESETS, load_task, min_jerk, preset_task, task_from_text, task_to_text
+from roloma.task import (PRESETS, HandSegment, Task, load_task, min_jerk, preset_task, task_from_text,
+                         task_to_text)
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
@@ -133,3 +136,33 @@ def test_task_text_keeps_the_base_pose_relative_to_the_object() -> None:
     again = task_from_text(task_to_text(task))
     assert again.base_yaw_deg == pytest.approx(7.0)
     assert again.base_position[:2] == pytest.approx([0.03, -0.02])
+
+
+@settings(max_examples=300, deadline=None, database=None)
+@given(duration=st.floats(0.5, 8.0), rate=st.floats(5.0, 200.0), kind=st.sampled_from(["line", "arc", "waypoints"]))
+def test_a_path_to_the_horizon_rests_over_the_last_interval(duration: float, rate: float, kind: str) -> None:
+    """With ``v_M = 0`` the step gives ``q_M = q_{M-1}``, so a path that ends at the horizon
+    arrives one interval early: the last two knots' targets are the same bit for bit (1 ulp
+    apart, as the bucket's were at 10 and 50 Hz, they are two linearly dependent rows that the
+    stage-wise form cannot drop), for any duration and rate."""
+    start, end = np.array([0.8, 0.1, 0.6]), np.array([0.5, -0.1, 0.5])
+    seg = {"line": HandSegment(kind="line", t_start=0.0, t_end=duration, start=start, end=end),
+           "arc": HandSegment(kind="arc", t_start=0.0, t_end=duration, start=start, center=end,
+                              axis=np.array([1.0, 0.0, 0.0]), sweep_deg=90.0),
+           "waypoints": HandSegment(kind="waypoints", t_start=0.0, t_end=duration, positions=np.array([start, end]),
+                                    times=np.array([0.0, duration]))}[kind]
+    task = Task(name="rest", robot="anymal_kinova", duration_s=duration, rate_hz=rate, hand_segments=(seg,))
+    if task.n_knots < 3:
+        return
+    targets = task.hand_targets()
+    assert [t.knot for t in targets] == list(range(task.n_knots))
+    assert np.array_equal(targets[-1].position, targets[-2].position)
+    assert np.array_equal(targets[-1].position, seg.position_at(duration, None))  # the end, exactly
+
+
+@pytest.mark.parametrize("rate", [10, 25, 50, 100])
+def test_bucket_rests_over_its_last_interval(rate: int) -> None:
+    """The bucket's pull ends at the horizon: its last two targets are the same bit for bit at
+    every rate of the convergence matrix (at 10 and 50 Hz they were 1.1e-16 m apart)."""
+    targets = preset_task("bucket", rate_hz=rate).hand_targets()
+    assert np.array_equal(targets[-1].position, targets[-2].position)

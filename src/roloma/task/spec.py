@@ -176,7 +176,11 @@ class Task:
                 seg = retimed(seg, seg.t_start, max(horizon, seg.t_start))
             for k, tk in enumerate(self.times):
                 if seg.t_start - 1e-9 <= tk <= self.duration_s + 1e-9 and (tk <= seg.t_end + 1e-9 or seg.t_end >= horizon - 1e-9):
-                    tk = min(float(tk), seg.t_end)
+                    # a knot at the segment's end (to rounding) takes the end exactly: with the
+                    # retiming above, knots M-1 and M then get the same target bit for bit, and
+                    # the stage-wise form drops the repeated row (q_M = q_{M-1}); 1 ulp apart
+                    # they were two rows of one position, linearly dependent
+                    tk = seg.t_end if tk >= seg.t_end - 1e-9 else float(tk)
                     targets[k] = HandTarget(
                         knot=k,
                         position=seg.position_at(float(tk), previous_end),
