@@ -250,7 +250,9 @@ def test_checked_preset_parameters_build_the_same_task() -> None:
     ("bucket", dict(swing_s=1e300), "rate_hz"),
     ("hind_foot_lift", dict(lift_start_s=-1.0), "params.lift_start_s"),
 ])
+@pytest.mark.filterwarnings("error::RuntimeWarning")
 def test_extreme_preset_parameters_are_refused_quickly(preset: str, params: dict, field: str) -> None:
+    """Refused with the field named, and without an overflow on the way (1e300 m of travel)."""
     with pytest.raises(TaskError) as err:
         preset_task(preset, **params)
     assert err.value.field == field

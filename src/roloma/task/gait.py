@@ -119,7 +119,7 @@ def crawl_gait(
         xy = center + fraction * d + _yaw(fraction * psi) @ (p0[foot][:2] - center)
         return np.array([xy[0], xy[1], p0[foot][2]])
 
-    travel = max(float(np.linalg.norm(placed(f, 1.0) - p0[f])) for f in names)
+    travel = max(math.hypot(*(placed(f, 1.0) - p0[f])) for f in names)  # no overflow for huge ones
     cycles = travel / step_length_m - 1e-9
     if not cycles <= MAX_CYCLES:
         raise TaskError("gait.step_length_m", f"a travel of {travel:.3g} m in steps of {step_length_m:.3g} m needs "
