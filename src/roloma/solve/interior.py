@@ -59,6 +59,12 @@ class IPSettings:
     kappa_sigma: float = 1e10
     s_max: float = 100.0
     # filter line search
+    #: The filter accepts no trial point whose violation is above ``theta_max_fact max(1,
+    #: theta_0)`` (``theta_0``: the first iterate's; IPOPT's ``theta_max_fact``). 10 on the warm
+    #: start: the convergence matrix took 5,120 Problem 3 iterations against 3,962 (two cells
+    #: on the fallback), though 5,032 against 7,022 from the Riccati solver's Problem 1 plans
+    #: (docs/perf-notes.md, session 2026-12-18 c) [-].
+    theta_max_fact: float = 1e4
     gamma_theta: float = 1e-5
     gamma_phi: float = 1e-8
     eta_phi: float = 1e-8
@@ -366,7 +372,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     mu_max: float | None = None  # the adaptive barrier's bound (set at its first choice)
     g = ev.g(it.y)
     theta0 = R.theta(g, it.s)
-    theta_lims = (1e-4 * max(1.0, theta0), 1e4 * max(1.0, theta0))
+    theta_lims = (1e-4 * max(1.0, theta0), S.theta_max_fact * max(1.0, theta0))
     log: list[dict[str, float]] = []
     status, success = "Maximum_Iterations_Exceeded", False
     f = ev.f(it.y)
