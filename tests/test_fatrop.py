@@ -132,3 +132,15 @@ def test_stagewise_form_drops_the_terminal_rows_of_a_path_to_the_horizon(robot, 
     sw = build_stagewise(problem)
     at_end = {name for name, k in sw.dropped if k == sw.n_stages}
     assert at_end == {"hand/position", *(f"contact/{foot}" for foot in robot.feet)}
+
+
+@pytest.mark.parametrize("offset_m, dropped", [(1e-15, True), (1e-6, False)])
+def test_a_terminal_row_repeats_knot_n_minus_1_to_rounding_only(robot, sym, offset_m: float, dropped: bool) -> None:
+    """The terminal hand row with its target moved by ``offset_m``: 1e-15 m (an ulp of targets
+    computed two ways) still repeats knot N-1's and is dropped; 1e-6 m is another target, and
+    the row stays (then ``q_N = q_{N-1}`` cannot meet both, which the solver must report)."""
+    problem = build_problem1(preset_task("bucket", rate_hz=10), robot, sym=sym)
+    hand = next(b for b in problem.blocks if b.name == "hand/position")
+    hand.params[0, list(hand.knots).index(problem.layout.n_stages)] += offset_m
+    sw = build_stagewise(problem)
+    assert (("hand/position", sw.n_stages) in sw.dropped) == dropped

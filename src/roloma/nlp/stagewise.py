@@ -23,7 +23,8 @@ variables are dropped, because they make the constraint Jacobian rank-deficient:
 * with ``x_0`` fixed (``q_0`` and ``v_0`` bounded to values), rows of stage 0 that depend on
   fixed variables only (contacts, hand target at knot 0) -- checked to hold at those values;
 * with ``v_N = 0`` fixed, ``q_N = q_{N-1}`` exactly, so rows at knot N that depend on ``q_N``
-  only and repeat a row of knot N-1 (same function, parameters and bounds) are dropped.
+  only and repeat a row of knot N-1 (same function, parameters and bounds to
+  ``REPEAT_PARAM_TOL``) are dropped.
 
 Global components (optimized foot locations, the feet's axes of a tilt bound) become a state
 ``g_k`` carried by every stage (:data:`GLOBAL_STATE`, after ``v``): the gap rows ``g_{k+1} -

@@ -18,6 +18,11 @@ SX = ca.SX
 
 #: A row of stage 0 over fixed variables is dropped only if it holds there to this [row units].
 DROP_RESIDUAL_TOL = 1e-8
+#: A row of knot N over ``q_N`` repeats one of knot N-1 if its parameters and bounds are that
+#: one's to this (absolute) [parameter units]: targets computed two ways can differ by an ulp
+#: (the bucket's hand target did, 1.1e-16 m), and a repeated row kept makes the rows linearly
+#: dependent; the one dropped then holds to this at the other's solution.
+REPEAT_PARAM_TOL = 1e-12
 #: Name of the stage-wise state component that carries the problem's global components (their
 #: concatenation, in layout order) at every stage, constant over the stages.
 GLOBAL_STATE = "globals"
@@ -165,6 +170,11 @@ def _keep(b: Block, keep: NDArray[np.bool_]) -> Block:
                  b.row_names, b.knots[keep])
 
 
+def _repeats(a: NDArray, b: NDArray) -> bool:
+    """``a`` and ``b`` are equal to :data:`REPEAT_PARAM_TOL` (infinite bounds equal, NaN never)."""
+    return bool(np.allclose(a, b, rtol=0.0, atol=REPEAT_PARAM_TOL))
+
+
 def _drop_implied(blocks: list[Block], Y: VariableLayout, lby: NDArray, uby: NDArray, y_fix: NDArray,
                   gap: str) -> tuple[list[Block], list[tuple[str, int]]]:
     """Drop the row instances implied by fixed variables (see the module docstring)."""
@@ -194,8 +204,8 @@ def _drop_implied(blocks: list[Block], Y: VariableLayout, lby: NDArray, uby: NDA
                 if not set(b.index[:, j].tolist()) <= qN:
                     continue
                 for i in prev:
-                    if (np.array_equal(b.params[:, i], b.params[:, j]) and np.array_equal(b.lb[:, i], b.lb[:, j])
-                            and np.array_equal(b.ub[:, i], b.ub[:, j])
+                    if (_repeats(b.params[:, i], b.params[:, j]) and _repeats(b.lb[:, i], b.lb[:, j])
+                            and _repeats(b.ub[:, i], b.ub[:, j])
                             and np.array_equal(b.index[:, j] - b.index[:, i], np.full(b.index.shape[0], Y.stage_size))):
                         keep[j] = False
                         break
