@@ -21,7 +21,7 @@ DROP_RESIDUAL_TOL = 1e-8
 #: A row of knot N over ``q_N`` repeats one of knot N-1 if its parameters and bounds are that
 #: one's to this (absolute) [parameter units]: targets computed two ways can differ by an ulp
 #: (the bucket's hand target did, 1.1e-16 m), and a repeated row kept makes the rows linearly
-#: dependent; the one dropped then holds to this at the other's solution.
+#: dependent; the one dropped then holds to about this where the other holds.
 REPEAT_PARAM_TOL = 1e-12
 #: Name of the stage-wise state component that carries the problem's global components (their
 #: concatenation, in layout order) at every stage, constant over the stages.
