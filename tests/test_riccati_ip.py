@@ -12,6 +12,7 @@ import pytest
 from scipy import sparse
 from scipy.linalg import block_diag
 
+from roloma.benchmarks.convergence import TASKS
 from roloma.nlp.problem1 import build_problem1
 from roloma.planning import PlanOptions, plan
 from roloma.solve import SolverOptions, solve
@@ -352,3 +353,15 @@ def test_a_barrier_ended_early_on_a_flat_objective_reaches_the_same_certified_op
     assert on.solution.iterations != off.solution.iterations  # the rule changed the path
     assert on.solution.objective == pytest.approx(off.solution.objective, rel=1e-8)
     assert on.as_summary()["suf"]["mean_N"] == pytest.approx(off.as_summary()["suf"]["mean_N"], rel=1e-8)
+
+
+@pytest.mark.parametrize("name, params", TASKS, ids=[name for name, _ in TASKS])
+@pytest.mark.parametrize("rate", [10, 50])
+def test_every_matrix_task_keeps_the_batched_recursion(robot, sym, name: str, params: dict, rate: int) -> None:
+    """Each task of the convergence matrix, Problem 1 at 10 and 50 Hz: the Riccati solver's first
+    Newton step runs the batched recursion, whose structure needs every stage's rows to have
+    full rank. A repeated row makes it decline; the bucket's terminal hand row did, at these two
+    rates, and its multipliers then ran to 1e7."""
+    problem = build_problem1(preset_task(name, rate_hz=rate, **params), robot, sym=sym)
+    sol = solve(problem, SolverOptions(solver="riccati", max_iter=1, compiled=False, fallback=False))
+    assert sol.stats["batched_recursion"], f"{name} at {rate} Hz: the batched recursion declined"

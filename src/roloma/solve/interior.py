@@ -129,6 +129,10 @@ class IPResult:
     objective: float
     timings: dict[str, float] = field(default_factory=dict)
     log: list[dict[str, float]] = field(default_factory=list)
+    #: Whether every Newton step ran the batched recursion (:mod:`roloma.solve.riccati_fast`);
+    #: False once a stage's rows did not have its structure (linearly dependent rows do not),
+    #: and the general recursion ran from then on.
+    batched: bool = True
 
 
 @dataclass
@@ -470,7 +474,8 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         _clip_bound_multipliers(sv, it, mu)
         log[-1].update({"alpha": alpha, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
     sv.tm["total"] = time.perf_counter() - t_start
-    return IPResult(success, status, k, it.y, ev.unscaled_multipliers(it.lam), f / ev.obj_scale, sv.tm, log)
+    return IPResult(success, status, k, it.y, ev.unscaled_multipliers(it.lam), f / ev.obj_scale, sv.tm, log,
+                    batched=sv.R.fast_path)
 
 
 def _max_row_multiplier(ev: StageEvaluator, lam: Array) -> float:

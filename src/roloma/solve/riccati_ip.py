@@ -148,7 +148,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     x = sw.to_x(res.y)
     status = _STATUS.get(res.status, SolveStatus.FAILED)
     stats = {"solver": "riccati", "row_order": "stagewise", "dropped_rows": len(sw.dropped), "threads": threads,
-             **{f"time/{k}": v for k, v in res.timings.items()}}
+             "batched_recursion": res.batched, **{f"time/{k}": v for k, v in res.timings.items()}}
     return Solution(
         status=status,
         solver_status=res.status,
