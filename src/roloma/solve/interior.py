@@ -59,11 +59,8 @@ class IPSettings:
     kappa_sigma: float = 1e10
     s_max: float = 100.0
     # filter line search
-    #: The filter accepts no trial point whose violation is above ``theta_max_fact max(1,
-    #: theta_0)`` (``theta_0``: the first iterate's; IPOPT's ``theta_max_fact``). 10 on the warm
-    #: start: the convergence matrix took 5,120 Problem 3 iterations against 3,962 (two cells
-    #: on the fallback), though 5,032 against 7,022 from the Riccati solver's Problem 1 plans
-    #: (docs/perf-notes.md, session 2026-12-18 c) [-].
+    #: The filter accepts no trial point with a violation above ``theta_max_fact max(1, theta_0)``
+    #: (IPOPT's; 10 on the warm start cost 29 % more iterations: docs/perf-notes.md) [-].
     theta_max_fact: float = 1e4
     gamma_theta: float = 1e-5
     gamma_phi: float = 1e-8

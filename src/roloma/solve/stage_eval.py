@@ -5,11 +5,11 @@
 their nonzeros into padded dense arrays, one block per stage:
 
 * ``Jg[k]`` (nx x nz): the gap rows ``x_{k+1} - F(x_k, u_k)`` of stage k over ``z_k``;
-  their ``x_{k+1}`` part is the identity (checked once); and the same numbers as the
+  their ``x_{k+1}`` part is the identity (checked once). They are stored negated, as the
   linearized dynamics ``dx_{k+1} = A[k] dx_k + B[k] du_k`` (``A = -Jg[:, :, :nx]``, ``B =
-  -Jg[:, :, nx:]``), written into arrays of their own, which the Newton steps take as they are
-  (a negated copy of the whole is ~4 ms per Newton step at 50 Hz, the nonzeros a fraction of
-  that);
+  -Jg[:, :, nx:]``), which the Newton steps take as they are (a negated copy of the whole was
+  ~4 ms per Newton step at 50 Hz, the nonzeros a fraction of that); :attr:`StageEvaluator.Jg`
+  assembles the blocks on demand;
 * ``Jp[k]`` (mp x nz): the path rows of stage k over ``z_k`` (padded to the largest stage),
   kept as one sparse block-diagonal matrix (:attr:`StageEvaluator.Jp_csr`, rows ``k mp + r``,
   columns ``k nz + c``; :attr:`StageEvaluator.Jp` densifies it on demand): the padded blocks
@@ -154,7 +154,6 @@ class StageEvaluator:
         gap = same & (kind[jr] == 0)
         path = same & (kind[jr] == 1)
         self._j_gap = np.flatnonzero(gap)
-        self._j_gap_dest = (rs[gap] * nx + local_row[jr[gap]]) * nz + local_col[jc[gap]]
         on_x = local_col[jc[gap]] < nx  # the gap entries of A (on x_k) and of B (on u_k)
         self._j_a, self._j_b = self._j_gap[on_x], self._j_gap[~on_x]
         row_a = rs[gap] * nx + local_row[jr[gap]]
@@ -183,9 +182,8 @@ class StageEvaluator:
         self._cols_used = np.arange(N * nz + nx)
         self._cols_flat = ix.cols.reshape(-1)[self._cols_used]
         self._cols_distinct = np.unique(self._cols_flat).size == self._cols_flat.size
-        self.Jg = np.zeros((N, nx, nz))
         #: The linearized dynamics from the last :meth:`jacobian`: ``A`` (N, nx, nx) and ``B``
-        #: (N, nx, nu), ``-Jg``'s two parts.
+        #: (N, nx, nu), the gap rows' blocks negated (:attr:`Jg`).
         self.A, self.B = np.zeros((N, nx, nx)), np.zeros((N, nx, nz - nx))
         self._jp_shape = (N + 1, mp, nz)
         self.H = np.zeros((N + 1, nz, nz))
@@ -265,12 +263,11 @@ class StageEvaluator:
         return grad * self.obj_scale if self.obj_scale != 1.0 else grad.copy()
 
     def jacobian(self, y: Array) -> Array:
-        """Fill :attr:`Jg`, :attr:`A`, :attr:`B` and :attr:`Jp`; returns ``g(y)``."""
+        """Fill :attr:`A`, :attr:`B` and :attr:`Jp`; returns ``g(y)``."""
         # the blocks' inputs gathered once for both (the rows' values gather them, when compiled)
         g, vals = self._rows(y), self._blocks.jacobian_values(y, gathered=self._g_order is not None)
         if not np.allclose(vals[self._j_next], np.where(self._j_next_ok, 1.0, 0.0)):
             raise ValueError("a gap row's next-state part is not the identity")
-        self.Jg.reshape(-1)[self._j_gap_dest] = vals[self._j_gap]
         self.A.reshape(-1)[self._j_a_dest] = -vals[self._j_a]
         self.B.reshape(-1)[self._j_b_dest] = -vals[self._j_b]
         from .riccati_kernels import take_into  # numba loads with the first Riccati solve
@@ -278,6 +275,12 @@ class StageEvaluator:
         scale = self._j_path_csr_scale if self.row_scale is not None else self._no_scale
         take_into(self.Jp_csr.data, self._j_path_csr_pos, vals, self._j_path_csr, scale)
         return g if self.row_scale is None else g * self.row_scale
+
+    @property
+    def Jg(self) -> Array:
+        """The gap rows' stage blocks (N, nx, nz) from the last :meth:`jacobian`, ``-[A B]`` (a
+        new array per call; the solver itself uses :attr:`A` and :attr:`B`)."""
+        return -np.concatenate((self.A, self.B), axis=2)
 
     @property
     def Jp(self) -> Array:
@@ -330,7 +333,9 @@ class StageEvaluator:
         lg = lam_g[ix.rows_gap]  # (N, nx)
         lp = np.where(ix.rows_path >= 0, lam_g[np.maximum(ix.rows_path, 0)], 0.0)  # (N+1, mp)
         contrib = self.path_t_times(lp)
-        contrib[:ix.N] += (lg[:, None, :] @ self.Jg)[:, 0, :]
+        nx = ix.nx  # Jg = -[A B]
+        contrib[:ix.N, :nx] -= (lg[:, None, :] @ self.A)[:, 0, :]
+        contrib[:ix.N, nx:] -= (lg[:, None, :] @ self.B)[:, 0, :]
         contrib[1:, :ix.nx] += lg  # the identity on x_{k+1}
         if self._cols_distinct:  # every variable in one stage: a scatter (np.add.at is ~10x slower)
             out[self._cols_flat] = contrib.reshape(-1)[self._cols_used]
