@@ -14,6 +14,7 @@ from scipy.linalg import block_diag
 
 from roloma.benchmarks.convergence import TASKS
 from roloma.nlp.problem1 import build_problem1
+from roloma.errors import RolomaError
 from roloma.planning import PlanOptions, plan
 from roloma.solve import SolverOptions, solve
 from roloma.task import preset_task
@@ -365,3 +366,32 @@ def test_every_matrix_task_keeps_the_batched_recursion(robot, sym, name: str, pa
     problem = build_problem1(preset_task(name, rate_hz=rate, **params), robot, sym=sym)
     sol = solve(problem, SolverOptions(solver="riccati", max_iter=1, compiled=False, fallback=False))
     assert sol.stats["batched_recursion"], f"{name} at {rate} Hz: the batched recursion declined"
+
+
+def test_the_violation_bound_reaches_the_filter_and_the_plan_is_certified(robot, sym, short_wheel,
+                                                                          monkeypatch) -> None:
+    """``SolverOptions.theta_max_fact`` (the fallback's second Riccati attempt) is the bound the
+    filter gets; with the fallback's 10, Problem 3 of 1 s of the wheel is certified, its
+    objective and mean SUF within 1 % of the unbounded solve's."""
+    from roloma.solve import riccati_ip
+    from roloma.solve.fallback import BOUNDED_THETA_MAX_FACT
+
+    seen = []
+    real = riccati_ip.interior_point
+
+    def spy(ev, y0, lby, uby, settings, *args, **kwargs):  # noqa: ANN001, ANN202
+        seen.append(settings.theta_max_fact)
+        return real(ev, y0, lby, uby, settings, *args, **kwargs)
+
+    monkeypatch.setattr(riccati_ip, "interior_point", spy)
+    task, ref = short_wheel
+    runs = [plan(task, robot, PlanOptions(problem=3, solver=SolverOptions(solver="riccati", fallback=False,
+                                                                          theta_max_fact=th)), sym=sym, baseline=ref)
+            for th in (None, BOUNDED_THETA_MAX_FACT)]
+    assert seen == [1e4, BOUNDED_THETA_MAX_FACT]  # IPOPT's by default
+    free, bound = runs
+    assert free.success and bound.success and bound.certificate.passed
+    assert bound.solution.objective == pytest.approx(free.solution.objective, rel=OBJECTIVE_RTOL)
+    assert bound.as_summary()["suf"]["mean_N"] == pytest.approx(free.as_summary()["suf"]["mean_N"], rel=OBJECTIVE_RTOL)
+    with pytest.raises(RolomaError, match="theta_max_fact"):
+        SolverOptions(theta_max_fact=0.0)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from roloma.solve import Solution, SolveStatus, SolverOptions
-from roloma.solve.fallback import solve_with_fallback
+from roloma.solve.fallback import BOUNDED_THETA_MAX_FACT, label, solve_with_fallback
 
 
 def _solution(status: SolveStatus, iterations: int = 10, seconds: float = 1.0) -> Solution:
@@ -87,25 +87,40 @@ def test_no_second_attempt(problem, options, first) -> None:  # noqa: ANN001
     assert run.calls[0].max_iter == (options.max_iter // 2 if shared else options.max_iter)
 
 
-def test_riccati_after_ipopt_failed_and_a_riccati_start_falls_back_to_ipopt_with_the_cap() -> None:
-    run = _Script(SolveStatus.FAILED, SolveStatus.SOLVED)
+def test_a_failed_riccati_attempt_is_retried_with_the_violation_bound_then_ipopt_with_the_cap() -> None:
+    """A Riccati first attempt that fails is tried again with the filter's violation bound
+    (watched for a stall, on the first attempt's share of the iterations), then IPOPT with the
+    cap runs with the user's settings (no bound: it is the Riccati solver's only)."""
+    run = _Script(SolveStatus.FAILED, SolveStatus.FAILED, SolveStatus.SOLVED)
+    sol = solve_with_fallback(WARM, SolverOptions(solver="riccati", max_wall_time_s=100.0), run)
+    assert sol.success and [label(o) for o in run.calls] == ["riccati", "riccati+bound", "ipopt+cap"]
+    assert [a["solver"] for a in sol.stats["attempts"]] == ["riccati", "riccati+bound", "ipopt+cap"]
+    first, bound, cap = run.calls
+    assert first.theta_max_fact is None and bound.theta_max_fact == BOUNDED_THETA_MAX_FACT
+    assert cap.theta_max_fact is None and not cap.stop_on_stall and cap.max_iter == 500
+    assert bound.stop_on_stall and bound.max_iter == 250 and bound.max_wall_time_s <= 100.0
+
+
+def test_the_bounded_riccati_attempt_converges_and_ends_the_plan() -> None:
+    run = _Script(SolveStatus.MAX_ITERATIONS, SolveStatus.SOLVED)
     sol = solve_with_fallback(WARM, SolverOptions(solver="riccati"), run)
-    assert sol.success and [(o.solver, o.warm_start_barrier) for o in run.calls] == [("riccati", False),
-                                                                                       ("ipopt", True)]
+    assert sol.success and [label(o) for o in run.calls] == ["riccati", "riccati+bound"]
+    assert sol.iterations == 10 + 20
 
 
 @pytest.mark.parametrize("first, then", [
-    (SolverOptions(solver="riccati"), [("ipopt", True), ("ipopt", False)]),
-    (SolverOptions(solver="fatrop"), [("ipopt", True), ("riccati", False), ("ipopt", False)]),
-    (SolverOptions(solver="ipopt", warm_start_barrier=True), [("riccati", True), ("ipopt", False)]),
-    (SolverOptions(solver="ipopt"), [("ipopt", True), ("riccati", False)]),
+    (SolverOptions(solver="riccati"), ["riccati+bound", "ipopt+cap", "ipopt"]),
+    (SolverOptions(solver="fatrop"), ["ipopt+cap", "riccati", "ipopt"]),
+    (SolverOptions(solver="ipopt", warm_start_barrier=True), ["riccati", "ipopt"]),
+    (SolverOptions(solver="ipopt"), ["ipopt+cap", "riccati"]),
 ])
 def test_every_configuration_is_tried_once_until_one_converges(first, then) -> None:  # noqa: ANN001
     """After a Riccati (or fatrop) first attempt and the cap both stall, IPOPT's defaults still
-    run (pick_up at 10 Hz converged only with them); no configuration runs twice."""
+    run (pick_up at 10 Hz converged only with them); no configuration runs twice, and the
+    violation bound is the Riccati solver's retry of its own first attempt only."""
     run = _Script(*([SolveStatus.FAILED] * (1 + len(then))))
     sol = solve_with_fallback(WARM, replace(first, max_wall_time_s=100.0), run)
-    assert [(o.solver, o.warm_start_barrier) for o in run.calls[1:]] == then
+    assert [label(o) for o in run.calls[1:]] == then
     assert not sol.success and len(sol.stats["attempts"]) == 1 + len(then)
 
 

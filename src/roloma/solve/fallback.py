@@ -10,7 +10,9 @@ its solver (the Riccati interior point's on free feet), the same problem is
 solved again from the same start with the next configuration of :func:`attempt_plan`, within
 what is left of the wall-time limit. The first attempt gets :data:`FIRST_SHARE` of the iteration
 and wall-time limits and is stopped earlier once it shows a stall
-(``SolverOptions.stop_on_stall``, :class:`~roloma.solve.stall.StallWatch`), the others the
+(``SolverOptions.stop_on_stall``, :class:`~roloma.solve.stall.StallWatch`); so does the
+Riccati solver's second attempt with a bound on the filter's violation
+(:data:`BOUNDED_THETA_MAX_FACT`, after a Riccati first attempt), the others get the
 full iteration limit; a later attempt's time-limit stop is not retried (the user's budget is
 spent), and nothing is retried for a cold start (Problem 1 fails when the task is infeasible,
 which another solver does not change).
@@ -51,22 +53,47 @@ MIN_ATTEMPT_S = 5.0
 FIRST_SHARE = 0.5
 
 
+#: The Riccati solver's second attempt after its first failed: the filter's bound on a trial
+#: point's violation, as a multiple of ``max(1, theta_0)`` (IPOPT's 1e4 on the first attempt;
+#: :attr:`SolverOptions.theta_max_fact`). A first attempt fails where the filter accepted
+#: steps that raised the violation 20-fold while the objective fell and the iterate never came
+#: back (pick_up at 25 Hz from the Riccati solver's Problem 1: 0.48 -> 10.4 -> 32.3, then
+#: restoration); the bound 10 converged that cell in 70 iterations, but as the first attempt it
+#: cost 29 % more iterations over the matrix from IPOPT's Problem 1 (docs/perf-notes.md,
+#: session 2026-12-18 c), so it is the second [-].
+BOUNDED_THETA_MAX_FACT = 10.0
+
+
 def label(options: SolverOptions) -> str:
-    """A configuration's name in ``stats["attempts"]``: ``ipopt``, ``ipopt+cap``, ``riccati``."""
-    return options.solver + ("+cap" if options.solver == "ipopt" and options.warm_start_barrier else "")
+    """A configuration's name in ``stats["attempts"]``: ``ipopt``, ``ipopt+cap``, ``riccati``,
+    ``riccati+bound`` (a bound on the filter's violation: :attr:`SolverOptions.theta_max_fact`)."""
+    if options.solver == "ipopt" and options.warm_start_barrier:
+        return "ipopt+cap"
+    if options.solver == "riccati" and options.theta_max_fact is not None:
+        return "riccati+bound"
+    return options.solver
 
 
 def attempt_plan(options: SolverOptions) -> list[SolverOptions]:
-    """The configurations tried after ``options`` failed: of IPOPT with the warm-start barrier
-    cap, the Riccati interior point and IPOPT with its defaults, in that order, those that did
-    not run first. IPOPT's defaults come last after another first attempt: on the convergence
-    matrix the cap converges the cells where the Riccati solver stalls on linearly dependent
-    rows (the bucket, where IPOPT's defaults stall too), and IPOPT's defaults the one where the
-    Riccati solver and the cap both stall (pick_up at 10 Hz without the acceleration cost,
-    session 2026-12-17)."""
-    configurations = (replace(options, solver="ipopt", warm_start_barrier=True), replace(options, solver="riccati"),
-                      replace(options, solver="ipopt", warm_start_barrier=False))
+    """The configurations tried after ``options`` failed: after a Riccati first attempt, the
+    Riccati solver again with the filter's violation bound :data:`BOUNDED_THETA_MAX_FACT`
+    (watched for a stall and on the first attempt's share of the iterations, as more attempts
+    follow); then of IPOPT with the warm-start barrier cap, the Riccati interior point and
+    IPOPT with its defaults, in that order, those that did not run first. IPOPT's defaults come
+    last after another first attempt: on the convergence matrix the cap converged the cells
+    where the Riccati solver stalled on linearly dependent rows (the bucket, where IPOPT's
+    defaults stall too), and IPOPT's defaults the one where the Riccati solver and the cap both
+    stalled (pick_up at 10 Hz without the acceleration cost, session 2026-12-17)."""
+    configurations = [replace(options, solver="ipopt", warm_start_barrier=True), replace(options, solver="riccati"),
+                      replace(options, solver="ipopt", warm_start_barrier=False)]
+    if label(options) == "riccati":
+        configurations.insert(0, replace(options, theta_max_fact=BOUNDED_THETA_MAX_FACT, stop_on_stall=True,
+                                         max_iter=_first_share(options.max_iter)))
     return [c for c in configurations if label(c) != label(options)]
+
+
+def _first_share(max_iter: int) -> int:
+    return max(1, math.ceil(FIRST_SHARE * max_iter))
 
 
 def _summary(options: SolverOptions, sol: Solution) -> dict[str, Any]:
@@ -84,7 +111,7 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
     t0 = time.perf_counter()
     if not options.fallback or not warm_started(problem):
         return solve_once(problem, options)
-    first = solve_once(problem, replace(options, max_iter=max(1, math.ceil(FIRST_SHARE * options.max_iter)),
+    first = solve_once(problem, replace(options, max_iter=_first_share(options.max_iter),
                                         max_wall_time_s=FIRST_SHARE * options.max_wall_time_s, stop_on_stall=True))
     if first.success:
         return first
@@ -96,6 +123,8 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
         retry = RETRY + ((SolveStatus.TIME_LIMIT,) if last is first else ())
         if last.status not in retry or left < MIN_ATTEMPT_S:
             break
+        if last.status is SolveStatus.NOT_RUN and alt.solver == last_options.solver:
+            continue  # refused by this solver: refused again under other settings
         if options.progress:
             why = last.reason.split(": ", 1)[-1] if last.solver_status == STALLED else last.solver_status
             print(f"{problem.name}: {label(last_options)} did not converge ({why}); "

@@ -74,11 +74,17 @@ class SolverOptions:
     #: 50 Hz without the acceleration cost failed (docs/perf-notes.md, session 2026-12-16 e).
     warm_start_duals: bool = False
     #: A warm-started problem (Problem 3) whose solve stops without converging is solved again
-    #: with IPOPT with the warm-start barrier cap, then with the Riccati interior point, then
-    #: with IPOPT's defaults (each unless it ran first), within the wall-time limit left; the
-    #: first attempt gets half of ``max_iter`` and ``max_wall_time_s``
+    #: (after a Riccati first attempt: first by the Riccati solver with a bound on its filter's
+    #: violation, ``riccati+bound``) with IPOPT with the warm-start barrier cap, then with the
+    #: Riccati interior point, then with IPOPT's defaults (each unless it ran first), within the
+    #: wall-time limit left; the first attempt gets half of ``max_iter`` and ``max_wall_time_s``
     #: (:mod:`roloma.solve.fallback`).
     fallback: bool = True
+    #: The Riccati interior point's filter: no trial point is accepted whose violation is above
+    #: this multiple of ``max(1, theta_0)`` (``theta_0``: the start's violation). None: IPOPT's
+    #: 1e4 (:attr:`~roloma.solve.interior.IPSettings.theta_max_fact`). The fallback's second
+    #: Riccati attempt uses :data:`~roloma.solve.fallback.BOUNDED_THETA_MAX_FACT` [-].
+    theta_max_fact: float | None = None
     #: IPOPT and the Riccati interior point: stop the solve as soon as
     #: :class:`~roloma.solve.stall.StallWatch` sees it stall (a failure with
     #: :data:`~roloma.solve.stall.STALLED` as its solver status). The fallback
@@ -114,6 +120,8 @@ class SolverOptions:
             raise RolomaError(f"tolerances must be positive, got tol={self.tol}, constr_viol_tol={self.constr_viol_tol}")
         if self.threads is not None and not (isinstance(self.threads, int) and self.threads >= 1):
             raise RolomaError(f"threads must be a whole number >= 1 (or None), got {self.threads!r}")
+        if self.theta_max_fact is not None and not self.theta_max_fact > 0:
+            raise RolomaError(f"theta_max_fact must be positive (or None), got {self.theta_max_fact!r}")
         if self.solver not in SOLVERS:
             raise RolomaError(f"unknown solver {self.solver!r}; known solvers: {', '.join(SOLVERS)}")
         for name in ("extra", "extra_fatrop"):  # accept a dict, keep the dataclass hashable and frozen

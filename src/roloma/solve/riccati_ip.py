@@ -130,6 +130,8 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     mu_init = options.mu_init if options.mu_init is not None else (WARM_MU_INIT if warm else COLD_MU_INIT)
     schedule = dict(WARM_SCHEDULE) if warm else {"kappa_eps": COLD_KAPPA_EPS, "theta_mu": COLD_THETA_MU,
                                                  "mu_strategy": COLD_MU_STRATEGY, "proximal": COLD_PROXIMAL}
+    if options.theta_max_fact is not None:
+        schedule["theta_max_fact"] = options.theta_max_fact
     settings = IPSettings(tol=options.tol, constr_viol_tol=options.constr_viol_tol, max_iter=options.max_iter,
                           max_wall_time_s=options.max_wall_time_s, mu_init=mu_init, **schedule)
     if options.nlp_scaling_method == "gradient-based":  # IPOPT's rule, at the start
