@@ -187,6 +187,27 @@ def test_batched_recursion_declines_rows_it_cannot_push_once():
     np.testing.assert_allclose(np.concatenate(dz), np.linalg.solve(K, rhs)[:n], atol=1e-7)
 
 
+def test_a_declined_recursion_names_the_linearly_dependent_rows():
+    """A stage whose control rows repeat one another (a row and twice it): the batched recursion
+    declines, and its diagnosis names exactly those two rows of that stage, with the rank
+    numpy's matrix_rank finds for the stage's rows in its controls (its own control rows and
+    the next stage's state row through the dynamics)."""
+    from roloma.solve.riccati_fast import FastRiccati
+
+    rng = np.random.default_rng(3)
+    stages, *_ = _random_problem(rng, nu=3)
+    st = stages[2]
+    stages[2] = StageData(st.H, np.vstack([st.C, 2.0 * st.C[:1]]), st.A, st.B, st.nx)
+    fast = FastRiccati(stages)
+    assert fast.prepare() is None
+    d = fast.declined
+    nx = st.nx
+    rows_u = np.vstack([stages[2].C[:, nx:], stages[3].C[1:, :nx] @ stages[2].B])  # stage 3's state row pushed
+    assert d.stage == 2 and d.n_rows == rows_u.shape[0] == 3 and d.n_controls == 3
+    assert d.rank == np.linalg.matrix_rank(rows_u) == 2
+    assert sorted(d.dependent) == [(2, 0), (2, 1)]
+
+
 def _pivot_problem(rng, N=6, nx=4, npiv=3, nw=3, indefinite=False):
     """Stages whose first control rows each fix one control (a -1 there, none elsewhere, none in
     the dynamics), as the inverse-dynamics joint rows fix the torques; the other rows dense."""

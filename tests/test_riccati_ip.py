@@ -395,3 +395,24 @@ def test_the_violation_bound_reaches_the_filter_and_the_plan_is_certified(robot,
     assert bound.as_summary()["suf"]["mean_N"] == pytest.approx(free.as_summary()["suf"]["mean_N"], rel=OBJECTIVE_RTOL)
     with pytest.raises(RolomaError, match="theta_max_fact"):
         SolverOptions(theta_max_fact=0.0)
+
+
+def test_linearly_dependent_rows_are_named_when_the_batched_recursion_declines(robot, sym, monkeypatch) -> None:
+    """With the stage-wise form's implied rows kept (the terminal knot's contact and hand rows
+    repeat knot N-1's once ``v_N = 0``), the batched recursion declines at stage N-1: the
+    solution says so and names the repeated rows of knot N, and a failed solve's reason
+    carries the diagnosis."""
+    import roloma.nlp.stagewise as stagewise
+
+    monkeypatch.setattr(stagewise, "_drop_implied", lambda blocks, *args: (blocks, []))
+    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
+    N = task.n_knots - 1
+    r = plan(task, robot, PlanOptions(solver=SolverOptions(solver="riccati", max_iter=1, compiled=False)), sym=sym)
+    stats = r.solution.stats
+    assert stats["batched_recursion"] is False
+    text = stats["batched_recursion_declined"]
+    assert text.startswith(f"stage {N - 1}'s rows have rank")
+    for foot in robot.feet:
+        assert f"contact/{foot}[0-2] @ knot {N}" in text
+    assert f"hand/position[0-2] @ knot {N}" in text
+    assert not r.success and text in r.solution.reason

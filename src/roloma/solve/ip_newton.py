@@ -26,7 +26,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .riccati import InertiaError, StageData, constraint_structure, factorize
-from .riccati_fast import FastRiccati, compiled
+from .riccati_fast import Declined, FastRiccati, compiled
 from .stage_eval import StageEvaluator
 from .stage_threads import current_threads
 
@@ -212,6 +212,9 @@ class Rows:
         self.hessian_extra = np.flatnonzero(touched)
         #: Whether the Newton steps try the batched recursion (:mod:`roloma.solve.riccati_fast`).
         self.fast_path = True
+        #: Why the batched recursion declined (:class:`~roloma.solve.riccati_fast.Declined`), once
+        #: it has.
+        self.declined: Declined | None = None
         #: The batched recursion's buffers, reused from one Newton step to the next.
         self.workspace: dict = {}
         self._c_buf: Array | None = None
@@ -229,6 +232,14 @@ class Rows:
         compiled().take_into(self._c_buf.reshape(-1), self._c_dest, ev.Jp_csr.data, self._c_src, np.zeros(0))
         self.generation += 1
         return self._c_buf, self.generation
+
+    def stage_row(self, k: int, j: int) -> tuple[str, int]:
+        """Stage ``k``'s equality row ``j`` (as the recursion's stage rows order them) as
+        ``("g", the row of g)`` or, for a fixed variable's unit row, ``("y", its place in y)``."""
+        n_eq = self.eq_rows[k].size
+        if j < n_eq:
+            return "g", int(self.eq_rows[k][j])
+        return "y", int(self.ev.ix.cols[k, self.fixed_local[k][j - n_eq]])
 
     def check_current(self, generation: int) -> None:
         """Raise if the Newton system of ``generation`` is not the last one built (its rows'
@@ -332,12 +343,14 @@ class NewtonSystem:
         self.R.check_current(self.generation)
         fast = None
         if self.R.fast_path:
-            fast = FastRiccati(self.stages, *self.stacked, workspace=self.R.workspace, C=self.C_all,
-                               n_rows=self.R.n_rows, H_pattern=self.R.hessian_pattern)
-            fast = self.timed("structure", fast.prepare, floor)
+            batched = FastRiccati(self.stages, *self.stacked, workspace=self.R.workspace, C=self.C_all,
+                                  n_rows=self.R.n_rows, H_pattern=self.R.hessian_pattern)
+            fast = self.timed("structure", batched.prepare, floor)
             # the rows' kind does not change between iterates: once declined, the general
             # recursion is used from then on (which is always correct)
             self.R.fast_path = fast is not None
+            if fast is None:
+                self.R.declined = batched.declined
         shifts = inertia_shifts(delta_last, S, floor)
         if fast is not None:
             at_once = max(1, min(ahead, current_threads()))

@@ -153,6 +153,44 @@ class _Group:
     Z: Array  # (g, nu, nw) null-space basis of Du
 
 
+#: A row takes part in a linear dependence if its weight in a left null vector of its stage's
+#: rows is at least this fraction of the vector's largest weight [-].
+DEPENDENT_WEIGHT_RTOL = 1e-3
+
+
+@dataclass(frozen=True)
+class Declined:
+    """Why :meth:`FastRiccati.prepare` declined: stage ``stage``'s rows in its controls (its
+    control rows, then stage ``stage + 1``'s state rows through the dynamics) have rank ``rank``
+    of ``n_rows`` on ``n_controls`` controls; ``dependent``: those rows a linear dependence
+    combines, each as (its stage, its row among that stage's rows)."""
+
+    stage: int
+    rank: int
+    n_rows: int
+    n_controls: int
+    dependent: tuple[tuple[int, int], ...]
+
+
+def _diagnose(ks: Index, Du: Array, ctrl: Index, state_next: Index) -> Declined | None:
+    """The first stage of ``ks`` whose stacked rows ``Du`` (g, rows, nu; the control rows
+    ``ctrl`` of the stage, then the state rows ``state_next`` of the next) lack full row rank
+    (to :data:`~roloma.solve.riccati.RANK_RTOL`), with the rows its left null space combines; None
+    if every stage's rows have full rank."""
+    mc = ctrl.size
+    for p, k in enumerate(ks.tolist()):
+        U, sv, _ = np.linalg.svd(Du[p], full_matrices=True)
+        tol = RANK_RTOL * max(1.0, float(sv[0]) if sv.size else 0.0)
+        rank = int(np.sum(sv > tol))
+        if rank == Du.shape[1]:
+            continue
+        weight = np.abs(U[:, rank:]).max(axis=1)
+        rows = np.flatnonzero(weight >= DEPENDENT_WEIGHT_RTOL * weight.max())
+        dep = tuple((k, int(ctrl[i])) if i < mc else (k + 1, int(state_next[i - mc])) for i in rows)
+        return Declined(k, rank, Du.shape[1], Du.shape[2], dep)
+    return None
+
+
 class FastRiccati:
     """Batched structure, factorization and solves for one Newton step (see the module doc)."""
 
@@ -171,6 +209,9 @@ class FastRiccati:
         other entries are zeros, added or not)."""
         self.stages = stages
         self.H_pattern = H_pattern
+        #: Why :meth:`prepare` returned None (:class:`Declined`; None while it did not, or when
+        #: the rows' ranks are full and a stage's split failed all the same).
+        self.declined: Declined | None = None
         self.workspace = {} if workspace is None else workspace
         self.N = len(stages) - 1
         self._stacked = {"H": H, "A": A, "B": B}
@@ -196,6 +237,7 @@ class FastRiccati:
         more products per stage); None if the rows are not of the common kind."""
         self.delta0 = delta0
         self._shift: tuple[Array, Array] | None = None
+        self.declined = None
         st, N = self.stages, self.N
         nx = st[0].nx
         nu = st[0].H.shape[0] - nx
@@ -226,11 +268,12 @@ class FastRiccati:
             ks = np.flatnonzero(pairs == pair)
             ci, si = ctrl_of[sig[ks[0]]], state_of[sig[ks[0] + 1]]
             mc, ms = ci.size, si.size
-            if mc + ms > nu:
-                return None
             Du, Cx = np.empty((ks.size, mc + ms, nu)), np.empty((ks.size, mc + ms, nx))
             Cn = np.empty((ks.size, ms, nx))
             compiled().stage_rows(C, A_all, B_all, ks, ci, si, self.cB, Du, Cx, Cn)
+            if mc + ms > nu:  # more rows than controls: dependent in the controls
+                self.declined = _diagnose(ks, Du, ci, si)
+                return None
             kinds, of_stage = _same_rows(_pivots(Du, mc, self._stack("B", ks)))
             for u, cols in enumerate(kinds):
                 R1 = np.flatnonzero(cols >= 0)
@@ -245,6 +288,8 @@ class FastRiccati:
         for run in runs:
             grp = self._group(*run)
             if grp is None:
+                ks, Du, _, _, ci, si, _ = run
+                self.declined = _diagnose(ks, Du, ci, si)
                 return None
             self.groups.append(grp)
         self.split0 = _split(C[0, self.state0, :nx])

@@ -20,8 +20,8 @@ import casadi as ca
 import numpy as np
 
 from ..nlp.problem import Problem
-from ..nlp.stagewise import StagewiseError, build_stagewise
-from .stage_functions import stage_functions
+from ..nlp.stagewise import StagewiseError, StagewiseProblem, build_stagewise
+from .stage_functions import StageFunctions, stage_functions
 from .interior import IPSettings, interior_point
 from .ipopt import PLAIN_PROGRESS_ITERATIONS, warm_started
 from .options import SolverOptions
@@ -109,6 +109,59 @@ def _progress_printer(options: SolverOptions, label: str) -> Callable[[int, floa
     return show
 
 
+def _row_name(sw: StagewiseProblem, sf: StageFunctions, kind: str, index: int) -> tuple[str, int, int]:
+    """A stage-wise row (``("g", row)``) or fixed variable (``("y", place)``) by name: its group
+    (a block's named rows, ``fixed`` and the variable), its element in the group and its knot."""
+    if kind == "y":
+        L = sw.layout
+        body = L.stage_size * L.n_stages
+        k, off, parts = (index // L.stage_size, index % L.stage_size, L.stage) if index < body else \
+            (L.n_stages, index - body, L.terminal + L.globals)
+        for name, size in parts:
+            if off < size:
+                return f"fixed {name}", off, k
+            off -= size
+        return "fixed variable", index, k
+    blocks = {b.name: b for b in sw.blocks}
+    for part in sf.parts:
+        hit = np.argwhere(part.rows == index) if part.rows is not None else np.zeros((0, 2))
+        if hit.size:
+            i, j = (int(v) for v in hit[0])
+            b = blocks[part.name]
+            knot = int(b.knots[j]) if b.knots is not None else j
+            for name, sl in b.row_names:
+                if sl.start <= i < sl.stop:
+                    return name, i - sl.start, knot
+            return b.name, i, knot
+    return "row", index, -1
+
+
+#: At most this many groups of dependent rows are named (the rest are counted).
+DECLINED_GROUPS_SHOWN = 8
+
+
+def describe_declined(sw: StagewiseProblem, sf: StageFunctions, declined: dict) -> str:
+    """:attr:`~roloma.solve.interior.IPResult.declined` in words: the dependent rows by name,
+    each group's elements as ranges (``contact/LF_FOOT[0-2] @ knot 10``)."""
+    groups: dict[tuple[str, int], list[int]] = {}
+    for kind, index in declined["dependent"]:
+        name, element, knot = _row_name(sw, sf, kind, index)
+        groups.setdefault((name, knot), []).append(element)
+    parts = []
+    for (name, knot), elements in groups.items():
+        runs, start = [], None
+        for e, nxt in zip(sorted(elements), [*sorted(elements)[1:], None]):
+            start = e if start is None else start
+            if nxt != e + 1:
+                runs.append(f"{start}" if start == e else f"{start}-{e}")
+                start = None
+        parts.append(f"{name}[{','.join(runs)}] @ knot {knot}")
+    shown = ", ".join(parts[:DECLINED_GROUPS_SHOWN])
+    more = f" and {len(parts) - DECLINED_GROUPS_SHOWN} more groups" if len(parts) > DECLINED_GROUPS_SHOWN else ""
+    return (f"stage {declined['stage']}'s rows have rank {declined['rank']} of {declined['rows']} "
+            f"in its {declined['controls']} controls; linearly dependent: {shown}{more}")
+
+
 def solve_riccati(problem: Problem, options: SolverOptions,
                   compile_fn: Callable[[ca.Function], ca.Function] | None = None) -> Solution:
     """Solve ``problem`` with the Riccati interior point; never raises on solver failure."""
@@ -151,10 +204,14 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     status = _STATUS.get(res.status, SolveStatus.FAILED)
     stats = {"solver": "riccati", "row_order": "stagewise", "dropped_rows": len(sw.dropped), "threads": threads,
              "batched_recursion": res.batched, **{f"time/{k}": v for k, v in res.timings.items()}}
+    declined = describe_declined(sw, sf, res.declined) if res.declined is not None else ""
+    if declined:  # the general recursion ran; dependent rows also leave their multipliers free
+        stats["batched_recursion_declined"] = declined
     return Solution(
         status=status,
         solver_status=res.status,
-        reason="" if status is SolveStatus.SOLVED else f"riccati: {watch.reason if res.status == STALLED else res.status}",
+        reason="" if status is SolveStatus.SOLVED else
+        f"riccati: {watch.reason if res.status == STALLED else res.status}" + (f" ({declined})" if declined else ""),
         iterations=res.iterations,
         solve_time_s=solve_s,
         build_time_s=problem.build_time_s + setup_s,
