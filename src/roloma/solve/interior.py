@@ -477,7 +477,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         log[-1].update({"alpha": alpha, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
     sv.tm["total"] = time.perf_counter() - t_start
     return IPResult(success, status, k, it.y, ev.unscaled_multipliers(it.lam), f / ev.obj_scale, sv.tm, log,
-                    batched=sv.R.fast_path, declined=_declined(sv.R))
+                    batched=sv.R.fast_path, declined=sv.R.declined_record())
 
 
 def _max_row_multiplier(ev: StageEvaluator, lam: Array) -> float:
@@ -519,11 +519,3 @@ def _reset_bound_multipliers(sv: _Solver, it: _Iterate, mu: float) -> None:
     c_l, c_u = R.sb.slacks(it.s)
     it.zl_y, it.zu_y, it.zl_s, it.zu_s = mu / a_l, mu / a_u, mu / c_l, mu / c_u
 
-
-def _declined(R: Rows) -> dict | None:
-    """:attr:`IPResult.declined` from the rows' record of the batched recursion's decline."""
-    d = R.declined
-    if d is None:
-        return None
-    return {"stage": d.stage, "rank": d.rank, "rows": d.n_rows, "controls": d.n_controls,
-            "dependent": [R.stage_row(k, j) for k, j in d.dependent]}

@@ -241,6 +241,16 @@ class Rows:
             return "g", int(self.eq_rows[k][j])
         return "y", int(self.ev.ix.cols[k, self.fixed_local[k][j - n_eq]])
 
+    def declined_record(self) -> dict | None:
+        """:attr:`~roloma.solve.interior.IPResult.declined`: :attr:`declined` with its dependent
+        rows as :meth:`stage_row` gives them (None while the batched recursion has not declined
+        or found no rank deficiency)."""
+        d = self.declined
+        if d is None:
+            return None
+        return {"stage": d.stage, "rank": d.rank, "rows": d.n_rows, "controls": d.n_controls,
+                "dependent": [self.stage_row(k, j) for k, j in d.dependent]}
+
     def check_current(self, generation: int) -> None:
         """Raise if the Newton system of ``generation`` is not the last one built (its rows'
         buffer has been overwritten since)."""

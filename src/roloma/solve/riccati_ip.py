@@ -109,9 +109,10 @@ def _progress_printer(options: SolverOptions, label: str) -> Callable[[int, floa
     return show
 
 
-def _row_name(sw: StagewiseProblem, sf: StageFunctions, kind: str, index: int) -> tuple[str, int, int]:
+def _row_name(sw: StagewiseProblem, sf: StageFunctions, blocks: dict, kind: str, index: int) -> tuple[str, int, int]:
     """A stage-wise row (``("g", row)``) or fixed variable (``("y", place)``) by name: its group
-    (a block's named rows, ``fixed`` and the variable), its element in the group and its knot."""
+    (a block's named rows, ``fixed`` and the variable), its element in the group and its knot
+    (``blocks``: ``sw``'s blocks by name)."""
     if kind == "y":
         L = sw.layout
         body = L.stage_size * L.n_stages
@@ -122,14 +123,13 @@ def _row_name(sw: StagewiseProblem, sf: StageFunctions, kind: str, index: int) -
                 return f"fixed {name}", off, k
             off -= size
         return "fixed variable", index, k
-    blocks = {b.name: b for b in sw.blocks}
     for part in sf.parts:
         hit = np.argwhere(part.rows == index) if part.rows is not None else np.zeros((0, 2))
         if hit.size:
             i, j = (int(v) for v in hit[0])
             b = blocks[part.name]
             knot = int(b.knots[j]) if b.knots is not None else j
-            for name, sl in b.row_names:
+            for name, sl in b.named_rows():
                 if sl.start <= i < sl.stop:
                     return name, i - sl.start, knot
             return b.name, i, knot
@@ -140,22 +140,23 @@ def _row_name(sw: StagewiseProblem, sf: StageFunctions, kind: str, index: int) -
 DECLINED_GROUPS_SHOWN = 8
 
 
+def _ranges(elements: list[int]) -> str:
+    """Sorted distinct ``elements`` as runs of consecutive ones: ``[0, 1, 2, 5]`` -> ``0-2,5``."""
+    els = sorted(set(elements))
+    starts = [e for e in els if e - 1 not in els]
+    ends = [e for e in els if e + 1 not in els]
+    return ",".join(f"{a}" if a == b else f"{a}-{b}" for a, b in zip(starts, ends))
+
+
 def describe_declined(sw: StagewiseProblem, sf: StageFunctions, declined: dict) -> str:
     """:attr:`~roloma.solve.interior.IPResult.declined` in words: the dependent rows by name,
     each group's elements as ranges (``contact/LF_FOOT[0-2] @ knot 10``)."""
+    blocks = {b.name: b for b in sw.blocks}
     groups: dict[tuple[str, int], list[int]] = {}
     for kind, index in declined["dependent"]:
-        name, element, knot = _row_name(sw, sf, kind, index)
+        name, element, knot = _row_name(sw, sf, blocks, kind, index)
         groups.setdefault((name, knot), []).append(element)
-    parts = []
-    for (name, knot), elements in groups.items():
-        runs, start = [], None
-        for e, nxt in zip(sorted(elements), [*sorted(elements)[1:], None]):
-            start = e if start is None else start
-            if nxt != e + 1:
-                runs.append(f"{start}" if start == e else f"{start}-{e}")
-                start = None
-        parts.append(f"{name}[{','.join(runs)}] @ knot {knot}")
+    parts = [f"{name}[{_ranges(elements)}] @ knot {knot}" for (name, knot), elements in groups.items()]
     shown = ", ".join(parts[:DECLINED_GROUPS_SHOWN])
     more = f" and {len(parts) - DECLINED_GROUPS_SHOWN} more groups" if len(parts) > DECLINED_GROUPS_SHOWN else ""
     return (f"stage {declined['stage']}'s rows have rank {declined['rank']} of {declined['rows']} "
