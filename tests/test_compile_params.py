@@ -1,6 +1,7 @@
 """Task data and weights are not part of the compiled code: another friction coefficient or cost
 weight between two plans runs no compiler, and the results are those of the functions with the
-numbers written into the C source (the recorded objectives below)."""
+numbers written into the C source (the recorded objectives below, IPOPT's: the plans here are
+IPOPT's, whose compiled functions the recorded numbers came from)."""
 
 from __future__ import annotations
 
@@ -15,8 +16,8 @@ from roloma.nlp.guess import initial_guess
 from roloma.nlp.problem1 import build_problem1
 from roloma.nlp.problem3 import WarmStart, build_problem3
 from roloma.nlp.scaling import Scaling
-from roloma.planning import plan
-from roloma.solve import solve
+from roloma.planning import PlanOptions, plan
+from roloma.solve import SolverOptions, solve
 from roloma.suf.friction import friction_rows, pyramid_mask
 from roloma.task import preset_task
 
@@ -28,6 +29,8 @@ WHEEL_10HZ_MU_02_OBJECTIVE = 13.053893002579848
 #: Small enough for the pyramid to bind (with mu = 0.7 the largest ratio is 0.17).
 OTHER_MU = 0.2
 RTOL = 1e-8
+#: The solver the recorded objectives are IPOPT's for.
+IPOPT = SolverOptions(solver="ipopt")
 
 
 def _tangential_ratio(result) -> float:  # noqa: ANN001 - PlanResult
@@ -42,14 +45,14 @@ def test_another_mu_or_weight_compiles_nothing(robot, sym, monkeypatch, tmp_path
     monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path))  # an empty cache: the first plan compiles
     task = preset_task("wheel", rate_hz=10)
     start = codegen.compile_count
-    first = plan(task, robot, sym=sym)
+    first = plan(task, robot, PlanOptions(solver=IPOPT), sym=sym)
     compiled = codegen.compile_count
     assert compiled > start
     assert first.success, first.failure_reason()
     assert first.solution.objective == pytest.approx(WHEEL_10HZ_OBJECTIVE, rel=RTOL)
 
     # another friction coefficient: the same compiled functions with another parameter
-    second = plan(replace(task, friction_coefficient=OTHER_MU), robot, sym=sym)
+    second = plan(replace(task, friction_coefficient=OTHER_MU), robot, PlanOptions(solver=IPOPT), sym=sym)
     assert codegen.compile_count == compiled
     assert second.success, second.failure_reason()
     assert second.solution.objective == pytest.approx(WHEEL_10HZ_MU_02_OBJECTIVE, rel=RTOL)
@@ -66,7 +69,7 @@ def test_another_mu_or_weight_compiles_nothing(robot, sym, monkeypatch, tmp_path
         p = build_problem1(replace(task, objective="feasibility"), robot, sym=sym)
         blocks.add_baseline_cost(p, p.scenario, weight=2.0)
         blocks.add_smoothness_cost(p, p.scenario, weight)
-        sol = solve(p)
+        sol = solve(p, IPOPT)
         assert codegen.compile_count == compiled
         assert sol.success
         values[weight] = (sol.objective, _recomputed_cost(p, sol.x, robot, 2.0, weight, task.dt_s))

@@ -90,12 +90,13 @@ def test_rows_are_pinocchio_foot_axes(robot, sym, wheel):
 def test_auto_gives_problem3_with_the_axes_to_riccati(robot, plans):
     """The axes are a global component, which the stage-wise form carries as a state
     (tests/test_stagewise_globals.py): ``auto`` gives Problem 3 with the bound to the Riccati
-    solver, as on fixed feet, and Problem 1 to IPOPT."""
+    solver, as on fixed feet, and Problem 1 too (the Problem 1 a Problem 3 starts from: IPOPT)."""
     from roloma.solve import SolverOptions
-    from roloma.solve.choice import resolve
+    from roloma.solve.choice import for_baseline, resolve
 
     auto = SolverOptions(solver="auto")
-    assert resolve(plans[TILT_DEG].problem, auto).solver == "ipopt"
+    assert resolve(plans[TILT_DEG].problem, auto).solver == "riccati"
+    assert for_baseline(auto).solver == "ipopt"
     assert resolve(plans["p3"].problem, auto).solver == "riccati"
 
 

@@ -22,9 +22,10 @@ LINE = re.compile(r"problem1: IPOPT: iteration (\d+)/(\d+), objective (\S+), inf
 def test_plain_progress_lines_leave_the_plan_unchanged(robot, capsys, monkeypatch) -> None:
     monkeypatch.setattr(solve_module, "PLAIN_PROGRESS_ITERATIONS", 4)
     task = preset_task("wheel", rate_hz=5.0)
-    quiet = plan(task, robot, PlanOptions(solver=SolverOptions(progress=False)))
+    # IPOPT's iteration callback prints the plain lines (the Riccati solver prints its own)
+    quiet = plan(task, robot, PlanOptions(solver=SolverOptions(solver="ipopt", progress=False)))
     capsys.readouterr()
-    loud = plan(task, robot, PlanOptions(solver=SolverOptions(progress=True, max_iter=400)))
+    loud = plan(task, robot, PlanOptions(solver=SolverOptions(solver="ipopt", progress=True, max_iter=400)))
     err = capsys.readouterr().err  # pytest's capture is not a terminal: plain lines
     assert loud.success and quiet.success
     assert loud.solution.iterations == quiet.solution.iterations
@@ -59,6 +60,7 @@ def test_compile_hook_runs_on_a_cache_miss_only(tmp_path: Path) -> None:
 
 
 def test_a_limit_that_was_hit_is_named(robot) -> None:
-    result = plan(preset_task("wheel", rate_hz=5.0), robot, PlanOptions(solver=SolverOptions(max_iter=3)))
+    # one solver (the fallback would split the limit between two)
+    result = plan(preset_task("wheel", rate_hz=5.0), robot, PlanOptions(solver=SolverOptions(max_iter=3, fallback=False)))
     assert not result.success and result.solution.iterations == 3
     assert "the limit is 3 iterations (--max-iter)" in result.failure_reason()

@@ -1,4 +1,5 @@
-"""Second attempts for a warm-started Problem 3 that did not converge (roloma.solve.fallback):
+"""Second attempts for a warm-started Problem 3 that did not converge, and for a Problem 1 the
+Riccati interior point did not converge (roloma.solve.fallback):
 the order and the stopping rules on stub solves, and one real plan whose IPOPT attempts are cut
 short, so the Riccati interior point's plan is the one returned, certified and rechecked."""
 
@@ -76,7 +77,7 @@ def test_a_problem_the_first_solver_refuses_goes_to_the_next() -> None:
 
 @pytest.mark.parametrize("problem, options, first", [
     (WARM, SolverOptions(fallback=False), SolveStatus.MAX_ITERATIONS),  # switched off
-    (COLD, SolverOptions(), SolveStatus.MAX_ITERATIONS),  # Problem 1: infeasible tasks stay infeasible
+    (COLD, SolverOptions(solver="ipopt"), SolveStatus.MAX_ITERATIONS),  # Problem 1 after IPOPT: infeasible stays
     (WARM, SolverOptions(), SolveStatus.SOLVED),
 ])
 def test_no_second_attempt(problem, options, first) -> None:  # noqa: ANN001
@@ -85,6 +86,27 @@ def test_no_second_attempt(problem, options, first) -> None:  # noqa: ANN001
     assert len(run.calls) == 1 and sol.status is first
     shared = problem is WARM and options.fallback  # a fallback could follow: the first attempt's share
     assert run.calls[0].max_iter == (options.max_iter // 2 if shared else options.max_iter)
+
+
+@pytest.mark.parametrize("first", [SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED, SolveStatus.NOT_RUN])
+def test_a_cold_start_the_riccati_solver_did_not_converge_goes_to_ipopt(first) -> None:  # noqa: ANN001
+    """Problem 1 after the Riccati interior point: IPOPT with its defaults, on the iterations and
+    the time the first attempt left (the first had half of them, and no stall watch)."""
+    run = _Script(first, SolveStatus.SOLVED)
+    sol = solve_with_fallback(COLD, SolverOptions(solver="riccati", max_wall_time_s=100.0), run)
+    assert sol.success and [(o.solver, o.warm_start_barrier) for o in run.calls] == [("riccati", False),
+                                                                                       ("ipopt", False)]
+    assert [a["solver"] for a in sol.stats["attempts"]] == ["riccati", "ipopt"]
+    assert run.calls[0].max_iter == 250 and run.calls[0].max_wall_time_s == pytest.approx(50.0)
+    assert run.calls[1].max_iter == 500 and run.calls[1].max_wall_time_s <= 100.0
+    assert [o.stop_on_stall for o in run.calls] == [False, False]
+
+
+def test_a_cold_start_that_fails_under_ipopt_too_reports_the_first_failure() -> None:
+    run = _Script(SolveStatus.INFEASIBLE, SolveStatus.INFEASIBLE)
+    sol = solve_with_fallback(COLD, SolverOptions(solver="riccati"), run)
+    assert not sol.success and sol.status is SolveStatus.INFEASIBLE and len(run.calls) == 2
+    assert "also tried ipopt" in sol.reason
 
 
 def test_a_failed_riccati_attempt_is_retried_with_the_violation_bound_then_ipopt_with_the_cap() -> None:

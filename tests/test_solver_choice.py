@@ -1,6 +1,7 @@
-"""``SolverOptions.solver == "auto"`` (:mod:`roloma.solve.choice`): IPOPT for Problem 1, the
-Riccati interior point for a warm-started Problem 3 (free feet included), IPOPT for the options
-only IPOPT reads; the plans it makes are certified. It is the default."""
+"""``SolverOptions.solver == "auto"`` (:mod:`roloma.solve.choice`): the Riccati interior point
+for Problem 1 and for a warm-started Problem 3 (free feet included), IPOPT for the Problem 1 a
+Problem 3 starts from and for the options only IPOPT reads; the plans it makes are certified.
+It is the default."""
 
 from __future__ import annotations
 
@@ -24,21 +25,33 @@ def wheel(robot, sym):  # noqa: ANN001, ANN201
     return p1, p3
 
 
-def test_auto_plans_problem1_with_ipopt_and_problem3_with_riccati(wheel) -> None:  # noqa: ANN001
+def test_auto_plans_problems_1_and_3_with_riccati(wheel) -> None:  # noqa: ANN001
     p1, p3 = wheel
     assert SolverOptions().solver == "auto"  # the default
-    assert p1.success and p1.solution.stats["solver"] == "ipopt"
+    assert p1.success and p1.solution.stats["solver"] == "riccati" and p1.certificate.passed
+    assert "attempts" not in p1.solution.stats
     assert p3.success and p3.solution.stats["solver"] == "riccati" and p3.certificate.passed
     assert "attempts" not in p3.solution.stats  # the first attempt converged
     # the plan's record names the solver that ran
     assert p3.as_summary()["solver"]["name"] == "riccati"
 
 
-def test_options_only_ipopt_reads_keep_problem3_on_ipopt(wheel) -> None:  # noqa: ANN001
+def test_the_baseline_problem3_starts_from_is_ipopts(robot, sym) -> None:  # noqa: ANN001
+    """The pipeline's Problem 1 for a Problem 3 is IPOPT's under ``auto`` (a named solver is
+    kept), and the Problem 3 from it is the Riccati solver's, certified."""
+    task = preset_task("wheel", duration_s=1.0, sweep_deg=30.0, rate_hz=RATE_HZ)
+    p3 = plan(task, robot, PlanOptions(problem=3, smoothness=0.01), sym=sym)
+    assert p3.baseline is not None and p3.baseline.solution.stats["solver"] == "ipopt"
+    assert p3.success and p3.solution.stats["solver"] == "riccati" and p3.certificate.passed
+    assert PlanOptions(problem=3, solver=SolverOptions(solver="riccati")).baseline().solver.solver == "riccati"
+
+
+def test_options_only_ipopt_reads_go_to_ipopt(wheel) -> None:  # noqa: ANN001
     p1, p3 = wheel
     auto = SolverOptions(solver="auto")
-    assert resolve(p1.problem, auto).solver == "ipopt"
+    assert resolve(p1.problem, auto).solver == "riccati"
     assert resolve(p3.problem, auto).solver == "riccati"
+    assert resolve(p1.problem, replace(auto, hessian="limited-memory")).solver == "ipopt"
     for ipopt_only in (replace(auto, hessian="limited-memory"), replace(auto, warm_start_barrier=True),
                        replace(auto, warm_start_duals=True)):
         assert resolve(p3.problem, ipopt_only).solver == "ipopt"
@@ -49,12 +62,12 @@ def test_options_only_ipopt_reads_keep_problem3_on_ipopt(wheel) -> None:  # noqa
 def test_free_feet_go_to_riccati(robot, sym) -> None:  # noqa: ANN001
     """Foot locations as variables are a global component, which the stage-wise form carries as
     a state: auto gives such a Problem 3 to the Riccati solver, whose plan is certified with its
-    feet in their boxes (Problem 1 stays with IPOPT)."""
+    feet in their boxes (Problem 1 too)."""
     task = preset_task("reach", rate_hz=5.0, foot_box_m=0.15)
     auto = SolverOptions(solver="auto")
     p1 = plan(task, robot, PlanOptions(solver=auto), sym=sym)
     p3 = plan(task, robot, PlanOptions(problem=3, solver=auto), sym=sym, baseline=p1)
-    assert p1.success and p1.solution.stats["solver"] == "ipopt"
+    assert p1.success and p1.solution.stats["solver"] == "riccati" and p1.certificate.passed
     assert p3.success and p3.certificate.passed and p3.solution.stats["solver"] == "riccati"
     assert p3.certificate.violations["feet/box"] <= p3.certificate.tolerance_of("feet/box")
 

@@ -103,7 +103,7 @@ def test_the_solver_is_stopped_by_the_watch_and_reports_why(small_problem1, monk
     from roloma.solve.stall import STALLED
 
     monkeypatch.setattr(importlib.import_module(module), "StallWatch", lambda: StallWatch(max_row_multiplier=1e-12))
-    sol = solve(small_problem1, SolverOptions(solver=solver, stop_on_stall=True))
+    sol = solve(small_problem1, SolverOptions(solver=solver, stop_on_stall=True, fallback=False))
     assert sol.status is SolveStatus.FAILED and sol.solver_status == STALLED
     assert sol.iterations <= 2 and "stalled: the largest row multiplier" in sol.reason
     assert math.isfinite(sol.objective) and np.all(np.isfinite(sol.x))
@@ -127,7 +127,7 @@ def test_the_riccati_watch_sees_the_unscaled_objective_and_multipliers(small_pro
             return None
 
     monkeypatch.setattr(riccati_ip, "StallWatch", Recorder)
-    sol = solve(small_problem1, SolverOptions(solver="riccati", stop_on_stall=True, max_iter=6))
+    sol = solve(small_problem1, SolverOptions(solver="riccati", stop_on_stall=True, max_iter=6, fallback=False))
     assert len(seen) == 7 and not sol.success
     objective, violation, lam = seen[-1]
     assert objective == pytest.approx(sol.objective, rel=1e-12)

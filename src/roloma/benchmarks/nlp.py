@@ -8,13 +8,15 @@ its certificate is counted as a failure, whatever its time.
 
 Configurations:
 
-* ``ours``: the default solver (``auto``, :mod:`roloma.solve.choice`): Problem 1 with IPOPT
-  (the exact Hessian assembled from per-knot symbolic blocks compiled to C, MUMPS with AMD),
-  Problem 2 as per-knot Clarabel SOCPs, Problem 3 warm-started from Problems 1 and 2 with the
-  project's Riccati interior point on the stage-wise form.
+* ``ours``: the default solver (``auto``, :mod:`roloma.solve.choice`): Problem 1 with the
+  project's Riccati interior point on the stage-wise form, Problem 2 as per-knot Clarabel
+  SOCPs, Problem 3 with the Riccati interior point, warm-started as the pipeline does it: from
+  the Problem 1 plan of :meth:`~roloma.planning.PlanOptions.baseline` (IPOPT's: the exact
+  Hessian assembled from per-knot symbolic blocks compiled to C, MUMPS with AMD) and its
+  Problem 2.
 * the candidate, by default ``ipopt`` (IPOPT for both problems: the configuration of before
   ``auto`` became the default, the reference of every speed-up), on the same instances, its
-  Problem 3 from the default's Problem 1.
+  Problem 3 from the same start as the default's.
 * ``paper``: the same transcription with IPOPT's L-BFGS Hessian (the paper used Knitro with
   L-BFGS); Problem 2 as one NLP over all knots (IPOPT, exact Hessian); Problem 3 with L-BFGS
   (only with ``paper_p3``, it takes long).
@@ -55,7 +57,8 @@ def _stats(times: list[float]) -> dict[str, float]:
 
 def _cold_start(task, robot, options, sym) -> dict[str, Any]:  # noqa: ANN001
     """First plans in a fresh compiled-code cache: build, compile and solve Problem 1, then
-    Problem 3 from it [s, wall]. The fresh cache stays this process's cache (``$ROLOMA_CACHE``)
+    Problem 3 as the pipeline plans it, its baseline (IPOPT's Problem 1) included [s, wall].
+    The fresh cache stays this process's cache (``$ROLOMA_CACHE``)
     for the rest of the run, so nothing compiles twice and the user's cache is not used."""
     import os
     import tempfile
@@ -69,7 +72,8 @@ def _cold_start(task, robot, options, sym) -> dict[str, Any]:  # noqa: ANN001
     r1 = plan(task, robot, replace(options, problem=1), sym=sym)
     t1 = time.perf_counter()
     runs1 = codegen.compile_count
-    r3 = plan(task, robot, replace(options, problem=3), sym=sym, baseline=r1) if r1.success else None
+    # Problem 3 as a user's first run plans it: its baseline (IPOPT's Problem 1) included
+    r3 = plan(task, robot, replace(options, problem=3), sym=sym) if r1.success else None
     t3 = time.perf_counter()
     return {"rate_hz": task.rate_hz, "p1_s": t1 - t0, "p1_compiles": runs1 - runs0,
             "p1_solve_s": r1.solution.solve_time_s, "p1_success": bool(r1.success),
@@ -78,11 +82,22 @@ def _cold_start(task, robot, options, sym) -> dict[str, Any]:  # noqa: ANN001
             "p3_success": bool(r3 is not None and r3.success)}
 
 
+def _baseline(task, robot, ours, sym, r1):  # noqa: ANN001, ANN202
+    """Problem 3's start as the pipeline makes it: the Problem 1 plan of ``ours.baseline()``
+    (``r1``, the default's Problem 1, where its solver is that one)."""
+    from ..planning import plan
+
+    options = ours.baseline()
+    if r1.solution.stats.get("solver") == options.solver.solver:
+        return r1
+    return plan(task, robot, options, sym=sym)
+
+
 def _candidate(task, robot, solver: str, max_iter: int, sym, baseline) -> dict[str, Any]:  # noqa: ANN001
-    """Problems 1 and 3 with the candidate ``solver``; Problem 3 from the default solver's
+    """Problems 1 and 3 with the candidate ``solver``; Problem 3 from the default's
     ``baseline`` (the same start as the default's Problem 3), so the two are compared on the
-    same NLP. Where the baseline was solved by ``solver`` already (the default plans Problem 1
-    with IPOPT), its Problem 1 is the candidate's, not solved again."""
+    same NLP. Where the baseline was solved by ``solver`` already (the default's baseline is
+    IPOPT's), its Problem 1 is the candidate's, not solved again."""
     from ..planning import PlanOptions, plan
     from ..solve import SolverOptions
 
@@ -148,7 +163,8 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                 rec["p2"].append(time.perf_counter() - t0)
                 out["p2_threads"] = analysis.threads
                 fails["p2"] += int(np.sum(~np.isfinite(analysis.frames[robot.hand].rho)) > 0)
-                r3 = plan(task, robot, replace(ours, problem=3), sym=sym, baseline=r1)
+                base = _baseline(task, robot, ours, sym, r1)
+                r3 = plan(task, robot, replace(ours, problem=3), sym=sym, baseline=base)
                 suf3 = r3.as_summary()["suf"] or {}
                 ref = {"p1_s": r1.solution.solve_time_s, "p1_it": r1.solution.iterations,
                        "p1_obj": r1.solution.objective, "p3_ok": bool(r3.success), "p3_s": r3.solution.solve_time_s,
@@ -172,12 +188,12 @@ def run_nlp(rates: tuple[float, ...] = (50.0, 100.0), n_instances: int = 3, seed
                                    "nonlinear_inequalities": raw.get("inequalities"),
                                    "jacobian_nonzeros": raw.get("jacobian_nonzeros")}
                     if paper_p3:
-                        r3p = plan(task, robot, replace(lbfgs, problem=3), sym=sym, baseline=r1)
+                        r3p = plan(task, robot, replace(lbfgs, problem=3), sym=sym, baseline=base)
                         (rec["p3_paper"] if r3p.success else []).append(r3p.solution.solve_time_s)
                         fails["p3_paper"] += 0 if r3p.success else 1
                         iters["p3_paper"].append(r3p.solution.iterations)
                 if candidate:
-                    cand.append({"ours": ref, "candidate": _candidate(task, robot, candidate, max_iter, sym, r1)})
+                    cand.append({"ours": ref, "candidate": _candidate(task, robot, candidate, max_iter, sym, base)})
             else:
                 fails["p2"] += 1
                 fails["p3"] += 1
@@ -236,7 +252,7 @@ def format_nlp(res: dict[str, Any]) -> str:
                 f"{f['mean'] / o['mean'] if o['mean'] and f['n'] else float('nan'):>12.1f}x")
     for rate, rec in res["rates"].items():
         its = rec.get("iterations", {})
-        lines.append(f"  iterations at {rate} Hz (ours: P1 IPOPT, P3 riccati): " + ", ".join(
+        lines.append(f"  iterations at {rate} Hz (ours: P1 riccati, P3 riccati from IPOPT's P1): " + ", ".join(
             f"{label} {min(its[key])}-{max(its[key])}" for key, label in
             (("p1", "P1"), ("p3", "P3"), ("p1_paper", "P1 paper-faithful"), ("p3_paper", "P3 paper-faithful"))
             if its.get(key)))
@@ -265,15 +281,17 @@ def format_nlp(res: dict[str, Any]) -> str:
         lines.append(
             f"cold start at {cold['rate_hz']:g} Hz (fresh compiled-code cache; build + compile + solve, wall): "
             f"P1 {cold['p1_s']:.1f} s ({cold['p1_compiles']} compiler runs; solve {cold['p1_solve_s']:.1f} s), "
-            f"P3 {cold['p3_s']:.1f} s ({cold['p3_compiles']} compiler runs; solve {cold['p3_solve_s']:.1f} s)")
+            f"P3 {cold['p3_s']:.1f} s with its baseline ({cold['p3_compiles']} compiler runs; "
+            f"solve {cold['p3_solve_s']:.1f} s)")
     return "\n".join(lines)
 
 
 def _format_candidate(res: dict[str, Any]) -> list[str]:
     """Per instance: the candidate solver beside the default one (same machine, same run)."""
     name = res["candidate"]
-    lines = [f"solver '{name}' beside the default (auto: IPOPT's Problem 1, riccati's Problem 3) on the same "
-             f"instances; Problem 3 of both from the default's Problem 1; time ratio = {name} / default; "
+    lines = [f"solver '{name}' beside the default (auto: riccati's Problems 1 and 3) on the same "
+             f"instances; Problem 3 of both from the pipeline's start (IPOPT's Problem 1); "
+             f"time ratio = {name} / default; "
              f"SUF [N] min / mean"]
     for rate, rec in res["rates"].items():
         for i, pair in enumerate(rec.get("candidate", [])):

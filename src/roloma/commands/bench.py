@@ -158,8 +158,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     nlp.add_argument("--paper-p3", action="store_true", help="also Problem 3 with L-BFGS (slow)")
     nlp.add_argument("--quick", action="store_true", help="one instance at 25 Hz (a smoke run)")
     nlp.add_argument("--candidate", default="ipopt", choices=("ipopt", "riccati", "fatrop", "none"),
-                     help="another solver run on the same instances beside the default (auto: IPOPT's Problem 1, "
-                          "the Riccati interior point's Problem 3): ipopt (default: the reference, IPOPT for both), "
+                     help="another solver run on the same instances beside the default (auto: the Riccati interior "
+                          "point's Problems 1 and 3, Problem 3 from IPOPT's Problem 1): ipopt (default: the "
+                          "reference, IPOPT for both), "
                           "riccati (Problem 1 too), fatrop, none (skip)")
     conv = parser.add_argument_group("convergence")
     conv.add_argument("--tasks", nargs="+", default=None, metavar="PRESET", help="a subset of the matrix's tasks")

@@ -248,7 +248,7 @@ def foot_experiment(task: Task, robot: Robot, box_m: float = 0.15, options: Plan
     ``options``: Problem 3's options (``problem`` and ``fix_legs`` are set here)."""
     sym = sym or SymbolicDynamics(robot)
     options = options or PlanOptions()
-    p1 = replace(options, problem=1, fix_legs=False)
+    p1 = replace(options.baseline(), fix_legs=False)  # the solver of Problem 3's start
     nominal = plan(replace(task, objective="feasibility", foot_box_m=0.0), robot, replace(p1, fix_legs=True), sym=sym)
     free = replace(task, foot_box_m=box_m)
     baseline = plan(replace(free, objective="baseline"), robot, p1, sym=sym)

@@ -11,6 +11,7 @@ from ..errors import RolomaError
 from ..nlp.problem3 import CONE_FORMS, OBJECTIVES, REGULARIZATION, SMOOTHNESS
 from ..margins import MARGIN_RANGES, margin_problem
 from ..solve import SolverOptions
+from ..solve.choice import for_baseline
 from ..task import Task
 from .size import DEFAULT_MAX_KNOTS
 
@@ -159,8 +160,9 @@ class PlanOptions:
         return replace(task, friction_coefficient=mu)
 
     def baseline(self) -> PlanOptions:
-        """The options of the Problem 1 plan that warm-starts Problem 3."""
-        return replace(self, problem=1)
+        """The options of the Problem 1 plan that warm-starts Problem 3 (its solver:
+        :func:`~roloma.solve.choice.for_baseline`)."""
+        return replace(self, problem=1, solver=for_baseline(self.solver))
 
     def as_dict(self) -> dict[str, Any]:
         """Plain values (for files and batch specs); :meth:`from_dict` inverts it."""

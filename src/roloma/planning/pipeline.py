@@ -158,8 +158,8 @@ def plan(
     sym: SymbolicDynamics | None = None,
     baseline: PlanResult | None = None,
 ) -> PlanResult:
-    """Plan ``task`` as ``options`` say (default: Problem 1 with the default solver, which is
-    IPOPT for Problem 1, :mod:`roloma.solve.choice`).
+    """Plan ``task`` as ``options`` say (default: Problem 1 with the default solver, the Riccati
+    interior point; IPOPT for the Problem 1 a Problem 3 starts from, :mod:`roloma.solve.choice`).
 
     Args:
         robot: The robot (default: the one the task names).

@@ -26,15 +26,16 @@ __all__ = ["SOLVERS", "Solution", "SolveStatus", "SolverOptions", "not_run", "so
 
 
 def solve(problem: Problem, options: SolverOptions | None = None, compile_fn=None) -> Solution:  # noqa: ANN001
-    """Solve ``problem`` with ``options.solver`` (``auto``: the Riccati interior point for a
-    warm-started Problem 3, IPOPT otherwise; :mod:`roloma.solve.choice`); never
+    """Solve ``problem`` with ``options.solver`` (``auto``: the Riccati interior point where it
+    applies, IPOPT for the options only IPOPT reads; :mod:`roloma.solve.choice`); never
     raises on solver failure (``success`` False).
 
     With ``options.hessian == "exact"`` IPOPT gets the assembled per-knot symbolic Hessian;
     with ``"limited-memory"`` (the paper's configuration) it builds an L-BFGS approximation.
     ``compile_fn`` (default: :func:`roloma.codegen.compile_function` when ``options.compiled``)
     turns each per-knot function into the one evaluated. A warm-started problem that does not
-    converge is retried with other solvers (``options.fallback``, :mod:`roloma.solve.fallback`).
+    converge is retried with other solvers, a cold start after the Riccati solver with IPOPT
+    (``options.fallback``, :mod:`roloma.solve.fallback`).
     """
     options = resolve(problem, options or SolverOptions())
     return solve_with_fallback(problem, options, lambda p, o: _solve_once(p, o, compile_fn))

@@ -1,4 +1,5 @@
-"""Which solver ``SolverOptions.solver == "auto"`` runs on a problem: :func:`resolve`.
+"""Which solver ``SolverOptions.solver == "auto"`` runs on a problem: :func:`resolve` (and, for
+the Problem 1 plan a Problem 3 starts from, :func:`for_baseline`).
 
 Measured on the convergence matrix and the bench (docs/solver.md, "auto against IPOPT first"):
 
@@ -8,15 +9,22 @@ Measured on the convergence matrix and the bench (docs/solver.md, "auto against 
   iterations against IPOPT first's 1,756 s and 5,954 on the same machine (faster on 33 cells;
   session 2026-12-17 c), and on the bench's wheel its Problem 3 is 1.9x / 2.4x faster at 50 /
   100 Hz (ratio of the mean times) to IPOPT's optima or better ones;
-* a cold start (Problem 1) stays with IPOPT. The Riccati solver's Problem 1 is faster (the
-  matrix's 22 Problem 1 cells in 777 iterations and 94.6 s against 800 and 127.3 s, session
-  2026-12-17 f), but from its plans the matrix's Problem 3 took 5,407 iterations against 3,897
-  from IPOPT's (``roloma bench --convergence --baseline-solver riccati``: 43 of 43 certified,
-  the plans as good, but the Riccati solver's first attempt failed on five more cells without
-  the acceleration cost, where its Problem 1 had found other local optima), and a cold start
-  has no fallback (session 2026-12-17 g);
-* so does whatever the Riccati interior point cannot take or does not read (the L-BFGS Hessian,
-  IPOPT's warm-start options);
+* a Problem 1 plan goes to the Riccati interior point too (since session 2026-12-18 e), with
+  IPOPT behind it should it fail (:func:`~roloma.solve.fallback.solve_with_fallback`). It is
+  faster: the bench's wheel at 50 Hz in 2.65 s and 29 iterations against IPOPT's 7.51 s and
+  33, to the same objective within 2e-7; the convergence matrix's 22 Problem 1 cells in 37.2 s
+  against 81.9 s, all certified, objectives within 0.4 % of IPOPT's or lower (different local
+  optima on the lever, the bucket and hind_foot_lift, where the plans differ by 6-77 %);
+* but the Problem 1 plan a Problem 3 starts from stays with IPOPT (:func:`for_baseline`):
+  Problem 3 without the acceleration cost has a nearly flat valley in the accelerations,
+  along which its iterates wander, and whether they converge depends on the path: from the
+  Riccati solver's pick_up plans, within 1e-4 of IPOPT's, its first attempt failed where from
+  IPOPT's it converged. From the Riccati solver's plans the matrix took 878.8 s and fallback
+  attempts on 8 cells (all without the acceleration cost) against 290.2 s and none from
+  IPOPT's (session 2026-12-18 d). With an acceleration cost of 1e-4 the two starts are alike
+  (22 of 22 certified, 1,851 and 2,109 iterations; session 2026-12-18 e);
+* whatever the Riccati interior point cannot take or does not read (the L-BFGS Hessian,
+  IPOPT's warm-start options) goes to IPOPT;
 * a warm-started Problem 3 with global components (foot locations as variables, the feet's
   axes of a tilt bound), which the stage-wise form carries as a state, goes to the Riccati
   solver too. On the matrix's six reach cells (free feet) it certified all six at its first
@@ -40,7 +48,6 @@ from dataclasses import replace
 
 from ..nlp.problem import Problem
 from ..nlp.stagewise import StagewiseError, stage_layout
-from .ipopt import warm_started
 from .options import AUTO, SolverOptions
 
 
@@ -56,8 +63,14 @@ def _has_stage_layout(problem: Problem) -> bool:
 
 def riccati_fits(problem: Problem, options: SolverOptions) -> bool:
     """True if ``auto`` gives ``problem`` to the Riccati interior point (see the module)."""
-    return (warm_started(problem) and options.hessian == "exact" and not options.warm_start_barrier
-            and not options.warm_start_duals and _has_stage_layout(problem))
+    return (options.hessian == "exact" and not options.warm_start_barrier and not options.warm_start_duals
+            and _has_stage_layout(problem))
+
+
+def for_baseline(options: SolverOptions) -> SolverOptions:
+    """The solver options of the Problem 1 plan a Problem 3 starts from: ``auto`` stands for IPOPT
+    there (see the module); a named solver is kept."""
+    return replace(options, solver="ipopt") if options.solver == AUTO else options
 
 
 def resolve(problem: Problem, options: SolverOptions) -> SolverOptions:

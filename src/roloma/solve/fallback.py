@@ -14,8 +14,11 @@ and wall-time limits and is stopped earlier once it shows a stall
 Riccati solver's second attempt with a bound on the filter's violation
 (:data:`BOUNDED_THETA_MAX_FACT`, after a Riccati first attempt), the others get the
 full iteration limit; a later attempt's time-limit stop is not retried (the user's budget is
-spent), and nothing is retried for a cold start (Problem 1 fails when the task is infeasible,
-which another solver does not change).
+spent). A cold start (Problem 1) is retried only after the Riccati interior point, by IPOPT
+(:func:`cold_attempt_plan`): the Riccati solver's first attempt gets :data:`FIRST_SHARE` of the
+limits (no stall watch; Problem 1 takes 11-81 iterations on the convergence matrix), and
+IPOPT, the reference, what is left. After IPOPT nothing is retried: Problem 1 fails when the
+task is infeasible, which another solver does not change.
 
 The returned :class:`~roloma.solve.Solution` is the first converged attempt's (its
 ``iterations`` and ``solve_time_s`` the sums over all attempts), or the first attempt's failure
@@ -92,6 +95,12 @@ def attempt_plan(options: SolverOptions) -> list[SolverOptions]:
     return [c for c in configurations if label(c) != label(options)]
 
 
+def cold_attempt_plan(options: SolverOptions) -> list[SolverOptions]:
+    """The configurations tried after a cold start's ``options`` failed: IPOPT with its defaults
+    after the Riccati interior point, else none."""
+    return [replace(options, solver="ipopt", warm_start_barrier=False)] if label(options) == "riccati" else []
+
+
 def _first_share(max_iter: int) -> int:
     return max(1, math.ceil(FIRST_SHARE * max_iter))
 
@@ -103,21 +112,25 @@ def _summary(options: SolverOptions, sol: Solution) -> dict[str, Any]:
 
 def solve_with_fallback(problem: Problem, options: SolverOptions,
                         solve_once: Callable[[Problem, SolverOptions], Solution]) -> Solution:
-    """``solve_once(problem, options)`` (with :data:`FIRST_SHARE` of its limits and the stall
-    watch when a fallback can follow), then the :func:`attempt_plan` configurations while the problem is
-    warm-started, the last attempt failed with a :data:`RETRY` status (or the first one on its
+    """``solve_once(problem, options)`` (with :data:`FIRST_SHARE` of its limits, and the stall
+    watch on a warm start, when a fallback can follow), then the :func:`attempt_plan`
+    configurations (a warm start) or :func:`cold_attempt_plan`'s (a cold start) while the last
+    attempt failed with a :data:`RETRY` status (or the first one on its
     share of the time) and at least :data:`MIN_ATTEMPT_S` of ``options.max_wall_time_s`` is
     left."""
     t0 = time.perf_counter()
-    if not options.fallback or not warm_started(problem):
+    warm = warm_started(problem)
+    plan_after = attempt_plan(options) if warm else cold_attempt_plan(options)
+    if not options.fallback or not plan_after:
         return solve_once(problem, options)
     first = solve_once(problem, replace(options, max_iter=_first_share(options.max_iter),
-                                        max_wall_time_s=FIRST_SHARE * options.max_wall_time_s, stop_on_stall=True))
+                                        max_wall_time_s=FIRST_SHARE * options.max_wall_time_s,
+                                        stop_on_stall=warm or options.stop_on_stall))
     if first.success:
         return first
     attempts = [_summary(options, first)]
     last, last_options = first, options
-    for alt in attempt_plan(options):
+    for alt in plan_after:
         left = options.max_wall_time_s - (time.perf_counter() - t0)
         # the first attempt's time limit was its share only
         retry = RETRY + ((SolveStatus.TIME_LIMIT,) if last is first else ())

@@ -13,7 +13,7 @@ from numpy.typing import NDArray
 from ..nlp.problem import Problem
 from .multipliers import problem_multipliers
 from .options import SolverOptions
-from .result import Solution, SolveStatus, status_from_ipopt
+from .result import Solution, SolveStatus, status_from_ipopt, stop_reason
 from .stall import STALLED, StallWatch
 
 #: Without a terminal, the progress is a plain line every this many iterations ...
@@ -148,18 +148,6 @@ class _Progress(ca.Callback):
         return [0]
 
 
-def _reason(status: SolveStatus, raw: str, options: SolverOptions) -> str:
-    """Why IPOPT stopped ("" if it converged); a limit that was hit is named with its value
-    and the CLI option that sets it."""
-    if status is SolveStatus.SOLVED:
-        return ""
-    if status is SolveStatus.MAX_ITERATIONS:
-        return f"IPOPT: {raw}; the limit is {options.max_iter} iterations (--max-iter)"
-    if status is SolveStatus.TIME_LIMIT:
-        return f"IPOPT: {raw}; the limit is {options.max_wall_time_s:g} s of wall time (--max-time)"
-    return f"IPOPT: {raw}"
-
-
 class _CompileProgress:
     """Progress lines (stderr) of the one-time compile of a problem's functions to C: a line
     when the first cache miss starts, one per function, the total at the end."""
@@ -237,7 +225,7 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
     return Solution(
         status=SolveStatus.FAILED if stalled else status,
         solver_status=STALLED if stalled else raw,
-        reason=f"IPOPT: {watch.reason}" if stalled else _reason(status, raw, options),
+        reason=f"IPOPT: {watch.reason}" if stalled else stop_reason("IPOPT", status, raw, options.max_iter, options.max_wall_time_s),
         iterations=int(stats.get("iter_count", -1)),
         solve_time_s=solve_s,
         build_time_s=problem.build_time_s + setup_s,

@@ -1,5 +1,5 @@
-"""What a solve returns: :class:`SolveStatus`, :class:`Solution`, and :func:`not_run` for a
-solve that did not run."""
+"""What a solve returns: :class:`SolveStatus`, :class:`Solution`, :func:`not_run` for a solve
+that did not run and :func:`stop_reason` for why one stopped."""
 
 from __future__ import annotations
 
@@ -92,6 +92,18 @@ class Solution:
         worst = ", ".join(f"{name} ({val:.2e})" for name, val in self.worst_violations(3) if val > 0)
         head = f"{self.status.value} ({self.reason or self.solver_status})"
         return head + (f"; worst-violated groups: {worst}" if worst else "")
+
+
+def stop_reason(solver: str, status: SolveStatus, raw: str, max_iter: int, max_wall_time_s: float) -> str:
+    """Why ``solver`` (its name in the text) stopped with ``raw`` ("" if it converged); a limit
+    that was hit is named with its value and the CLI option that sets it."""
+    if status is SolveStatus.SOLVED:
+        return ""
+    if status is SolveStatus.MAX_ITERATIONS:
+        return f"{solver}: {raw}; the limit is {max_iter} iterations (--max-iter)"
+    if status is SolveStatus.TIME_LIMIT:
+        return f"{solver}: {raw}; the limit is {max_wall_time_s:g} s of wall time (--max-time)"
+    return f"{solver}: {raw}"
 
 
 def not_run(problem: Problem, solver_status: str, reason: str) -> Solution:

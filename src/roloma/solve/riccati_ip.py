@@ -25,7 +25,7 @@ from .stage_functions import StageFunctions, stage_functions
 from .interior import IPSettings, interior_point
 from .ipopt import PLAIN_PROGRESS_ITERATIONS, warm_started
 from .options import SolverOptions
-from .result import Solution, SolveStatus, not_run
+from .result import Solution, SolveStatus, not_run, stop_reason
 from .stage_eval import StageEvaluator
 from .stage_threads import stage_threads
 from .stall import STALLED, StallWatch
@@ -163,6 +163,17 @@ def describe_declined(sw: StagewiseProblem, sf: StageFunctions, declined: dict) 
             f"in its {declined['controls']} controls; linearly dependent: {shown}{more}")
 
 
+def _reason(status: SolveStatus, raw: str, watch: StallWatch | None, settings: IPSettings, declined: str) -> str:
+    """Why the solve stopped ("" if it converged): the watch's reason for a stall, a limit that
+    was hit with its value (:func:`~roloma.solve.result.stop_reason`), and why the batched
+    recursion declined, if it did."""
+    if status is SolveStatus.SOLVED:
+        return ""
+    why = watch.reason if raw == STALLED and watch is not None else raw
+    text = stop_reason("riccati", status, why, settings.max_iter, settings.max_wall_time_s)
+    return text + (f" ({declined})" if declined else "")
+
+
 def solve_riccati(problem: Problem, options: SolverOptions,
                   compile_fn: Callable[[ca.Function], ca.Function] | None = None) -> Solution:
     """Solve ``problem`` with the Riccati interior point; never raises on solver failure."""
@@ -201,7 +212,10 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     solve_s = time.perf_counter() - t0
     if options.progress and sys.stderr.isatty():
         print(file=sys.stderr)
-    x = sw.to_x(res.y)
+    y = res.y.copy()
+    fixed = sw.lby == sw.uby  # at their values exactly (as IPOPT's), not the Newton steps' 1e-23 off
+    y[fixed] = sw.lby[fixed]
+    x = sw.to_x(y)
     status = _STATUS.get(res.status, SolveStatus.FAILED)
     stats = {"solver": "riccati", "row_order": "stagewise", "dropped_rows": len(sw.dropped), "threads": threads,
              "batched_recursion": res.batched, **{f"time/{k}": v for k, v in res.timings.items()}}
@@ -211,8 +225,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     return Solution(
         status=status,
         solver_status=res.status,
-        reason="" if status is SolveStatus.SOLVED else
-        f"riccati: {watch.reason if res.status == STALLED else res.status}" + (f" ({declined})" if declined else ""),
+        reason=_reason(status, res.status, watch, settings, declined),
         iterations=res.iterations,
         solve_time_s=solve_s,
         build_time_s=problem.build_time_s + setup_s,

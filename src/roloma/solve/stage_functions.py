@@ -219,8 +219,9 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
     # g in stage order: a permutation of the block-major vector
     order = np.argsort(np.concatenate(g_rows))
     g = ca.vertcat(*g_parts)[order.tolist()]
-    _, S_gf = scatter_pattern(np.concatenate(gf_keys), ny, 1)
-    grad_f = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gf_vals), ny)
+    gf_index = np.concatenate(gf_keys) if gf_keys else np.zeros(0, dtype=np.int64)  # none: no cost block
+    S_gf = scatter_pattern(gf_index, ny, 1)[1] if gf_keys else None
+    grad_f = _dense(S_gf, gf_index, ca.vertcat(*gf_vals), ny)
     fns = {
         "nlp_f": ca.Function("nlp_f", [y, p0], [f], ["x", "p"], ["f"]),
         "nlp_g": ca.Function("nlp_g", [y, p0], [g], ["x", "p"], ["g"]),
@@ -231,7 +232,7 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
         J = MX(sp_j, ca.mtimes(S_j, ca.vertcat(*j_vals)))
         sp_h, S_h = scatter_pattern(np.concatenate(h_keys), ny, ny)
         H = MX(sp_h, ca.mtimes(S_h, ca.vertcat(*h_vals)))
-        grad_f_lag = _dense(S_gf, np.concatenate(gf_keys), ca.vertcat(*gl_vals), ny)
+        grad_f_lag = _dense(S_gf, gf_index, ca.vertcat(*gl_vals), ny)
         grad_c = _dense(scatter_pattern(np.concatenate(l_keys), ny, 1)[1], np.concatenate(l_keys),
                         ca.vertcat(*l_vals), ny)
         fns["nlp_jac_g"] = ca.Function("nlp_jac_g", [y, p0], [g, J], ["x", "p"], ["g", "jac_g_x"])
@@ -244,9 +245,9 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
     return StageFunctions(fns, lbg, ubg, nx, nu, ngs, parts)
 
 
-def _dense(S: ca.DM, keys: NDArray[np.int64], vals: MX, n: int) -> MX:
-    """Dense length-``n`` vector summing ``vals`` into positions ``keys``."""
-    uniq = np.unique(keys)
+def _dense(S: ca.DM | None, keys: NDArray[np.int64], vals: MX, n: int) -> MX:
+    """Dense length-``n`` vector summing ``vals`` into positions ``keys`` (zeros without keys)."""
     out = MX.zeros(n)
-    out[uniq.tolist()] = ca.mtimes(S, vals)
+    if keys.size:
+        out[np.unique(keys).tolist()] = ca.mtimes(S, vals)
     return out
