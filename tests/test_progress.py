@@ -61,6 +61,7 @@ def test_compile_hook_runs_on_a_cache_miss_only(tmp_path: Path) -> None:
 
 def test_a_limit_that_was_hit_is_named(robot) -> None:
     # one solver (the fallback would split the limit between two)
-    result = plan(preset_task("wheel", rate_hz=5.0), robot, PlanOptions(solver=SolverOptions(max_iter=3, fallback=False)))
+    options = PlanOptions(solver=SolverOptions(max_iter=3, fallback=False))
+    result = plan(preset_task("wheel", rate_hz=5.0), robot, options)
     assert not result.success and result.solution.iterations == 3
     assert "the limit is 3 iterations (--max-iter)" in result.failure_reason()

@@ -225,7 +225,8 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
     return Solution(
         status=SolveStatus.FAILED if stalled else status,
         solver_status=STALLED if stalled else raw,
-        reason=f"IPOPT: {watch.reason}" if stalled else stop_reason("IPOPT", status, raw, options.max_iter, options.max_wall_time_s),
+        reason=(f"IPOPT: {watch.reason}" if stalled
+                else stop_reason("IPOPT", status, raw, options.max_iter, options.max_wall_time_s)),
         iterations=int(stats.get("iter_count", -1)),
         solve_time_s=solve_s,
         build_time_s=problem.build_time_s + setup_s,
