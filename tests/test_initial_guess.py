@@ -43,6 +43,31 @@ def test_each_ik_step_gets_the_target_a_search_finds(robots, monkeypatch: pytest
     assert worst < UNREACHABLE_M
 
 
+@pytest.mark.parametrize("preset", ["wheel", "bucket"])
+def test_ik_stop_on_a_small_step_gives_the_path_of_every_iteration(robots, monkeypatch: pytest.MonkeyPatch,
+                                                                   preset: str) -> None:
+    """A knot's IK stops once a step is below ``IK_STEP_TOL``: the path equals the one that runs
+    every knot's 30 Gauss-Newton steps (the rule off) to 1e-12 rad / m, in a fourth of the steps
+    or fewer (the bucket: swing feet on their arcs)."""
+    sc = resolve(preset_task(preset, rate_hz=25), robots["anymal_kinova"])
+    steps: list[int] = []
+    original = guess._ik_step_rows
+
+    def counted(*args, **kwargs):  # noqa: ANN002, ANN003, ANN202
+        steps[-1] += 1
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(guess, "_ik_step_rows", counted)
+    paths = []
+    for tol in (guess.IK_STEP_TOL, 0.0):
+        monkeypatch.setattr(guess, "IK_STEP_TOL", tol)
+        steps.append(0)
+        paths.append(guess.kinematic_path(sc))
+    assert steps[1] == 30 * sc.n_knots  # without the rule every knot takes every step
+    assert steps[0] <= steps[1] / 4, steps
+    np.testing.assert_allclose(paths[0], paths[1], rtol=0, atol=1e-12)
+
+
 def test_swing_feet_follow_an_arc_from_lift_off_to_touch_down(robots) -> None:
     """The bucket's crawl (four steps at 25 Hz): every swing knot of a landing swing has a
     target on the line from the lift-off to the touch-down target plus a parabola along the

@@ -39,9 +39,12 @@ def test_oracle_step_is_the_newton_step_of_its_barrier(robot, sym, interior_iter
 
 
 def test_quality_values_match_the_step_rules_one_sigma_at_a_time(robot, sym, interior_iterate) -> None:
-    """The oracle's quality values, computed for all sigmas at once, equal the quality function
-    built one sigma at a time from the solver's own step rules (fraction to the boundary and
-    bound-multiplier steps of ``bound_steps``), bit for bit."""
+    """The oracle's quality values, computed for all sigmas at once by the compiled kernel, equal
+    the quality function built one sigma at a time from the solver's own step rules (fraction to
+    the boundary and bound-multiplier steps of ``bound_steps``) in NumPy, to the rounding of the
+    complementarities' sum (its order differs); and the kernel's serial and threaded forms give
+    the same numbers bit for bit."""
+    from roloma.solve.stage_threads import stage_threads
     from roloma.nlp.problem1 import build_problem1
     from roloma.solve.ip_filter import optimality_errors
     from roloma.task import preset_task
@@ -57,6 +60,8 @@ def test_quality_values_match_the_step_rules_one_sigma_at_a_time(robot, sym, int
     mus = np.clip(SIGMAS * mean_c, 1e-9, 0.1)
     taus = np.maximum(0.99, 1.0 - mus)
     got = qualities(sv, it, err, s0[:2], s1[:2], mus / mean_c, mus, taus)
+    with stage_threads(2):
+        np.testing.assert_array_equal(qualities(sv, it, err, s0[:2], s1[:2], mus / mean_c, mus, taus), got)
     R = sv.R
     slacks = [*R.yb.slacks(it.y), *R.sb.slacks(it.s)]
     zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
@@ -66,10 +71,45 @@ def test_quality_values_match_the_step_rules_one_sigma_at_a_time(robot, sym, int
         a_p, dzs, z_step = sv.bound_steps(it, dy, ds, mu, tau)
         dslack = [dy[R.yb.il], -dy[R.yb.iu], ds[R.sb.il], -ds[R.sb.iu]]
         comp = np.concatenate([(a + a_p * da) * (z + z_step * dz) for a, da, z, dz in zip(slacks, dslack, zs, dzs)])
-        want = ((1.0 - z_step) ** 2 * err["dual_sq"] / max(1, err["n_dual"])
-                + (1.0 - a_p) ** 2 * err["primal_sq"] / max(1, err["n_primal"]) + float(comp @ comp) / comp.size)
-        assert q == want
+        steps = ((1.0 - z_step) ** 2 * err["dual_sq"] / max(1, err["n_dual"])
+                 + (1.0 - a_p) ** 2 * err["primal_sq"] / max(1, err["n_primal"]))
+        complementarity = float(comp @ comp) / comp.size
+        assert q == pytest.approx(steps + complementarity, rel=1e-13)
     assert np.ptp(got) > 0.0  # the sigmas' steps differ
+
+
+def test_quality_kernel_cuts_both_steps_as_the_fraction_to_the_boundary_does() -> None:
+    """On random bounds whose steps cut both the primal and the multiplier steps (the iterate of
+    the test above cuts only the multipliers'), the kernel's qualities equal the NumPy form of
+    the rules: every direction's step the largest in (0, 1] keeping ``v + step dv >= (1 - tau)
+    v``, the multipliers' steps ``mu / a - z - (z / a) da``."""
+    from roloma.solve.ip_kernels import barrier_qualities
+
+    rng = np.random.default_rng(3)
+    n = 400
+    a, z = rng.uniform(0.01, 1.0, n), rng.uniform(0.01, 1.0, n)
+    da0, da1 = rng.normal(0.0, 0.5, n), rng.normal(0.0, 0.5, n)
+    mus = np.geomspace(1e-6, 1.0, 9)
+    ts, taus = mus / 0.1, np.maximum(0.99, 1.0 - mus)
+    dual_sq, n_dual, primal_sq, n_primal = 3.0, 7.0, 2.0, 5.0
+    got = np.empty(ts.size)
+    barrier_qualities(a, z, da0, da1, ts, mus, taus, dual_sq, n_dual, primal_sq, n_primal, got)
+
+    def largest_step(v, dv, tau):  # noqa: ANN001, ANN202
+        cut = dv < 0
+        return min(1.0, float(np.min(-tau * v[cut] / dv[cut], initial=np.inf)))
+
+    cuts = []
+    for t, mu, tau, q in zip(ts, mus, taus, got):
+        da = da0 + t * (da1 - da0)
+        dz = mu / a - z - (z / a) * da
+        a_step, z_step = largest_step(a, da, tau), largest_step(z, dz, tau)
+        cuts.append((a_step < 1.0, z_step < 1.0))
+        comp = (a + a_step * da) * (z + z_step * dz)
+        want = ((1.0 - z_step) ** 2 * dual_sq / n_dual + (1.0 - a_step) ** 2 * primal_sq / n_primal
+                + float(comp @ comp) / n)
+        assert q == pytest.approx(want, rel=1e-13)
+    assert any(ca for ca, _ in cuts) and any(cz for _, cz in cuts)
 
 
 def test_kkt_error_safeguard_switches_modes() -> None:

@@ -126,6 +126,40 @@ def test_cli_limits_threads_before_numeric_libraries_load(user_value: str | None
     assert all(values == {v: expected for v in THREAD_VARS} for values in got["seen"].values()), got
 
 
+_OPENMP_PROBE = """
+import ctypes, json, os
+from roloma.__main__ import main
+code = main(["robot", "anymal_kinova", "--samples", "1"])
+libs = sorted({line.split()[-1] for line in open("/proc/self/maps") if "libgomp" in line})
+if libs:
+    ctypes.CDLL(libs[0]).omp_display_env(1)  # GNU OpenMP's own report of what it read, on stderr
+print(json.dumps({"code": code, "libgomp": bool(libs), "var": os.environ.get("GOMP_SPINCOUNT")}))
+"""
+
+
+@pytest.mark.parametrize("user_policy", [None, "ACTIVE"])
+def test_cli_bounds_openmp_spinning_before_it_loads(user_policy: str | None) -> None:
+    """The CLI sets ``GOMP_SPINCOUNT`` before GNU OpenMP loads (with Pinocchio), and OpenMP
+    reads it: its own environment report says so. A wait policy the user set is left alone."""
+    from roloma.__main__ import OPENMP_SPIN_COUNT
+
+    env = {k: v for k, v in os.environ.items() if k not in ("GOMP_SPINCOUNT", "OMP_WAIT_POLICY")}
+    if user_policy is not None:
+        env["OMP_WAIT_POLICY"] = user_policy
+    out = subprocess.run([sys.executable, "-c", _OPENMP_PROBE], capture_output=True, text=True, check=True,
+                         env=env, timeout=120)
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert got["code"] == 0
+    if not got["libgomp"]:
+        pytest.skip("no GNU OpenMP in this process (Pinocchio built without it)")
+    if user_policy is None:
+        assert got["var"] == str(OPENMP_SPIN_COUNT)
+        assert f"GOMP_SPINCOUNT = '{OPENMP_SPIN_COUNT}'" in out.stderr, out.stderr[-2000:]
+    else:
+        assert got["var"] is None
+        assert f"OMP_WAIT_POLICY = '{user_policy}'" in out.stderr, out.stderr[-2000:]
+
+
 def test_readme_python_section_uses_only_the_public_api() -> None:
     """The README's Python example imports ``roloma`` only and uses names of ``__all__``."""
     import ast

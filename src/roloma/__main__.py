@@ -23,6 +23,17 @@ from .errors import RolomaError
 # contend for the cores (measured: wall time halved on the hind-foot-lift task).
 SINGLE_THREADED_LIBRARIES = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")
 
+#: How long GNU OpenMP's threads spin at a barrier before they sleep (``GOMP_SPINCOUNT``, its
+#: default 300,000; set unless the user set it or ``OMP_WAIT_POLICY``). The Riccati solver's
+#: per-stage loops open ~130 parallel regions per Newton step (numba's OpenMP layer); with the
+#: default, a process whose cores are shared spins while the thread it waits for is descheduled.
+#: Measured, two solves side by side on 2 cores (bench instance 0 at 50 Hz, Problem 1 / Problem
+#: 3): default 10.0 / 81 s each (alone 1.9-2.4 / 6.6-9.1 s); 10,000: 4.7-5.3 / 16-17.5 s;
+#: 1,000: 3.0 / 12 s; ``OMP_WAIT_POLICY=PASSIVE``: 2.8 / 11.6 s. Alone, the differences were
+#: within the machine's noise (+-15 %); 10,000 keeps the spinning a single process gains from
+#: (docs/perf-notes.md, session 2026-12-18 f).
+OPENMP_SPIN_COUNT = 10_000
+
 #: Exit statuses: a plan or a simulation failed (a result the command reports), bad input (a
 #: :class:`RolomaError`, or a path that cannot be read or written), a bug (any other exception),
 #: interrupted (Ctrl-C, as a shell reports SIGINT).
@@ -40,9 +51,15 @@ def limit_library_threads() -> None:
     variables once when their shared libraries start; the command modules keep their heavy
     imports inside ``run``, so nothing heavy is loaded before :func:`main` calls this. Child
     processes (batch workers of a local cluster) inherit the setting.
+
+    Also bounds OpenMP's spinning (:data:`OPENMP_SPIN_COUNT`; GNU OpenMP reads it when it loads,
+    with Pinocchio), so that a solve on cores shared with other work does not slow down
+    several-fold.
     """
     for var in SINGLE_THREADED_LIBRARIES:
         os.environ.setdefault(var, "1")
+    if "OMP_WAIT_POLICY" not in os.environ:
+        os.environ.setdefault("GOMP_SPINCOUNT", str(OPENMP_SPIN_COUNT))
 
 
 def _command_modules() -> list:

@@ -99,15 +99,33 @@ def _tangents(direction: bytes) -> tuple[NDArray[np.float64], NDArray[np.float64
     return tangent_basis(np.frombuffer(direction, dtype=np.float64))
 
 
+@functools.lru_cache(maxsize=256)
+def _pyramid(normal: bytes, mu: float) -> NDArray[np.float64]:
+    """:func:`~roloma.suf.friction.friction_rows` of a normal given as its float64 bytes, computed
+    once per normal and coefficient (:func:`contact_split` asks at every knot); read-only."""
+    rows = friction_rows(np.frombuffer(normal, dtype=np.float64), mu)
+    rows.flags.writeable = False
+    return rows
+
+
 def _cross(a: NDArray[np.float64], b: NDArray[np.float64]) -> NDArray[np.float64]:
     """``a x b`` of two 3-vectors (``np.cross``'s numbers, without its axis handling, which
     was half of a 50 Hz guess's IK time)."""
     return np.array([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
+#: A knot's IK stops after a step whose largest entry is below this [rad, m]: its Gauss-Newton
+#: steps shrink by about 1e-3 each once near the solution (the wheel at 50 Hz: 5e-3, 1e-5, 4e-8,
+#: 2e-10, 8e-13, then rounding, 4e-16 to 1e-15), so the next step would change nothing but the
+#: rounding. Without the rule every knot took all its iterations (a regularized IK's residual
+#: does not vanish): the wheel's guess at 50 Hz took 0.77 s.
+IK_STEP_TOL = 1e-12
+
+
 def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) -> NDArray[np.float64]:
     """IK at every knot (warm-started from the previous knot), regularized toward the
-    previous configuration; returns q (M, nq) in roloma's layout."""
+    previous configuration, up to ``iterations`` Gauss-Newton steps per knot (fewer once a step
+    is below :data:`IK_STEP_TOL`); returns q (M, nq) in roloma's layout."""
     robot = sc.robot
     model, data = robot.model, robot.model.createData()
     lay = robot.layout
@@ -142,6 +160,8 @@ def kinematic_path(sc: Scenario, iterations: int = 30, damping: float = 1e-6) ->
             step = np.linalg.solve(A, -J.T @ e + reg * dq_ref)
             q_pin = pin.integrate(model, q_pin, step)
             q_pin[7:] = np.clip(q_pin[7:], robot.q_lower, robot.q_upper)
+            if np.max(np.abs(step)) < IK_STEP_TOL:
+                break
         out[k] = lay.q_from_pinocchio(q_pin)
     return out
 
@@ -170,9 +190,10 @@ def contact_split(A: NDArray[np.float64], wrench: NDArray[np.float64], normals: 
     n_feet = len(normals)
     if n_feet == 0:
         return plain
-    rows = sparse.block_diag([friction_rows(n, mu) for n in normals], format="csc")  # rows @ lam <= 0
-    if float(np.max(rows @ plain)) <= 0.0:
+    pyramids = [_pyramid(np.asarray(n, dtype=np.float64).tobytes(), float(mu)) for n in normals]
+    if max(float(np.max(a @ f)) for a, f in zip(pyramids, plain.reshape(n_feet, 3))) <= 0.0:
         return plain
+    rows = sparse.block_diag(pyramids, format="csc")  # rows @ lam <= 0
     n_lam, n_rows = 3 * n_feet, rows.shape[0]
     cost = sparse.block_diag([sparse.identity(n_lam), SPLIT_VIOLATION_WEIGHT * sparse.identity(n_rows)], format="csc")
     eye = sparse.identity(n_rows, format="csc")

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from .ip_newton import multiplier_steps
+from .ip_kernels import barrier_qualities
 
 Array = NDArray[np.float64]
 
@@ -68,33 +68,22 @@ def mean_complementarity(err: dict) -> float:
     return float(np.mean(err["comp"])) if err["comp"].size else 0.0
 
 
-def _min_ratio(v: Array, D: Array, tau: Array) -> Array:
-    """Per row ``i`` of ``D``, the largest step in (0, 1] keeping ``v + step D[i] >= (1 -
-    tau[i]) v`` (:func:`~roloma.solve.ip_filter.fraction_to_boundary` for several directions)."""
-    ratio = np.divide(-tau[:, None] * v[None, :], D, out=np.full(D.shape, np.inf), where=D < 0)
-    return np.minimum(1.0, ratio.min(axis=1, initial=np.inf))
-
-
 def qualities(sv: Any, it: Any, err: dict, d0: tuple[Array, Array], d1: tuple[Array, Array], ts: Array,
               mus: Array, taus: Array) -> Array:
     """The quality function of the steps ``d0 + t (d1 - d0)`` (``d``: ``(dy, ds)``) for every
     ``t`` of ``ts``, with the barriers ``mus`` and fractions to the boundary ``taus``: the
     squared dual infeasibility, primal infeasibility and complementarity the linearization
     predicts after the step (cut by the fraction to the boundary), each divided by its
-    length."""
+    length (:func:`~roloma.solve.ip_kernels.barrier_qualities`, over every bound at once)."""
     R = sv.R
-    slacks = R.bound_slacks(it.y, it.s)
-    zs = (it.zl_y, it.zu_y, it.zl_s, it.zu_s)
-    t = ts[:, None]
-    dslack = [a + t * (b - a) for a, b in zip(R.bound_directions(*d0), R.bound_directions(*d1))]  # (n_t, n_bounds)
-    dz = multiplier_steps(mus[:, None], slacks, zs, dslack)
-    a_p = np.min([_min_ratio(a, da, taus) for a, da in zip(slacks, dslack)], axis=0)
-    z_step = np.min([_min_ratio(z, d, taus) for z, d in zip(zs, dz)], axis=0)
-    n_d, n_p = max(1, err["n_dual"]), max(1, err["n_primal"])
-    comp = np.concatenate([(a + a_p[:, None] * da) * (z + z_step[:, None] * d)
-                           for a, da, z, d in zip(slacks, dslack, zs, dz)], axis=1)
-    return np.array([(1.0 - z_step[i]) ** 2 * err["dual_sq"] / n_d + (1.0 - a_p[i]) ** 2 * err["primal_sq"] / n_p
-                     + float(comp[i] @ comp[i]) / max(1, comp.shape[1]) for i in range(ts.size)])
+    a = np.concatenate(R.bound_slacks(it.y, it.s))
+    z = np.concatenate((it.zl_y, it.zu_y, it.zl_s, it.zu_s))
+    da0, da1 = np.concatenate(R.bound_directions(*d0)), np.concatenate(R.bound_directions(*d1))
+    out = np.empty(ts.size)
+    barrier_qualities(a, z, da0, da1, np.ascontiguousarray(ts, dtype=float), np.ascontiguousarray(mus, dtype=float),
+                      np.ascontiguousarray(taus, dtype=float), float(err["dual_sq"]), float(max(1, err["n_dual"])),
+                      float(err["primal_sq"]), float(max(1, err["n_primal"])), out)
+    return out
 
 
 def quality_mu(sv: Any, it: Any, sysn: Any, g: Array, grad_f: Array, err: dict, mu_min: float,

@@ -40,6 +40,7 @@ import ctypes
 import numpy as np
 from numba import njit, prange
 
+from .ip_kernels import barrier_qualities  # noqa: F401
 from .stage_threads import stage_kernel
 from .riccati_split_kernels import (assemble_splits, block_split, control_pattern, pivot_columns,  # noqa: F401
                                     reduce_stages, row_kinds, shift_parts, stage_rows)
@@ -429,6 +430,7 @@ def _signatures() -> dict[str, tuple]:
         "assemble_splits": (f3, i1, i1, i1, i1, f3, f3, f3, f3, f3),
         "affine_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f2, f2, f, f2, f2, f2, f2),
         "recover_stages": (i, f3, f3, f3, f3, f3, i1, f3, i1, i1, f2, f, f2, f3, f2, f2, f2, f2, f2, f2),
+        "barrier_qualities": (f1, f1, f1, f1, f1, f1, f1, f, f, f, f, f1),
     }
 
 
