@@ -7,6 +7,7 @@ SUF recomputed by the exact per-knot SOCPs."""
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 import numpy as np
@@ -14,6 +15,7 @@ import pytest
 
 from roloma.planning import PlanOptions, plan
 from roloma.solve import SolverOptions
+from roloma.solve.fallback import FIRST_SHARE
 from roloma.solve.ipopt import WARM_START_IPOPT, ipopt_options
 from roloma.suf import analyze_trajectory
 from roloma.task import preset_task
@@ -71,8 +73,10 @@ def test_formerly_failing_cell_converges_and_is_certified(plans, robot) -> None:
 
 def test_with_ipopt_first_the_stalled_first_attempt_is_cut_short(plans, robot, sym, capsys) -> None:
     """The same cell with IPOPT's defaults first (the fallback on): the first attempt stalls
-    (its multipliers blow up by iteration ~10) and the stall watch stops it there, not at its
-    250-iteration share; the cap then converges to the cap-only plan's optimum, certified."""
+    (its multipliers blow up) and the stall watch stops it there, before its 250-iteration
+    share; the cap then converges to the cap-only plan's optimum, certified. Where IPOPT's
+    multipliers blow up depends on the start's rounding: by iteration ~10 from the guess of
+    session 2026-12-18 e, at 143 once the IK stopped on small steps (the start 1e-13 apart)."""
     baseline, capped = plans
     task = preset_task("wheel", rate_hz=RATE_HZ)
     options = PlanOptions(problem=3, smoothness=SMOOTHNESS, solver=SolverOptions(solver="ipopt", progress=True))
@@ -82,7 +86,7 @@ def test_with_ipopt_first_the_stalled_first_attempt_is_cut_short(plans, robot, s
     assert "ipopt did not converge (stalled: the largest row multiplier is" in capsys.readouterr().err
     first, second = result.solution.stats["attempts"]
     assert (first["solver"], first["solver_status"]) == ("ipopt", "Stalled")
-    assert first["iterations"] <= 30, first
+    assert first["iterations"] < math.ceil(FIRST_SHARE * options.solver.max_iter), first
     assert second["solver"] == "ipopt+cap" and second["status"] == "solved"
     assert result.certificate.passed, result.certificate.format()
     assert result.solution.objective == pytest.approx(capped.solution.objective, rel=1e-6)

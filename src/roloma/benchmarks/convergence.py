@@ -12,6 +12,13 @@ Problem 1, every cell's start, is IPOPT's whatever Problem 3's solver, so that t
 two runs start from the same plans; ``--baseline-solver`` plans it with another solver, to
 measure how Problem 3 fares from that solver's plans (from the Riccati solver's Problem 1 the
 matrix took 5,407 Problem 3 iterations against 3,897, docs/perf-notes.md, session 2026-12-17 g).
+
+A cell's count is one draw: Problem 3 without the acceleration cost can converge from one start
+and stall from another that differs by rounding (pick_up at 10 Hz: 3 of 9 such starts,
+docs/perf-notes.md, session 2026-12-18 f). ``--draws N`` plans each cell's Problem 3 N more
+times, from its Problem 1 plan with every number scaled by ``1 + START_NOISE xi`` (``xi``
+standard normal, seeded by the draw; :func:`perturbed`), and prints how many of the cell's
+draws converged and were certified; the cell's own line stays the unperturbed plan's.
 """
 
 from __future__ import annotations
@@ -34,6 +41,13 @@ SMOOTHNESS = (0.0, 0.01)
 
 #: The extra cell on the second robot: (robot, preset, rate [Hz], smoothness).
 EXTRA_CELLS = (("b1_z1", "wheel", 25.0, 0.01),)
+
+#: Relative size of a draw's perturbation of the Problem 1 plan [-]: rounding's order (the
+#: plans of two machines whose BLAS round otherwise differ by more).
+START_NOISE = 1e-12
+
+#: The plan's arrays a draw perturbs (the trajectory's numbers Problem 3 starts from).
+PERTURBED_FIELDS = ("q", "v", "tau", "contact_forces")
 
 
 @dataclass(frozen=True)
@@ -73,9 +87,32 @@ def cells(tasks: tuple[str, ...] | None = None, rates: tuple[float, ...] = RATES
 BASELINE_SOLVER = "ipopt"
 
 
-def run_cell(cell: Cell, solver: Any, robots: dict[str, Any], baseline_solver: str = BASELINE_SOLVER) -> dict[str, Any]:
+def perturbed(baseline: Any, seed: int, noise: float = START_NOISE) -> Any:
+    """A copy of the plan ``baseline`` (:class:`~roloma.planning.PlanResult`) whose trajectory's
+    :data:`PERTURBED_FIELDS` are scaled entry by entry by ``1 + noise xi`` (``xi`` standard
+    normal from ``numpy.random.default_rng(seed)``): zeros stay zero, ``baseline`` is unchanged."""
+    import numpy as np
+
+    rng = np.random.default_rng(seed)
+    traj = baseline.trajectory
+    arrays = {name: getattr(traj, name) * (1.0 + noise * rng.standard_normal(getattr(traj, name).shape))
+              for name in PERTURBED_FIELDS}
+    return replace(baseline, trajectory=replace(traj, **arrays))
+
+
+def _outcome(result: Any) -> dict[str, Any]:
+    """A Problem 3 result's convergence and plan (iterations, objective, certified SUF [N])."""
+    s = result.solution
+    suf = result.as_summary()["suf"] or {}
+    return {"success": bool(result.success), "iterations": s.iterations, "objective": s.objective,
+            "suf_min_N": suf.get("min_N"), "suf_mean_N": suf.get("mean_N")}
+
+
+def run_cell(cell: Cell, solver: Any, robots: dict[str, Any], baseline_solver: str = BASELINE_SOLVER,
+             draws: int = 0) -> dict[str, Any]:
     """Plan one cell: Problem 1 (baseline cost) with ``baseline_solver``, then Problem 3 from it
-    with ``solver`` (:class:`~roloma.solve.SolverOptions`)."""
+    with ``solver`` (:class:`~roloma.solve.SolverOptions`), and ``draws`` more times from the
+    Problem 1 plan :func:`perturbed` (seeds 1 to ``draws``; their outcomes in ``draws``)."""
     from ..planning import PlanOptions, plan
     from ..robot import load_robot
     from ..symbolic import SymbolicDynamics
@@ -94,6 +131,8 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any], baseline_solver: s
     result = plan(task, robot, options, sym=sym, baseline=base)
     s = result.solution
     suf = result.as_summary()["suf"] or {}
+    extra = [_outcome(plan(task, robot, options, sym=sym, baseline=perturbed(base, seed)))
+             for seed in range(1, draws + 1)] if base.success else []
     return {
         "cell": cell.label, "robot": cell.robot, "task": cell.task, "rate_hz": cell.rate_hz,
         "smoothness": cell.smoothness, "foot_tilt_deg": cell.foot_tilt_deg, "success": bool(result.success),
@@ -106,6 +145,7 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any], baseline_solver: s
         "reason": "" if result.success else result.failure_reason(),
         # with a fallback: every attempt's solver, status and iterations (a one-attempt cell: [])
         "attempts": [{k: a[k] for k in ("solver", "solver_status", "iterations")} for a in s.stats.get("attempts", [])],
+        "draws": extra,
     }
 
 
@@ -113,12 +153,14 @@ def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ..
                     smoothness: tuple[float, ...] = SMOOTHNESS, extra: bool = True,
                     max_iter: int = 500, max_wall_time_s: float = 600.0, solver_name: str = AUTO,
                     warm_start_barrier: bool = False, fallback: bool = True,
-                    foot_tilt_deg: float = 0.0, baseline_solver: str = BASELINE_SOLVER) -> dict[str, Any]:
+                    foot_tilt_deg: float = 0.0, baseline_solver: str = BASELINE_SOLVER,
+                    draws: int = 0) -> dict[str, Any]:
     """Run the matrix with ``solver_name`` for Problem 3 and ``baseline_solver`` for Problem 1;
     ``warm_start_barrier``: :attr:`~roloma.solve.SolverOptions.warm_start_barrier` for
     IPOPT; ``fallback``: :attr:`~roloma.solve.SolverOptions.fallback` (a cell's P3 iterations and
     seconds are then the sums over its attempts); ``foot_tilt_deg``: every cell's tilt bound
-    [deg]. Returns a JSON-serializable dict (see :func:`format_convergence`)."""
+    [deg]; ``draws``: each cell's perturbed draws (:func:`run_cell`). Returns a JSON-serializable
+    dict (see :func:`format_convergence`)."""
     from tqdm import tqdm
 
     from ..solve import SolverOptions
@@ -129,10 +171,11 @@ def run_convergence(tasks: tuple[str, ...] | None = None, rates: tuple[float, ..
     robots: dict[str, Any] = {}
     rows = []
     for cell in tqdm(todo, desc="bench: convergence matrix", unit="cell"):
-        rows.append(run_cell(cell, solver, robots, baseline_solver))
+        rows.append(run_cell(cell, solver, robots, baseline_solver, draws))
     return {"solver": {"name": solver_name, "max_iter": max_iter, "max_wall_time_s": max_wall_time_s,
                        "warm_start_barrier": warm_start_barrier, "fallback": fallback,
                        "baseline": baseline_solver},
+            "draws": draws, "start_noise": START_NOISE,
             "foot_tilt_deg": foot_tilt_deg, "cells": rows,
             "certified": sum(r["success"] for r in rows), "total": len(rows)}
 
@@ -168,4 +211,30 @@ def format_convergence(res: dict[str, Any]) -> str:
     lines.append(f"  certified: {res['certified']} of {res['total']} cells ({share:.0f} %); Problem 3 in all: "
                  f"{sum(r['solve_s'] for r in res['cells']):.1f} s, {sum(r['iterations'] for r in res['cells'])} "
                  f"iterations")
+    if res.get("draws"):
+        lines += _format_draws(res)
     return "\n".join(lines)
+
+
+def _format_draws(res: dict[str, Any]) -> list[str]:
+    """Per cell, how many of its runs (the unperturbed one and its draws) were certified, and the
+    spread of their plans; then the count over every run."""
+    lines = [f"draws: each cell again {res['draws']} times from its Problem 1 plan scaled by 1 + "
+             f"{res.get('start_noise', START_NOISE):g} xi (xi standard normal); certified runs of each cell "
+             f"(its own first), Problem 3 iterations, objective and SUF min [N] over the certified ones"]
+    runs = ok = 0
+    for r in res["cells"]:
+        outcomes = [{"success": r["success"], "iterations": r["iterations"], "objective": r["objective"],
+                     "suf_min_N": r["suf_min_N"]}, *r.get("draws", [])]
+        good = [o for o in outcomes if o["success"]]
+        runs, ok = runs + len(outcomes), ok + len(good)
+        spread = ""
+        if good:
+            its = [o["iterations"] for o in good]
+            objs = [o["objective"] for o in good]
+            sufs = [o["suf_min_N"] for o in good if o["suf_min_N"] is not None]
+            spread = (f"  it {min(its)}-{max(its)}, objective {min(objs):.6g} .. {max(objs):.6g}"
+                      + (f", SUF min {min(sufs):.2f}-{max(sufs):.2f}" if sufs else ""))
+        lines.append(f"  {r['cell']:<58} {len(good)} of {len(outcomes)}{spread}")
+    lines.append(f"  certified runs: {ok} of {runs} ({100.0 * ok / max(runs, 1):.0f} %)")
+    return lines

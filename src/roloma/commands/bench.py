@@ -77,6 +77,17 @@ def _format_nlp(result: dict[str, Any]) -> str:
     return format_nlp(result)
 
 
+def _non_negative(text: str) -> int:
+    """An argument that must be a whole number >= 0 (argparse names the option on error)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be 0 or more, got {value}")
+    return value
+
+
 def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
     from ..benchmarks.convergence import BASELINE_SOLVER, RATES_HZ, SMOOTHNESS, run_convergence
 
@@ -86,7 +97,7 @@ def _run_convergence(args: argparse.Namespace) -> dict[str, Any]:
         smoothness=tuple(args.smoothness) if args.smoothness else SMOOTHNESS,
         extra=not args.no_extra, max_iter=args.max_iter, max_wall_time_s=args.max_time,
         solver_name=args.solver, fallback=not args.no_fallback, foot_tilt_deg=args.foot_tilt,
-        baseline_solver=args.baseline_solver or BASELINE_SOLVER,
+        baseline_solver=args.baseline_solver or BASELINE_SOLVER, draws=args.draws,
     )
 
 
@@ -169,6 +180,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     conv.add_argument("--smoothness", type=float, nargs="+", default=None, metavar="W",
                       help="acceleration-cost weights of the matrix (default 0 0.01)")
     conv.add_argument("--no-extra", action="store_true", help="leave out the B1 + Z1 wheel cell")
+    conv.add_argument("--draws", type=_non_negative, default=0, metavar="N",
+                      help="plan each cell's Problem 3 N more times, from its Problem 1 plan perturbed at "
+                           "rounding's size (1e-12, relative), and count the certified runs (default 0)")
     conv.add_argument("--max-iter", type=int, default=500, help="solver iteration limit per NLP")
     conv.add_argument("--solver", default=AUTO, choices=SOLVER_CHOICES,
                       help="Problem 3's solver (default auto: the Riccati interior point; ipopt: the reference; "
