@@ -58,11 +58,16 @@ def test_the_first_attempts_time_limit_is_retried_a_later_ones_is_not() -> None:
 
 
 def test_when_nothing_converges_the_first_failure_is_returned_with_the_others_named() -> None:
+    """The first attempt's status and reason (the first rule that stopped it), the others named,
+    and the iterations and seconds summed over all of them."""
     run = _Script(SolveStatus.MAX_ITERATIONS, SolveStatus.MAX_ITERATIONS, SolveStatus.FAILED)
     sol = solve_with_fallback(WARM, SolverOptions(solver="ipopt"), run)
     assert sol.status is SolveStatus.MAX_ITERATIONS and not sol.success
     assert "ipopt+cap" in sol.reason and "riccati" in sol.reason
     assert len(sol.stats["attempts"]) == 3 and sol.violations == {"dynamics": 1e-3}
+    # the iterations and time of every attempt, as a success reports them (the matrix's failed
+    # cell showed its first attempt's 150 of 1,293 iterations)
+    assert sol.iterations == 10 + 20 + 30 and sol.solve_time_s == pytest.approx(3.0)
 
 
 def test_a_problem_the_first_solver_refuses_goes_to_the_next() -> None:

@@ -145,10 +145,15 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
         last, last_options = solve_once(problem, replace(alt, max_wall_time_s=left)), alt
         attempts.append(_summary(alt, last))
         if last.success:
-            total_it = sum(a["iterations"] for a in attempts)
-            total_s = sum(a["solve_time_s"] for a in attempts)
-            return replace(last, iterations=total_it, solve_time_s=total_s,
-                           stats={**last.stats, "attempts": attempts})
+            return replace(last, **_totals(attempts), stats={**last.stats, "attempts": attempts})
     tried = "; ".join(f"{a['solver']}: {a['solver_status']}" for a in attempts[1:])
+    # a failure is the first attempt's (its reason names the first rule that stopped it), with
+    # the iterations and time of every attempt, as a success reports them
     return replace(first, reason=f"{first.reason or first.solver_status}; also tried {tried}" if tried else first.reason,
-                   stats={**first.stats, "attempts": attempts})
+                   **_totals(attempts), stats={**first.stats, "attempts": attempts})
+
+
+def _totals(attempts: list[dict]) -> dict[str, float]:
+    """The iterations and solve seconds summed over ``attempts`` (:func:`_summary`'s)."""
+    return {"iterations": sum(a["iterations"] for a in attempts),
+            "solve_time_s": sum(a["solve_time_s"] for a in attempts)}
