@@ -129,19 +129,20 @@ def run_cell(cell: Cell, solver: Any, robots: dict[str, Any], baseline_solver: s
     base_options = replace(options.baseline(), solver=replace(solver, solver=baseline_solver))
     base = plan(replace(task, objective="baseline"), robot, base_options, sym=sym)
     result = plan(task, robot, options, sym=sym, baseline=base)
+    wall_s = time.perf_counter() - t0  # the cell's own plans, not its draws
     s = result.solution
-    suf = result.as_summary()["suf"] or {}
     extra = [_outcome(plan(task, robot, options, sym=sym, baseline=perturbed(base, seed)))
              for seed in range(1, draws + 1)] if base.success else []
     return {
         "cell": cell.label, "robot": cell.robot, "task": cell.task, "rate_hz": cell.rate_hz,
-        "smoothness": cell.smoothness, "foot_tilt_deg": cell.foot_tilt_deg, "success": bool(result.success),
+        "smoothness": cell.smoothness, "foot_tilt_deg": cell.foot_tilt_deg,
         "p1_success": bool(base.success), "p1_iterations": base.solution.iterations,
         "p1_solve_s": base.solution.solve_time_s,
-        "status": s.status.value, "solver_status": s.solver_status, "iterations": s.iterations,
-        "solve_s": s.solve_time_s, "build_s": s.build_time_s, "wall_s": time.perf_counter() - t0,
-        # the plan's quality: Problem 3's objective and the certified per-knot SUF [N]
-        "objective": s.objective, "suf_min_N": suf.get("min_N"), "suf_mean_N": suf.get("mean_N"),
+        "status": s.status.value, "solver_status": s.solver_status,
+        "solve_s": s.solve_time_s, "build_s": s.build_time_s, "wall_s": wall_s,
+        # converged and certified, the iterations, and the plan's quality: Problem 3's objective
+        # and the certified per-knot SUF [N] (the same fields as each draw's)
+        **_outcome(result),
         "reason": "" if result.success else result.failure_reason(),
         # with a fallback: every attempt's solver, status and iterations (a one-attempt cell: [])
         "attempts": [{k: a[k] for k in ("solver", "solver_status", "iterations")} for a in s.stats.get("attempts", [])],
@@ -224,8 +225,7 @@ def _format_draws(res: dict[str, Any]) -> list[str]:
              f"(its own first), Problem 3 iterations, objective and SUF min [N] over the certified ones"]
     runs = ok = 0
     for r in res["cells"]:
-        outcomes = [{"success": r["success"], "iterations": r["iterations"], "objective": r["objective"],
-                     "suf_min_N": r["suf_min_N"]}, *r.get("draws", [])]
+        outcomes = [r, *r.get("draws", [])]  # the cell's row has each draw's fields (:func:`_outcome`)
         good = [o for o in outcomes if o["success"]]
         runs, ok = runs + len(outcomes), ok + len(good)
         spread = ""

@@ -153,7 +153,7 @@ def solve_with_fallback(problem: Problem, options: SolverOptions,
                    **_totals(attempts), stats={**first.stats, "attempts": attempts})
 
 
-def _totals(attempts: list[dict]) -> dict[str, float]:
+def _totals(attempts: list[dict]) -> dict[str, int | float]:
     """The iterations and solve seconds summed over ``attempts`` (:func:`_summary`'s)."""
     return {"iterations": sum(a["iterations"] for a in attempts),
             "solve_time_s": sum(a["solve_time_s"] for a in attempts)}

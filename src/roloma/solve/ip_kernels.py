@@ -23,9 +23,11 @@ def barrier_qualities(a: np.ndarray, z: np.ndarray, da0: np.ndarray, da1: np.nda
     ``da0``, ``da1`` (of ``d0``, ``d1``), the multipliers' steps ``dz = mu / a - z - (z / a) da``,
     the largest primal and multiplier steps in (0, 1] that keep ``a`` and ``z`` above ``(1 -
     tau)`` times their values, then ``(1 - z step)^2 dual_sq / n_dual + (1 - a step)^2
-    primal_sq / n_primal + mean((a + a step da) (z + z step dz))^2`` (the squared complementarity's mean; 0 without
-    bounds). Each number by the same operations as the NumPy form of
-    :func:`roloma.solve.ip_barrier.qualities`."""
+    primal_sq / n_primal + mean((a + a step da) (z + z step dz))^2`` (0 without bounds). The step
+    rules are those of :meth:`roloma.solve.interior._Solver.bound_steps` (the multipliers' steps
+    of :func:`~roloma.solve.ip_newton.multiplier_steps`, the fraction to the boundary of
+    :func:`~roloma.solve.ip_filter.fraction_to_boundary`), written out for the loop; a test
+    checks the qualities against them, trial by trial."""
     n = a.size
     z_over_a = z / a  # the same for every trial
     for i in prange(ts.size):
