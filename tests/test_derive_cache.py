@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from roloma import codegen, derive_cache
-from roloma.nlp.assembly import _derive, assemble, make_block
+from roloma.nlp.assembly import CostBlock, _derive, assemble, make_block, pattern_nonzeros
 from roloma.solve.stage_functions import _derive_block
 
 SX = ca.SX
@@ -262,3 +262,29 @@ def test_a_compiled_derivation_names_each_functions_symbol_and_library(cache: Pa
     res = (ctypes.c_void_p * 1)(out.ctypes.data)
     assert fn(arg, res, None, None, 0) == 0
     np.testing.assert_array_equal(out, np.asarray(hit["jac"](z, p)).ravel())
+
+
+def test_pattern_counts_from_the_cache_equal_the_assembly_and_compile_nothing(cache: Path) -> None:
+    """The nonzero counts of Problem sizes (``pattern_nonzeros``) through the cache equal those
+    of the assembled global Jacobian and Hessian; they compile nothing, and a second call (memo
+    cleared, from the manifests) derives nothing."""
+    n, K = 9, 3
+    x = ca.MX.sym("x", n)
+    rng = np.random.default_rng(4)
+    index = np.array([[0, 1, 2], [2, 3, 4], [4, 5, 6], [6, 7, 8]])
+    z = SX.sym("z", 2)
+    blocks = [make_block("tiny", _block(), index, rng.normal(size=(2, K))),
+              make_block("pair", ca.Function("pair", [z, SX.sym("p", 0)], [z[0] * z[1] ** 2]), index[1:3], ub=1.0)]
+    zc, pc = SX.sym("z", 2), SX.sym("p", 1)
+    costs = [CostBlock("cost", ca.Function("c", [zc, pc], [pc[0] * zc[0] ** 2 + zc[0] * zc[1]]),
+                       index[[0, 3]], np.ones((1, K)))]
+    vm = assemble(x, blocks, costs)
+    expected = (vm.jac_sparsity.nnz(), vm.hess_sparsity.nnz())
+    compiler = codegen.Compiler(flags=FLAGS)
+    compiles = codegen.compile_count
+    assert pattern_nonzeros(n, blocks, costs, compiler) == expected == pattern_nonzeros(n, blocks, costs)
+    assert codegen.compile_count == compiles and len(_manifests(cache)) == 3
+    derive_cache.clear_memo()
+    derivations = derive_cache.derivation_count
+    assert pattern_nonzeros(n, blocks, costs, compiler) == expected
+    assert derive_cache.derivation_count == derivations

@@ -9,6 +9,7 @@ Solving is :func:`roloma.solve.solve`.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -139,15 +140,18 @@ class Problem:
     def ubg(self) -> NDArray[np.float64]:
         return np.concatenate([b.ub.flatten(order="F") for b in self.blocks]) if self.blocks else np.zeros(0)
 
-    def sizes(self) -> ProblemSizes:
-        """Table II counts. Fixed variables (lbx == ubx) are excluded from ``free_variables``."""
+    def sizes(self, compile_fn: Callable[[ca.Function], ca.Function] | None = None) -> ProblemSizes:
+        """Table II counts. Fixed variables (lbx == ubx) are excluded from ``free_variables``.
+        Without an assembly, the patterns of the blocks' derivatives are derived, or with a
+        :class:`~roloma.codegen.Compiler` as ``compile_fn`` read from the derivation cache
+        (:func:`~roloma.nlp.assembly.pattern_nonzeros`)."""
         # the patterns do not depend on how the functions are compiled: an assembly's, or the
         # blocks' own without one (building the VM's assembly for them took 0.7-1.3 s at 50 Hz)
         if self._assembled is not None:
             jac_nnz = int(self._assembled.jac_sparsity.nnz())
             hess_nnz = int(self._assembled.hess_sparsity.nnz())
         else:
-            jac_nnz, hess_nnz = pattern_nonzeros(self.layout.size, self.blocks, self.costs)
+            jac_nnz, hess_nnz = pattern_nonzeros(self.layout.size, self.blocks, self.costs, compile_fn)
         lin_ineq = nl_eq = nl_ineq = 0
         for b in self.blocks:
             eq = int(np.sum(b.lb == b.ub))

@@ -233,7 +233,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
         objective=float(res.objective),  # the stage-wise objective: the same function of x
         violations=problem.violations(x),
         lam_g=res.lam_g,
-        sizes=problem.sizes(),
+        sizes=problem.sizes(compile_fn),
         stats=stats,
     )
 
