@@ -163,7 +163,7 @@ def test_control_pattern_is_the_union_of_the_control_rows_nonzeros():
     """``riccati_split_kernels.control_pattern`` against NumPy: the nonzeros of ``H[:, nx:, :]`` over
     all stages, split into the controls' (``Huu``) and the states' (``Hux``) columns, each row's
     ascending."""
-    from roloma.solve.riccati_fast import compiled
+    from roloma.solve.riccati_groups import compiled
 
     rng = np.random.default_rng(7)
     nx, nu, g = 3, 6, 4
@@ -259,9 +259,9 @@ def test_batched_recursion_with_pivot_rows_equals_the_dense_kkt_solve(seed):
 def test_batched_recursion_in_chunks_of_stages_equals_the_dense_kkt_solve(chunk, monkeypatch):
     """Each group of stages is processed in chunks (``CHUNK_STAGES``), which become groups of
     their own: same step and multipliers as the dense KKT solve, with pivots and a shift."""
-    from roloma.solve import riccati_fast
+    from roloma.solve import riccati_fast, riccati_groups
 
-    monkeypatch.setattr(riccati_fast, "CHUNK_STAGES", chunk)
+    monkeypatch.setattr(riccati_groups, "CHUNK_STAGES", chunk)
     rng = np.random.default_rng(400 + chunk)
     stages, h, e, b = _pivot_problem(rng, N=9)
     fast = riccati_fast.FastRiccati(stages).prepare(delta0=0.3)
@@ -274,7 +274,7 @@ def test_batched_recursion_in_chunks_of_stages_equals_the_dense_kkt_solve(chunk,
 
 @pytest.mark.parametrize("n", [0, 1, 24, 25, 37, 38, 199, 401])
 def test_stage_chunks_cover_the_stages_once_in_nearly_equal_runs(n):
-    from roloma.solve.riccati_fast import CHUNK_STAGES, stage_chunks
+    from roloma.solve.riccati_groups import CHUNK_STAGES, stage_chunks
 
     parts = stage_chunks(n)
     covered = np.concatenate([np.arange(n)[p] for p in parts])

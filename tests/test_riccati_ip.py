@@ -113,9 +113,9 @@ def test_newton_step_equals_a_sparse_direct_solve_of_the_full_system(robot, sym,
     import scipy.sparse as sps
     import scipy.sparse.linalg as spl
 
-    from roloma.solve import riccati_fast
+    from roloma.solve import riccati_groups
 
-    monkeypatch.setattr(riccati_fast, "CHUNK_STAGES", chunk)
+    monkeypatch.setattr(riccati_groups, "CHUNK_STAGES", chunk)
 
     problem = _small_problem3(robot, sym)
     sv, sf, it, g, grad_f = interior_iterate(problem, seed=0, z_low=0.5)

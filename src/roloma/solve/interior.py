@@ -26,8 +26,10 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .ip_barrier import AdaptiveBarrier, mean_complementarity, quality_mu
-from .ip_filter import acceptable, alpha_min, clip_multipliers, fraction_to_boundary, optimality_errors
+from .ip_filter import (ShortStepDamping, acceptable, alpha_min, clip_multipliers, fraction_to_boundary,
+                        optimality_errors)
 from .ip_newton import NewtonSystem, Rhs, Rows, multiplier_steps
+from .ip_restoration import reset_bound_multipliers, restoration
 from .stage_eval import StageEvaluator
 from .stall import STALLED
 
@@ -131,7 +133,7 @@ class IPResult:
     #: and the general recursion ran from then on.
     batched: bool = True
     #: Why the batched recursion declined (None: it did not, or no stage's rows lack full rank):
-    #: ``stage``, ``rank``, ``rows``, ``controls`` (:class:`~roloma.solve.riccati_fast.Declined`)
+    #: ``stage``, ``rank``, ``rows``, ``controls`` (:class:`~roloma.solve.riccati_groups.Declined`)
     #: and ``dependent``, the rows a linear dependence combines, each as ``("g", its row)`` or,
     #: for a fixed variable, ``("y", its place in y)``.
     declined: dict | None = None
@@ -289,63 +291,6 @@ class _Solver:
         lam[R.ineq_rows] = 0.0
         return lam
 
-    def reset_slacks(self, g: Array, s: Array) -> Array:
-        """The inequality rows' slacks moved to the rows' values where those are inside their
-        bounds (pushed into the interior); that part of the violation is then zero."""
-        R = self.R
-        gi = g[R.ineq_rows]
-        inside = np.ones(gi.size, dtype=bool)
-        inside[R.sb.il] &= gi[R.sb.il] > R.sb.lo[R.sb.il]
-        inside[R.sb.iu] &= gi[R.sb.iu] < R.sb.up[R.sb.iu]
-        pushed = R.sb.push(gi, self.S.restoration_slack_push)
-        inside &= (pushed == gi)  # far enough from the bounds
-        out = s.copy()
-        out[inside] = gi[inside]
-        return out
-
-    def restoration(self, it: _Iterate, f: float, mu: float, tau: float, deadline: float = math.inf):  # noqa: ANN201
-        """Minimum-distance steps to the linearized rows (with the barrier terms, a proximity
-        weight ``sqrt(mu)`` and the inequality rows' slacks reset to their rows' values where
-        those are inside the bounds) until the violation has dropped to
-        ``restoration_reduction`` of its value and the point is acceptable to the filter;
-        ``(y, s, f)`` or None."""
-        S, R, ev = self.S, self.R, self.ev
-        g = ev.g(it.y)
-        theta0 = R.theta(g, it.s)
-        phi0 = self.phi(f, it.y, it.s, mu)
-        self.augment_filter(theta0, phi0)
-        zeta = math.sqrt(mu)
-        nz = ev.ix.nz
-        y, s = it.y, self.reset_slacks(g, it.s)
-        for _ in range(S.max_restoration_iter):
-            if time.perf_counter() > deadline:
-                return None
-            g = self.timed("eval", ev.jacobian, y)
-            theta = R.theta(g, s)
-            f_t = ev.f(y)
-            ph = self.phi(f_t, y, s, mu)
-            if theta <= S.restoration_reduction * theta0 and not any(theta >= a and ph >= b for a, b in self.filter):
-                return y, s, f_t
-            cur = _Iterate(y, s, it.lam, it.zl_y, it.zu_y, it.zl_s, it.zu_s)
-            W = np.broadcast_to(zeta * np.eye(nz), (ev.ix.N + 1, nz, nz)).copy()
-            sysn = self.system(cur, W)
-            if sysn.factorize(0.0, S) is None:
-                return None
-            rhs = self.rhs(cur, g, np.zeros(ev.ny), mu)
-            dy, ds, _ = sysn.solve(rhs, it.lam)
-            a_step, _, _ = self.bound_steps(cur, dy, ds, mu, tau)
-            alpha = a_step
-            while alpha > 1e-8:
-                y_t, s_t = y + alpha * dy, s + alpha * ds
-                g_t = ev.g(y_t)
-                if R.theta(g_t, s_t) <= (1.0 - 1e-4 * alpha) * theta:
-                    break
-                alpha *= 0.5
-            else:
-                return None
-            y, s = y_t, self.reset_slacks(g_t, s_t)
-        return None
-
 
 def _barrier_tolerance(S: IPSettings, at_mu: list[float], f: float) -> float:
     """The factor of ``mu`` below which the current barrier problem counts as solved:
@@ -383,7 +328,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
     status, success = "Maximum_Iterations_Exceeded", False
     f = ev.f(it.y)
     k = 0
-    damp = _Damping(S)
+    damp = ShortStepDamping(S)
     adaptive = AdaptiveBarrier() if S.mu_strategy == "adaptive" else None
     at_mu: list[float] = []  # the objective at every iterate since the barrier last changed
     for k in range(S.max_iter + 1):
@@ -456,7 +401,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
         sv.tm["line_search"] += time.perf_counter() - t_ls
         if found is None:
             t_r = time.perf_counter()
-            back = sv.restoration(it, f, mu, tau, t_start + S.max_wall_time_s)
+            back = restoration(sv, it, f, mu, tau, t_start + S.max_wall_time_s)
             sv.tm["restoration"] += time.perf_counter() - t_r
             if back is None:
                 over = time.perf_counter() - t_start > S.max_wall_time_s
@@ -465,7 +410,7 @@ def interior_point(ev: StageEvaluator, y0: Array, lby: Array, uby: Array, settin
             it.y, it.s, f = back
             g = ev.g(it.y)
             it.lam = np.zeros(ev.ng)
-            _reset_bound_multipliers(sv, it, mu)
+            reset_bound_multipliers(sv, it, mu)
             log[-1].update({"alpha": -1.0, "delta": delta, "step_inf": float(np.max(np.abs(dy))), "alpha_max": a_step})
             continue
         alpha, y_t, s_t, f_t, _ = found
@@ -484,38 +429,9 @@ def _max_row_multiplier(ev: StageEvaluator, lam: Array) -> float:
     return float(np.max(np.abs(ev.unscaled_multipliers(lam)), initial=0.0))
 
 
-class _Damping:
-    """The short-step damping of :class:`IPSettings` (``value``: the shift floor it asks for)."""
-
-    def __init__(self, S: IPSettings) -> None:
-        self.S, self.value, self.short = S, 0.0, 0
-
-    def update(self, alpha: float) -> None:
-        S = self.S
-        if alpha < S.short_alpha:
-            self.short += 1
-            if self.short >= S.short_steps:
-                self.value = min(S.damping_max, max(S.damping_min, S.damping_factor * self.value))
-            return
-        self.short = 0
-        if alpha >= 0.5 and self.value:
-            self.value /= S.damping_factor
-            if self.value < S.damping_min:
-                self.value = 0.0
-
-
 def _clip_bound_multipliers(sv: _Solver, it: _Iterate, mu: float) -> None:
     R, kap = sv.R, sv.S.kappa_sigma
     a_l, a_u = R.yb.slacks(it.y)
     c_l, c_u = R.sb.slacks(it.s)
     it.zl_y, it.zu_y = clip_multipliers(it.zl_y, a_l, mu, kap), clip_multipliers(it.zu_y, a_u, mu, kap)
     it.zl_s, it.zu_s = clip_multipliers(it.zl_s, c_l, mu, kap), clip_multipliers(it.zu_s, c_u, mu, kap)
-
-
-def _reset_bound_multipliers(sv: _Solver, it: _Iterate, mu: float) -> None:
-    """After restoration: bound multipliers on the central path (``z = mu / slack``)."""
-    R = sv.R
-    a_l, a_u = R.yb.slacks(it.y)
-    c_l, c_u = R.sb.slacks(it.s)
-    it.zl_y, it.zu_y, it.zl_s, it.zu_s = mu / a_l, mu / a_u, mu / c_l, mu / c_u
-

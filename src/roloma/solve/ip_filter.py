@@ -1,6 +1,6 @@
 """The filter line search's acceptance rules and the optimality errors of the Riccati interior
 point (:mod:`roloma.solve.interior`), as IPOPT defines them (Waechter & Biegler 2006, sections
-2.3 and 3.3)."""
+2.3 and 3.3), and the damping of repeated short steps (:class:`ShortStepDamping`)."""
 
 from __future__ import annotations
 
@@ -85,3 +85,24 @@ def optimality_errors(sv: Any, it: Any, g: Array, grad_f: Array, mu: float, cach
     c = cached
     c["e_mu"] = max(c["dual_inf"] / c["s_d"], c["constr_viol"], float(np.max(np.abs(c["comp"] - mu), initial=0.0)) / c["s_c"])
     return c
+
+
+class ShortStepDamping:
+    """The short-step damping of :class:`~roloma.solve.interior.IPSettings` (``value``: the
+    Hessian shift's floor it asks for)."""
+
+    def __init__(self, S: Any) -> None:
+        self.S, self.value, self.short = S, 0.0, 0
+
+    def update(self, alpha: float) -> None:
+        S = self.S
+        if alpha < S.short_alpha:
+            self.short += 1
+            if self.short >= S.short_steps:
+                self.value = min(S.damping_max, max(S.damping_min, S.damping_factor * self.value))
+            return
+        self.short = 0
+        if alpha >= 0.5 and self.value:
+            self.value /= S.damping_factor
+            if self.value < S.damping_min:
+                self.value = 0.0

@@ -26,7 +26,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from .riccati import InertiaError, StageData, constraint_structure, factorize
-from .riccati_fast import Declined, FastRiccati, compiled
+from .riccati_fast import FastRiccati
+from .riccati_groups import Declined, compiled
 from .stage_eval import StageEvaluator
 from .stage_threads import current_threads
 
@@ -212,7 +213,7 @@ class Rows:
         self.hessian_extra = np.flatnonzero(touched)
         #: Whether the Newton steps try the batched recursion (:mod:`roloma.solve.riccati_fast`).
         self.fast_path = True
-        #: Why the batched recursion declined (:class:`~roloma.solve.riccati_fast.Declined`), once
+        #: Why the batched recursion declined (:class:`~roloma.solve.riccati_groups.Declined`), once
         #: it has.
         self.declined: Declined | None = None
         #: The batched recursion's buffers, reused from one Newton step to the next.

@@ -91,7 +91,7 @@ def pivot_columns(D: np.ndarray, m: int, B: np.ndarray, rtol: float, out: np.nda
     """Per stage and control row of ``D[:, :m]`` (``D`` (g, rows, nu)), its pivot column or -1
     into ``out`` (g, m): the first column with one nonzero in ``D[:, :m]`` (in that row), none
     in the dynamics ``B`` (g, nx, nu), whose entry is at least ``rtol`` of its row's largest
-    magnitude (:func:`roloma.solve.riccati_fast._pivots`)."""
+    magnitude (:func:`roloma.solve.riccati_groups._pivots`)."""
     g, nu = D.shape[0], D.shape[2]
     nx = B.shape[1]
     for j in prange(g):  # every array read along its rows
