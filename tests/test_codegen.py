@@ -119,3 +119,52 @@ def test_compiled_or_vm(id_vm: ca.Function, cache: Path) -> None:
     compiled = compiled_or_vm(id_vm, cache_dir=cache)
     assert codegen.compile_count == count  # cached by the fixture
     assert "External" in str(compiled) and "External" not in str(compiled_or_vm(id_vm, enabled=False))
+
+
+def _small(i: int) -> ca.Function:
+    """A small function, different for each ``i``."""
+    z = ca.SX.sym("z", 3)
+    return ca.Function(f"small_{i}", [z], [ca.sin(z[0] * (i + 1)) * z[1] + z[2] ** (i + 2)])
+
+
+def test_libraries_compiled_side_by_side_equal_one_after_the_other(tmp_path: Path, monkeypatch) -> None:  # noqa: ANN001
+    """``compile_libraries`` with two compiler runs at once: the same libraries (names keyed by
+    their sources, the same bytes) as one at a time, each miss compiled once (a repeated
+    function too), the runs overlapping in time, no temporary file left."""
+    funs = [_small(i) for i in range(4)] + [_small(0)]
+    spans = []
+    run = codegen.subprocess.run
+
+    def timed(cmd, *a, **k):  # noqa: ANN001, ANN002, ANN003, ANN202
+        t0 = codegen.time.perf_counter()
+        out = run(cmd, *a, **k)
+        spans.append((t0, codegen.time.perf_counter()))
+        return out
+
+    monkeypatch.setattr(codegen.subprocess, "run", timed)
+    count = codegen.compile_count
+    parallel = codegen.compile_libraries(funs, cache_dir=tmp_path / "a", workers=2)
+    assert codegen.compile_count == count + 4 and len(spans) == 4
+    starts, ends = sorted(s for s, _ in spans), sorted(e for _, e in spans)
+    assert starts[1] < ends[0]  # a second compiler started before the first ended
+    serial = codegen.compile_libraries(funs, cache_dir=tmp_path / "b", workers=1)
+    assert [p.name for p in parallel] == [p.name for p in serial] and parallel[0] == parallel[4]
+    for p, q in zip(parallel, serial):
+        assert codegen.cached_library_intact(p) and codegen.cached_library_intact(q)
+    for folder in ("a", "b"):
+        assert not [p for p in (tmp_path / folder).iterdir() if p.name.startswith(".")]
+    args = [0.3, -1.2, 0.7]
+    for f, lib in zip(funs, parallel):
+        np.testing.assert_allclose(np.array(ca.external(f.name(), str(lib))(args)), np.array(f(args)),
+                                   rtol=0, atol=1e-14)
+    count = codegen.compile_count
+    assert codegen.compile_libraries(funs, cache_dir=tmp_path / "a", workers=2) == parallel
+    assert codegen.compile_count == count  # all cached
+
+
+def test_a_failed_compile_among_several_raises_and_leaves_no_temporary(tmp_path: Path) -> None:
+    funs = [_small(i) for i in range(3)]
+    with pytest.raises(codegen.CompilationFailed, match="failed"):
+        codegen.compile_libraries(funs, cache_dir=tmp_path, flags=("-O1", "--no-such-flag"), workers=2)
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+    assert not _libraries(tmp_path)

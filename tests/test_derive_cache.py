@@ -288,3 +288,27 @@ def test_pattern_counts_from_the_cache_equal_the_assembly_and_compile_nothing(ca
     derivations = derive_cache.derivation_count
     assert pattern_nonzeros(n, blocks, costs, compiler) == expected
     assert derive_cache.derivation_count == derivations
+
+
+def test_derive_all_equals_the_jobs_one_at_a_time(cache: Path) -> None:
+    """A batch of jobs (two blocks, one of them twice) through ``derive_all``: each distinct
+    derivation runs and compiles once, the functions and patterns equal a fresh derivation's in
+    CasADi's VM; a second batch from the manifests derives and compiles nothing."""
+    from roloma.solve.stage_functions import _block_job
+
+    jobs = [_block_job(_block("sin"), False), _block_job(_block("cos"), True), _block_job(_block("sin"), False)]
+    compiler = codegen.Compiler(flags=FLAGS)
+    derivations, compiles = derive_cache.derivation_count, codegen.compile_count
+    batch = derive_cache.derive_all(jobs, compiler)
+    assert derive_cache.derivation_count == derivations + 2
+    compiled = codegen.compile_count - compiles
+    assert compiled == sum(f is not None for d in batch[:2] for f in d.functions.values())
+    for d, job in zip(batch, jobs):  # each equals a fresh derivation in CasADi's VM
+        fresh = derive_cache.derive(*job, lambda f: f)
+        _assert_same({**d.functions, **d.arrays}, {**fresh.functions, **fresh.arrays})
+    derive_cache.clear_memo()
+    derivations, compiles = derive_cache.derivation_count, codegen.compile_count
+    again = derive_cache.derive_all(jobs, compiler)
+    assert (derive_cache.derivation_count, codegen.compile_count) == (derivations, compiles)
+    for d, e in zip(batch, again):
+        assert {k: p.name for k, (_, p) in d.libraries.items()} == {k: p.name for k, (_, p) in e.libraries.items()}

@@ -22,6 +22,8 @@ compiled again otherwise (a truncated, damaged or replaced file, or one without 
 so a cache file is never loaded on its name alone.
 
 :func:`compile_library` returns the library's path (what :func:`compile_function` loads);
+:func:`compile_libraries` does it for several functions, their compiler runs side by side
+(:func:`compile_workers`; the derivation cache compiles all of a problem's misses at once);
 :class:`Compiler` is :func:`compile_function` with fixed settings, the ``compile_fn`` the
 solvers pass to the assembly and the stage functions, whose derivations it lets
 :mod:`roloma.derive_cache` keep (that cache skips generating the C source, which is needed
@@ -36,8 +38,10 @@ import platform
 import shutil
 import subprocess
 import tempfile
+import threading
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -56,6 +60,8 @@ compile_count = 0
 
 #: Wall time [s] of the last compiler run in this process (0.0 before any).
 last_compile_time_s = 0.0
+
+_count_lock = threading.Lock()  # the two counters above, from the compiler threads
 
 #: Suffix of the file beside each cached library that holds its SHA-256 (hex).
 DIGEST_SUFFIX = ".sha256"
@@ -181,41 +187,101 @@ def compile_library(
         CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
         CompilationFailed: The compiler returned an error (its output is in the message).
     """
-    global compile_count, last_compile_time_s
+    return compile_libraries([fun], cache_dir=cache_dir, flags=flags, on_compile=on_compile, workers=1)[0]
+
+
+def compile_libraries(
+    funs: Sequence[ca.Function],
+    *,
+    cache_dir: Path | None = None,
+    flags: Sequence[str] = ("-O2",),
+    on_compile: Callable[[str, Path], None] | None = None,
+    workers: int | None = None,
+) -> list[Path]:
+    """:func:`compile_library` of each of ``funs``, the compiler runs of the misses side by side
+    on up to ``workers`` processes (default :func:`compile_workers`), the largest function
+    first. The C sources are generated here, one after the other (CasADi is not called from
+    several threads); only the compilers run at once.
+
+    Raises:
+        CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
+        CompilationFailed: A compiler returned an error (the first such, in ``funs``' order of
+            the ones that ran).
+    """
     flags = tuple(flags)
     compiler = compiler_path()
-    source = generate_c(fun)
     folder = Path(cache_dir) if cache_dir is not None else cache_dir_default()
     folder.mkdir(parents=True, exist_ok=True)
-    target = folder / _library_name(fun, source, flags, compiler)
-    if not cached_library_intact(target):
+    targets, misses = [], {}
+    for fun in funs:
+        source = generate_c(fun)
+        target = folder / _library_name(fun, source, flags, compiler)
+        targets.append(target)
+        if target not in misses and not cached_library_intact(target):
+            misses[target] = (fun.name(), source)
+    order = sorted(misses, key=lambda t: -len(misses[t][1]))  # the longest source first
+
+    def build(target: Path) -> None:
+        name, source = misses[target]
         if on_compile is not None:
-            on_compile(fun.name(), folder)
-        stem = target.stem
-        fd_c, c_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".c", dir=folder)
-        fd_so, so_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".so.tmp", dir=folder)
-        os.close(fd_so)
-        try:
-            with os.fdopen(fd_c, "w") as handle:
-                handle.write(source)
-            cmd = [compiler, "-shared", "-fPIC", *flags, c_tmp, "-o", so_tmp, "-lm"]
-            start = time.perf_counter()
-            proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+            on_compile(name, folder)
+        _build(name, source, target, compiler, flags)
+
+    n = max(1, min(workers or compile_workers(), len(order)))
+    if n == 1:
+        for target in order:
+            build(target)
+    else:
+        with ThreadPoolExecutor(n, thread_name_prefix="compile") as pool:
+            for _ in pool.map(build, order):  # re-raises a compiler's error
+                pass
+    return targets
+
+
+#: At most this many compiler runs at once (:func:`compile_workers`) [-].
+MAX_COMPILE_WORKERS = 4
+
+
+def compile_workers() -> int:
+    """Compiler runs at once: the cores this process may use, at most :data:`MAX_COMPILE_WORKERS`.
+    A cold start on 2 cores: Problem 1 of the bench wheel at 50 Hz compiled its 39 libraries in
+    17.1 s one after the other, two of them 7.3 and 5.0 s."""
+    try:
+        cores = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        cores = os.cpu_count() or 1
+    return max(1, min(MAX_COMPILE_WORKERS, cores))
+
+
+def _build(name: str, source: str, target: Path, compiler: str, flags: tuple[str, ...]) -> None:
+    """Compile ``source`` into the library ``target`` (through temporary files renamed into
+    place, its digest written first)."""
+    global compile_count, last_compile_time_s
+    stem = target.stem
+    fd_c, c_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".c", dir=target.parent)
+    fd_so, so_tmp = tempfile.mkstemp(prefix=f".{stem}.", suffix=".so.tmp", dir=target.parent)
+    os.close(fd_so)
+    try:
+        with os.fdopen(fd_c, "w") as handle:
+            handle.write(source)
+        cmd = [compiler, "-shared", "-fPIC", *flags, c_tmp, "-o", so_tmp, "-lm"]
+        start = time.perf_counter()
+        proc = subprocess.run(cmd, capture_output=True, text=True, check=False)
+        with _count_lock:
             last_compile_time_s = time.perf_counter() - start
             compile_count += 1
-            if proc.returncode != 0:
-                tail = (proc.stderr or proc.stdout).strip()[-2000:]
-                raise CompilationFailed(
-                    f"compiling {fun.name()!r} with {Path(compiler).name} "
-                    f"{' '.join(flags)} failed (exit {proc.returncode}):\n{tail}"
-                )
-            _write_digest(so_tmp, target)
-            os.replace(so_tmp, target)
-        finally:
-            for tmp in (c_tmp, so_tmp):
-                if os.path.exists(tmp):
-                    os.unlink(tmp)
-    return target
+        if proc.returncode != 0:
+            tail = (proc.stderr or proc.stdout).strip()[-2000:]
+            raise CompilationFailed(
+                f"compiling {name!r} with {Path(compiler).name} "
+                f"{' '.join(flags)} failed (exit {proc.returncode}):\n{tail}"
+            )
+        _write_digest(so_tmp, target)
+        os.replace(so_tmp, target)
+    finally:
+        for tmp in (c_tmp, so_tmp):
+            if os.path.exists(tmp):
+                os.unlink(tmp)
 
 
 def compile_function(
@@ -271,6 +337,10 @@ class Compiler:
     def library(self, fun: ca.Function) -> Path:
         """:func:`compile_library` of ``fun`` with these settings."""
         return compile_library(fun, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)
+
+    def libraries(self, funs: Sequence[ca.Function]) -> list[Path]:
+        """:func:`compile_libraries` of ``funs`` with these settings (the misses side by side)."""
+        return compile_libraries(funs, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)
 
     def __call__(self, fun: ca.Function) -> ca.Function:
         return compile_function(fun, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)

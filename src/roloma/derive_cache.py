@@ -34,7 +34,7 @@ import hashlib
 import inspect
 import json
 import sys
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -100,21 +100,47 @@ def derive(fun: ca.Function, derivation: Derivation, variant: str,
     Raises:
         CompilerNotFound, CompilationFailed: As :func:`roloma.codegen.compile_function`.
     """
+    return derive_all([(fun, derivation, variant)], compile_fn)[0]
+
+
+#: One job of :func:`derive_all`: ``(fun, derivation, variant)`` as :func:`derive`'s arguments.
+Job = tuple[ca.Function, Derivation, str]
+
+
+def derive_all(jobs: Sequence[Job], compile_fn: Callable[[ca.Function], ca.Function]) -> list[Derived]:
+    """:func:`derive` of every job, in order; the libraries of all the misses are compiled
+    together, side by side (:meth:`~roloma.codegen.Compiler.libraries`): a cold start's
+    compiler runs, not one after the other. The same results as the jobs one at a time."""
     if not isinstance(compile_fn, codegen.Compiler):
-        functions, arrays = _run(derivation, fun)
-        return Derived({k: None if f is None else compile_fn(f) for k, f in functions.items()}, arrays)
-    folder = compile_fn.folder()
-    key = derivation_key(fun, derivation, variant, compile_fn)
-    slot = (str(folder.absolute()), key)
-    hit = _memo.get(slot)
-    if hit is None:
-        manifest = manifest_path(folder, fun, key)
+        out = []
+        for fun, derivation, _ in jobs:
+            functions, arrays = _run(derivation, fun)
+            out.append(Derived({k: None if f is None else compile_fn(f) for k, f in functions.items()}, arrays))
+        return out
+    folder = str(compile_fn.folder().absolute())
+    slots: list[tuple[str, str]] = []
+    misses: dict[tuple[str, str], tuple[Path, str, str, Functions, Arrays]] = {}
+    for fun, derivation, variant in jobs:
+        key = derivation_key(fun, derivation, variant, compile_fn)
+        slot = (folder, key)
+        slots.append(slot)
+        if slot in _memo or slot in misses:
+            continue
+        manifest = manifest_path(compile_fn.folder(), fun, key)
         hit = _load(manifest, key)
-        if hit is None:
-            hit, payload = _derive_and_compile(fun, derivation, compile_fn)
-            _write(manifest, key, variant, payload)
+        if hit is not None:
+            _memo[slot] = hit
+        else:
+            misses[slot] = (manifest, key, variant, *_run(derivation, fun))
+    roles = [(slot, role, f) for slot, (_, _, _, functions, _) in misses.items()
+             for role, f in functions.items() if f is not None]
+    libraries = dict(zip(((slot, role) for slot, role, _ in roles), compile_fn.libraries([f for *_, f in roles])))
+    for slot, (manifest, key, variant, functions, arrays) in misses.items():
+        hit, payload = _compiled(functions, arrays, {role: libraries[slot, role] for role, f in functions.items()
+                                                     if f is not None})
+        _write(manifest, key, variant, payload)
         _memo[slot] = hit
-    return Derived(dict(hit.functions), dict(hit.arrays), dict(hit.libraries))
+    return [Derived(dict(h.functions), dict(h.arrays), dict(h.libraries)) for h in (_memo[s] for s in slots)]
 
 
 def derivation_key(fun: ca.Function, derivation: Derivation, variant: str, compiler: codegen.Compiler) -> str:
@@ -154,24 +180,22 @@ def _frozen(values: Any) -> NDArray[np.int64]:
     return a
 
 
-def _derive_and_compile(fun: ca.Function, derivation: Derivation,
-                        compiler: codegen.Compiler) -> tuple[Derived, dict[str, Any]]:
-    """The derivation compiled now (or its libraries loaded from the cache), and the
+def _compiled(functions: Functions, arrays: Arrays, libraries: Mapping[str, Path]) -> tuple[Derived, dict[str, Any]]:
+    """A derivation's functions loaded from their compiled ``libraries`` (by role), and the
     manifest's payload that records it."""
-    functions, arrays = _run(derivation, fun)
     loaded: dict[str, ca.Function | None] = {}
     entries: dict[str, dict[str, str] | None] = {}
-    libraries: dict[str, tuple[str, Path]] = {}
+    symbols: dict[str, tuple[str, Path]] = {}
     for role, f in functions.items():
         if f is None:
             loaded[role], entries[role] = None, None
             continue
-        library = compiler.library(f)
+        library = libraries[role]
         loaded[role] = ca.external(f.name(), str(library))
         entries[role] = {"name": f.name(), "library": library.name}
-        libraries[role] = (f.name(), library)
+        symbols[role] = (f.name(), library)
     payload = {"functions": entries, "arrays": {name: a.tolist() for name, a in arrays.items()}}
-    return Derived(loaded, arrays, libraries), payload
+    return Derived(loaded, arrays, symbols), payload
 
 
 def _payload_digest(payload: Any) -> str:

@@ -159,12 +159,19 @@ def _derivatives(fun: ca.Function, with_hessian: bool) -> tuple[derive_cache.Fun
     return functions, {"jac_rows": jr, "jac_cols": jc, "hess_rows": hr, "hess_cols": hc}
 
 
-def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
-    """:func:`_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
-    d = derive_cache.derive(fun, lambda f: _derivatives(f, with_hessian), f"assembly with_hessian={with_hessian}",
-                            compile_fn)
+def _job(fun: ca.Function, with_hessian: bool) -> derive_cache.Job:
+    """The derivation cache's job of :func:`_derivatives`."""
+    return fun, lambda f: _derivatives(f, with_hessian), f"assembly with_hessian={with_hessian}"
+
+
+def _as_derived(d: derive_cache.Derived) -> _Derived:
     a = d.arrays
     return _Derived(d.functions["jac"], a["jac_rows"], a["jac_cols"], d.functions["hess"], a["hess_rows"], a["hess_cols"])
+
+
+def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
+    """:func:`_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
+    return _as_derived(derive_cache.derive(*_job(fun, with_hessian), compile_fn))
 
 
 def _jac_keys(b: Block, jac_rows: NDArray[np.int64], jac_cols: NDArray[np.int64], row0: int,
@@ -296,7 +303,9 @@ def assemble(
     lam_g = ca.MX.sym("lam_g", ng)
     g_parts, jac_vals, jac_keys, hess_vals, hess_keys = [], [], [], [], []
     derived: dict[str, _Derived] = {}
-    cache: dict[int, _Derived] = {}
+    unique = list({id(b.fun): b for b in blocks}.values())  # each function's derivatives compiled at once
+    cache = {id(b.fun): _as_derived(d) for b, d in
+             zip(unique, derive_cache.derive_all([_job(b.fun, not b.linear) for b in unique], compile_fn))}
     row0 = 0
     for b in blocks:
         K = b.n_instances
@@ -304,9 +313,7 @@ def assemble(
         P = ca.DM(b.params)
         fmap = b.fun.map(K)
         g_parts.append(ca.vec(fmap(Z, P)))
-        d = cache.get(id(b.fun))
-        if d is None:
-            d = cache[id(b.fun)] = _derive(b.fun, not b.linear, compile_fn)
+        d = cache[id(b.fun)]
         derived[b.name] = d
         nr = b.n_rows
         if d.jac_rows.size:

@@ -122,11 +122,18 @@ def _block_derivatives(fun: ca.Function, linear: bool) -> tuple[derive_cache.Fun
                        "hess_rows": np.array(hr, dtype=np.int64), "hess_cols": np.array(hc, dtype=np.int64)}
 
 
+def _block_job(fun: ca.Function, linear: bool) -> derive_cache.Job:
+    """The derivation cache's job of :func:`_block_derivatives`."""
+    return fun, lambda f: _block_derivatives(f, linear), f"stage_functions block linear={linear}"
+
+
+def _as_parts(d: derive_cache.Derived) -> dict[str, Any]:
+    return {**d.functions, **d.arrays, "libraries": dict(d.libraries)}
+
+
 def _derive_block(fun: ca.Function, linear: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
     """:func:`_block_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
-    d = derive_cache.derive(fun, lambda f: _block_derivatives(f, linear), f"stage_functions block linear={linear}",
-                            compile_fn)
-    return {**d.functions, **d.arrays, "libraries": dict(d.libraries)}
+    return _as_parts(derive_cache.derive(*_block_job(fun, linear), compile_fn))
 
 
 def _cost_derivatives(fun: ca.Function) -> tuple[derive_cache.Functions, derive_cache.Arrays]:
@@ -143,10 +150,20 @@ def _cost_derivatives(fun: ca.Function) -> tuple[derive_cache.Functions, derive_
     return functions, {"hess_rows": np.array(hr, dtype=np.int64), "hess_cols": np.array(hc, dtype=np.int64)}
 
 
-def _derive_cost(c: CostBlock, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
-    """:func:`_cost_derivatives` of ``c.fun`` compiled by ``compile_fn`` (through the derivation cache)."""
-    d = derive_cache.derive(c.fun, _cost_derivatives, "stage_functions cost", compile_fn)
-    return {**d.functions, **d.arrays, "libraries": dict(d.libraries)}
+def _cost_job(c: CostBlock) -> derive_cache.Job:
+    """The derivation cache's job of :func:`_cost_derivatives` of ``c.fun``."""
+    return c.fun, _cost_derivatives, "stage_functions cost"
+
+
+def _derive_all(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca.Function]
+                ) -> tuple[dict[int, dict[str, Any]], list[dict[str, Any]]]:
+    """Every block function's derivatives (by ``id`` of the function) and every cost's, compiled
+    by ``compile_fn`` through the derivation cache in one call (a cold start's compiler runs
+    side by side)."""
+    unique = list({id(b.fun): b for b in sw.blocks}.values())
+    jobs = [_block_job(b.fun, b.linear) for b in unique] + [_cost_job(c) for c in sw.costs]
+    parts = [_as_parts(d) for d in derive_cache.derive_all(jobs, compile_fn)]
+    return {id(b.fun): d for b, d in zip(unique, parts)}, parts[len(unique):]
 
 
 def _gather(y: MX, index: NDArray[np.int64]) -> MX:
@@ -166,13 +183,11 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
     lam_f, lam_g = MX.sym("lam_f"), MX.sym("lam_g", ng)
     lbg, ubg = np.zeros(ng), np.zeros(ng)
     g_parts, g_rows, j_vals, j_keys, l_vals, l_keys, h_vals, h_keys = [], [], [], [], [], [], [], []
-    cache: dict[int, dict[str, Any]] = {}
+    derived, cost_derived = _derive_all(sw, compile_fn)
     parts: list[BlockPart] = []
     for b in sw.blocks:
         K, rows = b.n_instances, pos[b.name]
-        d = cache.get(id(b.fun))
-        if d is None:
-            d = cache[id(b.fun)] = _derive_block(b.fun, b.linear, compile_fn)
+        d = derived[id(b.fun)]
         Z, P = _gather(y, b.index), ca.DM(b.params)
         lbg[rows.flatten(order="F")] = b.lb.flatten(order="F")
         ubg[rows.flatten(order="F")] = b.ub.flatten(order="F")
@@ -196,9 +211,8 @@ def stage_functions(sw: StagewiseProblem, compile_fn: Callable[[ca.Function], ca
             h_keys.append((b.index[d["hess_cols"], :] * ny + b.index[d["hess_rows"], :]).flatten(order="F"))
     f = MX(0)
     gf_vals, gl_vals, gf_keys = [], [], []
-    for c in sw.costs:
+    for c, d in zip(sw.costs, cost_derived):
         K = c.index.shape[1]
-        d = _derive_cost(c, compile_fn)
         Z, P = _gather(y, c.index), ca.DM(c.params)
         f = f + ca.sum2(d["fun"].map(K)(Z, P))
         lag = d["lag"].map(K)
