@@ -98,3 +98,22 @@ def test_the_kernels_make_install_compiles_are_the_ones_the_solver_calls(wheel) 
     for name, sig in rk._signatures().items():
         used = getattr(rk, name).signatures
         assert used and all(tuple(s) == sig for s in used), (name, used)
+
+
+def test_the_kernels_compiled_by_several_processes_load_from_their_cache() -> None:
+    """``make install``'s warm-up on two processes (each takes the next kernel) leaves every
+    kernel in numba's cache: this process then loads each one (a cache hit for every compiled
+    form) and compiles none."""
+    from roloma.solve import riccati_kernels as rk
+
+    names = rk.warm(workers=2)
+    assert sorted(names) == sorted(rk._signatures())
+    for name in names:
+        kernel = getattr(rk, name)
+        forms = [kernel.serial, kernel.parallel] if isinstance(kernel, rk.StageKernel) else [kernel]
+        before = [(sum(f._cache_hits.values()), sum(f._cache_misses.values())) for f in forms]
+        if any(f.signatures for f in forms):  # already loaded in this process by an earlier test
+            continue
+        rk.compile_kernel(name)
+        for f, (hits, misses) in zip(forms, before):
+            assert sum(f._cache_hits.values()) == hits + 1 and sum(f._cache_misses.values()) == misses, name

@@ -36,12 +36,16 @@ a pivot that is not positive (or is NaN) fails it, as LAPACK's ``dpotrf`` does.
 from __future__ import annotations
 
 import ctypes
+import inspect
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from numba import njit, prange
 
 from .ip_kernels import barrier_qualities  # noqa: F401
-from .stage_threads import stage_kernel
+from .stage_threads import StageKernel, stage_kernel
 from .riccati_split_kernels import (assemble_splits, block_split, control_pattern, pivot_columns,  # noqa: F401
                                     reduce_stages, row_kinds, shift_parts, stage_rows)
 
@@ -434,16 +438,48 @@ def _signatures() -> dict[str, tuple]:
     }
 
 
-def warm() -> list[str]:
+def warm(workers: int | None = None) -> list[str]:
     """Compile every kernel for its signature (:func:`_signatures`) into numba's cache beside
-    its module, so that the first Riccati solve loads them instead of compiling (~25 s once).
-    ``make install`` runs it (``python -m roloma.solve.riccati_kernels``); a kernel called with
-    other types still compiles on first use. Returns the kernels' names."""
-    names = []
-    for name, sig in _signatures().items():
-        globals()[name].compile(sig)
-        names.append(name)
+    its module, so that the first Riccati solve loads them instead of compiling (~75 s one
+    after the other on this project's 2-core machine, two kernels 15-18 s of it). ``make
+    install`` runs it (``python -m roloma.solve.riccati_kernels``), on ``workers`` processes at
+    once (default: the cores this process may use, at most :data:`MAX_WARM_WORKERS`; each
+    process takes the next kernel, the longest source first); a kernel called with other types
+    still compiles on first use. Returns the kernels' names."""
+    names = sorted(_signatures(), key=lambda n: -_size(globals()[n]))
+    n = max(1, min(workers or _cores(), MAX_WARM_WORKERS, len(names)))
+    if n == 1:
+        for name in names:
+            compile_kernel(name)
+        return names
+    with ProcessPoolExecutor(n, mp_context=multiprocessing.get_context("spawn")) as pool:
+        list(pool.map(compile_kernel, names))  # re-raises a worker's error
     return names
+
+
+#: At most this many processes compile the kernels at once (:func:`warm`) [-].
+MAX_WARM_WORKERS = 4
+
+
+def compile_kernel(name: str) -> str:
+    """Compile the kernel ``name`` for its signature into numba's cache (one job of :func:`warm`)."""
+    globals()[name].compile(_signatures()[name])
+    return name
+
+
+def _size(kernel: object) -> int:
+    """A kernel's source length times its compiled forms (a :class:`StageKernel` has two): the
+    order :func:`warm` hands them out in."""
+    if isinstance(kernel, StageKernel):
+        return 2 * len(inspect.getsource(kernel.__wrapped__))
+    return len(inspect.getsource(kernel.py_func))
+
+
+def _cores() -> int:
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on every platform
+        return os.cpu_count() or 1
 
 
 if __name__ == "__main__":
