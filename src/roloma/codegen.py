@@ -47,6 +47,7 @@ from pathlib import Path
 
 import casadi as ca
 
+from .cores import available_cores
 from .errors import RolomaError
 
 #: Name (or path) of the C compiler; looked up on ``PATH`` at every compile.
@@ -205,8 +206,8 @@ def compile_libraries(
 
     Raises:
         CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
-        CompilationFailed: A compiler returned an error (the first such, in ``funs``' order of
-            the ones that ran).
+        CompilationFailed: A compiler returned an error (the first such in the order the runs
+            started; the others finish first, and no temporary file is left).
     """
     flags = tuple(flags)
     compiler = compiler_path()
@@ -246,11 +247,7 @@ def compile_workers() -> int:
     """Compiler runs at once: the cores this process may use, at most :data:`MAX_COMPILE_WORKERS`.
     A cold start on 2 cores: Problem 1 of the bench wheel at 50 Hz compiled its 39 libraries in
     17.1 s one after the other, two of them 7.3 and 5.0 s."""
-    try:
-        cores = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on every platform
-        cores = os.cpu_count() or 1
-    return max(1, min(MAX_COMPILE_WORKERS, cores))
+    return max(1, min(MAX_COMPILE_WORKERS, available_cores()))
 
 
 def _build(name: str, source: str, target: Path, compiler: str, flags: tuple[str, ...]) -> None:

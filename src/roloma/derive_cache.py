@@ -134,7 +134,8 @@ def derive_all(jobs: Sequence[Job], compile_fn: Callable[[ca.Function], ca.Funct
             misses[slot] = (manifest, key, variant, *_run(derivation, fun))
     roles = [(slot, role, f) for slot, (_, _, _, functions, _) in misses.items()
              for role, f in functions.items() if f is not None]
-    libraries = dict(zip(((slot, role) for slot, role, _ in roles), compile_fn.libraries([f for *_, f in roles])))
+    compiled = compile_fn.libraries([f for *_, f in roles]) if roles else []
+    libraries = dict(zip(((slot, role) for slot, role, _ in roles), compiled))
     for slot, (manifest, key, variant, functions, arrays) in misses.items():
         hit, payload = _compiled(functions, arrays, {role: libraries[slot, role] for role, f in functions.items()
                                                      if f is not None})

@@ -38,12 +38,12 @@ from __future__ import annotations
 import ctypes
 import inspect
 import multiprocessing
-import os
 from concurrent.futures import ProcessPoolExecutor
 
 import numpy as np
 from numba import njit, prange
 
+from ..cores import available_cores
 from .ip_kernels import barrier_qualities  # noqa: F401
 from .stage_threads import StageKernel, stage_kernel
 from .riccati_split_kernels import (assemble_splits, block_split, control_pattern, pivot_columns,  # noqa: F401
@@ -447,7 +447,7 @@ def warm(workers: int | None = None) -> list[str]:
     process takes the next kernel, the longest source first); a kernel called with other types
     still compiles on first use. Returns the kernels' names."""
     names = sorted(_signatures(), key=lambda n: -_size(globals()[n]))
-    n = max(1, min(workers or _cores(), MAX_WARM_WORKERS, len(names)))
+    n = max(1, min(workers or available_cores(), MAX_WARM_WORKERS, len(names)))
     if n == 1:
         for name in names:
             compile_kernel(name)
@@ -473,13 +473,6 @@ def _size(kernel: object) -> int:
     if isinstance(kernel, StageKernel):
         return 2 * len(inspect.getsource(kernel.__wrapped__))
     return len(inspect.getsource(kernel.py_func))
-
-
-def _cores() -> int:
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on every platform
-        return os.cpu_count() or 1
 
 
 if __name__ == "__main__":
