@@ -168,3 +168,39 @@ def test_a_failed_compile_among_several_raises_and_leaves_no_temporary(tmp_path:
         codegen.compile_libraries(funs, cache_dir=tmp_path, flags=("-O1", "--no-such-flag"), workers=2)
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
     assert not _libraries(tmp_path)
+
+
+def test_the_compile_hook_is_called_once_per_miss_and_one_at_a_time(tmp_path: Path) -> None:
+    """With the compilers side by side, ``on_compile`` (a progress printer) is called once for
+    each library compiled and never from two threads at once; the solvers' progress lines
+    have one header and one line per function."""
+    import io
+    import threading
+    import time
+    from contextlib import redirect_stderr
+
+    from roloma.solve.compile_progress import CompileProgress
+
+    active, most, names = [0], [0], []
+    lock = threading.Lock()
+    progress = CompileProgress("p")
+
+    def hook(name: str, folder: Path) -> None:
+        with lock:
+            active[0] += 1
+            most[0] = max(most[0], active[0])
+        time.sleep(0.05)  # a window for a second caller
+        progress(name, folder)
+        names.append(name)
+        with lock:
+            active[0] -= 1
+
+    err = io.StringIO()
+    with redirect_stderr(err):
+        codegen.compile_libraries([_small(i) for i in range(4)], cache_dir=tmp_path, on_compile=hook, workers=2)
+        progress.done()
+    assert most[0] == 1 and sorted(names) == [f"small_{i}" for i in range(4)]
+    lines = err.getvalue().splitlines()
+    assert sum("compiling its derivative functions" in ln for ln in lines) == 1
+    assert sorted(ln.split()[1] for ln in lines if ln.startswith("  compiling ")) == sorted(names)
+    assert lines[-1].startswith("p: compiled 4 functions")

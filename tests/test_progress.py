@@ -1,6 +1,7 @@
 """Progress output: IPOPT's plain progress lines off a terminal (iteration / limit, objective,
 infeasibility) leave the plan bit-for-bit unchanged; Problem 3 announces its Problem 1 stage;
-the compile hook runs on a cache miss only."""
+the compile hook runs on a cache miss only, and the Riccati solver announces its compile
+as IPOPT does."""
 
 from __future__ import annotations
 
@@ -65,3 +66,31 @@ def test_a_limit_that_was_hit_is_named(robot) -> None:
     result = plan(preset_task("wheel", rate_hz=5.0), robot, options)
     assert not result.success and result.solution.iterations == 3
     assert "the limit is 3 iterations (--max-iter)" in result.failure_reason()
+
+
+def test_the_riccati_solver_announces_its_compile_on_a_fresh_cache(robot, sym, capsys, monkeypatch,
+                                                                   tmp_path: Path) -> None:
+    """A first Riccati solve (a fresh compiled-code cache) prints the compile lines: one
+    header, one line per compiled function, the total; a second solve compiles and prints
+    nothing of it."""
+    from roloma.derive_cache import clear_memo
+    from roloma.nlp.problem1 import build_problem1
+    from roloma.solve import solve
+
+    monkeypatch.setenv(codegen.CACHE_ENV, str(tmp_path / "cache"))
+    clear_memo()
+    problem = build_problem1(preset_task("wheel", duration_s=0.5, sweep_deg=20.0, rate_hz=10), robot, sym=sym)
+    options = SolverOptions(solver="riccati", progress=True, compile_flags=("-O0",), fallback=False)
+    compiles = codegen.compile_count
+    first = solve(problem, options)
+    err = capsys.readouterr().err.splitlines()
+    n = codegen.compile_count - compiles
+    assert first.success and n > 0
+    assert sum("problem1: compiling its derivative functions to C" in ln for ln in err) == 1
+    assert sum(ln.startswith("  compiling ") for ln in err) == n
+    assert any(ln.startswith(f"problem1: compiled {n} functions") for ln in err)
+    clear_memo()
+    second = solve(problem, options)
+    err = capsys.readouterr().err
+    assert second.success and codegen.compile_count == compiles + n and "compiling" not in err
+    clear_memo()

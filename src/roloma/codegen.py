@@ -202,7 +202,8 @@ def compile_libraries(
     """:func:`compile_library` of each of ``funs``, the compiler runs of the misses side by side
     on up to ``workers`` processes (default :func:`compile_workers`), the largest function
     first. The C sources are generated here, one after the other (CasADi is not called from
-    several threads); only the compilers run at once.
+    several threads); only the compilers run at once. ``on_compile`` is called one at a time,
+    before each compiler run.
 
     Raises:
         CompilerNotFound: :data:`COMPILER` is not found on ``PATH``.
@@ -222,10 +223,13 @@ def compile_libraries(
             misses[target] = (fun.name(), source)
     order = sorted(misses, key=lambda t: -len(misses[t][1]))  # the longest source first
 
+    hook = threading.Lock()  # ``on_compile`` is called one at a time
+
     def build(target: Path) -> None:
         name, source = misses[target]
         if on_compile is not None:
-            on_compile(name, folder)
+            with hook:
+                on_compile(name, folder)
         _build(name, source, target, compiler, flags)
 
     n = max(1, min(workers or compile_workers(), len(order)))

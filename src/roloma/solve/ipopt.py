@@ -11,6 +11,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from ..nlp.problem import Problem
+from .compile_progress import CompileProgress
 from .multipliers import problem_multipliers
 from .options import SolverOptions
 from .result import Solution, SolveStatus, status_from_ipopt, stop_reason
@@ -148,28 +149,6 @@ class _Progress(ca.Callback):
         return [0]
 
 
-class _CompileProgress:
-    """Progress lines (stderr) of the one-time compile of a problem's functions to C: a line
-    when the first cache miss starts, one per function, the total at the end."""
-
-    def __init__(self, label: str) -> None:
-        self.label, self.count, self.start_s = label, 0, 0.0
-
-    def __call__(self, name: str, folder: Any) -> None:
-        if self.count == 0:
-            self.start_s = time.perf_counter()
-            print(f"{self.label}: compiling its derivative functions to C, once per machine; cached in {folder}",
-                  file=sys.stderr, flush=True)
-        self.count += 1
-        print(f"  compiling {name} ({self.count}, {time.perf_counter() - self.start_s:.0f} s so far)",
-              file=sys.stderr, flush=True)
-
-    def done(self) -> None:
-        if self.count:
-            print(f"{self.label}: compiled {self.count} functions in {time.perf_counter() - self.start_s:.1f} s; "
-                  "later runs load them", file=sys.stderr, flush=True)
-
-
 def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> Solution:  # noqa: ANN001
     """Solve ``problem`` with IPOPT; never raises on solver failure (``success=False``).
 
@@ -177,7 +156,7 @@ def solve_ipopt(problem: Problem, options: SolverOptions, compile_fn=None) -> So
     with ``"limited-memory"`` (the paper's configuration) it builds an L-BFGS approximation.
     """
     t0 = time.perf_counter()
-    compiles = _CompileProgress(problem.name) if options.progress else None
+    compiles = CompileProgress(problem.name) if options.progress else None
     if compile_fn is None and options.compiled:
         from ..codegen import Compiler
 

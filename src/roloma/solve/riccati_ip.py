@@ -21,6 +21,7 @@ import numpy as np
 
 from ..nlp.problem import Problem
 from ..nlp.stagewise import StagewiseError, StagewiseProblem, build_stagewise
+from .compile_progress import CompileProgress
 from .stage_functions import StageFunctions, stage_functions
 from .interior import IPSettings, interior_point
 from .ipopt import PLAIN_PROGRESS_ITERATIONS, warm_started
@@ -178,10 +179,11 @@ def solve_riccati(problem: Problem, options: SolverOptions,
                   compile_fn: Callable[[ca.Function], ca.Function] | None = None) -> Solution:
     """Solve ``problem`` with the Riccati interior point; never raises on solver failure."""
     t0 = time.perf_counter()
+    compiles = CompileProgress(problem.name) if options.progress else None
     if compile_fn is None and options.compiled:
         from ..codegen import Compiler
 
-        compile_fn = Compiler(flags=options.compile_flags)
+        compile_fn = Compiler(flags=options.compile_flags, on_compile=compiles)
 
     eliminate = bool(options.eliminate_torques) if options.eliminate_torques is not None else False
     try:
@@ -189,6 +191,8 @@ def solve_riccati(problem: Problem, options: SolverOptions,
     except StagewiseError as err:  # e.g. rows coupling non-neighbouring stages
         return not_run(problem, "Not_Stagewise", f"riccati: {err}; use the ipopt solver for this problem")
     sf = stage_functions(sw, compile_fn or (lambda f: f), global_derivatives=False)  # evaluated block by block
+    if compiles is not None:
+        compiles.done()
     ev = StageEvaluator(sw, sf)
     setup_s = time.perf_counter() - t0
     warm = warm_started(problem)
