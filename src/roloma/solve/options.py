@@ -95,6 +95,10 @@ class SolverOptions:
     max_wall_time_s: float = 600.0
     progress: bool = False
     compiled: bool = True
+    #: Flags of the compiled derivatives: ``-O1``, not :mod:`roloma.codegen`'s ``-O2``: with
+    #: ``-march=native`` the dynamics' Hessian took 7 s to compile at ``-O1`` and 105 s at
+    #: ``-O2``, for 4.43 against 3.17 ms per evaluation on the 200 knots at 50 Hz
+    #: (docs/perf-notes.md, session 2026-12-17 i): a first run's compile matters more.
     compile_flags: tuple[str, ...] = ("-O1",)
     extra: tuple[tuple[str, Any], ...] = ()
     #: Options passed to fatrop as they are (``mu_init``, ``bound_push``, ...).
