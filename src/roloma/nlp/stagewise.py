@@ -47,6 +47,7 @@ from .assembly import Block, CostBlock, make_block
 from .problem import Problem
 from .stagewise_subst import (GLOBAL_STATE, StagewiseError, _Classifier, _drop_implied, _items,
                               _rows_depending_on_q1, _substitute, _torque_expr, _Torques, _y_index, carried_size)
+from .stagewise_memo import fingerprint, memoized
 from .variables import VariableLayout
 
 __all__ = ["GLOBAL_STATE", "StagewiseError", "StagewiseProblem", "build_stagewise", "stage_layout"]
@@ -162,27 +163,22 @@ def _uncarry_globals(layout: VariableLayout, values: dict[str, NDArray[np.float6
 def _transform_block(b: Block, C: _Classifier, Y: VariableLayout, h: float, torques: _Torques | None = None,
                      drop_rows: NDArray[np.bool_] | None = None) -> tuple[list[tuple[Block, NDArray]], tuple | None]:
     """Path blocks (with their stages) and, for a block with integration rows, the pieces of
-    the gap: (function of items and q1 -> F_q, items, y positions, params, stage)."""
+    the gap: (function of items and q1 -> F_q, items, y positions, params, stage). The
+    functions come from the in-process memo (:mod:`roloma.nlp.stagewise_memo`) when the same
+    block function was transformed with the same signature before."""
     sig, stage, varying = C.signature(b.index, f"block {b.name}")
-    n_p = int(b.fun.size1_in(1)) if b.fun.n_in() > 1 else 0
-    p = SX.sym("p", n_p)
-    h_sym = SX.sym("h")
+    fp, tk = fingerprint(b.fun), _torques_key(torques)
     has_v1 = any(n == "v" and d == 1 for n, d, _ in sig)
-    gap_rows = _rows_depending_on_q1(b.fun, sig)
+    gap_rows = _q1_rows(b.fun, sig, fp)
     keep = ~gap_rows if drop_rows is None else ~gap_rows & ~drop_rows
     path_rows = np.flatnonzero(keep)
     params = np.vstack([b.params, np.full((1, b.n_instances), h)]) if has_v1 else b.params
-    p_all = ca.vertcat(p, h_sym) if has_v1 else p
     out = []
     if path_rows.size:
         items, yidx = _y_index(Y, _items(sig, False, torques), stage, f"block {b.name}", varying)
-        zs = SX.sym("z", len(items))
-        T, pt = _torque_expr(torques, sig, items, zs)
-        r = b.fun(_substitute(sig, items, zs, h_sym, None, T), p)[path_rows.tolist()]
-        renamed = has_v1 or gap_rows.any() or T is not None
-        fun = ca.Function(f"{b.fun.name()}_sw" if renamed else b.fun.name(),
-                          [zs, p_all if T is None else ca.vertcat(p_all, pt)], [r])
-        par = params if T is None else np.vstack([params, torques.params[:, stage]])
+        key = ("path", fp, tuple(sig), tuple(items), tuple(path_rows.tolist()), tk, bool(gap_rows.any()))
+        fun = memoized(key, lambda: _path_function(b.fun, sig, items, path_rows, has_v1, gap_rows.any(), torques))
+        par = params if not _uses_torques(torques, sig) else np.vstack([params, torques.params[:, stage]])
         names = tuple((n, s) for n, s in _restrict_names(b, path_rows))
         out.append((make_block(b.name, fun, yidx, par, b.lb[path_rows], b.ub[path_rows], b.linear, names,
                                knots=stage), stage))
@@ -190,18 +186,64 @@ def _transform_block(b: Block, C: _Classifier, Y: VariableLayout, h: float, torq
     if gap_rows.any():
         items = [it for it in _items(sig, False) if torques is None or it[0] != "tau"]
         items, yidx = _y_index(Y, items, stage, f"block {b.name} (gap)", varying)
-        zs = SX.sym("z", len(items))
-        q1 = SX.sym("q1", Y.component_size("q"))
-        tau0 = None if torques is None else SX.zeros(torques.fun.size1_out(0))
-        r = b.fun(_substitute(sig, items, zs, h_sym, q1, tau0), p)[np.flatnonzero(gap_rows).tolist()]
-        Jq1 = ca.jacobian(r, q1)
-        identity = (r.shape[0] == q1.shape[0] and Jq1.is_constant()
-                    and np.array_equal(np.array(ca.evalf(Jq1)), np.eye(q1.shape[0])))
-        if not identity:
-            raise StagewiseError(f"block {b.name}: rows with q_(k+1) are not q_(k+1) - F(x_k, u_k)")
-        F = -ca.substitute(r, q1, SX.zeros(q1.shape[0]))
-        gap = (ca.Function("gap_q", [zs, p_all], [F]), items, yidx, params, stage)
+        key = ("gap", fp, tuple(sig), tuple(items), tk)
+        F = memoized(key, lambda: _gap_function(b, sig, items, gap_rows, has_v1, Y.component_size("q"), torques))
+        gap = (F, items, yidx, params, stage)
     return out, gap
+
+
+def _torques_key(torques: _Torques | None) -> tuple | None:
+    """What of the eliminated torques enters the transformed functions (their function and
+    items), for the memo's keys."""
+    return None if torques is None else (fingerprint(torques.fun), tuple(torques.items), torques.params.shape[0])
+
+
+def _uses_torques(torques: _Torques | None, sig) -> bool:  # noqa: ANN001
+    return torques is not None and any(n == "tau" for n, _, _ in sig)
+
+
+def _q1_rows(fun: ca.Function, sig, fp: str | None = None) -> NDArray[np.bool_]:  # noqa: ANN001
+    """:func:`_rows_depending_on_q1`, memoized (read-only: shared)."""
+    rows = memoized(("q1_rows", fp or fingerprint(fun), tuple(sig)), lambda: _rows_depending_on_q1(fun, sig))
+    rows.setflags(write=False)
+    return rows
+
+
+def _path_function(fun: ca.Function, sig, items, path_rows: NDArray, has_v1: bool, has_gap: bool,  # noqa: ANN001
+                   torques: _Torques | None) -> ca.Function:
+    """The path rows ``path_rows`` of ``fun`` as a function of the stage's ``items`` (``v_{k+1}``
+    substituted, eliminated torques inserted) and its parameters (then ``h``, then the torques'
+    parameters, where used)."""
+    n_p = int(fun.size1_in(1)) if fun.n_in() > 1 else 0
+    p, h_sym = SX.sym("p", n_p), SX.sym("h")
+    p_all = ca.vertcat(p, h_sym) if has_v1 else p
+    zs = SX.sym("z", len(items))
+    T, pt = _torque_expr(torques, sig, items, zs)
+    r = fun(_substitute(sig, items, zs, h_sym, None, T), p)[path_rows.tolist()]
+    renamed = has_v1 or has_gap or T is not None
+    return ca.Function(f"{fun.name()}_sw" if renamed else fun.name(), [zs, p_all if T is None else ca.vertcat(p_all, pt)],
+                       [r])
+
+
+def _gap_function(b: Block, sig, items, gap_rows: NDArray[np.bool_], has_v1: bool, nq: int,  # noqa: ANN001
+                  torques: _Torques | None) -> ca.Function:
+    """``F_q(items)`` of the rows ``q_{k+1} - F_q`` of ``b`` (their Jacobian in ``q_{k+1}`` must
+    be the identity)."""
+    fun = b.fun
+    n_p = int(fun.size1_in(1)) if fun.n_in() > 1 else 0
+    p, h_sym = SX.sym("p", n_p), SX.sym("h")
+    p_all = ca.vertcat(p, h_sym) if has_v1 else p
+    zs = SX.sym("z", len(items))
+    q1 = SX.sym("q1", nq)
+    tau0 = None if torques is None else SX.zeros(torques.fun.size1_out(0))
+    r = fun(_substitute(sig, items, zs, h_sym, q1, tau0), p)[np.flatnonzero(gap_rows).tolist()]
+    Jq1 = ca.jacobian(r, q1)
+    identity = (r.shape[0] == q1.shape[0] and Jq1.is_constant()
+                and np.array_equal(np.array(ca.evalf(Jq1)), np.eye(q1.shape[0])))
+    if not identity:
+        raise StagewiseError(f"block {b.name}: rows with q_(k+1) are not q_(k+1) - F(x_k, u_k)")
+    F = -ca.substitute(r, q1, SX.zeros(q1.shape[0]))
+    return ca.Function("gap_q", [zs, p_all], [F])
 
 
 def _torques(b: Block, C: _Classifier, Y: VariableLayout, h: float) -> tuple[_Torques, NDArray[np.bool_], NDArray]:
@@ -301,7 +343,7 @@ def build_stagewise(problem: Problem, eliminate_torques: bool = False) -> Stagew
     C = _Classifier(L)
     torques, joint_rows, tau_block = None, None, None
     if eliminate_torques:
-        dyn = [b for b in problem.blocks if _rows_depending_on_q1(b.fun, C.signature(b.index, b.name)[0]).any()]
+        dyn = [b for b in problem.blocks if _q1_rows(b.fun, C.signature(b.index, b.name)[0]).any()]
         if len(dyn) != 1:
             raise StagewiseError(f"expected one block with integration rows, found {len(dyn)}")
         torques, joint_rows, t_idx = _torques(dyn[0], C, Y, h)
@@ -312,7 +354,7 @@ def build_stagewise(problem: Problem, eliminate_torques: bool = False) -> Stagew
     path: list[Block] = []
     gaps = []
     for b in problem.blocks:
-        is_dyn = torques is not None and _rows_depending_on_q1(b.fun, C.signature(b.index, b.name)[0]).any()
+        is_dyn = torques is not None and _q1_rows(b.fun, C.signature(b.index, b.name)[0]).any()
         parts, gap = _transform_block(b, C, Y, h, torques, joint_rows if is_dyn else None)
         path += [blk for blk, _ in parts]
         if gap is not None:
