@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 
 from roloma import codegen, derive_cache
-from roloma.nlp.assembly import CostBlock, _derive, assemble, make_block, pattern_nonzeros
-from roloma.solve.stage_functions import _derive_block
+from roloma.nlp.assembly import CostBlock, _as_derived, _job, assemble, make_block, pattern_nonzeros
+from roloma.solve.stage_functions import _as_parts, _block_job
 
 SX = ca.SX
 FLAGS = ("-O0",)  # quick to compile; the cache does not depend on the level
@@ -40,12 +40,12 @@ def _block(body: str = "sin") -> ca.Function:
     return ca.Function("tiny", [z, p], [r])
 
 
-def _stage(fun: ca.Function, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
-    return _derive_block(fun, False, compile_fn)
+def _stage(fun: ca.Function, compile_fn: Callable[[ca.Function], ca.Function], linear: bool = False) -> dict[str, Any]:
+    return _as_parts(derive_cache.derive(*_block_job(fun, linear), compile_fn))
 
 
 def _assembly(fun: ca.Function, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
-    d = _derive(fun, True, compile_fn)
+    d = _as_derived(derive_cache.derive(*_job(fun, True), compile_fn))
     return {"jac": d.jac, "hess": d.hess, **{k: getattr(d, k) for k in PATTERNS}}
 
 
@@ -112,7 +112,7 @@ def test_a_changed_function_or_derivation_misses(cache: Path) -> None:
     assert derive_cache.derivation_count == derivations + 1
     _assert_same(other, _stage(_block("cos"), lambda f: f))
     # the same function under another derivation option, another flag or the other derivation
-    _derive_block(_block(), True, compiler)
+    _stage(_block(), compiler, linear=True)
     _stage(_block(), codegen.Compiler(flags=("-O1",)))
     _assembly(_block(), compiler)
     assert derive_cache.derivation_count == derivations + 5  # + the VM derivation above
@@ -294,8 +294,6 @@ def test_derive_all_equals_the_jobs_one_at_a_time(cache: Path) -> None:
     """A batch of jobs (two blocks, one of them twice) through ``derive_all``: each distinct
     derivation runs and compiles once, the functions and patterns equal a fresh derivation's in
     CasADi's VM; a second batch from the manifests derives and compiles nothing."""
-    from roloma.solve.stage_functions import _block_job
-
     jobs = [_block_job(_block("sin"), False), _block_job(_block("cos"), True), _block_job(_block("sin"), False)]
     compiler = codegen.Compiler(flags=FLAGS)
     derivations, compiles = derive_cache.derivation_count, codegen.compile_count

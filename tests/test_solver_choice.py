@@ -102,18 +102,29 @@ def test_the_kernels_make_install_compiles_are_the_ones_the_solver_calls(wheel) 
 
 def test_the_kernels_compiled_by_several_processes_load_from_their_cache() -> None:
     """``make install``'s warm-up on two processes (each takes the next kernel) leaves every
-    kernel in numba's cache: this process then loads each one (a cache hit for every compiled
-    form) and compiles none."""
+    kernel in numba's cache: a fresh process then loads each one (a cache hit for every
+    compiled form) and compiles none."""
+    import json
+    import subprocess
+    import sys
+
     from roloma.solve import riccati_kernels as rk
 
     names = rk.warm(workers=2)
     assert sorted(names) == sorted(rk._signatures())
-    for name in names:
-        kernel = getattr(rk, name)
-        forms = [kernel.serial, kernel.parallel] if isinstance(kernel, rk.StageKernel) else [kernel]
-        before = [(sum(f._cache_hits.values()), sum(f._cache_misses.values())) for f in forms]
-        if any(f.signatures for f in forms):  # already loaded in this process by an earlier test
-            continue
-        rk.compile_kernel(name)
-        for f, (hits, misses) in zip(forms, before):
-            assert sum(f._cache_hits.values()) == hits + 1 and sum(f._cache_misses.values()) == misses, name
+    probe = (
+        "import json\n"
+        "from roloma.solve import riccati_kernels as rk\n"
+        "out = {}\n"
+        "for name in rk._signatures():\n"
+        "    k = getattr(rk, name)\n"
+        "    forms = [k.serial, k.parallel] if isinstance(k, rk.StageKernel) else [k]\n"
+        "    rk.compile_kernel(name)\n"
+        "    out[name] = [[sum(f._cache_hits.values()), sum(f._cache_misses.values())] for f in forms]\n"
+        "print(json.dumps(out))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", probe], capture_output=True, text=True, check=True)
+    loaded = json.loads(done.stdout.strip().splitlines()[-1])
+    assert sorted(loaded) == sorted(names)
+    for name, forms in loaded.items():
+        assert all(hits == 1 and misses == 0 for hits, misses in forms), (name, forms)

@@ -335,10 +335,6 @@ class Compiler:
         """The cache folder this compiler uses now."""
         return Path(self.cache_dir) if self.cache_dir is not None else cache_dir_default()
 
-    def library(self, fun: ca.Function) -> Path:
-        """:func:`compile_library` of ``fun`` with these settings."""
-        return compile_library(fun, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)
-
     def libraries(self, funs: Sequence[ca.Function]) -> list[Path]:
         """:func:`compile_libraries` of ``funs`` with these settings (the misses side by side)."""
         return compile_libraries(funs, cache_dir=self.folder(), flags=self.flags, on_compile=self.on_compile)

@@ -169,11 +169,6 @@ def _as_derived(d: derive_cache.Derived) -> _Derived:
     return _Derived(d.functions["jac"], a["jac_rows"], a["jac_cols"], d.functions["hess"], a["hess_rows"], a["hess_cols"])
 
 
-def _derive(fun: ca.Function, with_hessian: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> _Derived:
-    """:func:`_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
-    return _as_derived(derive_cache.derive(*_job(fun, with_hessian), compile_fn))
-
-
 def _jac_keys(b: Block, jac_rows: NDArray[np.int64], jac_cols: NDArray[np.int64], row0: int,
               ng: int) -> NDArray[np.int64]:
     """Column-major keys ``col * ng + row`` of block ``b``'s Jacobian nonzeros (rows from
@@ -188,11 +183,11 @@ def _hess_keys(index: NDArray[np.int64], hess_rows: NDArray[np.int64], hess_cols
     return (index[hess_cols, :] * n + index[hess_rows, :]).flatten(order="F")
 
 
-def _cost_hessian(c: CostBlock) -> tuple[SX, SX, SX, SX]:
-    """Symbols ``z``, ``p``, the cost's value and the upper triangle of its Hessian."""
-    z = SX.sym("z", c.fun.size1_in(0))
-    pp = SX.sym("p", c.fun.size1_in(1))
-    val = c.fun(z, pp)
+def _cost_hessian(fun: ca.Function) -> tuple[SX, SX, SX, SX]:
+    """Symbols ``z``, ``p``, the cost function's value and the upper triangle of its Hessian."""
+    z = SX.sym("z", fun.size1_in(0))
+    pp = SX.sym("p", fun.size1_in(1))
+    val = fun(z, pp)
     return z, pp, val, ca.triu(ca.hessian(val, z)[0])
 
 
@@ -204,19 +199,8 @@ def _block_patterns(fun: ca.Function, with_hessian: bool) -> tuple[derive_cache.
 
 def _cost_patterns(fun: ca.Function) -> tuple[derive_cache.Functions, derive_cache.Arrays]:
     """The pattern of a cost function's Hessian's upper triangle (``hess_rows``, ``hess_cols``)."""
-    z = SX.sym("z", fun.size1_in(0))
-    pp = SX.sym("p", fun.size1_in(1))
-    hr, hc = _triplets(ca.triu(ca.hessian(fun(z, pp), z)[0]).sparsity())
+    hr, hc = _triplets(_cost_hessian(fun)[3].sparsity())
     return {}, {"hess_rows": hr, "hess_cols": hc}
-
-
-def _patterns(fun: ca.Function, derivation: derive_cache.Derivation, variant: str,
-              compile_fn: Callable[[ca.Function], ca.Function] | None) -> derive_cache.Arrays:
-    """``derivation(fun)``'s arrays, through the derivation cache when ``compile_fn`` is a
-    :class:`~roloma.codegen.Compiler` (its manifests' folder and key), else derived now."""
-    if compile_fn is None:
-        return derivation(fun)[1]
-    return dict(derive_cache.derive(fun, derivation, variant, compile_fn).arrays)
 
 
 def pattern_nonzeros(n: int, blocks: Sequence[Block], costs: Sequence[CostBlock],
@@ -230,20 +214,21 @@ def pattern_nonzeros(n: int, blocks: Sequence[Block], costs: Sequence[CostBlock]
     ng = sum(b.size for b in blocks)
     jac, hess = [], []
     cache: dict[int, derive_cache.Arrays] = {}
+    derive_fn = compile_fn or (lambda f: f)  # a Compiler: the derivation cache; else derived now
     row0 = 0
     for b in blocks:
         a = cache.get(id(b.fun))
         if a is None:
             with_hessian = not b.linear
-            a = cache[id(b.fun)] = _patterns(b.fun, lambda f: _block_patterns(f, with_hessian),
-                                             f"patterns with_hessian={with_hessian}", compile_fn)
+            a = cache[id(b.fun)] = derive_cache.derive(b.fun, lambda f: _block_patterns(f, with_hessian),
+                                                       f"patterns with_hessian={with_hessian}", derive_fn).arrays
         if a["jac_rows"].size:
             jac.append(_jac_keys(b, a["jac_rows"], a["jac_cols"], row0, ng))
         if a["hess_rows"].size:
             hess.append(_hess_keys(b.index, a["hess_rows"], a["hess_cols"], n))
         row0 += b.size
     for c in costs:
-        a = _patterns(c.fun, _cost_patterns, "cost patterns", compile_fn)
+        a = derive_cache.derive(c.fun, _cost_patterns, "cost patterns", derive_fn).arrays
         if a["hess_rows"].size:
             hess.append(_hess_keys(c.index, a["hess_rows"], a["hess_cols"], n))
     return _distinct(jac), _distinct(hess)
@@ -332,7 +317,7 @@ def assemble(
         Z = _gather(x, c.index)
         P = ca.DM(c.params)
         f = f + ca.sum2(c.fun.map(K)(Z, P))
-        z, pp, val, H = _cost_hessian(c)
+        z, pp, val, H = _cost_hessian(c.fun)
         gfun = ca.Function(f"{c.name}_grad", [z, pp], [ca.gradient(val, z)])
         grad_vals.append(ca.vec(gfun.map(K)(Z, P)))
         grad_keys.append(c.index.flatten(order="F"))

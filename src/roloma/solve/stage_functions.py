@@ -131,11 +131,6 @@ def _as_parts(d: derive_cache.Derived) -> dict[str, Any]:
     return {**d.functions, **d.arrays, "libraries": dict(d.libraries)}
 
 
-def _derive_block(fun: ca.Function, linear: bool, compile_fn: Callable[[ca.Function], ca.Function]) -> dict[str, Any]:
-    """:func:`_block_derivatives` compiled by ``compile_fn`` (through the derivation cache)."""
-    return _as_parts(derive_cache.derive(*_block_job(fun, linear), compile_fn))
-
-
 def _cost_derivatives(fun: ca.Function) -> tuple[derive_cache.Functions, derive_cache.Arrays]:
     """The scalar cost ``fun`` itself, its gradient and full Hessian ``(z, p) -> (grad,
     nz(H))`` (the gradient alone if the Hessian is zero), its gradient alone, and the Hessian's
