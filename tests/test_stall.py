@@ -6,12 +6,14 @@ rules' measured margins (multipliers 4.4e5, a violation floor of 0.18, an object
 
 from __future__ import annotations
 
+import json
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from roloma.solve.stall import FLAT_RELATIVE, INFEASIBLE_FLOOR, MAX_ROW_MULTIPLIER, WINDOW, StallWatch
+from roloma.solve.stall import FLAT_RELATIVE, INFEASIBLE_FLOOR, MAX_ROW_MULTIPLIER, WINDOW, StallWatch, riccati_watch
 
 
 def run(watch: StallWatch, f, violation, lam) -> int | None:  # noqa: ANN001
@@ -71,6 +73,37 @@ def test_flat_rule_needs_a_flat_objective_and_violated_rows() -> None:
     assert run(StallWatch(), moving, violation, [2.0] * n) is None
 
 
+def test_the_riccati_watch_has_every_rule_but_the_flat_one() -> None:
+    """The Riccati solver's watch lets a flat objective with violated rows run (the default
+    watch stops it one window after it went flat), and stops on the multipliers and infeasible
+    rules at the same iterations as the default watch."""
+    n = 200
+    f = [-44.0 + (0.0 if i >= 40 else 1.0 / (i + 1)) for i in range(n)]
+    assert run(StallWatch(), f, [3e-3] * n, [2.0] * n) == 40 + WINDOW
+    assert run(riccati_watch(), f, [3e-3] * n, [2.0] * n) is None
+    lam = [2.0] * n
+    lam[70] = 2.0 * MAX_ROW_MULTIPLIER
+    assert run(riccati_watch(), f, [3e-3] * n, lam) == run(StallWatch(max_row_multiplier=MAX_ROW_MULTIPLIER, flat=False),
+                                                             f, [3e-3] * n, lam) == 70
+    high = [0.5] * 30 + [2.0 * INFEASIBLE_FLOOR] * (n - 30)
+    assert run(riccati_watch(), f, high, [2.0] * n) == run(StallWatch(), f, high, [2.0] * n) == 30 + WINDOW
+
+
+def test_a_converging_riccati_solve_that_the_flat_rule_stopped() -> None:
+    """The recorded iterates of a Riccati Problem 3 that converged at iteration 249 (pick_up at
+    10 Hz, no acceleration cost): flat for the 50 iterations up to 150 (a range of 8.1e-6, the
+    rows violated by 2e-3 and more), which the default watch calls a stall there; the Riccati
+    solver's watch lets it run to its end, where the objective is the optimum's to 1e-6 and
+    the violation 5e-6."""
+    data = json.loads((Path(__file__).parent / "data" / "riccati_pick_up_10hz_iterates.json").read_text())
+    f, violation, lam = (list(c) for c in zip(*data["iterates"]))
+    watch = StallWatch()
+    assert run(watch, f, violation, lam) == 150
+    assert "moved by 8.1e-06" in watch.reason and "at least 2.0e-03" in watch.reason
+    assert run(riccati_watch(), f, violation, lam) is None
+    assert len(f) == 249 and f[-1] == pytest.approx(-54.851915, abs=1e-6) and violation[-1] < 1e-5
+
+
 def test_the_reason_stays_once_given() -> None:
     """A stall at iteration 0 is reported with its multiplier and iteration, and the same
     reason is returned for every later iterate (however healthy) while the count goes on."""
@@ -92,8 +125,10 @@ def small_problem1():  # noqa: ANN201
     return build_problem1(preset_task("wheel", rate_hz=5.0), robot, sym=SymbolicDynamics(robot))
 
 
-@pytest.mark.parametrize("solver, module", [("ipopt", "roloma.solve.ipopt"), ("riccati", "roloma.solve.riccati_ip")])
-def test_the_solver_is_stopped_by_the_watch_and_reports_why(small_problem1, monkeypatch, solver, module) -> None:  # noqa: ANN001
+@pytest.mark.parametrize("solver, module, maker", [("ipopt", "roloma.solve.ipopt", "StallWatch"),
+                                                   ("riccati", "roloma.solve.riccati_ip", "riccati_watch")])
+def test_the_solver_is_stopped_by_the_watch_and_reports_why(small_problem1, monkeypatch, solver, module,
+                                                            maker) -> None:  # noqa: ANN001
     """A real run (a small Problem 1) of IPOPT and of the Riccati interior point with a watch
     whose multiplier limit any iterate exceeds: the solver stops after the first iterate that
     shows it and the solution is a failure named ``Stalled`` with the rule's reason."""
@@ -102,7 +137,7 @@ def test_the_solver_is_stopped_by_the_watch_and_reports_why(small_problem1, monk
     from roloma.solve import SolverOptions, SolveStatus, solve
     from roloma.solve.stall import STALLED
 
-    monkeypatch.setattr(importlib.import_module(module), "StallWatch", lambda: StallWatch(max_row_multiplier=1e-12))
+    monkeypatch.setattr(importlib.import_module(module), maker, lambda: StallWatch(max_row_multiplier=1e-12))
     sol = solve(small_problem1, SolverOptions(solver=solver, stop_on_stall=True, fallback=False))
     assert sol.status is SolveStatus.FAILED and sol.solver_status == STALLED
     assert sol.iterations <= 2 and "stalled: the largest row multiplier" in sol.reason
@@ -126,7 +161,7 @@ def test_the_riccati_watch_sees_the_unscaled_objective_and_multipliers(small_pro
             seen.append((objective, violation, max_row_multiplier))
             return None
 
-    monkeypatch.setattr(riccati_ip, "StallWatch", Recorder)
+    monkeypatch.setattr(riccati_ip, "riccati_watch", Recorder)
     sol = solve(small_problem1, SolverOptions(solver="riccati", stop_on_stall=True, max_iter=6, fallback=False))
     assert len(seen) == 7 and not sol.success
     objective, violation, lam = seen[-1]

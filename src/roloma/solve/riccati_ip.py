@@ -29,7 +29,7 @@ from .options import SolverOptions
 from .result import Solution, SolveStatus, not_run, stop_reason
 from .stage_eval import StageEvaluator
 from .stage_threads import stage_threads
-from .stall import STALLED, StallWatch
+from .stall import STALLED, StallWatch, riccati_watch
 
 _STATUS = {
     "Solve_Succeeded": SolveStatus.SOLVED,
@@ -209,7 +209,7 @@ def solve_riccati(problem: Problem, options: SolverOptions,
         # converged in 412 instead of stopping at 500; docs/perf-notes.md, session 2026-12-16 h)
         ev.scale(*ev.gradient_scaling(np.clip(sw.y0(), sw.lby, sw.uby)))
     t0 = time.perf_counter()
-    watch = StallWatch() if options.stop_on_stall else None
+    watch = riccati_watch() if options.stop_on_stall else None
     with stage_threads(options.threads) as threads:  # the per-stage loops (the same iterates for any count)
         res = interior_point(ev, sw.y0(), sw.lby, sw.uby, settings, _progress_printer(options, problem.name),
                              watch=watch.update if watch is not None else None)

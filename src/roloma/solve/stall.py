@@ -20,6 +20,18 @@ Measured on the first attempts of the whole matrix (docs/perf-notes.md, session 
 the converging cells reach at most ``max |lam_g|`` 4.4e5, a 50-iteration violation floor of
 0.18 and a smallest 50-iteration objective range of 4.3e-4; the stalls that the rules catch
 reach 1e8-3e10, 1.2-25 and 6.9e-8.
+
+The Riccati interior point's watch (:func:`riccati_watch`) leaves the ``flat`` rule out. Its
+margin was measured on IPOPT's attempts, and a Riccati solve crosses it and converges: pick_up
+at 10 Hz without the acceleration cost sat at -54.8295 for 50 iterations (a range of 8.1e-6,
+the rows violated by 2e-3 and more), and the rule stopped it at iteration 150. Let run, its
+restoration phase left that point, and it converged at iteration 249 to -54.8519. Over nine
+starts of that cell (rounding-sized perturbations of its Problem 1 plan) with the fallback,
+without the rule six first attempts converge in 174-249 iterations. The other three (one at
+its 250-iteration share, two in a restoration failure) converge with the second Riccati
+attempt, the whole cell in 342-423 iterations. With the rule 4 of the 9 were certified, and
+the matrix lost that cell (docs/solver.md, session 2026-12-18 h). On the convergence matrix,
+no other Riccati attempt ever reached the rule.
 """
 
 from __future__ import annotations
@@ -51,6 +63,8 @@ class StallWatch:
     infeasible_floor: float = INFEASIBLE_FLOOR
     flat_relative: float = FLAT_RELATIVE
     flat_min_violation: float = FLAT_MIN_VIOLATION
+    #: Whether the ``flat`` rule applies (the Riccati solver's watch: False).
+    flat: bool = True
 
     def __post_init__(self) -> None:
         self.iteration = -1
@@ -75,7 +89,13 @@ class StallWatch:
             if floor > self.infeasible_floor:
                 self.reason = (f"stalled: the rows stayed violated by more than {floor:.2g} for "
                                f"{self.window} iterations (iteration {self.iteration})")
-            elif spread < self.flat_relative and floor > self.flat_min_violation:
+            elif self.flat and spread < self.flat_relative and floor > self.flat_min_violation:
                 self.reason = (f"stalled: the objective moved by {spread:.1e} (relative) in {self.window} "
                                f"iterations with the rows violated by at least {floor:.1e} (iteration {self.iteration})")
         return self.reason
+
+
+def riccati_watch() -> StallWatch:
+    """The Riccati interior point's watch: the ``multipliers`` and ``infeasible`` rules, not the
+    ``flat`` one (the module's text says why)."""
+    return StallWatch(flat=False)
