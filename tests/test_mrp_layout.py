@@ -202,3 +202,27 @@ def test_variable_layout_start_positions_match_indices() -> None:
     np.testing.assert_array_equal(layout.start_positions("a", ks[ks < 7]), [layout.indices("a", int(k))[0] for k in ks[ks < 7]])
     with pytest.raises(IndexError, match="outside"):
         layout.start_positions("q", np.array([8]))
+
+
+def test_variable_layout_locate_inverts_the_positions() -> None:
+    """Every position of the decision vector is located at the component, element and knot whose
+    indices (or global indices) hold it, each position exactly once; positions outside the
+    vector are refused."""
+    from roloma.nlp.variables import VariableLayout
+
+    layout = VariableLayout(stage=(("q", 25), ("v", 24), ("a", 24)), terminal=(("q", 25), ("v", 24)), n_stages=7,
+                            globals=(("foot_xy", 8), ("rho", 1)))
+    seen = np.zeros(layout.size, dtype=int)
+    for k in range(layout.n_stages + 1):
+        for name, _ in layout.stage if k < layout.n_stages else layout.terminal:
+            for element, index in enumerate(layout.indices(name, k)):
+                assert layout.locate(int(index)) == (name, element, k)
+                seen[index] += 1
+    for name, _ in layout.globals:
+        for element, index in enumerate(layout.global_indices(name)):
+            assert layout.locate(int(index)) == (name, element, None)
+            seen[index] += 1
+    assert np.all(seen == 1)
+    for outside in (-1, layout.size):
+        with pytest.raises(IndexError, match="outside"):
+            layout.locate(outside)

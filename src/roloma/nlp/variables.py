@@ -76,6 +76,25 @@ class VariableLayout:
             raise IndexError(f"knot {k} outside 0..{self.n_stages}")
         return np.arange(start, start + size)
 
+    def locate(self, index: int) -> tuple[str, int, int | None]:
+        """The inverse of :meth:`indices` and :meth:`global_indices`: the component at position
+        ``index`` of the decision vector, the element within it and its knot (``n_stages``: the
+        terminal knot; None: a stage-independent component)."""
+        body = self.stage_size * self.n_stages
+        if not 0 <= index < self.size:
+            raise IndexError(f"position {index} outside 0..{self.size - 1}")
+        if index < body:
+            knot, off, parts = index // self.stage_size, index % self.stage_size, self.stage
+        elif index < body + self.terminal_size:
+            knot, off, parts = self.n_stages, index - body, self.terminal
+        else:
+            knot, off, parts = None, index - body - self.terminal_size, self.globals
+        for name, size in parts:
+            if off < size:
+                return name, off, knot
+            off -= size
+        raise AssertionError("unreachable: the parts' sizes sum to the section's")
+
     def start_positions(self, name: str, ks: NDArray[np.int64]) -> NDArray[np.int64]:
         """The first position of component ``name`` at each knot of ``ks``, as
         :meth:`indices` gives it for one knot (``k == n_stages``: the terminal knot)."""

@@ -110,20 +110,15 @@ def _progress_printer(options: SolverOptions, label: str) -> Callable[[int, floa
     return show
 
 
-def _row_name(sw: StagewiseProblem, sf: StageFunctions, blocks: dict, kind: str, index: int) -> tuple[str, int, int]:
+def _row_name(sw: StagewiseProblem, sf: StageFunctions, blocks: dict, kind: str,
+              index: int) -> tuple[str, int, int | None]:
     """A stage-wise row (``("g", row)``) or fixed variable (``("y", place)``) by name: its group
     (a block's named rows, ``fixed`` and the variable), its element in the group and its knot
-    (``blocks``: ``sw``'s blocks by name)."""
+    (None for a stage-independent variable or an unknown row; ``blocks``: ``sw``'s blocks by
+    name)."""
     if kind == "y":
-        L = sw.layout
-        body = L.stage_size * L.n_stages
-        k, off, parts = (index // L.stage_size, index % L.stage_size, L.stage) if index < body else \
-            (L.n_stages, index - body, L.terminal + L.globals)
-        for name, size in parts:
-            if off < size:
-                return f"fixed {name}", off, k
-            off -= size
-        return "fixed variable", index, k
+        name, element, knot = sw.layout.locate(index)
+        return f"fixed {name}", element, knot
     for part in sf.parts:
         hit = np.argwhere(part.rows == index) if part.rows is not None else np.zeros((0, 2))
         if hit.size:
@@ -134,7 +129,7 @@ def _row_name(sw: StagewiseProblem, sf: StageFunctions, blocks: dict, kind: str,
                 if sl.start <= i < sl.stop:
                     return name, i - sl.start, knot
             return b.name, i, knot
-    return "row", index, -1
+    return "row", index, None
 
 
 #: At most this many groups of dependent rows are named (the rest are counted).
@@ -153,11 +148,12 @@ def describe_declined(sw: StagewiseProblem, sf: StageFunctions, declined: dict) 
     """:attr:`~roloma.solve.interior.IPResult.declined` in words: the dependent rows by name,
     each group's elements as ranges (``contact/LF_FOOT[0-2] @ knot 10``)."""
     blocks = {b.name: b for b in sw.blocks}
-    groups: dict[tuple[str, int], list[int]] = {}
+    groups: dict[tuple[str, int | None], list[int]] = {}
     for kind, index in declined["dependent"]:
         name, element, knot = _row_name(sw, sf, blocks, kind, index)
         groups.setdefault((name, knot), []).append(element)
-    parts = [f"{name}[{_ranges(elements)}] @ knot {knot}" for (name, knot), elements in groups.items()]
+    parts = [f"{name}[{_ranges(elements)}]" + (f" @ knot {knot}" if knot is not None else "")
+             for (name, knot), elements in groups.items()]
     shown = ", ".join(parts[:DECLINED_GROUPS_SHOWN])
     more = f" and {len(parts) - DECLINED_GROUPS_SHOWN} more groups" if len(parts) > DECLINED_GROUPS_SHOWN else ""
     return (f"stage {declined['stage']}'s rows have rank {declined['rank']} of {declined['rows']} "
