@@ -117,7 +117,8 @@ def derive_all(jobs: Sequence[Job], compile_fn: Callable[[ca.Function], ca.Funct
             functions, arrays = _run(derivation, fun)
             out.append(Derived({k: None if f is None else compile_fn(f) for k, f in functions.items()}, arrays))
         return out
-    folder = str(compile_fn.folder().absolute())
+    root = compile_fn.folder()
+    folder = str(root.absolute())
     slots: list[tuple[str, str]] = []
     misses: dict[tuple[str, str], tuple[Path, str, str, Functions, Arrays]] = {}
     for fun, derivation, variant in jobs:
@@ -126,7 +127,7 @@ def derive_all(jobs: Sequence[Job], compile_fn: Callable[[ca.Function], ca.Funct
         slots.append(slot)
         if slot in _memo or slot in misses:
             continue
-        manifest = manifest_path(compile_fn.folder(), fun, key)
+        manifest = manifest_path(root, fun, key)
         hit = _load(manifest, key)
         if hit is not None:
             _memo[slot] = hit

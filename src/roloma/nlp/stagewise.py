@@ -209,15 +209,21 @@ def _q1_rows(fun: ca.Function, sig, fp: str | None = None) -> NDArray[np.bool_]:
     return rows
 
 
+def _stage_symbols(fun: ca.Function, has_v1: bool, n_items: int) -> tuple[SX, SX, SX, SX]:
+    """The symbols of a transformed block function: ``fun``'s parameters ``p``, the time step
+    ``h``, the parameters it takes (``p``, then ``h`` if ``v_{k+1}`` was substituted) and the
+    stage's items ``z``."""
+    n_p = int(fun.size1_in(1)) if fun.n_in() > 1 else 0
+    p, h_sym = SX.sym("p", n_p), SX.sym("h")
+    return p, h_sym, (ca.vertcat(p, h_sym) if has_v1 else p), SX.sym("z", n_items)
+
+
 def _path_function(fun: ca.Function, sig, items, path_rows: NDArray, has_v1: bool, has_gap: bool,  # noqa: ANN001
                    torques: _Torques | None) -> ca.Function:
     """The path rows ``path_rows`` of ``fun`` as a function of the stage's ``items`` (``v_{k+1}``
     substituted, eliminated torques inserted) and its parameters (then ``h``, then the torques'
     parameters, where used)."""
-    n_p = int(fun.size1_in(1)) if fun.n_in() > 1 else 0
-    p, h_sym = SX.sym("p", n_p), SX.sym("h")
-    p_all = ca.vertcat(p, h_sym) if has_v1 else p
-    zs = SX.sym("z", len(items))
+    p, h_sym, p_all, zs = _stage_symbols(fun, has_v1, len(items))
     T, pt = _torque_expr(torques, sig, items, zs)
     r = fun(_substitute(sig, items, zs, h_sym, None, T), p)[path_rows.tolist()]
     renamed = has_v1 or has_gap or T is not None
@@ -230,10 +236,7 @@ def _gap_function(b: Block, sig, items, gap_rows: NDArray[np.bool_], has_v1: boo
     """``F_q(items)`` of the rows ``q_{k+1} - F_q`` of ``b`` (their Jacobian in ``q_{k+1}`` must
     be the identity)."""
     fun = b.fun
-    n_p = int(fun.size1_in(1)) if fun.n_in() > 1 else 0
-    p, h_sym = SX.sym("p", n_p), SX.sym("h")
-    p_all = ca.vertcat(p, h_sym) if has_v1 else p
-    zs = SX.sym("z", len(items))
+    p, h_sym, p_all, zs = _stage_symbols(fun, has_v1, len(items))
     q1 = SX.sym("q1", nq)
     tau0 = None if torques is None else SX.zeros(torques.fun.size1_out(0))
     r = fun(_substitute(sig, items, zs, h_sym, q1, tau0), p)[np.flatnonzero(gap_rows).tolist()]
